@@ -1,0 +1,137 @@
+//! controller-proc: runs one control law in one slot under an instance name.
+//!
+//! Every `cycle(k)` is answered with one `control/<slot>(k)` sample. A repeated tick
+//! (the supervisor re-sent it) is answered with the stored output, never recomputed,
+//! so the law sees every tick exactly once and lockstep stays deterministic.
+
+use std::sync::atomic::AtomicBool;
+
+use lashless::config::{Config, LawKind};
+use lashless::control::Controller;
+use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch};
+use lashless::runtime::{Clock, RETRANSMIT, RunError, stopped};
+use lashless::topics;
+use lashless::wire::{ControlSample, CycleSample, FLAG_END_OF_RUN, Slot};
+
+/// Options beyond the run configuration.
+#[derive(Debug, Clone)]
+pub struct ControllerOptions {
+    /// Loop namespace.
+    pub namespace: String,
+    /// Slot served.
+    pub slot: Slot,
+    /// Law (default: the configuration's `[laws]` entry for the slot).
+    pub law: Option<LawKind>,
+    /// Instance name (unique per slot).
+    pub instance: String,
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ControllerSummary {
+    /// Ticks computed.
+    pub ticks: u64,
+    /// Repeated ticks answered from the stored output.
+    pub repeats: u64,
+}
+
+/// Runs the instance until the supervisor ends the run, is lost, or `stop`.
+pub fn run(
+    cfg: &Config,
+    opts: &ControllerOptions,
+    clock: &dyn Clock,
+    stop: &AtomicBool,
+) -> Result<ControllerSummary, RunError> {
+    cfg.validate()?;
+    let law = opts.law.unwrap_or(match opts.slot {
+        Slot::Contact => cfg.laws.contact,
+        Slot::Backlash => cfg.laws.backlash,
+    });
+    let mut controller = Controller::new(cfg, opts.slot, law, &opts.instance)
+        .map_err(|e| RunError::BadInput(e.to_string()))?;
+    let node_name = format!("controller-{}-{}", opts.slot.name(), opts.instance);
+    let ep = Endpoint::open(&opts.namespace, &node_name)?;
+    let cycle = ep.topic::<CycleSample>(topics::CYCLE)?;
+    let cycle_rx = cycle.receiver(LOOP_BUFFER)?;
+    let control_tx = ep.topic::<ControlSample>(topics::control(opts.slot))?.sender()?;
+    let waitset = ipc::waitset()?;
+    let _g = waitset
+        .attach_notification(cycle_rx.listener())
+        .map_err(|e| RunError::Runtime(format!("attaching the cycle listener: {e:?}")))?;
+    let mut last: Option<ControlSample> = None;
+    let mut ended = false;
+    let mut watch = PeerWatch::new();
+    let mut summary = ControllerSummary::default();
+    tracing::info!(namespace = %opts.namespace, slot = opts.slot.name(), law = law.name(), instance = %opts.instance, "controller running");
+    while !stopped(stop) {
+        while let Some(c) = cycle_rx.try_recv()? {
+            watch.saw_data();
+            let out = match last {
+                Some(l) if l.tick == c.tick => {
+                    summary.repeats += 1;
+                    l
+                }
+                Some(l) if c.tick < l.tick => continue, // stale
+                _ => {
+                    summary.ticks += 1;
+                    controller.update(&c)
+                }
+            };
+            control_tx.send(out)?;
+            last = Some(out);
+            ended |= c.flags & FLAG_END_OF_RUN != 0;
+        }
+        if watch.gone(&ep, &cycle, clock.now()) {
+            if ended {
+                tracing::info!(?summary, "run ended; controller exits");
+                return Ok(summary);
+            }
+            return Err(RunError::Runtime(format!(
+                "controller-proc {}: the supervisor is gone (no publisher on `cycle` in namespace {:?}); stopping",
+                opts.instance,
+                ep.namespace()
+            )));
+        }
+        ipc::wait(&waitset, RETRANSMIT)?;
+    }
+    tracing::info!("stop requested");
+    Ok(summary)
+}
+
+/// Command line of controller-proc.
+#[derive(Debug, clap::Parser)]
+#[command(
+    name = "controller-proc",
+    version,
+    about = "Lashless controller: one control law in one slot under an instance name."
+)]
+pub struct Args {
+    #[command(flatten)]
+    pub common: lashless::config::CommonArgs,
+    /// Slot served: `contact` or `backlash`.
+    #[arg(long, value_name = "SLOT", value_parser = ["contact", "backlash"])]
+    pub slot: String,
+    /// Law: contact slot `linear` or `pi-p`; backlash slot `paper`, `pi-p` or `none` (default: the config's `[laws]`).
+    #[arg(long, value_name = "LAW", value_parser = ["linear", "paper", "pi-p", "none"])]
+    pub law: Option<String>,
+    /// Instance name, unique per slot (default `<slot>-a`).
+    #[arg(long, value_name = "NAME")]
+    pub instance: Option<String>,
+}
+
+/// Resolves the command line and runs.
+pub fn main_with(args: Args, stop: &AtomicBool) -> Result<ControllerSummary, RunError> {
+    let cfg = args.common.load()?;
+    cfg.validate()?;
+    let slot = Slot::parse(&args.slot)
+        .ok_or_else(|| RunError::BadInput(format!("--slot {:?} is invalid", args.slot)))?;
+    let law = args.law.as_deref().and_then(LawKind::parse);
+    let instance = args.instance.unwrap_or_else(|| format!("{}-a", slot.name()));
+    if instance.is_empty() || instance.len() > lashless::wire::NAME_LEN {
+        return Err(RunError::BadInput(format!(
+            "--instance {instance:?} is invalid: use 1-32 bytes"
+        )));
+    }
+    let opts = ControllerOptions { namespace: args.common.namespace, slot, law, instance };
+    run(&cfg, &opts, &lashless::runtime::SystemClock::default(), stop)
+}

@@ -1,0 +1,122 @@
+//! Command-line surface of lashctl (DESIGN §6).
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+/// The Lashless operator tool: simulate, replay the plant, design the contact
+/// controller, resolve scenarios, record and evaluate running loops.
+#[derive(Debug, Parser)]
+#[command(name = "lashctl", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// A standard scenario and its overrides (DESIGN §5).
+#[derive(Debug, Clone, Args)]
+pub struct ScenarioArgs {
+    /// Standard scenario: `nominal` (sine 1 rad, 0.16 Hz, 12.5 s, true backlash 0.1 rad, paper compensation).
+    #[arg(long, value_name = "NAME")]
+    pub scenario: Option<String>,
+    /// Run configuration (TOML; unknown keys are rejected). Replaces the scenario's defaults; flags still override it.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Compensation: `none` (contact controller in every mode), `paper`, or `pi-p` (PI in contact, P in the gap).
+    #[arg(long, value_name = "KIND")]
+    pub compensation: Option<String>,
+    /// True half gap of the plant, rad (the controllers keep assuming the nominal 0.1).
+    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
+    pub backlash: Option<f64>,
+    /// Reference frequency, Hz.
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    pub freq: Option<f64>,
+    /// Reference amplitude, rad.
+    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
+    pub amplitude: Option<f64>,
+    /// Run length, s.
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub duration: Option<f64>,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a scenario in one process (the same objects and order as the process set).
+    Sim {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// Write the per-tick trace CSV here.
+        #[arg(long, value_name = "FILE")]
+        out: Option<PathBuf>,
+        /// Print the DESIGN §5 metrics as JSON on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Drive the plant open loop with a torque table and write its states.
+    ReplayPlant {
+        /// Input CSV with header `t,torque`, uniform rows; each torque is held for one row period.
+        #[arg(long, value_name = "IN.csv")]
+        torque: PathBuf,
+        /// Output CSV `t,theta_m,theta_l,omega_m,omega_l,shaft_torque`: the state at the end of each row's period, from rest.
+        #[arg(long, value_name = "OUT.csv")]
+        out: PathBuf,
+        /// True half gap, rad (default: eq. (28)'s 0.1 or the config's).
+        #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
+        backlash: Option<f64>,
+        /// Integrator substeps per row (default 8; edge crossings are located exactly either way).
+        #[arg(long, value_name = "N")]
+        substeps: Option<u32>,
+        /// Run configuration for the plant parameters.
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+    },
+    /// Design the contact controller by the Bode method and report its margins.
+    Design {
+        /// Run configuration (plant, `[contact]` targets, period).
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// Print the design and margins as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print the resolved run configuration (TOML) of a scenario, for `--config`.
+    Scenario {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// Write it here instead of stdout.
+        #[arg(long, value_name = "FILE")]
+        out: Option<PathBuf>,
+    },
+    /// Record a running loop: every tick joined from `sensor`, `cycle` and `actuator`.
+    Record {
+        /// Loop namespace.
+        #[arg(long, default_value = "default")]
+        namespace: String,
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// Trace CSV to write.
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+        /// Also write the DESIGN §5 metrics JSON here.
+        #[arg(long, value_name = "FILE")]
+        metrics: Option<PathBuf>,
+        /// Also write `tick,kind,detail` events CSV here.
+        #[arg(long, value_name = "FILE")]
+        events: Option<PathBuf>,
+        /// Create this file once subscribed (launch.sh starts the loop after it appears).
+        #[arg(long, value_name = "FILE")]
+        ready_file: Option<PathBuf>,
+        /// Stop after this many seconds even if the run has not ended (0 = until the end of the run).
+        #[arg(long, value_name = "S", default_value_t = 0.0)]
+        max_seconds: f64,
+    },
+    /// Compute the DESIGN §5 metrics of a trace CSV.
+    Metrics {
+        /// Trace CSV.
+        trace: PathBuf,
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+    },
+}

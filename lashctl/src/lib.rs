@@ -1,0 +1,302 @@
+//! lashctl: the operator tool. Every subcommand is a function here; `main.rs` only
+//! parses, starts logging, installs the stop flag and maps the outcome to an exit code.
+
+pub mod cli;
+pub mod record;
+
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+use lashless::config::{Compensation, Config, ConfigError, Overrides, resolve};
+use lashless::design::{design_contact_controller, margins};
+use lashless::plant::Plant;
+use lashless::runtime::RunError;
+use lashless::sim;
+use lashless::trace;
+
+use crate::cli::{Cli, Command, ScenarioArgs};
+
+/// Runs one lashctl command.
+pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
+    match cli.command {
+        Command::Sim { scenario, out, json } => {
+            let cfg = scenario_config(&scenario)?;
+            let result = sim::simulate(&cfg).map_err(|e| RunError::BadInput(e.to_string()))?;
+            if let Some(path) = out {
+                write(&path, &trace::to_csv(&result.rows))?;
+            }
+            let m = sim::metrics(&cfg, &result.rows);
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&m)
+                        .map_err(|e| RunError::Runtime(e.to_string()))?
+                );
+            } else {
+                println!(
+                    "{} ticks: rms_error {:.3e} rad, max_error {:.3e} rad, impacts {}, mean impact velocity {:.3e} rad/s, torque variation {:.3e} N·m/tick",
+                    result.rows.len(),
+                    m.rms_error,
+                    m.max_error,
+                    m.impacts,
+                    m.mean_impact_velocity,
+                    m.torque_variation
+                );
+            }
+            Ok(())
+        }
+        Command::ReplayPlant { torque, out, backlash, substeps, config } => {
+            let mut cfg = match config {
+                Some(p) => Config::from_file(&p)?,
+                None => Config::default(),
+            };
+            if let Some(a) = backlash {
+                cfg.plant.backlash_rad = a;
+            }
+            if let Some(n) = substeps {
+                cfg.plant.substeps = n;
+            }
+            let text = read(&torque)?;
+            let rows = parse_torque_csv(&text)
+                .map_err(|e| RunError::BadInput(format!("{}: {e}", torque.display())))?;
+            let csv = replay(&cfg, &rows)?;
+            write(&out, &csv)
+        }
+        Command::Design { config, json } => {
+            let cfg = match config {
+                Some(p) => Config::from_file(&p)?,
+                None => Config::default(),
+            };
+            cfg.validate()?;
+            let plant = cfg.model_params();
+            let d = design_contact_controller(&plant, &cfg.contact, cfg.timing.period_s)
+                .map_err(|e| RunError::BadInput(e.to_string()))?;
+            let m = margins(&plant, &d);
+            if json {
+                let v = serde_json::json!({
+                    "crossover_rad_s": m.crossover_rad_s,
+                    "phase_margin_deg": m.phase_margin_deg,
+                    "gain_margin_db": m.gain_margin_db,
+                    "phase_crossover_rad_s": m.phase_crossover_rad_s,
+                    "resonance_rad_s": m.resonance_rad_s,
+                    "resonance_loop_gain_db": m.resonance_loop_gain_db,
+                    "design": d,
+                });
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&v)
+                        .map_err(|e| RunError::Runtime(e.to_string()))?
+                );
+            } else {
+                println!(
+                    "contact controller (Bode design on eq. (7), Tustin at {} s):",
+                    d.period_s
+                );
+                println!("  gain K               {:.4} N·m/rad", d.gain);
+                println!("  PI corner ωi         {:.3} rad/s", d.integral_rad_s);
+                println!(
+                    "  lead zero / pole     {:.3} / {:.3} rad/s",
+                    d.lead_zero_rad_s, d.lead_pole_rad_s
+                );
+                println!(
+                    "  notch                {:.2} rad/s, ζ {} / {}",
+                    d.notch_rad_s, d.notch_zeta_zero, d.notch_zeta_pole
+                );
+                println!("  low-pass             {:.2} rad/s", d.lowpass_rad_s);
+                println!("margins:");
+                println!("  crossover            {:.3} rad/s", m.crossover_rad_s);
+                println!("  phase margin         {:.2} deg", m.phase_margin_deg);
+                println!(
+                    "  gain margin          {:.2} dB at {:.2} rad/s",
+                    m.gain_margin_db, m.phase_crossover_rad_s
+                );
+                println!(
+                    "  loop gain at resonance {:.2} dB (peak near {:.1} rad/s)",
+                    m.resonance_loop_gain_db, m.resonance_rad_s
+                );
+            }
+            Ok(())
+        }
+        Command::Scenario { scenario, out } => {
+            let cfg = scenario_config(&scenario)?;
+            let text = cfg.to_toml();
+            match out {
+                Some(p) => write(&p, &text),
+                None => {
+                    print!("{text}");
+                    Ok(())
+                }
+            }
+        }
+        Command::Record { namespace, scenario, out, metrics, events, ready_file, max_seconds } => {
+            let cfg = scenario_config(&scenario)?;
+            let opts =
+                record::RecordOptions { namespace, out, metrics, events, ready_file, max_seconds };
+            record::run(&cfg, &opts, stop)
+        }
+        Command::Metrics { trace: path, scenario } => {
+            let cfg = scenario_config(&scenario)?;
+            let rows = trace::parse_csv(&read(&path)?)
+                .map_err(|e| RunError::BadInput(format!("{}: {e}", path.display())))?;
+            let m = sim::metrics(&cfg, &rows);
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&m).map_err(|e| RunError::Runtime(e.to_string()))?
+            );
+            Ok(())
+        }
+    }
+}
+
+/// Resolves `--scenario`/`--config` and the overrides into a validated configuration.
+pub fn scenario_config(a: &ScenarioArgs) -> Result<Config, RunError> {
+    let compensation = a
+        .compensation
+        .as_deref()
+        .map(|c| {
+            Compensation::parse(c).ok_or_else(|| {
+                RunError::BadInput(format!(
+                    "--compensation {c:?} is invalid: use none, paper or pi-p"
+                ))
+            })
+        })
+        .transpose()?;
+    let overrides = Overrides {
+        compensation,
+        backlash_rad: a.backlash,
+        frequency_hz: a.freq,
+        amplitude_rad: a.amplitude,
+        duration_s: a.duration,
+    };
+    resolve(a.config.as_deref(), a.scenario.as_deref(), &overrides)
+        .map_err(|e: ConfigError| e.into())
+}
+
+fn read(path: &Path) -> Result<String, RunError> {
+    std::fs::read_to_string(path)
+        .map_err(|e| RunError::BadInput(format!("cannot read {}: {e}", path.display())))
+}
+
+fn write(path: &Path, text: &str) -> Result<(), RunError> {
+    std::fs::write(path, text)
+        .map_err(|e| RunError::Runtime(format!("cannot write {}: {e}", path.display())))
+}
+
+/// A torque table that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TorqueCsvError {
+    /// Wrong header.
+    #[error("line 1: header {0:?} must be `t,torque`")]
+    Header(String),
+    /// Non-numeric or non-finite cell.
+    #[error("line {line}: cell {cell:?} in column {column} is not a finite number")]
+    Cell {
+        /// 1-based line.
+        line: usize,
+        /// Column name.
+        column: &'static str,
+        /// Cell text.
+        cell: String,
+    },
+    /// Wrong number of cells.
+    #[error("line {line}: expected 2 cells `t,torque`, found {found}")]
+    Cells {
+        /// 1-based line.
+        line: usize,
+        /// Cells found.
+        found: usize,
+    },
+    /// Fewer than two rows: no period.
+    #[error("the table needs at least 2 rows to define its period, found {0}")]
+    TooShort(usize),
+    /// Row times not uniform.
+    #[error("line {line}: t = {t} breaks the uniform period {period} s of the first rows")]
+    NotUniform {
+        /// 1-based line.
+        line: usize,
+        /// The time found.
+        t: f64,
+        /// The period of the first two rows.
+        period: f64,
+    },
+}
+
+/// A uniform torque table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TorqueTable {
+    /// Time of the first row, s.
+    pub t0: f64,
+    /// Row period, s.
+    pub period: f64,
+    /// Torque of each row, N·m.
+    pub torques: Vec<f64>,
+}
+
+/// Parses `t,torque` rows; checks they are finite and uniform.
+pub fn parse_torque_csv(text: &str) -> Result<TorqueTable, TorqueCsvError> {
+    let mut lines = text.lines().enumerate();
+    let header = lines.next().map(|(_, l)| l.trim().trim_start_matches('\u{feff}')).unwrap_or("");
+    if header.replace(' ', "") != "t,torque" {
+        return Err(TorqueCsvError::Header(header.into()));
+    }
+    let mut ts = Vec::new();
+    let mut torques = Vec::new();
+    for (i, line) in lines {
+        let line_no = i + 1;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        if cells.len() != 2 {
+            return Err(TorqueCsvError::Cells { line: line_no, found: cells.len() });
+        }
+        let num =
+            |cell: &str, column| {
+                cell.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
+                    TorqueCsvError::Cell { line: line_no, column, cell: cell.into() }
+                })
+            };
+        ts.push((line_no, num(cells[0], "t")?));
+        torques.push(num(cells[1], "torque")?);
+    }
+    if ts.len() < 2 {
+        return Err(TorqueCsvError::TooShort(ts.len()));
+    }
+    let period = ts[1].1 - ts[0].1;
+    if period.is_nan() || period <= 0.0 {
+        return Err(TorqueCsvError::NotUniform { line: ts[1].0, t: ts[1].1, period });
+    }
+    for (j, &(line, t)) in ts.iter().enumerate() {
+        let expected = ts[0].1 + j as f64 * period;
+        if (t - expected).abs() > 1e-6 * period.max(1e-12) + 1e-12 * t.abs() {
+            return Err(TorqueCsvError::NotUniform { line, t, period });
+        }
+    }
+    Ok(TorqueTable { t0: ts[0].1, period, torques })
+}
+
+/// Replays a torque table on the plant of `cfg` from rest; returns the output CSV.
+pub fn replay(cfg: &Config, table: &TorqueTable) -> Result<String, RunError> {
+    let (period, torques) = (&table.period, &table.torques);
+    cfg.plant.params().validate().map_err(|e| {
+        RunError::BadInput(format!("plant.{} = {} is invalid: {}", e.name, e.value, e.reason))
+    })?;
+    let mut plant = Plant::new(cfg.plant.params(), cfg.plant.integrator(), *period)
+        .map_err(|e| RunError::BadInput(e.to_string()))?;
+    let mut out = String::with_capacity(torques.len() * 120);
+    out.push_str("t,theta_m,theta_l,omega_m,omega_l,shaft_torque\n");
+    for (k, &u) in torques.iter().enumerate() {
+        plant.step(u);
+        let s = plant.state();
+        let t = table.t0 + (k + 1) as f64 * period;
+        out.push_str(&format!(
+            "{t},{},{},{},{},{}\n",
+            s.theta_m,
+            s.theta_l,
+            s.omega_m,
+            s.omega_l,
+            plant.shaft_torque()
+        ));
+    }
+    Ok(out)
+}

@@ -1,0 +1,187 @@
+//! `lashctl record`: joins `sensor`, `cycle` and `actuator` by tick into a trace, with
+//! the metrics computed on the fly and the events logged.
+//!
+//! The recorder is a monitor: its subscriptions drop their oldest samples rather than
+//! hold a publisher, and their queues are deep ([`RECORDER_BUFFER`]) so that it loses
+//! nothing while it is descheduled. It reports every tick it could not join.
+
+use std::collections::VecDeque;
+use std::io::Write as _;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+use lashless::config::Config;
+use lashless::ipc::{self, Endpoint, PeerWatch, RECORDER_BUFFER};
+use lashless::metrics::MetricsAccumulator;
+use lashless::runtime::{RunError, stopped};
+use lashless::sim::metrics_spec;
+use lashless::topics;
+use lashless::trace::{HEADER, TraceRow};
+use lashless::wire::{
+    ActuatorSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN, SensorSample, decode_name,
+};
+
+/// Where and how long to record.
+#[derive(Debug, Clone)]
+pub struct RecordOptions {
+    /// Loop namespace.
+    pub namespace: String,
+    /// Trace CSV.
+    pub out: PathBuf,
+    /// Metrics JSON.
+    pub metrics: Option<PathBuf>,
+    /// Events CSV.
+    pub events: Option<PathBuf>,
+    /// Created once subscribed.
+    pub ready_file: Option<PathBuf>,
+    /// Wall-clock limit, s (0 = none).
+    pub max_seconds: f64,
+}
+
+fn io(path: &std::path::Path, e: std::io::Error) -> RunError {
+    RunError::Runtime(format!("cannot write {}: {e}", path.display()))
+}
+
+/// Appends samples newer than the last one queued (repeats from retransmission drop).
+fn push_new<T>(q: &mut VecDeque<T>, last: &mut Option<u64>, tick: u64, v: T) {
+    if last.is_none_or(|l| tick > l) {
+        *last = Some(tick);
+        q.push_back(v);
+    }
+}
+
+/// Records until the run ends (the end-of-run tick was joined), the loop's producers
+/// are gone, the time limit passes, or `stop`. Fails if ticks were lost.
+pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), RunError> {
+    let ep = Endpoint::open(&opts.namespace, "recorder")?;
+    let sensor = ep.topic::<SensorSample>(topics::SENSOR)?;
+    let sensor_rx = sensor.receiver(RECORDER_BUFFER)?;
+    let cycle_rx = ep.topic::<CycleSample>(topics::CYCLE)?.receiver(RECORDER_BUFFER)?;
+    let actuator = ep.topic::<ActuatorSample>(topics::ACTUATOR)?;
+    let actuator_rx = actuator.receiver(RECORDER_BUFFER)?;
+    let events_rx = ep.topic::<EventSample>(topics::EVENTS)?.receiver(RECORDER_BUFFER)?;
+    let waitset = ipc::waitset()?;
+    let attach = |l| {
+        waitset
+            .attach_notification(l)
+            .map_err(|e| RunError::Runtime(format!("attaching a listener: {e:?}")))
+    };
+    let _g = [
+        attach(sensor_rx.listener())?,
+        attach(actuator_rx.listener())?,
+        attach(events_rx.listener())?,
+    ];
+
+    let file = std::fs::File::create(&opts.out).map_err(|e| io(&opts.out, e))?;
+    let mut trace = std::io::BufWriter::new(file);
+    writeln!(trace, "{HEADER}").map_err(|e| io(&opts.out, e))?;
+    let mut events_out = match &opts.events {
+        Some(p) => {
+            let mut w = std::io::BufWriter::new(std::fs::File::create(p).map_err(|e| io(p, e))?);
+            writeln!(w, "tick,kind,detail").map_err(|e| io(p, e))?;
+            Some((p.clone(), w))
+        }
+        None => None,
+    };
+    if let Some(p) = &opts.ready_file {
+        std::fs::write(p, b"ready\n").map_err(|e| io(p, e))?;
+    }
+
+    let mut acc = MetricsAccumulator::new(&metrics_spec(cfg));
+    let (mut qs, mut qc, mut qa) = (VecDeque::new(), VecDeque::new(), VecDeque::new());
+    let (mut ls, mut lc, mut la) = (None, None, None);
+    let mut next_tick: Option<u64> = None;
+    let mut lost = 0u64;
+    let mut rows = 0u64;
+    let mut ended = false;
+    let mut line = String::with_capacity(256);
+    let mut watch = PeerWatch::new();
+    let started = Instant::now();
+    let limit = (opts.max_seconds > 0.0).then(|| Duration::from_secs_f64(opts.max_seconds));
+    let mut why = "stopped";
+    loop {
+        while let Some(s) = sensor_rx.try_recv()? {
+            watch.saw_data();
+            push_new(&mut qs, &mut ls, s.tick, s);
+        }
+        while let Some(c) = cycle_rx.try_recv()? {
+            push_new(&mut qc, &mut lc, c.tick, c);
+        }
+        while let Some(a) = actuator_rx.try_recv()? {
+            push_new(&mut qa, &mut la, a.tick, a);
+        }
+        while let Some(e) = events_rx.try_recv()? {
+            if let Some((p, w)) = events_out.as_mut() {
+                let kind = EventKind::from_u32(e.kind).map_or("unknown", |k| k.name());
+                let detail = decode_name(&e.detail).replace([',', '\n'], ";");
+                writeln!(w, "{},{kind},{detail}", e.tick).map_err(|err| io(p, err))?;
+            }
+        }
+        // Join the three queues by tick; a tick missing from any queue is lost.
+        while let (Some(s), Some(c), Some(a)) = (qs.front(), qc.front(), qa.front()) {
+            let tick = s.tick.max(c.tick).max(a.tick);
+            if s.tick < tick {
+                qs.pop_front();
+                continue;
+            }
+            if c.tick < tick {
+                qc.pop_front();
+                continue;
+            }
+            if a.tick < tick {
+                qa.pop_front();
+                continue;
+            }
+            let row = TraceRow::from_parts(s, c, a);
+            if let Some(n) = next_tick
+                && tick > n
+            {
+                lost += tick - n;
+            }
+            next_tick = Some(tick + 1);
+            line.clear();
+            row.write_csv(&mut line);
+            trace.write_all(line.as_bytes()).map_err(|e| io(&opts.out, e))?;
+            acc.push(&row.record());
+            rows += 1;
+            ended |= a.flags & FLAG_END_OF_RUN != 0;
+            qs.pop_front();
+            qc.pop_front();
+            qa.pop_front();
+        }
+        if ended {
+            why = "end of run";
+            break;
+        }
+        if stopped(stop) {
+            break;
+        }
+        if limit.is_some_and(|l| started.elapsed() >= l) {
+            why = "time limit";
+            break;
+        }
+        if watch.gone(&ep, &sensor, started.elapsed()) && actuator.publishers() == 0 {
+            why = "the loop's producers are gone";
+            break;
+        }
+        ipc::wait(&waitset, Duration::from_millis(20))?;
+    }
+    trace.flush().map_err(|e| io(&opts.out, e))?;
+    if let Some((p, mut w)) = events_out {
+        w.flush().map_err(|e| io(&p, e))?;
+    }
+    let m = acc.finish();
+    if let Some(p) = &opts.metrics {
+        let json =
+            serde_json::to_string_pretty(&m).map_err(|e| RunError::Runtime(e.to_string()))?;
+        std::fs::write(p, json + "\n").map_err(|e| io(p, e))?;
+    }
+    tracing::info!(rows, lost, why, "recorder finished");
+    if lost > 0 {
+        return Err(RunError::Runtime(format!(
+            "recorder: {lost} ticks could not be joined from sensor, cycle and actuator (trace has {rows} rows)"
+        )));
+    }
+    Ok(())
+}

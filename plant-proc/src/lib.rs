@@ -1,0 +1,275 @@
+//! plant-proc: owns the clock and the plant I/O. Publishes `sensor` at every tick and
+//! applies the supervisor's `actuator` torque over the following period.
+//!
+//! - lockstep: tick k+1 is sampled only after `actuator(k)` arrived; `sensor(k)` is sent
+//!   again every [`RETRANSMIT`] until then, so the other processes may start in any order.
+//! - realtime: ticks follow the wall clock at absolute deadlines t_k = t_0 + k·Ts. A
+//!   command that misses its tick is a deadline miss: the plant holds the last command
+//!   (zero after `hold_ticks` misses in a row), counts it and reports it on `events`;
+//!   late commands are dropped, never applied.
+
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use lashless::config::Config;
+use lashless::driver::{Driver, SimDriver};
+use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch};
+use lashless::runtime::{Clock, RETRANSMIT, RunError, stopped};
+use lashless::topics;
+use lashless::wire::{ActuatorSample, EventKind, EventSample, FLAG_END_OF_RUN, SensorSample};
+
+/// How the plant's ticks are paced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ClockMode {
+    /// Advance only when the command of the tick arrived (deterministic).
+    Lockstep,
+    /// Advance on the wall clock.
+    Realtime,
+}
+
+/// Options beyond the run configuration.
+#[derive(Debug, Clone)]
+pub struct PlantOptions {
+    /// Loop namespace.
+    pub namespace: String,
+    /// Pacing.
+    pub clock: ClockMode,
+    /// Realtime: consecutive misses during which the last command is held before the
+    /// plant falls back to zero torque.
+    pub hold_ticks: u32,
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PlantSummary {
+    /// Ticks the plant advanced.
+    pub ticks: u64,
+    /// Realtime deadline misses.
+    pub deadline_misses: u64,
+    /// Lockstep retransmissions of `sensor`.
+    pub retransmissions: u64,
+}
+
+/// Runs the simulated drive of `cfg` until the configured duration ends or `stop` is
+/// raised.
+pub fn run(
+    cfg: &Config,
+    opts: &PlantOptions,
+    clock: &dyn Clock,
+    stop: &AtomicBool,
+) -> Result<PlantSummary, RunError> {
+    cfg.validate()?;
+    let mut driver = SimDriver::new(cfg).map_err(|e| RunError::BadInput(e.to_string()))?;
+    run_driver(&mut driver, cfg, opts, clock, stop)
+}
+
+/// Runs any [`Driver`] (the simulated drive or a hardware implementation).
+pub fn run_driver(
+    driver: &mut dyn Driver,
+    cfg: &Config,
+    opts: &PlantOptions,
+    clock: &dyn Clock,
+    stop: &AtomicBool,
+) -> Result<PlantSummary, RunError> {
+    let ep = Endpoint::open(&opts.namespace, "plant")?;
+    let sensor_tx = ep.topic::<SensorSample>(topics::SENSOR)?.sender()?;
+    let actuator = ep.topic::<ActuatorSample>(topics::ACTUATOR)?;
+    let actuator_rx = actuator.receiver(LOOP_BUFFER)?;
+    let events_tx = ep.topic::<EventSample>(topics::EVENTS)?.sender()?;
+    let waitset = ipc::waitset()?;
+    let _guard = waitset
+        .attach_notification(actuator_rx.listener())
+        .map_err(|e| RunError::Runtime(format!("attaching the actuator listener: {e:?}")))?;
+    let ticks = cfg.timing.ticks();
+    let period = Duration::from_secs_f64(cfg.timing.period_s);
+    let mut summary = PlantSummary::default();
+    let mut watch = PeerWatch::new();
+    let mut held = 0.0;
+    let mut misses_in_row = 0u32;
+    let t0 = clock.now();
+    tracing::info!(namespace = %opts.namespace, clock = ?opts.clock, ticks = ?ticks, "plant running");
+    let mut k = 0u64;
+    while ticks.is_none_or(|n| k < n) {
+        if stopped(stop) {
+            tracing::info!(tick = k, "stop requested");
+            break;
+        }
+        let mut sensor = driver.sense(k);
+        sensor.deadline_misses = summary.deadline_misses;
+        if ticks == Some(k + 1) {
+            sensor.flags |= FLAG_END_OF_RUN;
+        }
+        sensor_tx.send(sensor)?;
+        let command = match opts.clock {
+            ClockMode::Lockstep => {
+                match await_lockstep(
+                    k,
+                    &sensor,
+                    &sensor_tx,
+                    &actuator_rx,
+                    &waitset,
+                    &ep,
+                    &actuator,
+                    &mut watch,
+                    clock,
+                    stop,
+                    &mut summary,
+                )? {
+                    Some(a) => a,
+                    None => break, // stopped
+                }
+            }
+            ClockMode::Realtime => {
+                let deadline = t0 + period.mul_f64((k + 1) as f64);
+                match await_realtime(k, &actuator_rx, &waitset, clock, deadline)? {
+                    Some(a) => {
+                        misses_in_row = 0;
+                        held = a.torque;
+                        a.torque
+                    }
+                    None => {
+                        summary.deadline_misses += 1;
+                        misses_in_row = misses_in_row.saturating_add(1);
+                        if misses_in_row > opts.hold_ticks {
+                            held = 0.0;
+                        }
+                        let _ = events_tx.send(EventSample::new(
+                            k,
+                            EventKind::DeadlineMiss,
+                            held,
+                            "no actuator command by the deadline; holding",
+                        ));
+                        held
+                    }
+                }
+            }
+        };
+        driver.actuate(command);
+        summary.ticks += 1;
+        if opts.clock == ClockMode::Realtime {
+            clock.sleep_until(t0 + period.mul_f64((k + 1) as f64));
+        }
+        k += 1;
+    }
+    tracing::info!(?summary, "plant finished");
+    Ok(summary)
+}
+
+/// Waits for `actuator(k)`, re-sending `sensor(k)` while none comes. `None` if stopped.
+#[allow(clippy::too_many_arguments)]
+fn await_lockstep(
+    k: u64,
+    sensor: &SensorSample,
+    sensor_tx: &ipc::Sender<SensorSample>,
+    rx: &ipc::Receiver<ActuatorSample>,
+    waitset: &iceoryx2::prelude::WaitSet<ipc::Svc>,
+    ep: &Endpoint,
+    actuator: &ipc::Topic<ActuatorSample>,
+    watch: &mut PeerWatch,
+    clock: &dyn Clock,
+    stop: &AtomicBool,
+    summary: &mut PlantSummary,
+) -> Result<Option<f64>, RunError> {
+    let mut last_send = clock.now();
+    loop {
+        while let Some(a) = rx.try_recv()? {
+            watch.saw_data();
+            if a.tick == k {
+                return Ok(Some(a.torque));
+            }
+        }
+        if stopped(stop) {
+            return Ok(None);
+        }
+        ipc::wait(waitset, RETRANSMIT)?;
+        let now = clock.now();
+        if now - last_send >= RETRANSMIT {
+            sensor_tx.send(*sensor)?;
+            summary.retransmissions += 1;
+            last_send = now;
+            if watch.gone(ep, actuator, now) {
+                return Err(RunError::Runtime(format!(
+                    "plant-proc: the supervisor is gone (no publisher on `actuator` in namespace {:?}) while waiting for tick {k}; stopping",
+                    ep.namespace()
+                )));
+            }
+        }
+    }
+}
+
+/// Waits for `actuator(k)` until `deadline`; later commands are dropped.
+fn await_realtime(
+    k: u64,
+    rx: &ipc::Receiver<ActuatorSample>,
+    waitset: &iceoryx2::prelude::WaitSet<ipc::Svc>,
+    clock: &dyn Clock,
+    deadline: Duration,
+) -> Result<Option<ActuatorSample>, RunError> {
+    loop {
+        while let Some(a) = rx.try_recv()? {
+            if a.tick == k {
+                return Ok(Some(a));
+            }
+            // a.tick < k: late, dropped, never applied.
+        }
+        let now = clock.now();
+        if now >= deadline {
+            return Ok(None);
+        }
+        ipc::wait(waitset, deadline - now)?;
+    }
+}
+
+/// Command line of plant-proc.
+#[derive(Debug, clap::Parser)]
+#[command(
+    name = "plant-proc",
+    version,
+    about = "Lashless plant process: owns the clock and the plant I/O (publishes `sensor`, applies `actuator`)."
+)]
+pub struct Args {
+    #[command(flatten)]
+    pub common: lashless::config::CommonArgs,
+    /// Plant driver: `sim` integrates the two-mass backlash model of eqs. (1)–(5).
+    #[arg(long, default_value = "sim", value_parser = ["sim"])]
+    pub driver: String,
+    /// `lockstep`: advance when the tick's command arrived (deterministic, as fast as possible); `realtime`: tick on the wall clock.
+    #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
+    pub clock: String,
+    /// Control rate, Hz (sets timing.period_s = 1/rate).
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    pub rate: Option<f64>,
+    /// True half gap of the simulated drive, rad.
+    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
+    pub backlash: Option<f64>,
+    /// Run length, s (0 = until stopped).
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub duration: Option<f64>,
+    /// Realtime: consecutive deadline misses during which the last command is held before the torque drops to zero.
+    #[arg(long, default_value_t = 3, value_name = "N")]
+    pub hold_ticks: u32,
+}
+
+/// Resolves the command line and runs on the wall clock.
+pub fn main_with(args: Args, stop: &AtomicBool) -> Result<PlantSummary, RunError> {
+    let mut cfg = args.common.load()?;
+    if let Some(r) = args.rate {
+        if !(r.is_finite() && r > 0.0) {
+            return Err(RunError::BadInput(format!(
+                "--rate {r} is invalid: must be a finite number of Hz > 0"
+            )));
+        }
+        cfg.timing.period_s = 1.0 / r;
+    }
+    if let Some(a) = args.backlash {
+        cfg.plant.backlash_rad = a;
+    }
+    if let Some(d) = args.duration {
+        cfg.timing.duration_s = d;
+    }
+    cfg.validate()?;
+    let clock = if args.clock == "realtime" { ClockMode::Realtime } else { ClockMode::Lockstep };
+    let opts =
+        PlantOptions { namespace: args.common.namespace, clock, hold_ticks: args.hold_ticks };
+    run(&cfg, &opts, &lashless::runtime::SystemClock::default(), stop)
+}

@@ -1,0 +1,147 @@
+//! reference-proc: publishes θr keyed to plant ticks.
+//!
+//! On `sensor(k)` it publishes `reference(k)` (unless already sent) and, one tick ahead,
+//! `reference(k+1)`, so in steady state the supervisor already holds θr(k) when
+//! `sensor(k)` arrives and the reference costs no hop on the critical path.
+
+use std::sync::atomic::AtomicBool;
+
+use lashless::config::Config;
+use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch};
+use lashless::runtime::{Clock, RETRANSMIT, RunError, stopped};
+use lashless::sim::ReferenceSource;
+use lashless::topics;
+use lashless::wire::{FLAG_END_OF_RUN, ReferenceSample, SensorSample};
+
+/// Options beyond the run configuration.
+#[derive(Debug, Clone)]
+pub struct ReferenceOptions {
+    /// Loop namespace.
+    pub namespace: String,
+}
+
+/// Runs until the plant ends the run, is lost, or `stop`. Returns the samples sent.
+pub fn run(
+    cfg: &Config,
+    opts: &ReferenceOptions,
+    clock: &dyn Clock,
+    stop: &AtomicBool,
+) -> Result<u64, RunError> {
+    cfg.validate()?;
+    let source = ReferenceSource::new(cfg.reference.signal()?, cfg.timing.period_s);
+    let ep = Endpoint::open(&opts.namespace, "reference")?;
+    let sensor = ep.topic::<SensorSample>(topics::SENSOR)?;
+    let sensor_rx = sensor.receiver(LOOP_BUFFER)?;
+    let reference_tx = ep.topic::<ReferenceSample>(topics::REFERENCE)?.sender()?;
+    let waitset = ipc::waitset()?;
+    let _g = waitset
+        .attach_notification(sensor_rx.listener())
+        .map_err(|e| RunError::Runtime(format!("attaching the sensor listener: {e:?}")))?;
+    let mut ahead: Option<u64> = None; // highest tick published
+    let mut seen: Option<u64> = None; // highest sensor tick seen
+    let mut sent = 0u64;
+    let mut ended = false;
+    let mut watch = PeerWatch::new();
+    tracing::info!(namespace = %opts.namespace, signal = ?cfg.reference.signal, "reference running");
+    while !stopped(stop) {
+        while let Some(s) = sensor_rx.try_recv()? {
+            watch.saw_data();
+            // A repeated sensor(k) means a consumer may have joined late: send θr(k) again.
+            let repeat = seen.is_some_and(|last| s.tick <= last);
+            let first =
+                if !repeat && ahead.is_some_and(|a| a >= s.tick) { s.tick + 1 } else { s.tick };
+            for k in first..=s.tick + 1 {
+                reference_tx.send(source.sample(k))?;
+                sent += 1;
+            }
+            seen = Some(seen.map_or(s.tick, |last| last.max(s.tick)));
+            ahead = Some(ahead.map_or(s.tick + 1, |a| a.max(s.tick + 1)));
+            ended |= s.flags & FLAG_END_OF_RUN != 0;
+        }
+        if watch.gone(&ep, &sensor, clock.now()) {
+            if ended {
+                tracing::info!(sent, "run ended; reference exits");
+                return Ok(sent);
+            }
+            return Err(RunError::Runtime(format!(
+                "reference-proc: the plant is gone (no publisher on `sensor` in namespace {:?}); stopping",
+                ep.namespace()
+            )));
+        }
+        ipc::wait(&waitset, RETRANSMIT)?;
+    }
+    Ok(sent)
+}
+
+/// Command line of reference-proc.
+#[derive(Debug, clap::Parser)]
+#[command(
+    name = "reference-proc",
+    version,
+    about = "Lashless reference: publishes θr, θ̇r, θ̈r keyed to plant ticks."
+)]
+pub struct Args {
+    #[command(flatten)]
+    pub common: lashless::config::CommonArgs,
+    /// Signal: sine, step, square, triangle, chirp or file.
+    #[arg(long, value_name = "KIND", value_parser = ["sine", "step", "square", "triangle", "chirp", "file"])]
+    pub signal: Option<String>,
+    /// Amplitude, rad.
+    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
+    pub amplitude: Option<f64>,
+    /// Frequency, Hz (sine, square, triangle).
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    pub freq: Option<f64>,
+    /// Phase, rad (sine).
+    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
+    pub phase: Option<f64>,
+    /// Offset, rad.
+    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
+    pub offset: Option<f64>,
+    /// Step time, s.
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub start: Option<f64>,
+    /// Chirp start frequency, Hz.
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    pub chirp_start: Option<f64>,
+    /// Chirp end frequency, Hz.
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    pub chirp_end: Option<f64>,
+    /// Chirp sweep time, s.
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
+    pub sweep: Option<f64>,
+    /// CSV table `t,theta` for `--signal file`.
+    #[arg(long, value_name = "FILE")]
+    pub file: Option<std::path::PathBuf>,
+}
+
+/// Resolves the command line and runs.
+pub fn main_with(args: Args, stop: &AtomicBool) -> Result<u64, RunError> {
+    let mut cfg = args.common.load()?;
+    let r = &mut cfg.reference;
+    if let Some(s) = args.signal {
+        r.signal = toml::Value::String(s.clone())
+            .try_into()
+            .map_err(|_| RunError::BadInput(format!("--signal {s:?} is invalid")))?;
+    }
+    for (dst, src) in [
+        (&mut r.amplitude_rad, args.amplitude),
+        (&mut r.frequency_hz, args.freq),
+        (&mut r.phase_rad, args.phase),
+        (&mut r.offset_rad, args.offset),
+        (&mut r.start_s, args.start),
+        (&mut r.chirp_start_hz, args.chirp_start),
+        (&mut r.chirp_end_hz, args.chirp_end),
+        (&mut r.sweep_s, args.sweep),
+    ] {
+        if let Some(v) = src {
+            *dst = v;
+        }
+    }
+    if args.file.is_some() {
+        r.file = args.file;
+    }
+    cfg.validate()?;
+    let opts = ReferenceOptions { namespace: args.common.namespace };
+    run(&cfg, &opts, &lashless::runtime::SystemClock::default(), stop)
+}

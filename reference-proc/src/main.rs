@@ -1,0 +1,9 @@
+use clap::Parser;
+use lashless::runtime;
+
+fn main() -> std::process::ExitCode {
+    let args = reference_proc::Args::parse();
+    runtime::init_logging();
+    let stop = runtime::install_stop_flag();
+    runtime::exit("reference-proc", reference_proc::main_with(args, &stop))
+}

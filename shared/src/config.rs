@@ -1,0 +1,726 @@
+//! Run configuration: one TOML file with a section per concern, read into a raw struct
+//! that rejects unknown keys, then validated into typed values. Every key carries its
+//! unit. Each process reads the whole file and uses its sections, so the in-process
+//! simulator and the process set run from the very same numbers.
+//!
+//! ```toml
+//! [timing]      period_s, duration_s
+//! [plant]       the true drive (eq. 28 by default) and integrator settings
+//! [model]       the nominal half gap the controllers assume
+//! [reference]   signal and its parameters
+//! [contact]     Bode-design targets for the contact controller (§3.2)
+//! [compensator] gains of eqs. (9)–(16)
+//! [supervisor]  β, γ, μ of eqs. (20)–(27), torque limit, velocity estimation
+//! [laws]        which law runs in each slot
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::design::ContactDesignSpec;
+use crate::params::PlantParams;
+use crate::plant::IntegratorSettings;
+use crate::reference::{Signal, parse_table_csv};
+
+/// A configuration that cannot be used. Every variant names the key and the value.
+#[derive(Debug, Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// TOML syntax error, unknown key or a value of the wrong type (toml's message names
+    /// the key and the line).
+    #[error("config file {path}: {message}")]
+    Parse {
+        /// The file (or `<string>`).
+        path: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// A value out of its valid range.
+    #[error("config key `{key}` = {value} is invalid: {reason}")]
+    Value {
+        /// Dotted key, e.g. `plant.backlash_rad`.
+        key: String,
+        /// The value as text.
+        value: String,
+        /// What a valid value looks like.
+        reason: String,
+    },
+}
+
+impl ConfigError {
+    fn value(key: &str, value: impl std::fmt::Display, reason: &str) -> Self {
+        ConfigError::Value { key: key.into(), value: value.to_string(), reason: reason.into() }
+    }
+}
+
+/// `[timing]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Timing {
+    /// Control period Ts, s. 1 ms: the paper's loop runs well below the 41 Hz contact
+    /// resonance and 1 kHz keeps the Tustin controller close to its continuous design.
+    pub period_s: f64,
+    /// Run length, s; `0` means run until stopped.
+    pub duration_s: f64,
+}
+
+impl Default for Timing {
+    fn default() -> Self {
+        Self { period_s: 0.001, duration_s: 12.5 }
+    }
+}
+
+impl Timing {
+    /// Number of ticks in the run (`None` for an endless run).
+    pub fn ticks(&self) -> Option<u64> {
+        (self.duration_s > 0.0).then(|| (self.duration_s / self.period_s).round() as u64)
+    }
+}
+
+/// `[plant]`: the true drive.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantSection {
+    /// Jm, kg·m².
+    pub inertia_motor_kgm2: f64,
+    /// cm, N·m·s/rad.
+    pub friction_motor_nms_per_rad: f64,
+    /// Jl, kg·m².
+    pub inertia_load_kgm2: f64,
+    /// cl, N·m·s/rad.
+    pub friction_load_nms_per_rad: f64,
+    /// k, N·m/rad.
+    pub stiffness_nm_per_rad: f64,
+    /// c, N·m·s/rad.
+    pub damping_nms_per_rad: f64,
+    /// True half gap a, rad (may differ from `model.backlash_rad`: Figs. 7–8).
+    pub backlash_rad: f64,
+    /// Integrator substeps per control period.
+    pub substeps: u32,
+    /// Encoder resolution, counts per revolution; 0 = ideal (no quantisation).
+    pub encoder_counts_per_rev: u64,
+}
+
+impl Default for PlantSection {
+    fn default() -> Self {
+        let p = PlantParams::default();
+        Self {
+            inertia_motor_kgm2: p.jm,
+            friction_motor_nms_per_rad: p.cm,
+            inertia_load_kgm2: p.jl,
+            friction_load_nms_per_rad: p.cl,
+            stiffness_nm_per_rad: p.k,
+            damping_nms_per_rad: p.c,
+            backlash_rad: p.a,
+            substeps: IntegratorSettings::default().substeps,
+            encoder_counts_per_rev: 0,
+        }
+    }
+}
+
+impl PlantSection {
+    /// The physical parameters of the true plant.
+    pub fn params(&self) -> PlantParams {
+        PlantParams {
+            jm: self.inertia_motor_kgm2,
+            cm: self.friction_motor_nms_per_rad,
+            jl: self.inertia_load_kgm2,
+            cl: self.friction_load_nms_per_rad,
+            k: self.stiffness_nm_per_rad,
+            c: self.damping_nms_per_rad,
+            a: self.backlash_rad,
+        }
+    }
+
+    /// Integrator settings with the configured substeps.
+    pub fn integrator(&self) -> IntegratorSettings {
+        IntegratorSettings { substeps: self.substeps, ..IntegratorSettings::default() }
+    }
+}
+
+/// `[model]`: what the controllers believe about the drive.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelSection {
+    /// Nominal half gap a the controllers assume, rad (the paper's "standard size").
+    pub backlash_rad: f64,
+}
+
+impl Default for ModelSection {
+    fn default() -> Self {
+        Self { backlash_rad: PlantParams::default().a }
+    }
+}
+
+/// Reference signal kinds on the command line and in `[reference] signal`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SignalKind {
+    /// θr = offset + A sin(2πft + φ).
+    Sine,
+    /// A step of height A at `start_s`.
+    Step,
+    /// ±A square wave.
+    Square,
+    /// Triangle wave of peak A.
+    Triangle,
+    /// Linear chirp from `chirp_start_hz` to `chirp_end_hz` over `sweep_s`.
+    Chirp,
+    /// Table from the CSV `file` (header `t,theta`).
+    File,
+}
+
+/// `[reference]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReferenceSection {
+    /// Which signal.
+    pub signal: SignalKind,
+    /// A, rad.
+    pub amplitude_rad: f64,
+    /// f, Hz (sine, square, triangle).
+    pub frequency_hz: f64,
+    /// φ, rad (sine).
+    pub phase_rad: f64,
+    /// Constant offset, rad.
+    pub offset_rad: f64,
+    /// Step time, s.
+    pub start_s: f64,
+    /// Chirp start frequency, Hz.
+    pub chirp_start_hz: f64,
+    /// Chirp end frequency, Hz.
+    pub chirp_end_hz: f64,
+    /// Chirp sweep duration, s.
+    pub sweep_s: f64,
+    /// CSV table for `signal = "file"`.
+    pub file: Option<PathBuf>,
+}
+
+impl Default for ReferenceSection {
+    fn default() -> Self {
+        Self {
+            signal: SignalKind::Sine,
+            amplitude_rad: 1.0,
+            frequency_hz: 0.16,
+            phase_rad: 0.0,
+            offset_rad: 0.0,
+            start_s: 0.0,
+            chirp_start_hz: 0.1,
+            chirp_end_hz: 5.0,
+            sweep_s: 10.0,
+            file: None,
+        }
+    }
+}
+
+impl ReferenceSection {
+    /// The signal this section describes; reads the CSV table for `file`.
+    pub fn signal(&self) -> Result<Signal, ConfigError> {
+        let (a, o) = (self.amplitude_rad, self.offset_rad);
+        let signal = match self.signal {
+            SignalKind::Sine => Signal::Sine {
+                amplitude_rad: a,
+                frequency_hz: self.frequency_hz,
+                phase_rad: self.phase_rad,
+                offset_rad: o,
+            },
+            SignalKind::Step => {
+                Signal::Step { amplitude_rad: a, start_s: self.start_s, offset_rad: o }
+            }
+            SignalKind::Square => {
+                Signal::Square { amplitude_rad: a, frequency_hz: self.frequency_hz, offset_rad: o }
+            }
+            SignalKind::Triangle => Signal::Triangle {
+                amplitude_rad: a,
+                frequency_hz: self.frequency_hz,
+                offset_rad: o,
+            },
+            SignalKind::Chirp => Signal::Chirp {
+                amplitude_rad: a,
+                start_hz: self.chirp_start_hz,
+                end_hz: self.chirp_end_hz,
+                sweep_s: self.sweep_s,
+                offset_rad: o,
+            },
+            SignalKind::File => {
+                let path = self.file.as_ref().ok_or_else(|| {
+                    ConfigError::value(
+                        "reference.file",
+                        "(missing)",
+                        "signal = \"file\" needs a CSV path",
+                    )
+                })?;
+                let text = std::fs::read_to_string(path)
+                    .map_err(|source| ConfigError::Read { path: path.clone(), source })?;
+                let table = parse_table_csv(&text).map_err(|e| {
+                    ConfigError::value("reference.file", path.display(), &e.to_string())
+                })?;
+                Signal::Table(table)
+            }
+        };
+        signal.validate().map_err(|e| {
+            ConfigError::value("reference", format!("{:?}", self.signal), &e.to_string())
+        })?;
+        Ok(signal)
+    }
+
+    /// The fundamental frequency for the metrics' steady window (None if aperiodic).
+    pub fn periodic_frequency_hz(&self) -> Option<f64> {
+        match self.signal {
+            SignalKind::Sine | SignalKind::Square | SignalKind::Triangle => Some(self.frequency_hz),
+            _ => None,
+        }
+    }
+}
+
+/// `[compensator]`: gains of the paper's backlash compensator, eqs. (9)–(16).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CompensatorGains {
+    /// k1 of eq. (10), N·m/rad on θm − θ′m (one sample of motor travel at entry).
+    pub k1: f64,
+    /// k2 ∈ (0, 1) of eq. (11): share of the contact controller's output.
+    pub k2: f64,
+    /// k3 of eq. (12), N·m/rad on the remaining gap.
+    pub k3: f64,
+    /// kp of eq. (15), N·m·s/rad: relative-speed gain at low reference frequency.
+    pub kp: f64,
+    /// kd4 of eq. (14), N·m·s²/rad.
+    pub kd4: f64,
+    /// α of eq. (15), 1/rad: how fast kp4 falls with the reference step Δθr.
+    pub alpha: f64,
+    /// k5 of eq. (16), N·m/rad on the remaining gap.
+    pub k5: f64,
+}
+
+impl Default for CompensatorGains {
+    /// Placeholder physics-based values: the deceleration pair (kp, k5) makes
+    /// Jm·g″ + kp·g′ + k5·g = 0 a damped oscillator with ωn = 60 rad/s, ζ = 1 (DESIGN §4):
+    /// k5 = Jm·ωn² ≈ 504, kp = 2ζωn·Jm ≈ 16.8. k3 = 100 pushes 14 N·m into the motor at a
+    /// full 0.2 rad gap; k1 = Jm/(τ·Ts) with τ = 20 ms cancels the entry speed in ~τ.
+    fn default() -> Self {
+        Self { k1: 7000.0, k2: 0.3, k3: 100.0, kp: 16.8, kd4: 0.0, alpha: 50.0, k5: 504.0 }
+    }
+}
+
+/// How the supervisor decides the direction of movement in eqs. (17)–(23).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DirectionSignal {
+    /// The paper literally: the sign of e = θr − θl.
+    Error,
+    /// The sign of the contact controller's torque demand at the previous tick. With an
+    /// integrating contact controller e is in phase opposition to θr at low frequency
+    /// (e ≈ −θr/|L|), so its sign no longer tells which tooth flank must carry the load;
+    /// the demanded torque does.
+    Demand,
+}
+
+/// `[supervisor]`: mode estimation (§3.4), switching and safety.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupervisorSection {
+    /// β of eqs. (20)–(23), rad: gaps smaller than this at entry are jitter, not backlash.
+    pub beta_rad: f64,
+    /// γ ∈ (0, 1) of eqs. (24)/(26): decelerate when the remaining gap is below γ·s.
+    pub gamma: f64,
+    /// μ of eqs. (25)/(27), N·m: leave deceleration when |U−| falls below it.
+    pub mu_nm: f64,
+    /// |Tm| limit, N·m; larger requests are clipped and flagged.
+    pub torque_limit_nm: f64,
+    /// Direction indicator for eqs. (17)–(23).
+    pub direction_signal: DirectionSignal,
+    /// Hysteresis on the direction indicator (rad for `error`, N·m for `demand`).
+    pub direction_hysteresis: f64,
+    /// First-order low-pass cutoff on the encoder-difference speed estimate, Hz; 0 = raw
+    /// backward difference.
+    pub velocity_filter_hz: f64,
+}
+
+impl Default for SupervisorSection {
+    fn default() -> Self {
+        Self {
+            beta_rad: 0.01,
+            gamma: 0.5,
+            mu_nm: 0.5,
+            torque_limit_nm: 100.0,
+            direction_signal: DirectionSignal::Demand,
+            direction_hysteresis: 0.05,
+            velocity_filter_hz: 0.0,
+        }
+    }
+}
+
+/// Control laws a controller-proc can run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LawKind {
+    /// Contact slot: the Bode-designed linear controller (§3.2).
+    Linear,
+    /// Backlash slot: the paper's compensator, eqs. (9)–(16).
+    Paper,
+    /// Contact slot: the linear controller with its integrator frozen outside contact;
+    /// backlash slot: proportional only (the paper's reference [3]).
+    PiP,
+    /// Backlash slot: no compensation, the contact controller acts in every mode (Fig. 5).
+    None,
+}
+
+impl LawKind {
+    /// Wire code of the law.
+    pub fn code(self) -> u8 {
+        match self {
+            LawKind::Linear => 1,
+            LawKind::Paper => 2,
+            LawKind::PiP => 3,
+            LawKind::None => 4,
+        }
+    }
+
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            LawKind::Linear => "linear",
+            LawKind::Paper => "paper",
+            LawKind::PiP => "pi-p",
+            LawKind::None => "none",
+        }
+    }
+
+    /// Parses a command-line name.
+    pub fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "linear" => LawKind::Linear,
+            "paper" => LawKind::Paper,
+            "pi-p" => LawKind::PiP,
+            "none" => LawKind::None,
+            _ => return None,
+        })
+    }
+}
+
+/// `[laws]`: the law in each slot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LawsSection {
+    /// Contact slot law: `linear` or `pi-p`.
+    pub contact: LawKind,
+    /// Backlash slot law: `paper`, `pi-p` or `none`.
+    pub backlash: LawKind,
+}
+
+impl Default for LawsSection {
+    fn default() -> Self {
+        Self { contact: LawKind::Linear, backlash: LawKind::Paper }
+    }
+}
+
+/// The whole run configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// `[timing]`.
+    pub timing: Timing,
+    /// `[plant]`.
+    pub plant: PlantSection,
+    /// `[model]`.
+    pub model: ModelSection,
+    /// `[reference]`.
+    pub reference: ReferenceSection,
+    /// `[contact]`.
+    pub contact: ContactDesignSpec,
+    /// `[compensator]`.
+    pub compensator: CompensatorGains,
+    /// `[supervisor]`.
+    pub supervisor: SupervisorSection,
+    /// `[laws]`.
+    pub laws: LawsSection,
+}
+
+fn finite(key: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() { Ok(()) } else { Err(ConfigError::value(key, v, "must be a finite number")) }
+}
+
+fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::value(key, v, "must be a finite number > 0"))
+    }
+}
+
+fn non_negative(key: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::value(key, v, "must be a finite number >= 0"))
+    }
+}
+
+impl Config {
+    /// Parses TOML text; `origin` names the source in error messages.
+    pub fn from_toml(text: &str, origin: &str) -> Result<Config, ConfigError> {
+        toml::from_str(text)
+            .map_err(|e| ConfigError::Parse { path: origin.into(), message: e.to_string() })
+    }
+
+    /// Reads and parses a TOML file (not yet validated: flags may still override it).
+    pub fn from_file(path: &Path) -> Result<Config, ConfigError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+
+    /// The resolved configuration as TOML (exact: floats print in shortest round-trip form).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialise config: {e}\n"))
+    }
+
+    /// Checks every value; the error names the key and the value.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let t = &self.timing;
+        positive("timing.period_s", t.period_s)?;
+        if t.period_s > 0.1 {
+            return Err(ConfigError::value("timing.period_s", t.period_s, "must be at most 0.1 s"));
+        }
+        non_negative("timing.duration_s", t.duration_s)?;
+        let p = &self.plant;
+        self.plant
+            .params()
+            .validate()
+            .map_err(|e| ConfigError::value(&format!("plant.{}", e.name), e.value, e.reason))?;
+        if p.substeps == 0 || p.substeps > 4096 {
+            return Err(ConfigError::value("plant.substeps", p.substeps, "must be in 1..=4096"));
+        }
+        if p.encoder_counts_per_rev == 1 {
+            return Err(ConfigError::value(
+                "plant.encoder_counts_per_rev",
+                1,
+                "must be 0 (ideal) or at least 2",
+            ));
+        }
+        non_negative("model.backlash_rad", self.model.backlash_rad)?;
+        let r = &self.reference;
+        for (k, v) in [
+            ("reference.amplitude_rad", r.amplitude_rad),
+            ("reference.phase_rad", r.phase_rad),
+            ("reference.offset_rad", r.offset_rad),
+            ("reference.start_s", r.start_s),
+        ] {
+            finite(k, v)?;
+        }
+        match r.signal {
+            SignalKind::Sine | SignalKind::Square | SignalKind::Triangle => {
+                positive("reference.frequency_hz", r.frequency_hz)?
+            }
+            SignalKind::Chirp => {
+                positive("reference.chirp_start_hz", r.chirp_start_hz)?;
+                positive("reference.chirp_end_hz", r.chirp_end_hz)?;
+                positive("reference.sweep_s", r.sweep_s)?;
+            }
+            SignalKind::Step | SignalKind::File => {}
+        }
+        let nyquist = 0.5 / t.period_s;
+        if r.periodic_frequency_hz().is_some() && r.frequency_hz >= nyquist {
+            return Err(ConfigError::value(
+                "reference.frequency_hz",
+                r.frequency_hz,
+                &format!("must be below the Nyquist frequency {nyquist} Hz"),
+            ));
+        }
+        let c = &self.compensator;
+        for (k, v) in [
+            ("compensator.k1", c.k1),
+            ("compensator.k3", c.k3),
+            ("compensator.kp", c.kp),
+            ("compensator.kd4", c.kd4),
+            ("compensator.alpha", c.alpha),
+            ("compensator.k5", c.k5),
+        ] {
+            non_negative(k, v)?;
+        }
+        if !(c.k2.is_finite() && (0.0..=1.0).contains(&c.k2)) {
+            return Err(ConfigError::value("compensator.k2", c.k2, "must be in [0, 1]"));
+        }
+        let s = &self.supervisor;
+        let a = self.model.backlash_rad;
+        if !(s.beta_rad.is_finite() && s.beta_rad >= 0.0 && s.beta_rad <= 2.0 * a) {
+            return Err(ConfigError::value(
+                "supervisor.beta_rad",
+                s.beta_rad,
+                &format!("must be in [0, 2a] = [0, {}]", 2.0 * a),
+            ));
+        }
+        if !(s.gamma.is_finite() && s.gamma > 0.0 && s.gamma < 1.0) {
+            return Err(ConfigError::value("supervisor.gamma", s.gamma, "must be in (0, 1)"));
+        }
+        positive("supervisor.mu_nm", s.mu_nm)?;
+        positive("supervisor.torque_limit_nm", s.torque_limit_nm)?;
+        non_negative("supervisor.direction_hysteresis", s.direction_hysteresis)?;
+        non_negative("supervisor.velocity_filter_hz", s.velocity_filter_hz)?;
+        if !matches!(self.laws.contact, LawKind::Linear | LawKind::PiP) {
+            return Err(ConfigError::value(
+                "laws.contact",
+                self.laws.contact.name(),
+                "the contact slot runs `linear` or `pi-p`",
+            ));
+        }
+        if !matches!(self.laws.backlash, LawKind::Paper | LawKind::PiP | LawKind::None) {
+            return Err(ConfigError::value(
+                "laws.backlash",
+                self.laws.backlash.name(),
+                "the backlash slot runs `paper`, `pi-p` or `none`",
+            ));
+        }
+        self.reference.signal()?;
+        crate::design::design_contact_controller(&self.model_params(), &self.contact, t.period_s)
+            .map_err(|e| ConfigError::value("contact", "(design)", &e.to_string()))?;
+        Ok(())
+    }
+
+    /// The drive as the controllers know it: the true inertias, frictions and stiffness
+    /// (the paper treats only the gap as unknown) with the nominal half gap.
+    pub fn model_params(&self) -> PlantParams {
+        PlantParams { a: self.model.backlash_rad, ..self.plant.params() }
+    }
+}
+
+/// The compensation variants of DESIGN §5.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Compensation {
+    /// Contact controller in every mode (Fig. 5).
+    None,
+    /// The paper's switching strategy.
+    Paper,
+    /// PI in contact, P in the gap (reference [3]).
+    PiP,
+}
+
+impl Compensation {
+    /// Parses `none|paper|pi-p`.
+    pub fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "none" => Compensation::None,
+            "paper" => Compensation::Paper,
+            "pi-p" => Compensation::PiP,
+            _ => return None,
+        })
+    }
+
+    /// The laws in each slot for this variant.
+    pub fn laws(self) -> LawsSection {
+        match self {
+            Compensation::None => LawsSection { contact: LawKind::Linear, backlash: LawKind::None },
+            Compensation::Paper => {
+                LawsSection { contact: LawKind::Linear, backlash: LawKind::Paper }
+            }
+            Compensation::PiP => LawsSection { contact: LawKind::PiP, backlash: LawKind::PiP },
+        }
+    }
+}
+
+/// Overrides of a standard scenario (DESIGN §5), as given on the command line.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Overrides {
+    /// `--compensation`.
+    pub compensation: Option<Compensation>,
+    /// `--backlash`: the true half gap, rad.
+    pub backlash_rad: Option<f64>,
+    /// `--freq`, Hz.
+    pub frequency_hz: Option<f64>,
+    /// `--amplitude`, rad.
+    pub amplitude_rad: Option<f64>,
+    /// `--duration`, s.
+    pub duration_s: Option<f64>,
+}
+
+impl Overrides {
+    /// Applies the overrides on top of `cfg`.
+    pub fn apply(&self, cfg: &mut Config) {
+        if let Some(c) = self.compensation {
+            cfg.laws = c.laws();
+        }
+        if let Some(v) = self.backlash_rad {
+            cfg.plant.backlash_rad = v;
+        }
+        if let Some(v) = self.frequency_hz {
+            cfg.reference.frequency_hz = v;
+        }
+        if let Some(v) = self.amplitude_rad {
+            cfg.reference.amplitude_rad = v;
+        }
+        if let Some(v) = self.duration_s {
+            cfg.timing.duration_s = v;
+        }
+    }
+}
+
+/// Names of the standard scenarios.
+pub const SCENARIOS: [&str; 1] = ["nominal"];
+
+/// The configuration of a standard scenario: `nominal` is the paper's Fig. 4/6 run —
+/// sine 1 rad at 0.16 Hz for 12.5 s, true backlash 0.1 rad, paper compensation, 1 ms.
+pub fn scenario(name: &str) -> Result<Config, ConfigError> {
+    match name {
+        "nominal" => Ok(Config::default()),
+        other => Err(ConfigError::value(
+            "scenario",
+            format!("{other:?}"),
+            &format!("unknown scenario; known: {}", SCENARIOS.join(", ")),
+        )),
+    }
+}
+
+/// Resolves a run configuration the way every command does: the `--config` file if
+/// given (missing keys take the defaults), otherwise the standard `scenario` (default
+/// `nominal`); then the command-line overrides; then validation.
+pub fn resolve(
+    path: Option<&Path>,
+    scenario_name: Option<&str>,
+    overrides: &Overrides,
+) -> Result<Config, ConfigError> {
+    let mut cfg = match path {
+        Some(p) => Config::from_file(p)?,
+        None => scenario(scenario_name.unwrap_or("nominal"))?,
+    };
+    if path.is_some()
+        && let Some(name) = scenario_name
+    {
+        scenario(name)?; // still reject an unknown name
+    }
+    overrides.apply(&mut cfg);
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+/// `--namespace` and `--config`, common to every process.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CommonArgs {
+    /// Loop namespace: services are `lashless/<NS>/<topic>`, files use the prefix `lashless_<NS>_`.
+    #[arg(long, default_value = "default", value_name = "NS")]
+    pub namespace: String,
+    /// Run configuration (TOML, unknown keys rejected; see `lashctl scenario`). Flags override it.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+}
+
+impl CommonArgs {
+    /// The configuration file, or the defaults (the nominal scenario), not yet validated.
+    pub fn load(&self) -> Result<Config, ConfigError> {
+        crate::topics::validate_namespace(&self.namespace)
+            .map_err(|m| ConfigError::value("--namespace", &self.namespace, &m))?;
+        match &self.config {
+            Some(p) => Config::from_file(p),
+            None => Ok(Config::default()),
+        }
+    }
+}

@@ -1,0 +1,73 @@
+//! The plant-driver interface and the simulated drive behind `plant-proc --driver sim`.
+//!
+//! A hardware driver is one more implementation of [`Driver`] (or a separate process
+//! that publishes `sensor` and consumes `actuator` with the same wire types).
+
+use crate::config::Config;
+use crate::estimate::quantise;
+use crate::plant::{ContactMode, Plant, PlantError};
+use crate::wire::{FLAG_TRUTH, SensorSample};
+
+/// What plant-proc needs from a drive: sample the encoders at a tick, apply a torque
+/// over the following period.
+pub trait Driver {
+    /// Samples the drive at t_k = k·Ts. Real-time path.
+    fn sense(&mut self, tick: u64) -> SensorSample;
+    /// Applies `torque_nm` over [t_k, t_{k+1}) and advances to t_{k+1}. Real-time path.
+    fn actuate(&mut self, torque_nm: f64);
+}
+
+/// The two-mass backlash model of eqs. (1)–(5), with encoder quantisation.
+#[derive(Debug, Clone)]
+pub struct SimDriver {
+    plant: Plant,
+    counts_per_rev: u64,
+    period_s: f64,
+    applied: f64,
+}
+
+impl SimDriver {
+    /// The simulated drive of the run configuration, at rest.
+    pub fn new(cfg: &Config) -> Result<Self, PlantError> {
+        let plant = Plant::new(cfg.plant.params(), cfg.plant.integrator(), cfg.timing.period_s)?;
+        Ok(Self {
+            plant,
+            counts_per_rev: cfg.plant.encoder_counts_per_rev,
+            period_s: cfg.timing.period_s,
+            applied: 0.0,
+        })
+    }
+
+    /// The underlying plant.
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+}
+
+impl Driver for SimDriver {
+    fn sense(&mut self, tick: u64) -> SensorSample {
+        let s = self.plant.state();
+        SensorSample {
+            tick,
+            t: tick as f64 * self.period_s,
+            theta_m: quantise(s.theta_m, self.counts_per_rev),
+            theta_l: quantise(s.theta_l, self.counts_per_rev),
+            truth_omega_m: s.omega_m,
+            truth_omega_l: s.omega_l,
+            truth_shaft_torque: self.plant.shaft_torque(),
+            applied_torque: self.applied,
+            deadline_misses: 0,
+            truth_contact: match self.plant.mode() {
+                ContactMode::Gap => 0,
+                ContactMode::Positive => 1,
+                ContactMode::Negative => -1,
+            },
+            flags: FLAG_TRUTH,
+        }
+    }
+
+    fn actuate(&mut self, torque_nm: f64) {
+        self.applied = torque_nm;
+        self.plant.step(torque_nm);
+    }
+}

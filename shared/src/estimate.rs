@@ -1,0 +1,82 @@
+//! Speed estimation from encoder angles. Controllers never read simulation truth, so
+//! ω̂m and ω̂l come from differencing θm and θl, optionally smoothed.
+
+use std::f64::consts::PI;
+
+/// Backward-difference speed estimate with an optional first-order low-pass.
+///
+/// ω̂(k) = λ·ω̂(k−1) + (1 − λ)·(θ(k) − θ(k−1))/Ts with λ = exp(−2π·fc·Ts); fc = 0 gives
+/// the raw difference (λ = 0). The raw difference lags the true speed by half a sample,
+/// which is what a real encoder pair gives; a filter only helps against quantisation.
+#[derive(Debug, Clone)]
+pub struct SpeedEstimator {
+    period_s: f64,
+    lambda: f64,
+    previous: Option<f64>,
+    estimate: f64,
+}
+
+impl SpeedEstimator {
+    /// `cutoff_hz = 0` disables the filter.
+    pub fn new(period_s: f64, cutoff_hz: f64) -> Self {
+        let lambda = if cutoff_hz > 0.0 { (-2.0 * PI * cutoff_hz * period_s).exp() } else { 0.0 };
+        Self { period_s, lambda, previous: None, estimate: 0.0 }
+    }
+
+    /// Feeds the angle of the next tick and returns the speed estimate, rad/s. The first
+    /// sample has no predecessor and yields 0. Real-time path: no allocation.
+    pub fn update(&mut self, theta: f64) -> f64 {
+        if let Some(prev) = self.previous {
+            let raw = (theta - prev) / self.period_s;
+            self.estimate = self.lambda * self.estimate + (1.0 - self.lambda) * raw;
+        }
+        self.previous = Some(theta);
+        self.estimate
+    }
+
+    /// The angle of the previous tick, if any.
+    pub fn previous(&self) -> Option<f64> {
+        self.previous
+    }
+}
+
+/// Quantises an angle to an encoder with `counts_per_rev` counts (0 = ideal).
+pub fn quantise(theta: f64, counts_per_rev: u64) -> f64 {
+    if counts_per_rev == 0 {
+        return theta;
+    }
+    let step = 2.0 * PI / counts_per_rev as f64;
+    (theta / step).floor() * step
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn raw_difference_recovers_a_constant_speed_exactly_after_one_sample() {
+        let mut est = SpeedEstimator::new(0.001, 0.0);
+        assert_eq!(est.update(0.0), 0.0);
+        for k in 1..10 {
+            let w = est.update(2.0 * k as f64 * 0.001);
+            assert!((w - 2.0).abs() < 1e-9, "tick {k}: {w}");
+        }
+    }
+
+    #[test]
+    fn filtered_estimate_converges_to_a_constant_speed() {
+        let mut est = SpeedEstimator::new(0.001, 50.0);
+        let mut w = 0.0;
+        for k in 0..1000 {
+            w = est.update(3.0 * k as f64 * 0.001);
+        }
+        assert!((w - 3.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn quantisation_floors_to_whole_counts() {
+        let step = 2.0 * PI / 4096.0;
+        assert_eq!(quantise(2.5 * step, 4096), 2.0 * step);
+        assert_eq!(quantise(0.123, 0), 0.123);
+    }
+}

@@ -1,0 +1,361 @@
+//! The one place that touches iceoryx2: node creation with the project's isolation and
+//! signal settings, the QoS of every loop topic, publish+notify and drain helpers,
+//! and peer-liveness checks.
+//!
+//! Isolation: each namespace gets the iceoryx2 file prefix `lashless_<ns>_`, so loops
+//! and parallel tests never see each other's files and a test can check that its own
+//! namespace left nothing behind. Service names are `lashless/<ns>/<topic>`.
+
+use std::time::Duration;
+
+use iceoryx2::config::Config as IoxConfig;
+use iceoryx2::node::NodeView;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+
+use crate::topics;
+
+/// The iceoryx2 service type of every loop port (inter-process, single-threaded ports).
+pub type Svc = ipc::Service;
+
+/// Samples a loop consumer may queue. Lockstep never has more than a couple in flight;
+/// realtime consumers drain every wake-up.
+pub const LOOP_BUFFER: usize = 16;
+/// Samples a recorder may queue: 2 s of a 1 kHz loop, so a recorder that is descheduled
+/// for a while still loses no tick.
+pub const RECORDER_BUFFER: usize = 2048;
+/// Subscribers per topic: the loop consumers plus room for monitors, the recorder,
+/// `iox2` and Python probes.
+pub const MAX_SUBSCRIBERS: usize = 16;
+/// Publishers per topic: several controller instances share a `control/<slot>` topic.
+pub const MAX_PUBLISHERS: usize = 8;
+/// Nodes per service.
+pub const MAX_NODES: usize = 32;
+/// Event id published after every sample.
+pub const DATA_READY: EventId = EventId::new(1);
+
+/// An iceoryx2 failure, with what we were doing when it happened.
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("{context}: {message}")]
+pub struct IpcError {
+    /// What was being done (names the topic).
+    pub context: String,
+    /// iceoryx2's error.
+    pub message: String,
+}
+
+fn err(context: impl Into<String>, e: impl std::fmt::Debug) -> IpcError {
+    IpcError { context: context.into(), message: format!("{e:?}") }
+}
+
+/// The iceoryx2 file prefix of a namespace.
+pub fn prefix(namespace: &str) -> String {
+    format!("lashless_{namespace}_")
+}
+
+/// iceoryx2 configuration for `namespace`: defaults (no config-file lookup, so no
+/// "No config file" warning) with the namespace's file prefix.
+pub fn iceoryx_config(namespace: &str) -> Result<IoxConfig, IpcError> {
+    let mut cfg = IoxConfig::default();
+    cfg.global.prefix = FileName::new(prefix(namespace).as_bytes())
+        .map_err(|e| err(format!("namespace {namespace:?} as file prefix"), e))?;
+    Ok(cfg)
+}
+
+/// Routes iceoryx2's own log through `tracing` at warnings and above.
+pub fn init_iceoryx_logging() {
+    set_log_level(LogLevel::Warn);
+}
+
+/// A process's connection to one loop: its node and namespace.
+#[derive(Debug)]
+pub struct Endpoint {
+    node: Node<Svc>,
+    namespace: String,
+}
+
+impl Endpoint {
+    /// Creates the node `name` in `namespace` with iceoryx2's signal handling disabled
+    /// (the process's one stop flag, set by `ctrlc`, decides). Creating a node also
+    /// removes the resources of dead nodes a crashed process left behind.
+    pub fn open(namespace: &str, name: &str) -> Result<Self, IpcError> {
+        topics::validate_namespace(namespace)
+            .map_err(|m| IpcError { context: "namespace".into(), message: m })?;
+        let cfg = iceoryx_config(namespace)?;
+        let node_name: NodeName =
+            name.try_into().map_err(|e| err(format!("node name {name:?}"), e))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&cfg)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Svc>()
+            .map_err(|e| err(format!("creating node {name:?}"), e))?;
+        let ep = Self { node, namespace: namespace.into() };
+        ep.cleanup_dead_peers();
+        Ok(ep)
+    }
+
+    /// The namespace.
+    pub fn namespace(&self) -> &str {
+        &self.namespace
+    }
+
+    /// The iceoryx2 node.
+    pub fn node(&self) -> &Node<Svc> {
+        &self.node
+    }
+
+    /// Removes the resources of crashed processes of this namespace; returns how many
+    /// dead nodes were cleaned up.
+    pub fn cleanup_dead_peers(&self) -> u64 {
+        let mut dead = 0;
+        let _ = Node::<Svc>::list(self.node.config(), |state| {
+            if let NodeState::Dead(view) = state {
+                let name = view.details().as_ref().map(|d| d.name().to_string());
+                tracing::info!(node = ?name, "removing resources of a dead process");
+                if view.try_remove_stale_resources().is_ok() {
+                    dead += 1;
+                }
+            }
+            CallbackProgression::Continue
+        });
+        dead
+    }
+
+    fn service_name(&self, topic: &str) -> Result<ServiceName, IpcError> {
+        let full = topics::service_name(&self.namespace, topic);
+        full.as_str().try_into().map_err(|e| err(format!("service name {full:?}"), e))
+    }
+
+    /// Opens (or creates) the pub-sub topic and its wake-up event service with the
+    /// project's QoS. Every process calls this one function, so the QoS always agree.
+    pub fn topic<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
+        &self,
+        topic: &str,
+    ) -> Result<Topic<T>, IpcError> {
+        let name = self.service_name(topic)?;
+        let data = self
+            .node
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .max_publishers(MAX_PUBLISHERS)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES)
+            .subscriber_max_buffer_size(RECORDER_BUFFER)
+            .subscriber_max_borrowed_samples(2)
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| {
+                err(format!("opening topic {topic:?} (is a peer of another version running?)"), e)
+            })?;
+        let wake = self
+            .node
+            .service_builder(&name)
+            .event()
+            .max_notifiers(MAX_PUBLISHERS)
+            .max_listeners(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| err(format!("opening event service of {topic:?}"), e))?;
+        Ok(Topic { name: topic.to_string(), data, wake })
+    }
+}
+
+/// A pub-sub topic with its wake-up event service.
+#[derive(Debug)]
+pub struct Topic<T: ZeroCopySend + std::fmt::Debug + 'static> {
+    name: String,
+    data: publish_subscribe::PortFactory<Svc, T, ()>,
+    wake: event::PortFactory<Svc>,
+}
+
+impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Topic<T> {
+    /// The topic's short name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Publishers currently attached (0 once the producer left or was cleaned up).
+    pub fn publishers(&self) -> usize {
+        self.data.dynamic_config().number_of_publishers()
+    }
+
+    /// Subscribers currently attached.
+    pub fn subscribers(&self) -> usize {
+        self.data.dynamic_config().number_of_subscribers()
+    }
+
+    /// A publisher that notifies listeners after every sample.
+    pub fn sender(&self) -> Result<Sender<T>, IpcError> {
+        let publisher = self
+            .data
+            .publisher_builder()
+            .create()
+            .map_err(|e| err(format!("publisher on {:?}", self.name), e))?;
+        let notifier = self
+            .wake
+            .notifier_builder()
+            .default_event_id(DATA_READY)
+            .create()
+            .map_err(|e| err(format!("notifier on {:?}", self.name), e))?;
+        Ok(Sender { publisher, notifier, topic: self.name.clone() })
+    }
+
+    /// A subscriber with its listener; `buffer` is the queue depth (≤ [`RECORDER_BUFFER`]).
+    pub fn receiver(&self, buffer: usize) -> Result<Receiver<T>, IpcError> {
+        let subscriber = self
+            .data
+            .subscriber_builder()
+            .buffer_size(buffer.clamp(1, RECORDER_BUFFER))
+            .create()
+            .map_err(|e| err(format!("subscriber on {:?}", self.name), e))?;
+        let listener = self
+            .wake
+            .listener_builder()
+            .create()
+            .map_err(|e| err(format!("listener on {:?}", self.name), e))?;
+        Ok(Receiver { subscriber, listener, topic: self.name.clone() })
+    }
+}
+
+/// Publishes samples of one topic and wakes its listeners.
+#[derive(Debug)]
+pub struct Sender<T: ZeroCopySend + std::fmt::Debug + 'static> {
+    publisher: Publisher<Svc, T, ()>,
+    notifier: Notifier<Svc>,
+    topic: String,
+}
+
+impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Sender<T> {
+    /// Sends a copy of `value` and notifies. Real-time path: no allocation.
+    pub fn send(&self, value: T) -> Result<(), IpcError> {
+        self.publisher
+            .send_copy(value)
+            .map_err(|e| err(format!("sending on {:?}", self.topic), e))?;
+        self.notifier.notify().map_err(|e| err(format!("notifying on {:?}", self.topic), e))?;
+        Ok(())
+    }
+}
+
+/// Receives samples of one topic; its listener can be attached to a [`WaitSet`].
+#[derive(Debug)]
+pub struct Receiver<T: ZeroCopySend + std::fmt::Debug + 'static> {
+    subscriber: Subscriber<Svc, T, ()>,
+    listener: Listener<Svc>,
+    topic: String,
+}
+
+impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Receiver<T> {
+    /// The listener to attach to a WaitSet.
+    pub fn listener(&self) -> &Listener<Svc> {
+        &self.listener
+    }
+
+    /// Takes the next queued sample, if any. Also consumes pending wake-ups so a WaitSet
+    /// does not fire again for data already read. Real-time path.
+    pub fn try_recv(&self) -> Result<Option<T>, IpcError> {
+        let _ = self.listener.try_wait(|_| {});
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample.payload())),
+            Ok(None) => Ok(None),
+            Err(e) => Err(err(format!("receiving on {:?}", self.topic), e)),
+        }
+    }
+}
+
+/// Sleeps in `waitset` (listeners attached by the caller) until an attachment fires
+/// or `timeout` passes. Returns `Ok(true)` if something fired.
+pub fn wait(waitset: &WaitSet<Svc>, timeout: Duration) -> Result<bool, IpcError> {
+    let mut fired = false;
+    waitset
+        .wait_and_process_once_with_timeout(
+            |_| {
+                fired = true;
+                CallbackProgression::Continue
+            },
+            timeout,
+        )
+        .map_err(|e| err("waiting for samples", e))?;
+    Ok(fired)
+}
+
+/// A WaitSet that leaves signals to the process's own stop flag.
+pub fn waitset() -> Result<WaitSet<Svc>, IpcError> {
+    WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Svc>()
+        .map_err(|e| err("creating a WaitSet", e))
+}
+
+/// Files iceoryx2 keeps for `namespace` in `/dev/shm` and under its root directory
+/// (for leak checks in tests and launch.sh). The 16-byte `…global_mgmt` node counter
+/// that iceoryx2 keeps on purpose is listed too.
+pub fn leftover_files(namespace: &str) -> Vec<std::path::PathBuf> {
+    let p = prefix(namespace);
+    let mut out = Vec::new();
+    let roots = ["/dev/shm", "/tmp/iceoryx2", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"];
+    for dir in roots {
+        if let Ok(entries) = std::fs::read_dir(dir) {
+            for e in entries.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&p) {
+                    out.push(e.path());
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Watches one upstream topic for its producer going away.
+///
+/// Before the producer first appears we simply wait (start-up order is free); once it
+/// has been seen, a publisher count of zero — after dead nodes were cleaned up, so a
+/// `kill -9` counts too — means the peer is gone.
+#[derive(Debug)]
+pub struct PeerWatch {
+    seen: bool,
+    next_check: Duration,
+}
+
+impl Default for PeerWatch {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl PeerWatch {
+    /// A watch that has not seen its producer yet.
+    pub fn new() -> Self {
+        Self { seen: false, next_check: Duration::ZERO }
+    }
+
+    /// Notes that data arrived (the producer exists).
+    pub fn saw_data(&mut self) {
+        self.seen = true;
+    }
+
+    /// Checks at most every [`crate::runtime::LIVENESS_PERIOD`]; true when the producer
+    /// is gone.
+    pub fn gone<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
+        &mut self,
+        ep: &Endpoint,
+        topic: &Topic<T>,
+        now: Duration,
+    ) -> bool {
+        if now < self.next_check {
+            return false;
+        }
+        self.next_check = now + crate::runtime::LIVENESS_PERIOD;
+        ep.cleanup_dead_peers();
+        let alive = topic.publishers() > 0;
+        if alive {
+            self.seen = true;
+        }
+        self.seen && !alive
+    }
+}

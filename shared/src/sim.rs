@@ -1,0 +1,121 @@
+//! The in-process simulator: the very objects the processes run, called in the same
+//! order as the lockstep process set, so `lashctl sim` and a lockstep multi-process run
+//! of the same configuration give the same trace bit for bit.
+//!
+//! Per tick k: plant `sense(k)` → reference(k) → supervisor `begin_tick` → contact and
+//! backlash controllers `update` → supervisor `finish_tick` → plant `actuate`.
+
+use crate::config::Config;
+use crate::control::{ConfigureError, Controller};
+use crate::driver::{Driver, SimDriver};
+use crate::metrics::{Metrics, MetricsSpec, compute};
+use crate::plant::PlantError;
+use crate::reference::Signal;
+use crate::supervisor::SupervisorCore;
+use crate::trace::TraceRow;
+use crate::wire::{EventSample, FLAG_END_OF_RUN, ReferenceSample, Slot};
+
+/// Default instance names, as launch.sh starts them.
+pub const DEFAULT_CONTACT_INSTANCE: &str = "contact-a";
+/// Default backlash instance name.
+pub const DEFAULT_BACKLASH_INSTANCE: &str = "backlash-a";
+
+/// The reference generator: θr at plant ticks.
+#[derive(Debug, Clone)]
+pub struct ReferenceSource {
+    signal: Signal,
+    period_s: f64,
+}
+
+impl ReferenceSource {
+    /// A source for `signal` at control period `period_s`.
+    pub fn new(signal: Signal, period_s: f64) -> Self {
+        Self { signal, period_s }
+    }
+
+    /// The reference sample for tick k. Real-time path.
+    pub fn sample(&self, tick: u64) -> ReferenceSample {
+        let t = tick as f64 * self.period_s;
+        let p = self.signal.at(t);
+        ReferenceSample {
+            tick,
+            t,
+            theta: p.theta,
+            d_theta: p.d_theta,
+            dd_theta: p.dd_theta,
+            flags: 0,
+            reserved: 0,
+        }
+    }
+}
+
+/// A simulation that could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// Bad configuration.
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
+    /// The plant rejected its parameters.
+    #[error(transparent)]
+    Plant(#[from] PlantError),
+    /// A controller could not be configured.
+    #[error(transparent)]
+    Controller(#[from] ConfigureError),
+    /// An endless run cannot be simulated in process.
+    #[error("timing.duration_s = 0 (endless) cannot be simulated in process; give --duration")]
+    Endless,
+}
+
+/// What a simulation yields.
+#[derive(Debug, Clone)]
+pub struct SimOutput {
+    /// One row per tick.
+    pub rows: Vec<TraceRow>,
+    /// Supervisor events in order.
+    pub events: Vec<EventSample>,
+}
+
+/// Runs the configuration in one process.
+pub fn simulate(cfg: &Config) -> Result<SimOutput, SimError> {
+    cfg.validate()?;
+    let ticks = cfg.timing.ticks().ok_or(SimError::Endless)?;
+    let mut driver = SimDriver::new(cfg)?;
+    let reference = ReferenceSource::new(cfg.reference.signal()?, cfg.timing.period_s);
+    let mut supervisor = SupervisorCore::new(cfg);
+    let mut contact =
+        Controller::new(cfg, Slot::Contact, cfg.laws.contact, DEFAULT_CONTACT_INSTANCE)?;
+    let mut backlash =
+        Controller::new(cfg, Slot::Backlash, cfg.laws.backlash, DEFAULT_BACKLASH_INSTANCE)?;
+    let mut rows = Vec::with_capacity(ticks as usize);
+    let mut events = Vec::new();
+    for k in 0..ticks {
+        let mut sensor = driver.sense(k);
+        if k + 1 == ticks {
+            sensor.flags |= FLAG_END_OF_RUN;
+        }
+        let r = reference.sample(k);
+        let cycle = supervisor.begin_tick(&sensor, &r);
+        let c = contact.update(&cycle);
+        let b = backlash.update(&cycle);
+        let (act, ev) = supervisor.finish_tick(&cycle, Some(&c), Some(&b));
+        events.extend(ev.iter().copied());
+        rows.push(TraceRow::from_parts(&sensor, &cycle, &act));
+        driver.actuate(act.torque);
+    }
+    Ok(SimOutput { rows, events })
+}
+
+/// The metrics specification of a run configuration (true backlash, reference period).
+pub fn metrics_spec(cfg: &Config) -> MetricsSpec {
+    MetricsSpec {
+        true_backlash_rad: cfg.plant.backlash_rad,
+        reference_frequency_hz: cfg.reference.periodic_frequency_hz(),
+        duration_s: cfg.timing.ticks().unwrap_or(0) as f64 * cfg.timing.period_s,
+    }
+}
+
+/// DESIGN §5 metrics of a trace of `cfg`.
+pub fn metrics(cfg: &Config, rows: &[TraceRow]) -> Metrics {
+    let records: Vec<_> = rows.iter().map(TraceRow::record).collect();
+    compute(&records, &metrics_spec(cfg))
+}

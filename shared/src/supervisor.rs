@@ -1,0 +1,523 @@
+//! The supervisory controller of §3.4 as pure state machines: mode estimation with the
+//! jitter threshold β (eqs. 20–23), the switch to deceleration (eqs. 24/26), the return
+//! to contact (eqs. 25/27), and the arbitration that turns controller outputs into one
+//! safe motor torque.
+//!
+//! How this project reads the paper where it is vague:
+//! - The direction of movement is the sign of an *indicator*: the paper's e = θr − θl,
+//!   or (default, see [`DirectionSignal::Demand`]) the contact controller's torque
+//!   demand. A hysteresis band keeps the last direction until the indicator clearly
+//!   crosses zero. With zero hysteresis and `error`, e ≥ 0 means positive as in (17).
+//! - Eqs. (20)–(23) decide *entry* into backlash mode from contact. Once inside,
+//!   (24)–(27) govern; a reversed direction mid-gap starts a new episode (if the gap to
+//!   the new flank exceeds β) or returns to contact (if that flank is already reached).
+//! - (24) and the first part of (25) are evaluated on the measurement of the tick, so a
+//!   fast traversal may pass accelerate → decelerate → contact within one tick; the
+//!   second part of (25), |U−| < μ, is evaluated on the compensator's output of the
+//!   same tick, and then the contact controller's output of that tick is applied.
+
+use crate::config::{Config, DirectionSignal, SupervisorSection};
+use crate::estimate::SpeedEstimator;
+use crate::wire::{
+    ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN,
+    FLAG_FALLBACK, FLAG_SATURATED, ModeCode, ReferenceSample, SensorSample,
+};
+
+/// Thresholds of the mode machine.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModeParams {
+    /// Nominal half gap a, rad.
+    pub a: f64,
+    /// β of eqs. (20)–(23), rad.
+    pub beta: f64,
+    /// γ of eqs. (24)/(26).
+    pub gamma: f64,
+    /// μ of eqs. (25)/(27), N·m.
+    pub mu: f64,
+    /// Hysteresis on the direction indicator.
+    pub hysteresis: f64,
+}
+
+/// One pass through the gap.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Episode {
+    /// +1 positive movement (toward θd = +a), −1 negative.
+    pub direction: i8,
+    /// Accelerate (eq. 9) or Decelerate (eq. 13).
+    pub phase: ModeCode,
+    /// s: the gap to cross at entry, rad (eq. 24).
+    pub gap_at_entry: f64,
+    /// θm at the entry tick, rad (eq. 10).
+    pub entry_theta_m: f64,
+    /// θ′m, one sample before entry, rad (eq. 10).
+    pub entry_theta_m_prev: f64,
+}
+
+/// The estimated mode.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Mode {
+    /// Contact: the linear controller acts (§3.2).
+    #[default]
+    Contact,
+    /// Backlash mode (§3.3).
+    Backlash(Episode),
+}
+
+impl Mode {
+    /// The wire code.
+    pub fn code(&self) -> ModeCode {
+        match self {
+            Mode::Contact => ModeCode::Contact,
+            Mode::Backlash(e) => e.phase,
+        }
+    }
+
+    /// Direction through the gap, 0 in contact.
+    pub fn direction(&self) -> i8 {
+        match self {
+            Mode::Contact => 0,
+            Mode::Backlash(e) => e.direction,
+        }
+    }
+}
+
+/// Mode estimation and switching, eqs. (17)–(27).
+#[derive(Debug, Clone)]
+pub struct ModeMachine {
+    params: ModeParams,
+    mode: Mode,
+    direction: i8,
+}
+
+impl ModeMachine {
+    /// Starts in contact with positive direction (the paper's e ≥ 0 includes e = 0).
+    pub fn new(params: ModeParams) -> Self {
+        Self { params, mode: Mode::Contact, direction: 1 }
+    }
+
+    /// The current mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The direction the indicator asks for, with hysteresis.
+    fn direction_from(&mut self, indicator: f64) -> i8 {
+        let h = self.params.hysteresis;
+        if h == 0.0 {
+            self.direction = if indicator >= 0.0 { 1 } else { -1 };
+        } else if indicator > h {
+            self.direction = 1;
+        } else if indicator < -h {
+            self.direction = -1;
+        }
+        self.direction
+    }
+
+    /// Evaluates the measurement of a tick: `indicator` (e or the demand), θd, θm(k) and
+    /// θm(k−1). Returns the mode in force for the controllers of this tick.
+    /// Real-time path.
+    pub fn observe(
+        &mut self,
+        indicator: f64,
+        theta_d: f64,
+        theta_m: f64,
+        theta_m_prev: f64,
+    ) -> Mode {
+        let p = self.params;
+        let dir = self.direction_from(indicator);
+        let d = f64::from(dir);
+        // Remaining gap to the flank in the demanded direction: a − θd for positive
+        // movement, a + θd for negative (the left sides of (20)/(21) and (24)/(26)).
+        let gap = p.a - d * theta_d;
+        // (17)/(18): not yet past that flank; (20)/(21): and the gap exceeds β.
+        let enters = gap >= 0.0 && gap > p.beta;
+        let entry = Episode {
+            direction: dir,
+            phase: ModeCode::Accelerate,
+            gap_at_entry: gap,
+            entry_theta_m: theta_m,
+            entry_theta_m_prev: theta_m_prev,
+        };
+        self.mode = match self.mode {
+            // (19), (22), (23): otherwise stay in contact.
+            Mode::Contact if enters => Mode::Backlash(entry),
+            Mode::Contact => Mode::Contact,
+            Mode::Backlash(ep) if ep.direction != dir => {
+                if enters {
+                    Mode::Backlash(entry)
+                } else {
+                    Mode::Contact
+                }
+            }
+            Mode::Backlash(mut ep) => {
+                // (24)/(26): decelerate when the remaining gap is below γ·s.
+                if ep.phase == ModeCode::Accelerate && gap < p.gamma * ep.gap_at_entry {
+                    ep.phase = ModeCode::Decelerate;
+                }
+                // (25)/(27), first part: the flank is reached.
+                if ep.phase == ModeCode::Decelerate && d * theta_d >= p.a {
+                    Mode::Contact
+                } else {
+                    Mode::Backlash(ep)
+                }
+            }
+        };
+        self.mode
+    }
+
+    /// (25)/(27), second part: during deceleration, |U−| < μ ends the episode (the true
+    /// gap may be smaller than the nominal one). Returns true if it switched to contact.
+    pub fn check_deceleration_exit(&mut self, u_minus: f64) -> bool {
+        if let Mode::Backlash(ep) = self.mode
+            && ep.phase == ModeCode::Decelerate
+            && u_minus.abs() < self.params.mu
+        {
+            self.mode = Mode::Contact;
+            return true;
+        }
+        false
+    }
+}
+
+/// Up to four events produced in one tick, without allocation.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct TickEvents {
+    buf: [Option<EventSample>; 4],
+}
+
+impl TickEvents {
+    fn push(&mut self, e: EventSample) {
+        if let Some(slot) = self.buf.iter_mut().find(|s| s.is_none()) {
+            *slot = Some(e);
+        }
+    }
+
+    /// The events, in order.
+    pub fn iter(&self) -> impl Iterator<Item = &EventSample> {
+        self.buf.iter().flatten()
+    }
+}
+
+fn mode_name(m: ModeCode) -> &'static str {
+    match m {
+        ModeCode::Contact => "contact",
+        ModeCode::Accelerate => "accelerate",
+        ModeCode::Decelerate => "decelerate",
+    }
+}
+
+/// The supervisor's per-tick computation, shared by supervisor-proc and the in-process
+/// simulator so both produce the same bits.
+#[derive(Debug, Clone)]
+pub struct SupervisorCore {
+    settings: SupervisorSection,
+    a_nominal: f64,
+    machine: ModeMachine,
+    speed_m: SpeedEstimator,
+    speed_l: SpeedEstimator,
+    previous_theta_r: Option<f64>,
+    previous_theta_m: Option<f64>,
+    applied_prev: f64,
+    contact_prev: f64,
+    reported_mode: ModeCode,
+}
+
+impl SupervisorCore {
+    /// A supervisor for the run configuration.
+    pub fn new(cfg: &Config) -> Self {
+        let s = cfg.supervisor;
+        let params = ModeParams {
+            a: cfg.model.backlash_rad,
+            beta: s.beta_rad,
+            gamma: s.gamma,
+            mu: s.mu_nm,
+            hysteresis: s.direction_hysteresis,
+        };
+        let dt = cfg.timing.period_s;
+        Self {
+            settings: s,
+            a_nominal: cfg.model.backlash_rad,
+            machine: ModeMachine::new(params),
+            speed_m: SpeedEstimator::new(dt, s.velocity_filter_hz),
+            speed_l: SpeedEstimator::new(dt, s.velocity_filter_hz),
+            previous_theta_r: None,
+            previous_theta_m: None,
+            applied_prev: 0.0,
+            contact_prev: 0.0,
+            reported_mode: ModeCode::Contact,
+        }
+    }
+
+    /// First half of a tick: estimate speeds and the mode from the encoder angles and
+    /// the reference, and build the controllers' input. Real-time path.
+    pub fn begin_tick(
+        &mut self,
+        sensor: &SensorSample,
+        reference: &ReferenceSample,
+    ) -> CycleSample {
+        let (theta_m, theta_l) = (sensor.theta_m, sensor.theta_l);
+        let omega_m_hat = self.speed_m.update(theta_m);
+        let omega_l_hat = self.speed_l.update(theta_l);
+        let theta_r = reference.theta;
+        let delta_theta_r = self.previous_theta_r.map_or(0.0, |p| theta_r - p);
+        self.previous_theta_r = Some(theta_r);
+        let theta_m_prev = self.previous_theta_m.unwrap_or(theta_m);
+        self.previous_theta_m = Some(theta_m);
+        let error = theta_r - theta_l;
+        let theta_d = theta_m - theta_l;
+        let indicator = match self.settings.direction_signal {
+            DirectionSignal::Error => error,
+            DirectionSignal::Demand => self.contact_prev,
+        };
+        let mode = self.machine.observe(indicator, theta_d, theta_m, theta_m_prev);
+        let (entry_theta_m, entry_theta_m_prev, entry_gap) = match mode {
+            Mode::Backlash(ep) => (ep.entry_theta_m, ep.entry_theta_m_prev, ep.gap_at_entry),
+            Mode::Contact => (0.0, 0.0, 0.0),
+        };
+        CycleSample {
+            tick: sensor.tick,
+            t: sensor.t,
+            theta_r,
+            delta_theta_r,
+            theta_m,
+            theta_l,
+            omega_m_hat,
+            omega_l_hat,
+            error,
+            theta_d,
+            a_nominal: self.a_nominal,
+            entry_theta_m,
+            entry_theta_m_prev,
+            entry_gap,
+            applied_prev: self.applied_prev,
+            mode: mode.code() as u8,
+            direction: mode.direction(),
+            reserved: [0; 2],
+            flags: sensor.flags & FLAG_END_OF_RUN,
+        }
+    }
+
+    /// Second half of a tick: compose the torque from the active instances' outputs
+    /// (`None` = missing), apply eq. (25)'s |U−| < μ exit, and enforce safety: a
+    /// non-finite or missing value falls back to zero torque, and the torque is clipped
+    /// to the limit. Real-time path.
+    pub fn finish_tick(
+        &mut self,
+        cycle: &CycleSample,
+        contact: Option<&ControlSample>,
+        backlash: Option<&ControlSample>,
+    ) -> (ActuatorSample, TickEvents) {
+        let mut events = TickEvents::default();
+        let mut flags = 0;
+        let u_c = contact.map(|c| c.u);
+        if let Some(b) = backlash
+            && cycle.mode == ModeCode::Decelerate as u8
+        {
+            self.machine.check_deceleration_exit(b.u);
+        }
+        let mode = self.machine.mode();
+        let requested = match mode {
+            Mode::Contact => u_c,
+            Mode::Backlash(_) => match (backlash, u_c) {
+                (Some(b), Some(uc)) => Some(b.u + b.contact_gain * uc),
+                (Some(b), None) if b.contact_gain == 0.0 => Some(b.u),
+                _ => None,
+            },
+        };
+        let torque = match requested {
+            Some(u) if u.is_finite() => u,
+            other => {
+                flags |= FLAG_FALLBACK;
+                let (value, what) = match other {
+                    Some(u) => (u, "non-finite controller output; zero torque"),
+                    None => (f64::NAN, "controller output missing; zero torque"),
+                };
+                events.push(EventSample::new(cycle.tick, EventKind::RejectedValue, value, what));
+                0.0
+            }
+        };
+        let limit = self.settings.torque_limit_nm;
+        let torque = if torque.abs() > limit {
+            flags |= FLAG_SATURATED;
+            torque.signum() * limit
+        } else {
+            torque
+        };
+        if let Some(uc) = u_c.filter(|u| u.is_finite()) {
+            self.contact_prev = uc;
+        }
+        self.applied_prev = torque;
+        let code = mode.code();
+        if code != self.reported_mode {
+            let detail = format!("{} -> {}", mode_name(self.reported_mode), mode_name(code));
+            events.push(EventSample::new(
+                cycle.tick,
+                EventKind::ModeChange,
+                f64::from(mode.direction()),
+                &detail,
+            ));
+            self.reported_mode = code;
+        }
+        let actuator = ActuatorSample {
+            tick: cycle.tick,
+            torque,
+            contact_instance: contact.map(|c| c.instance).unwrap_or_default(),
+            backlash_instance: backlash.map(|c| c.instance).unwrap_or_default(),
+            mode: code as u8,
+            direction: mode.direction(),
+            reserved: [0; 2],
+            flags: flags | (cycle.flags & FLAG_END_OF_RUN),
+        };
+        (actuator, events)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const A: f64 = 0.1;
+
+    fn machine() -> ModeMachine {
+        ModeMachine::new(ModeParams { a: A, beta: 0.01, gamma: 0.5, mu: 0.5, hysteresis: 0.0 })
+    }
+
+    fn in_backlash(m: &ModeMachine) -> Episode {
+        match m.mode() {
+            Mode::Backlash(ep) => ep,
+            Mode::Contact => panic!("expected backlash mode"),
+        }
+    }
+
+    #[test]
+    fn entering_the_gap_by_less_than_beta_is_jitter_and_stays_in_contact() {
+        let mut m = machine();
+        // Positive contact, e ≥ 0, θd just below a: (22) holds.
+        assert_eq!(m.observe(0.01, A - 0.005, 0.0, 0.0), Mode::Contact);
+        // Negative contact mirrored: (23).
+        assert_eq!(m.observe(-0.01, -A + 0.005, 0.0, 0.0), Mode::Contact);
+    }
+
+    #[test]
+    fn positive_movement_enters_backlash_with_the_entry_data_of_eq_10() {
+        let mut m = machine();
+        // Load must move positive (e ≥ 0) while the motor sits on the negative flank.
+        m.observe(0.02, -A, 0.3, 0.3005);
+        let ep = in_backlash(&m);
+        assert_eq!(ep.direction, 1);
+        assert_eq!(ep.phase, ModeCode::Accelerate);
+        assert!((ep.gap_at_entry - 2.0 * A).abs() < 1e-12);
+        assert_eq!((ep.entry_theta_m, ep.entry_theta_m_prev), (0.3, 0.3005));
+    }
+
+    #[test]
+    fn gamma_switches_to_deceleration_when_the_remaining_gap_is_small() {
+        let mut m = machine();
+        m.observe(0.02, -A, 0.0, 0.0); // s = 0.2
+        m.observe(0.02, 0.0, 0.0, 0.0); // remaining 0.1 = γ·s: not yet (strict <)
+        assert_eq!(in_backlash(&m).phase, ModeCode::Accelerate);
+        m.observe(0.02, 0.001, 0.0, 0.0); // remaining 0.099 < 0.1
+        assert_eq!(in_backlash(&m).phase, ModeCode::Decelerate);
+        // The entry data stays that of the entry tick.
+        assert!((in_backlash(&m).gap_at_entry - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn deceleration_ends_when_the_flank_is_reached() {
+        let mut m = machine();
+        m.observe(0.02, -A, 0.0, 0.0);
+        m.observe(0.02, 0.05, 0.0, 0.0);
+        assert_eq!(in_backlash(&m).phase, ModeCode::Decelerate);
+        assert_eq!(m.observe(0.02, A, 0.0, 0.0), Mode::Contact); // (25): θd ≥ a
+    }
+
+    #[test]
+    fn deceleration_ends_when_the_compensator_output_is_below_mu() {
+        let mut m = machine();
+        m.observe(0.02, -A, 0.0, 0.0);
+        m.observe(0.02, 0.05, 0.0, 0.0);
+        assert!(!m.check_deceleration_exit(0.6)); // |U−| ≥ μ: keep decelerating
+        assert_eq!(in_backlash(&m).phase, ModeCode::Decelerate);
+        assert!(m.check_deceleration_exit(-0.4)); // (25): |U−| < μ
+        assert_eq!(m.mode(), Mode::Contact);
+    }
+
+    #[test]
+    fn the_mu_exit_does_not_apply_during_acceleration() {
+        let mut m = machine();
+        m.observe(0.02, -A, 0.0, 0.0);
+        assert!(!m.check_deceleration_exit(0.0));
+        assert_eq!(in_backlash(&m).phase, ModeCode::Accelerate);
+    }
+
+    #[test]
+    fn negative_movement_mirrors_every_transition() {
+        let mut m = machine();
+        m.observe(-0.02, A, 0.0, 0.0); // (21): e < 0, θd ≥ −a, a + θd = 0.2 > β
+        let ep = in_backlash(&m);
+        assert_eq!((ep.direction, ep.phase), (-1, ModeCode::Accelerate));
+        m.observe(-0.02, 0.0, 0.0, 0.0);
+        assert_eq!(in_backlash(&m).phase, ModeCode::Accelerate); // a + θd = γ·s
+        m.observe(-0.02, -0.001, 0.0, 0.0); // (26)
+        assert_eq!(in_backlash(&m).phase, ModeCode::Decelerate);
+        assert_eq!(m.observe(-0.02, -A, 0.0, 0.0), Mode::Contact); // (27): θd ≤ −a
+        // And the μ exit mirrored.
+        m.observe(0.02, -A, 0.0, 0.0);
+        m.observe(-0.02, A, 0.0, 0.0);
+        m.observe(-0.02, -0.05, 0.0, 0.0);
+        assert!(m.check_deceleration_exit(0.1));
+    }
+
+    #[test]
+    fn a_fast_traversal_may_pass_both_phases_in_one_tick() {
+        let mut m = machine();
+        m.observe(0.02, -A, 0.0, 0.0);
+        assert_eq!(m.observe(0.02, A + 0.01, 0.0, 0.0), Mode::Contact);
+    }
+
+    #[test]
+    fn a_reversed_demand_mid_gap_starts_a_new_episode() {
+        let mut m = machine();
+        m.observe(0.02, -A, 0.0, 0.0);
+        m.observe(-0.02, 0.0, 0.2, 0.19);
+        let ep = in_backlash(&m);
+        assert_eq!(ep.direction, -1);
+        assert!((ep.gap_at_entry - A).abs() < 1e-12);
+        assert_eq!(ep.entry_theta_m, 0.2);
+    }
+
+    #[test]
+    fn hysteresis_keeps_the_direction_until_the_indicator_clearly_crosses_zero() {
+        let mut m = ModeMachine::new(ModeParams {
+            a: A,
+            beta: 0.01,
+            gamma: 0.5,
+            mu: 0.5,
+            hysteresis: 0.05,
+        });
+        // Positive contact; a small negative demand is within the band: no episode.
+        assert_eq!(m.observe(-0.03, A + 0.001, 0.0, 0.0), Mode::Contact);
+        // A clear negative demand starts negative movement.
+        m.observe(-0.06, A + 0.001, 0.0, 0.0);
+        assert_eq!(in_backlash(&m).direction, -1);
+    }
+
+    #[test]
+    fn missing_or_non_finite_outputs_fall_back_to_zero_and_the_limit_clips() {
+        let cfg = Config::default();
+        let mut core = SupervisorCore::new(&cfg);
+        let sensor = SensorSample { theta_m: 0.2, ..SensorSample::default() };
+        let reference = ReferenceSample::default();
+        let cycle = core.begin_tick(&sensor, &reference); // θd = 0.2 > a: contact
+        assert_eq!(cycle.mode, ModeCode::Contact as u8);
+        let bad = ControlSample { u: f64::NAN, ..ControlSample::default() };
+        let (act, ev) = core.finish_tick(&cycle, Some(&bad), None);
+        assert_eq!(act.torque, 0.0);
+        assert_ne!(act.flags & FLAG_FALLBACK, 0);
+        assert_eq!(ev.iter().next().map(|e| e.kind), Some(EventKind::RejectedValue as u32));
+        let big = ControlSample { u: 1e6, ..ControlSample::default() };
+        let (act, _) = core.finish_tick(&cycle, Some(&big), None);
+        assert_eq!(act.torque, cfg.supervisor.torque_limit_nm);
+        assert_ne!(act.flags & FLAG_SATURATED, 0);
+    }
+}

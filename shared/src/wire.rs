@@ -1,0 +1,358 @@
+//! Wire types: the fixed-size samples that travel over iceoryx2 shared memory.
+//!
+//! These structs are protocol. Field order and sizes are part of the contract (a Python
+//! or C peer mirrors them field by field), so every type is `#[repr(C)]`, holds only
+//! `u64`/`f64`/`u32`/`u8`/fixed arrays with explicit padding, carries the `tick` it
+//! belongs to, and has a versioned `#[type_name]`. Bump the version on every layout
+//! change: a stale peer then fails with `IncompatibleTypes` instead of reading garbage.
+//! The size asserts at the bottom guard against accidental changes.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Length of the fixed instance-name field in bytes (UTF-8, zero padded).
+pub const NAME_LEN: usize = 32;
+/// Floats a controller may publish as its internal state, for bumpless handover.
+pub const STATE_LEN: usize = 8;
+/// Length of the free-text field of an event, bytes.
+pub const DETAIL_LEN: usize = 96;
+
+/// Set on the last sample of a run: the producer finished cleanly and stops publishing.
+/// Consumers that see it drain their inputs and exit with success.
+pub const FLAG_END_OF_RUN: u32 = 1 << 0;
+/// Actuator: the torque came from the built-in safe fallback, not from a controller.
+pub const FLAG_FALLBACK: u32 = 1 << 1;
+/// Actuator: the requested torque exceeded the limit and was clipped.
+pub const FLAG_SATURATED: u32 = 1 << 2;
+/// Sensor: the truth fields are filled (simulation). A hardware driver leaves it clear.
+pub const FLAG_TRUTH: u32 = 1 << 3;
+
+/// Encodes `name` into a fixed, zero-padded byte field, truncated at [`NAME_LEN`] bytes
+/// on a character boundary.
+pub fn encode_name<const N: usize>(name: &str) -> [u8; N] {
+    let mut out = [0u8; N];
+    let mut end = name.len().min(N);
+    while !name.is_char_boundary(end) {
+        end -= 1;
+    }
+    out[..end].copy_from_slice(&name.as_bytes()[..end]);
+    out
+}
+
+/// Decodes a zero-padded name field; invalid UTF-8 from a peer becomes `"?"`.
+pub fn decode_name(field: &[u8]) -> &str {
+    let end = field.iter().position(|&b| b == 0).unwrap_or(field.len());
+    std::str::from_utf8(&field[..end]).unwrap_or("?")
+}
+
+/// `sensor`: what the plant (or a hardware driver) measured at t_k = k·Ts.
+///
+/// Controllers may read only `tick`, `t`, `theta_m`, `theta_l` (what an encoder pair
+/// gives). The `truth_*` fields are simulation truth for monitors and metrics; they are
+/// valid only when [`FLAG_TRUTH`] is set and no control law reads them.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("lashless.SensorSample.v1")]
+pub struct SensorSample {
+    /// Control tick k.
+    pub tick: u64,
+    /// Time t_k = k·Ts, s.
+    pub t: f64,
+    /// Motor-side encoder angle θm, rad.
+    pub theta_m: f64,
+    /// Load-side encoder angle θl, rad.
+    pub theta_l: f64,
+    /// Truth: motor speed ωm, rad/s.
+    pub truth_omega_m: f64,
+    /// Truth: load speed ωl, rad/s.
+    pub truth_omega_l: f64,
+    /// Truth: transmitted shaft torque Ts of eq. (2), N·m.
+    pub truth_shaft_torque: f64,
+    /// Torque the plant applied over [t_{k−1}, t_k), N·m (what actually reached it).
+    pub applied_torque: f64,
+    /// Deadline misses counted by the plant so far (realtime clock).
+    pub deadline_misses: u64,
+    /// Truth: contact side, −1 negative contact, 0 in the gap, +1 positive contact.
+    pub truth_contact: i32,
+    /// `FLAG_*` bits.
+    pub flags: u32,
+}
+
+/// `reference`: the reference signal θr at tick k, with its derivatives.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("lashless.ReferenceSample.v1")]
+pub struct ReferenceSample {
+    /// Control tick k.
+    pub tick: u64,
+    /// Time t_k, s.
+    pub t: f64,
+    /// θr, rad.
+    pub theta: f64,
+    /// θ̇r, rad/s (0 where the signal has no derivative).
+    pub d_theta: f64,
+    /// θ̈r, rad/s².
+    pub dd_theta: f64,
+    /// `FLAG_*` bits.
+    pub flags: u32,
+    /// Padding, always zero.
+    pub reserved: u32,
+}
+
+/// Operating mode as the supervisor estimates it (§3.4). Codes are wire values.
+#[repr(u8)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ModeCode {
+    /// Teeth in contact: the contact controller drives the motor (§3.2).
+    #[default]
+    Contact = 0,
+    /// Backlash mode, acceleration period, eq. (9).
+    Accelerate = 1,
+    /// Backlash mode, deceleration period, eq. (13).
+    Decelerate = 2,
+}
+
+impl ModeCode {
+    /// Decodes a wire value; unknown values from a peer map to `None`.
+    pub fn from_u8(v: u8) -> Option<Self> {
+        match v {
+            0 => Some(Self::Contact),
+            1 => Some(Self::Accelerate),
+            2 => Some(Self::Decelerate),
+            _ => None,
+        }
+    }
+}
+
+/// `cycle`: everything a controller needs for tick k, from the supervisor.
+///
+/// Built from encoder angles and the reference only (no simulation truth).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("lashless.CycleSample.v1")]
+pub struct CycleSample {
+    /// Control tick k.
+    pub tick: u64,
+    /// Time t_k, s.
+    pub t: f64,
+    /// θr(k), rad.
+    pub theta_r: f64,
+    /// Δθr = θr(k) − θr(k−1), rad (eq. 15).
+    pub delta_theta_r: f64,
+    /// Encoder θm(k), rad.
+    pub theta_m: f64,
+    /// Encoder θl(k), rad.
+    pub theta_l: f64,
+    /// Estimated motor speed ω̂m, rad/s.
+    pub omega_m_hat: f64,
+    /// Estimated load speed ω̂l, rad/s.
+    pub omega_l_hat: f64,
+    /// Tracking error e = θr − θl, rad.
+    pub error: f64,
+    /// θd = θm − θl, rad.
+    pub theta_d: f64,
+    /// Nominal half gap a the controllers assume, rad.
+    pub a_nominal: f64,
+    /// θm at the tick the current backlash episode began, rad (eq. 10).
+    pub entry_theta_m: f64,
+    /// θ′m, θm one sample before that tick, rad (eq. 10).
+    pub entry_theta_m_prev: f64,
+    /// s, the gap to cross measured at entry, rad (eq. 24).
+    pub entry_gap: f64,
+    /// Torque applied at tick k−1, N·m (for anti-windup and bumpless handover).
+    pub applied_prev: f64,
+    /// [`ModeCode`] as `u8`.
+    pub mode: u8,
+    /// Direction of the movement through the gap: +1 positive, −1 negative, 0 in contact.
+    pub direction: i8,
+    /// Padding, always zero.
+    pub reserved: [u8; 2],
+    /// `FLAG_*` bits.
+    pub flags: u32,
+}
+
+/// Which controller slot a sample belongs to.
+#[repr(u8)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Slot {
+    /// The contact-mode controller (§3.2).
+    Contact = 0,
+    /// The backlash-mode compensator (§3.3).
+    Backlash = 1,
+}
+
+impl Slot {
+    /// Both slots, in wire order.
+    pub const ALL: [Slot; 2] = [Slot::Contact, Slot::Backlash];
+
+    /// The name used on the command line and in topic names.
+    pub fn name(self) -> &'static str {
+        match self {
+            Slot::Contact => "contact",
+            Slot::Backlash => "backlash",
+        }
+    }
+
+    /// Parses a command-line slot name.
+    pub fn parse(s: &str) -> Option<Slot> {
+        match s {
+            "contact" => Some(Slot::Contact),
+            "backlash" => Some(Slot::Backlash),
+            _ => None,
+        }
+    }
+}
+
+/// `control/<slot>`: one controller instance's output for tick k.
+///
+/// The supervisor composes the motor torque as `u + contact_gain · u_contact`, where
+/// `u_contact` is the active contact instance's `u` of the same tick. That is how the
+/// backlash compensator's eq. (11) term U2 = k2·Ul uses the contact controller's real
+/// output without a serial hop between the two controller processes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("lashless.ControlSample.v1")]
+pub struct ControlSample {
+    /// Control tick k this output answers.
+    pub tick: u64,
+    /// Torque contribution u, N·m.
+    pub u: f64,
+    /// Factor on the contact slot's output added by the supervisor (k2 of eq. 11).
+    pub contact_gain: f64,
+    /// Internal state snapshot for bumpless handover (law-specific).
+    pub state: [f64; STATE_LEN],
+    /// Instance name, zero padded.
+    pub instance: [u8; NAME_LEN],
+    /// [`Slot`] as `u8`.
+    pub slot: u8,
+    /// Law code (see `control::LawKind`).
+    pub law: u8,
+    /// Padding, always zero.
+    pub reserved: [u8; 2],
+    /// `FLAG_*` bits.
+    pub flags: u32,
+}
+
+/// `actuator`: the torque the supervisor commands for [t_k, t_{k+1}).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("lashless.ActuatorSample.v1")]
+pub struct ActuatorSample {
+    /// Control tick k.
+    pub tick: u64,
+    /// Motor torque Tm, N·m, finite and within the limit.
+    pub torque: f64,
+    /// Active contact instance name.
+    pub contact_instance: [u8; NAME_LEN],
+    /// Active backlash instance name.
+    pub backlash_instance: [u8; NAME_LEN],
+    /// [`ModeCode`] in force for this tick (after eq. 25).
+    pub mode: u8,
+    /// Direction through the gap, as in [`CycleSample::direction`].
+    pub direction: i8,
+    /// Padding, always zero.
+    pub reserved: [u8; 2],
+    /// `FLAG_*` bits (fallback, saturated, end of run).
+    pub flags: u32,
+}
+
+/// Kinds of [`EventSample`].
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EventKind {
+    /// The supervisor changed mode (detail: from → to).
+    ModeChange = 1,
+    /// A controller output was non-finite or missing; the fallback was used.
+    RejectedValue = 2,
+    /// A command missed its tick (realtime clock).
+    DeadlineMiss = 3,
+    /// Torque was clipped at the limit.
+    Saturated = 4,
+    /// A peer process left (detail names it).
+    PeerLost = 5,
+    /// The controller in a slot was swapped.
+    Swap = 6,
+    /// The supervisor failed over to a standby or the fallback.
+    Failover = 7,
+}
+
+impl EventKind {
+    /// Short lowercase name used in `events.csv` and logs.
+    pub fn name(self) -> &'static str {
+        match self {
+            EventKind::ModeChange => "mode",
+            EventKind::RejectedValue => "rejected",
+            EventKind::DeadlineMiss => "deadline_miss",
+            EventKind::Saturated => "saturated",
+            EventKind::PeerLost => "peer_lost",
+            EventKind::Swap => "swap",
+            EventKind::Failover => "failover",
+        }
+    }
+
+    /// Decodes a wire value.
+    pub fn from_u32(v: u32) -> Option<Self> {
+        Some(match v {
+            1 => EventKind::ModeChange,
+            2 => EventKind::RejectedValue,
+            3 => EventKind::DeadlineMiss,
+            4 => EventKind::Saturated,
+            5 => EventKind::PeerLost,
+            6 => EventKind::Swap,
+            7 => EventKind::Failover,
+            _ => return None,
+        })
+    }
+}
+
+/// `events`: something noteworthy happened at a tick.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("lashless.EventSample.v1")]
+pub struct EventSample {
+    /// Tick at which it happened.
+    pub tick: u64,
+    /// A number that goes with the event (e.g. the rejected value), or NaN.
+    pub value: f64,
+    /// [`EventKind`] as `u32`.
+    pub kind: u32,
+    /// Padding, always zero.
+    pub reserved: u32,
+    /// Human-readable detail, UTF-8, zero padded.
+    pub detail: [u8; DETAIL_LEN],
+}
+
+impl EventSample {
+    /// Builds an event; `detail` is truncated to [`DETAIL_LEN`] bytes.
+    pub fn new(tick: u64, kind: EventKind, value: f64, detail: &str) -> Self {
+        Self { tick, value, kind: kind as u32, reserved: 0, detail: encode_name(detail) }
+    }
+}
+
+const _: () = assert!(std::mem::size_of::<SensorSample>() == 80);
+const _: () = assert!(std::mem::size_of::<ReferenceSample>() == 48);
+const _: () = assert!(std::mem::size_of::<CycleSample>() == 128);
+const _: () = assert!(std::mem::size_of::<ControlSample>() == 128);
+const _: () = assert!(std::mem::size_of::<ActuatorSample>() == 88);
+const _: () = assert!(std::mem::size_of::<EventSample>() == 120);
+const _: () = assert!(std::mem::align_of::<CycleSample>() == 8);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_truncate_on_a_char_boundary() {
+        let f: [u8; NAME_LEN] = encode_name("contact-a");
+        assert_eq!(decode_name(&f), "contact-a");
+        let long = "é".repeat(40);
+        let f: [u8; NAME_LEN] = encode_name(&long);
+        assert_eq!(decode_name(&f).chars().count(), 16);
+    }
+
+    #[test]
+    fn unknown_wire_codes_decode_to_none() {
+        assert_eq!(ModeCode::from_u8(7), None);
+        assert_eq!(EventKind::from_u32(0), None);
+        assert_eq!(Slot::parse("gap"), None);
+    }
+}

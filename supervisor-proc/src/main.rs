@@ -1,0 +1,9 @@
+use clap::Parser;
+use lashless::runtime;
+
+fn main() -> std::process::ExitCode {
+    let args = supervisor_proc::Args::parse();
+    runtime::init_logging();
+    let stop = runtime::install_stop_flag();
+    runtime::exit("supervisor-proc", supervisor_proc::main_with(args, &stop))
+}
