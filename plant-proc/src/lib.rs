@@ -48,6 +48,19 @@ pub struct PlantSummary {
     pub deadline_misses: u64,
     /// Lockstep retransmissions of `sensor`.
     pub retransmissions: u64,
+    /// Wall time from the end of tick 0 (all peers present) to the end of the run, s.
+    pub elapsed_s: f64,
+}
+
+impl std::fmt::Display for PlantSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let rate = if self.elapsed_s > 0.0 { self.ticks.saturating_sub(1) as f64 / self.elapsed_s } else { 0.0 };
+        write!(
+            f,
+            "{} ticks in {:.3} s ({rate:.0} ticks/s), {} deadline misses, {} retransmissions",
+            self.ticks, self.elapsed_s, self.deadline_misses, self.retransmissions
+        )
+    }
 }
 
 /// Runs the simulated drive of `cfg` until the configured duration ends or `stop` is
@@ -87,6 +100,7 @@ pub fn run_driver(
     let mut held = 0.0;
     let mut misses_in_row = 0u32;
     let t0 = clock.now();
+    let mut first_done = t0;
     tracing::info!(namespace = %opts.namespace, clock = ?opts.clock, ticks = ?ticks, "plant running");
     let mut k = 0u64;
     while ticks.is_none_or(|n| k < n) {
@@ -146,12 +160,16 @@ pub fn run_driver(
         };
         driver.actuate(command);
         summary.ticks += 1;
+        if k == 0 {
+            first_done = clock.now();
+        }
         if opts.clock == ClockMode::Realtime {
             clock.sleep_until(t0 + period.mul_f64((k + 1) as f64));
         }
         k += 1;
     }
-    tracing::info!(?summary, "plant finished");
+    summary.elapsed_s = (clock.now() - first_done).as_secs_f64();
+    tracing::info!(%summary, "plant finished");
     Ok(summary)
 }
 

@@ -5,5 +5,9 @@ fn main() -> std::process::ExitCode {
     let args = plant_proc::Args::parse();
     runtime::init_logging();
     let stop = runtime::install_stop_flag();
-    runtime::exit("plant-proc", plant_proc::main_with(args, &stop))
+    let result = plant_proc::main_with(args, &stop);
+    if let Ok(summary) = &result {
+        println!("plant-proc: {summary}");
+    }
+    runtime::exit("plant-proc", result)
 }

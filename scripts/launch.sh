@@ -1,0 +1,113 @@
+#!/usr/bin/env bash
+# Start the Lashless process set for one scenario, record every tick, tear it all down.
+#
+#   scripts/launch.sh [--clock lockstep|realtime] [--scenario NAME] [--duration S]
+#                     [--namespace NS] [--out DIR] [--compensation none|paper|pi-p]
+#                     [--backlash RAD] [--freq HZ] [--amplitude RAD] [--rate HZ]
+#
+# Writes DIR/trace.csv (one row per tick), DIR/metrics.json (DESIGN §5), DIR/events.csv,
+# DIR/run.toml (the resolved configuration every process ran) and DIR/logs/*.log.
+# Ctrl-C stops every process cleanly; nothing of the loop is left behind.
+# LASHLESS_BIN_DIR=DIR uses prebuilt binaries instead of building with cargo.
+set -euo pipefail
+
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+clock=lockstep namespace=default out="$root/out/latest" rate=""
+scenario_args=()
+
+usage() { sed -n '2,13p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+need() { [ $# -ge 2 ] || { echo "launch.sh: $1 needs a value" >&2; exit 2; }; }
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --clock) need "$@"; clock=$2; shift 2 ;;
+    --namespace) need "$@"; namespace=$2; shift 2 ;;
+    --out) need "$@"; out=$2; shift 2 ;;
+    --rate) need "$@"; rate=$2; shift 2 ;;
+    --scenario|--duration|--compensation|--backlash|--freq|--amplitude)
+      need "$@"; scenario_args+=("$1" "$2"); shift 2 ;;
+    -h|--help) usage; exit 0 ;;
+    *) echo "launch.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
+  esac
+done
+case "$clock" in lockstep|realtime) ;; *) echo "launch.sh: --clock $clock is invalid: use lockstep or realtime" >&2; exit 2 ;; esac
+
+if [ -n "${LASHLESS_BIN_DIR:-}" ]; then
+  bin=$LASHLESS_BIN_DIR
+else
+  (cd "$root" && cargo build --release --workspace --bins -q)
+  bin="$root/target/release"
+fi
+
+mkdir -p "$out/logs"
+rm -f "$out/trace.csv" "$out/metrics.json" "$out/events.csv" "$out/.recorder-ready"
+"$bin/lashctl" scenario "${scenario_args[@]}" --out "$out/run.toml"
+cfg=(--namespace "$namespace" --config "$out/run.toml")
+
+pids=()
+names=()
+start() { # name, command...
+  local name=$1; shift
+  "$@" >"$out/logs/$name.log" 2>&1 &
+  pids+=($!)
+  names+=("$name")
+}
+
+alive() { local n=0 p; for p in "${pids[@]}"; do kill -0 "$p" 2>/dev/null && n=$((n + 1)); done; echo $n; }
+
+teardown() { # stop whatever still runs: TERM, then KILL after 5 s
+  local p i
+  for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
+  for i in $(seq 50); do [ "$(alive)" -eq 0 ] && break; sleep 0.1; done
+  for p in "${pids[@]}"; do kill -KILL "$p" 2>/dev/null || true; done
+  wait 2>/dev/null || true
+  # iceoryx2 keeps a 16-byte node counter per prefix on purpose; with the loop gone it is ours to remove.
+  rm -f /dev/shm/lashless_"${namespace}"_*global_mgmt 2>/dev/null || true
+}
+
+interrupted() {
+  echo "launch.sh: interrupted; stopping the process set" >&2
+  teardown
+  echo "launch.sh: partial trace in $out/trace.csv" >&2
+  exit 130
+}
+trap interrupted INT TERM
+
+# The recorder subscribes first, so it sees tick 0.
+start recorder "$bin/lashctl" record "${cfg[@]}" --out "$out/trace.csv" --metrics "$out/metrics.json" \
+  --events "$out/events.csv" --ready-file "$out/.recorder-ready"
+for i in $(seq 100); do [ -e "$out/.recorder-ready" ] && break; sleep 0.05; done
+[ -e "$out/.recorder-ready" ] || { echo "launch.sh: the recorder did not start (see $out/logs/recorder.log)" >&2; teardown; exit 1; }
+rm -f "$out/.recorder-ready"
+
+plant_args=(--clock "$clock")
+[ -n "$rate" ] && plant_args+=(--rate "$rate")
+start contact-a "$bin/controller-proc" "${cfg[@]}" --slot contact --instance contact-a
+start backlash-a "$bin/controller-proc" "${cfg[@]}" --slot backlash --instance backlash-a
+start reference "$bin/reference-proc" "${cfg[@]}"
+start supervisor "$bin/supervisor-proc" "${cfg[@]}"
+start plant "$bin/plant-proc" "${cfg[@]}" "${plant_args[@]}"
+
+began=$(date +%s.%N)
+rc=0
+wait "${pids[0]}" || rc=$?
+ended=$(date +%s.%N)
+# The others end by themselves after the last tick; give them a moment, then stop them.
+for i in $(seq 50); do [ "$(alive)" -eq 0 ] && break; sleep 0.1; done
+failed=()
+for idx in "${!pids[@]}"; do
+  if kill -0 "${pids[$idx]}" 2>/dev/null; then continue; fi
+  if ! wait "${pids[$idx]}" 2>/dev/null; then failed+=("${names[$idx]}"); fi
+done
+teardown
+trap - INT TERM
+
+if [ "$rc" -ne 0 ] || [ ${#failed[@]} -gt 0 ]; then
+  echo "launch.sh: the run failed (recorder exit $rc; failed: ${failed[*]:-none}); logs in $out/logs" >&2
+  tail -n 3 "$out"/logs/*.log >&2 || true
+  exit 1
+fi
+ticks=$(($(wc -l <"$out/trace.csv") - 1))
+wall=$(awk -v a="$began" -v b="$ended" 'BEGIN { printf "%.2f", b - a }')
+echo "lashless: $ticks ticks ($clock) in ${wall}s wall, namespace $namespace"
+sed -n 's/^ *"\(rms_error\|max_error\|impacts\|mean_impact_velocity\|max_impact_velocity\|torque_variation\)": \(.*\),\{0,1\}$/  \1 = \2/p' "$out/metrics.json" | sed 's/,$//'
+echo "  trace: $out/trace.csv  metrics: $out/metrics.json  events: $out/events.csv"
