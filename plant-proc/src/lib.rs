@@ -54,7 +54,11 @@ pub struct PlantSummary {
 
 impl std::fmt::Display for PlantSummary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let rate = if self.elapsed_s > 0.0 { self.ticks.saturating_sub(1) as f64 / self.elapsed_s } else { 0.0 };
+        let rate = if self.elapsed_s > 0.0 {
+            self.ticks.saturating_sub(1) as f64 / self.elapsed_s
+        } else {
+            0.0
+        };
         write!(
             f,
             "{} ticks in {:.3} s ({rate:.0} ticks/s), {} deadline misses, {} retransmissions",

@@ -1,1 +1,177 @@
+//! Integration harness: locates (building once) the release binaries of the workspace,
+//! gives every test its own loop namespace, kills child processes on drop, and checks
+//! for leftover processes and iceoryx2 files.
 
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+/// The workspace root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
+}
+
+/// Directory of the release binaries, built once per test process.
+pub fn bin_dir() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let status = Command::new(env!("CARGO"))
+            .args(["build", "--release", "--workspace", "--bins", "-q"])
+            .current_dir(root())
+            .status()
+            .expect("cargo runs");
+        assert!(status.success(), "building the workspace binaries failed");
+        let target = std::env::var_os("CARGO_TARGET_DIR")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| root().join("target"));
+        target.join("release")
+    })
+}
+
+/// A binary of the workspace.
+pub fn bin(name: &str) -> PathBuf {
+    bin_dir().join(name)
+}
+
+/// A loop namespace unique to one test in this test process.
+pub fn namespace(test: &str) -> String {
+    format!("t{}-{test}", std::process::id())
+}
+
+/// A scratch directory for one test, removed and recreated.
+pub fn scratch(test: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("lashless-tests-{}-{test}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    dir
+}
+
+/// A child process that is killed when dropped, so a failing test leaves nothing behind.
+#[derive(Debug)]
+pub struct Proc {
+    child: Option<Child>,
+    name: String,
+}
+
+impl Proc {
+    /// Spawns `cmd` with stdout and stderr captured.
+    pub fn spawn(name: &str, cmd: &mut Command) -> Proc {
+        let child = cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn");
+        Proc { child: Some(child), name: name.into() }
+    }
+
+    /// The process id.
+    pub fn pid(&self) -> u32 {
+        self.child.as_ref().map_or(0, Child::id)
+    }
+
+    /// Sends `signal` (libc number) to the process.
+    pub fn signal(&self, signal: i32) {
+        // SAFETY: kill(2) on our own child's pid has no memory effects.
+        unsafe {
+            libc::kill(self.pid() as i32, signal);
+        }
+    }
+
+    /// Sends `signal` to the process's whole process group (as a terminal's Ctrl-C does).
+    pub fn signal_group(&self, signal: i32) {
+        // SAFETY: as above; a negative pid addresses the process group.
+        unsafe {
+            libc::kill(-(self.pid() as i32), signal);
+        }
+    }
+
+    /// Waits up to `timeout` for exit; returns the output, or panics naming the process.
+    pub fn wait(mut self, timeout: Duration) -> Output {
+        let start = Instant::now();
+        let mut child = self.child.take().expect("child");
+        loop {
+            if let Some(_status) = child.try_wait().expect("try_wait") {
+                return child.wait_with_output().expect("output");
+            }
+            if start.elapsed() > timeout {
+                let _ = child.kill();
+                let out = child.wait_with_output().expect("output");
+                panic!(
+                    "{} did not exit within {timeout:?}; stderr:\n{}",
+                    self.name,
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Whether the process is still running.
+    pub fn running(&mut self) -> bool {
+        self.child.as_mut().is_some_and(|c| matches!(c.try_wait(), Ok(None)))
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Runs `cmd` to completion (with a timeout) and returns its output.
+pub fn run(name: &str, cmd: &mut Command, timeout: Duration) -> Output {
+    Proc::spawn(name, cmd).wait(timeout)
+}
+
+/// Exit code of a finished process (-1 if killed by a signal).
+pub fn code(status: &ExitStatus) -> i32 {
+    status.code().unwrap_or(-1)
+}
+
+/// Pids of running processes whose command line mentions `needle` (e.g. a namespace).
+pub fn processes_mentioning(needle: &str) -> Vec<u32> {
+    let mut out = Vec::new();
+    let me = std::process::id();
+    if let Ok(entries) = std::fs::read_dir("/proc") {
+        for e in entries.flatten() {
+            let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else {
+                continue;
+            };
+            if pid == me {
+                continue;
+            }
+            let Ok(cmdline) = std::fs::read(e.path().join("cmdline")) else { continue };
+            let state = std::fs::read_to_string(e.path().join("stat")).unwrap_or_default();
+            let zombie = state.rsplit(')').next().is_some_and(|r| r.trim_start().starts_with('Z'));
+            let text = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+            if !zombie && text.contains(needle) {
+                out.push(pid);
+            }
+        }
+    }
+    out
+}
+
+/// iceoryx2 files of `namespace` still present (including the node counter).
+pub fn iceoryx_files(namespace: &str) -> Vec<PathBuf> {
+    lashless::ipc::leftover_files(namespace)
+}
+
+/// Polls `cond` every 20 ms until it holds or `timeout` passes.
+pub fn eventually(timeout: Duration, mut cond: impl FnMut() -> bool) -> bool {
+    let start = Instant::now();
+    while start.elapsed() < timeout {
+        if cond() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    cond()
+}
+
+/// Removes whatever files a test's namespace left (so one failure does not leak into the next run).
+pub fn remove_iceoryx_files(namespace: &str) {
+    for f in iceoryx_files(namespace) {
+        let _ = std::fs::remove_file(&f).or_else(|_| std::fs::remove_dir_all(&f));
+    }
+}

@@ -1,0 +1,199 @@
+//! The real binaries as a process set over iceoryx2, each test in its own namespace.
+
+use std::os::unix::process::CommandExt;
+use std::process::Command;
+use std::time::Duration;
+
+use lashless_tests::{
+    Proc, bin, bin_dir, code, eventually, iceoryx_files, namespace, processes_mentioning,
+    remove_iceoryx_files, root, run, scratch,
+};
+
+const LONG: Duration = Duration::from_secs(120);
+
+fn launch(ns: &str, out: &std::path::Path, extra: &[&str]) -> Command {
+    let mut cmd = Command::new(root().join("scripts/launch.sh"));
+    cmd.args(["--namespace", ns, "--out"]).arg(out).args(extra).env("LASHLESS_BIN_DIR", bin_dir());
+    cmd
+}
+
+fn only_node_counter_left(ns: &str) -> Vec<std::path::PathBuf> {
+    iceoryx_files(ns)
+        .into_iter()
+        .filter(|p| !p.to_string_lossy().ends_with("global_mgmt"))
+        .collect()
+}
+
+#[test]
+fn lockstep_run_matches_in_process_simulation_bit_for_bit() {
+    let ns = namespace("lockstep");
+    let dir = scratch("lockstep");
+    let out = run(
+        "launch.sh",
+        &mut launch(
+            &ns,
+            &dir,
+            &["--clock", "lockstep", "--scenario", "nominal", "--duration", "2"],
+        ),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 0, "launch.sh failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).expect("trace.csv");
+    assert_eq!(trace.lines().count(), 2001, "2000 ticks plus the header");
+    assert!(
+        trace
+            .starts_with("tick,t,theta_r,theta_m,theta_l,omega_m,omega_l,shaft_torque,torque,mode")
+    );
+    let ticks: Vec<u64> =
+        trace.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect();
+    assert_eq!(ticks, (0..2000).collect::<Vec<_>>(), "no tick may be missing");
+
+    let metrics: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("metrics.json")).expect("metrics.json"),
+    )
+    .unwrap();
+    for key in [
+        "rms_error",
+        "max_error",
+        "impacts",
+        "mean_impact_velocity",
+        "max_impact_velocity",
+        "torque_variation",
+    ] {
+        assert!(metrics.get(key).is_some_and(|v| v.is_number()), "metrics.json lacks {key}");
+    }
+
+    let sim_path = dir.join("sim.csv");
+    let sim = run(
+        "lashctl sim",
+        Command::new(bin("lashctl"))
+            .args(["sim", "--scenario", "nominal", "--duration", "2", "--out"])
+            .arg(&sim_path),
+        LONG,
+    );
+    assert_eq!(code(&sim.status), 0);
+    let sim_trace = std::fs::read_to_string(&sim_path).unwrap();
+    if let Some((i, (a, b))) =
+        trace.lines().zip(sim_trace.lines()).enumerate().find(|(_, (a, b))| a != b)
+    {
+        panic!("traces differ at line {}:\n process set: {a}\n in process:  {b}", i + 1);
+    }
+    assert_eq!(trace, sim_trace);
+
+    assert!(
+        processes_mentioning(&ns).is_empty(),
+        "processes left: {:?}",
+        processes_mentioning(&ns)
+    );
+    assert!(iceoryx_files(&ns).is_empty(), "iceoryx2 files left: {:?}", iceoryx_files(&ns));
+}
+
+#[test]
+fn ctrl_c_on_launch_stops_everything_and_leaves_no_process_and_no_file() {
+    let ns = namespace("ctrlc");
+    let dir = scratch("ctrlc");
+    // Endless lockstep run in its own process group, as a shell would start it.
+    let mut cmd = launch(&ns, &dir, &["--duration", "0"]);
+    cmd.process_group(0);
+    let p = Proc::spawn("launch.sh", &mut cmd);
+    let trace = dir.join("trace.csv");
+    let running = eventually(Duration::from_secs(90), || {
+        std::fs::read_to_string(&trace).is_ok_and(|t| t.lines().count() > 500)
+    });
+    assert!(running, "the loop did not start");
+    assert_eq!(processes_mentioning(&ns).len(), 7, "launch.sh, recorder and five loop processes");
+    p.signal_group(libc::SIGINT);
+    let out = p.wait(Duration::from_secs(20));
+    assert_eq!(code(&out.status), 130, "stderr:\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        eventually(Duration::from_secs(5), || processes_mentioning(&ns).is_empty()),
+        "processes left: {:?}",
+        processes_mentioning(&ns)
+    );
+    assert!(iceoryx_files(&ns).is_empty(), "iceoryx2 files left: {:?}", iceoryx_files(&ns));
+    // Nothing recorded is lost: the partial trace is complete up to its last row.
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let ticks: Vec<u64> =
+        text.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect();
+    assert!(ticks.len() > 500);
+    assert_eq!(ticks, (0..ticks.len() as u64).collect::<Vec<_>>());
+    assert!(text.ends_with('\n'), "the last row is complete");
+}
+
+#[test]
+fn killing_the_supervisor_makes_the_others_exit_with_a_message() {
+    let ns = namespace("kill");
+    let dir = scratch("kill");
+    let cfg = dir.join("run.toml");
+    let s = run(
+        "lashctl scenario",
+        Command::new(bin("lashctl")).args(["scenario", "--duration", "0", "--out"]).arg(&cfg),
+        LONG,
+    );
+    assert_eq!(code(&s.status), 0);
+    let common = |c: &mut Command| {
+        c.args(["--namespace", &ns, "--config"]).arg(&cfg);
+    };
+    let mut spawn = |name: &str, exe: &str, args: &[&str]| {
+        let mut c = Command::new(bin(exe));
+        common(&mut c);
+        c.args(args);
+        Proc::spawn(name, &mut c)
+    };
+    let contact = spawn("contact", "controller-proc", &["--slot", "contact"]);
+    let backlash = spawn("backlash", "controller-proc", &["--slot", "backlash"]);
+    let reference = spawn("reference", "reference-proc", &[]);
+    let mut supervisor = spawn("supervisor", "supervisor-proc", &[]);
+    let plant = spawn("plant", "plant-proc", &["--clock", "lockstep"]);
+    std::thread::sleep(Duration::from_millis(1500));
+    assert!(supervisor.running(), "the loop should be running");
+    supervisor.signal(libc::SIGKILL);
+
+    for (name, p, peer) in [
+        ("plant", plant, "supervisor"),
+        ("contact", contact, "supervisor"),
+        ("backlash", backlash, "supervisor"),
+        ("reference", reference, "plant"),
+    ] {
+        let out = p.wait(Duration::from_secs(10));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(code(&out.status), 1, "{name} should fail; stderr:\n{err}");
+        assert!(
+            err.contains(&format!("the {peer} is gone")),
+            "{name} should name the lost peer; stderr:\n{err}"
+        );
+    }
+    assert!(
+        eventually(Duration::from_secs(5), || only_node_counter_left(&ns).is_empty()),
+        "stale resources of the killed supervisor were not removed: {:?}",
+        only_node_counter_left(&ns)
+    );
+    remove_iceoryx_files(&ns);
+}
+
+#[test]
+fn a_config_key_of_the_wrong_type_exits_2_naming_the_key_in_every_process() {
+    let dir = scratch("badcfg");
+    let cfg = dir.join("bad.toml");
+    std::fs::write(&cfg, "[plant]\nbacklash_rad = \"wide\"\n").unwrap();
+    let ns = namespace("badcfg");
+    let cases: [(&str, &[&str]); 5] = [
+        ("plant-proc", &[]),
+        ("supervisor-proc", &[]),
+        ("reference-proc", &[]),
+        ("controller-proc", &["--slot", "contact"]),
+        ("lashctl", &["sim"]),
+    ];
+    for (exe, args) in cases {
+        let mut c = Command::new(bin(exe));
+        c.args(args).args(["--config"]).arg(&cfg);
+        if exe != "lashctl" {
+            c.args(["--namespace", &ns]);
+        }
+        let out = run(exe, &mut c, LONG);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(code(&out.status), 2, "{exe}: {err}");
+        assert!(err.contains("backlash_rad"), "{exe} should name the key: {err}");
+    }
+    assert!(iceoryx_files(&ns).is_empty(), "bad input must not create iceoryx2 resources");
+}
