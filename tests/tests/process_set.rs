@@ -134,7 +134,7 @@ fn killing_the_supervisor_makes_the_others_exit_with_a_message() {
     let common = |c: &mut Command| {
         c.args(["--namespace", &ns, "--config"]).arg(&cfg);
     };
-    let mut spawn = |name: &str, exe: &str, args: &[&str]| {
+    let spawn = |name: &str, exe: &str, args: &[&str]| {
         let mut c = Command::new(bin(exe));
         common(&mut c);
         c.args(args);
