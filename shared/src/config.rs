@@ -340,6 +340,9 @@ pub struct SupervisorSection {
     /// Direction indicator for eqs. (17)–(23).
     pub direction_signal: DirectionSignal,
     /// Hysteresis on the direction indicator (rad for `error`, N·m for `demand`).
+    /// 0.2 N·m is about half the steady torque a 0.16 Hz, 1 rad sine needs at peak speed
+    /// (cl·ω ≈ 0.5 N·m): small braking demands after a landing then do not send the
+    /// motor back through the gap, which otherwise sustains a gap-crossing limit cycle.
     pub direction_hysteresis: f64,
     /// First-order low-pass cutoff on the encoder-difference speed estimate, Hz; 0 = raw
     /// backward difference.
@@ -354,7 +357,7 @@ impl Default for SupervisorSection {
             mu_nm: 0.5,
             torque_limit_nm: 100.0,
             direction_signal: DirectionSignal::Demand,
-            direction_hysteresis: 0.05,
+            direction_hysteresis: 0.2,
             velocity_filter_hz: 0.0,
         }
     }

@@ -1,0 +1,126 @@
+//! Bad input exits 2 with a message naming the value; lashctl's file formats.
+
+use std::process::Command;
+use std::time::Duration;
+
+use lashless_tests::{bin, code, run, scratch};
+
+const LONG: Duration = Duration::from_secs(120);
+
+fn lashctl(args: &[&str]) -> (i32, String, String) {
+    let out = run("lashctl", Command::new(bin("lashctl")).args(args), LONG);
+    (
+        code(&out.status),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+#[test]
+fn bad_values_exit_2_and_name_the_value() {
+    let cases: [(&[&str], &[&str]); 5] = [
+        (&["sim", "--backlash", "-0.1"], &["backlash_rad", "-0.1"]),
+        (&["sim", "--freq", "NaN"], &["frequency_hz", "NaN"]),
+        (&["sim", "--scenario", "bogus"], &["\"bogus\"", "nominal"]),
+        (&["sim", "--compensation", "magic"], &["\"magic\""]),
+        (&["sim", "--duration", "-3"], &["duration_s", "-3"]),
+    ];
+    for (args, needles) in cases {
+        let (rc, _, err) = lashctl(args);
+        assert_eq!(rc, 2, "{args:?}: {err}");
+        for n in needles {
+            assert!(err.contains(n), "{args:?} should mention {n}: {err}");
+        }
+    }
+}
+
+#[test]
+fn a_non_numeric_torque_cell_exits_2_naming_line_and_cell() {
+    let dir = scratch("badtorque");
+    let input = dir.join("in.csv");
+    std::fs::write(&input, "t,torque\n0,1\n0.001,1.5\n0.002,abc\n").unwrap();
+    let out = dir.join("out.csv");
+    let (rc, _, err) = lashctl(&[
+        "replay-plant",
+        "--torque",
+        input.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(rc, 2, "{err}");
+    assert!(err.contains("line 4") && err.contains("\"abc\"") && err.contains("torque"), "{err}");
+    assert!(!out.exists(), "no output on bad input");
+}
+
+#[test]
+fn a_config_key_of_the_wrong_type_or_unknown_exits_2() {
+    let dir = scratch("cfgtype");
+    for (text, needle) in [
+        ("[reference]\nfrequency_hz = \"fast\"\n", "frequency_hz"),
+        ("[plant]\nbacklash = 0.1\n", "backlash"),
+    ] {
+        let cfg = dir.join("c.toml");
+        std::fs::write(&cfg, text).unwrap();
+        let (rc, _, err) = lashctl(&["sim", "--config", cfg.to_str().unwrap()]);
+        assert_eq!(rc, 2, "{err}");
+        assert!(err.contains(needle), "{err}");
+    }
+}
+
+/// A 2 s torque profile that drives the drive back and forth through the gap about 50
+/// times: 60 N·m at 12 Hz (see the plant's own convergence test for the physics).
+fn profile() -> String {
+    let mut s = String::from("t,torque\n");
+    for k in 0..2000 {
+        let t = k as f64 * 0.001;
+        s.push_str(&format!("{t},{}\n", 60.0 * (2.0 * std::f64::consts::PI * 12.0 * t).sin()));
+    }
+    s
+}
+
+fn replay(dir: &std::path::Path, name: &str, extra: &[&str]) -> Vec<Vec<f64>> {
+    let input = dir.join("profile.csv");
+    let out = dir.join(name);
+    let mut args =
+        vec!["replay-plant", "--torque", input.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    let (rc, _, err) = lashctl(&args);
+    assert_eq!(rc, 0, "{err}");
+    let text = std::fs::read_to_string(out).unwrap();
+    assert!(text.starts_with("t,theta_m,theta_l,omega_m,omega_l,shaft_torque\n"));
+    text.lines().skip(1).map(|l| l.split(',').map(|c| c.parse().unwrap()).collect()).collect()
+}
+
+#[test]
+fn replay_plant_at_default_settings_matches_a_much_finer_solution_within_1e_4_rad() {
+    let dir = scratch("replay");
+    std::fs::write(dir.join("profile.csv"), profile()).unwrap();
+    let coarse = replay(&dir, "default.csv", &[]);
+    let fine = replay(&dir, "fine.csv", &["--substeps", "1024"]);
+    assert_eq!(coarse.len(), 2000, "one row per input row");
+    // Count traversals of the gap: changes of the contact side (θd beyond ±a).
+    let mut side = 0;
+    let mut traversals = 0;
+    for r in &fine {
+        let theta_d = r[1] - r[2];
+        let now = if theta_d > 0.1 {
+            1
+        } else if theta_d < -0.1 {
+            -1
+        } else {
+            side
+        };
+        if now != side && side != 0 {
+            traversals += 1;
+        }
+        side = now;
+    }
+    assert!((40..=70).contains(&traversals), "profile crosses the gap {traversals} times");
+    let worst = |col: usize| {
+        coarse.iter().zip(&fine).map(|(a, b)| (a[col] - b[col]).abs()).fold(0.0, f64::max)
+    };
+    let (dm, dl) = (worst(1), worst(2));
+    assert!(dm < 1e-4 && dl < 1e-4, "default vs fine: θm {dm:e}, θl {dl:e} rad");
+    // Rows are the state at the end of each input period.
+    assert!((coarse[0][0] - 0.001).abs() < 1e-15);
+}
