@@ -73,7 +73,9 @@ interrupted() {
 trap interrupted INT TERM
 
 # The recorder subscribes first, so it sees tick 0.
-start recorder "$bin/lashctl" record "${cfg[@]}" --out "$out/trace.csv" --metrics "$out/metrics.json" \
+gaps=()
+[ "$clock" = realtime ] && gaps=(--allow-gaps)
+start recorder "$bin/lashctl" record "${cfg[@]}" "${gaps[@]}" --out "$out/trace.csv" --metrics "$out/metrics.json" \
   --events "$out/events.csv" --ready-file "$out/.recorder-ready"
 for i in $(seq 100); do [ -e "$out/.recorder-ready" ] && break; sleep 0.05; done
 [ -e "$out/.recorder-ready" ] || { echo "launch.sh: the recorder did not start (see $out/logs/recorder.log)" >&2; teardown; exit 1; }

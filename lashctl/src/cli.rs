@@ -111,6 +111,9 @@ pub enum Command {
         /// Stop after this many seconds even if the run has not ended (0 = until the end of the run).
         #[arg(long, value_name = "S", default_value_t = 0.0)]
         max_seconds: f64,
+        /// Accept ticks that cannot be joined (a realtime run's deadline misses) instead of failing.
+        #[arg(long)]
+        allow_gaps: bool,
     },
     /// Compute the DESIGN §5 metrics of a trace CSV.
     Metrics {

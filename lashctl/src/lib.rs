@@ -128,10 +128,26 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
                 }
             }
         }
-        Command::Record { namespace, scenario, out, metrics, events, ready_file, max_seconds } => {
+        Command::Record {
+            namespace,
+            scenario,
+            out,
+            metrics,
+            events,
+            ready_file,
+            max_seconds,
+            allow_gaps,
+        } => {
             let cfg = scenario_config(&scenario)?;
-            let opts =
-                record::RecordOptions { namespace, out, metrics, events, ready_file, max_seconds };
+            let opts = record::RecordOptions {
+                namespace,
+                out,
+                metrics,
+                events,
+                ready_file,
+                max_seconds,
+                allow_gaps,
+            };
             record::run(&cfg, &opts, stop)
         }
         Command::Metrics { trace: path, scenario } => {

@@ -37,6 +37,9 @@ pub struct RecordOptions {
     pub ready_file: Option<PathBuf>,
     /// Wall-clock limit, s (0 = none).
     pub max_seconds: f64,
+    /// Realtime runs: ticks whose command missed its deadline have no actuator sample;
+    /// report them instead of failing.
+    pub allow_gaps: bool,
 }
 
 fn io(path: &std::path::Path, e: std::io::Error) -> RunError {
@@ -178,7 +181,11 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
         std::fs::write(p, json + "\n").map_err(|e| io(p, e))?;
     }
     tracing::info!(rows, lost, why, "recorder finished");
-    if lost > 0 {
+    if lost > 0 && opts.allow_gaps {
+        eprintln!(
+            "lashctl record: {lost} ticks had no complete sample set (realtime deadline misses); trace has {rows} rows"
+        );
+    } else if lost > 0 {
         return Err(RunError::Runtime(format!(
             "recorder: {lost} ticks could not be joined from sensor, cycle and actuator (trace has {rows} rows)"
         )));

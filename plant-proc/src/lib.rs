@@ -103,7 +103,7 @@ pub fn run_driver(
     let mut watch = PeerWatch::new();
     let mut held = 0.0;
     let mut misses_in_row = 0u32;
-    let t0 = clock.now();
+    let mut t0 = clock.now();
     let mut first_done = t0;
     tracing::info!(namespace = %opts.namespace, clock = ?opts.clock, ticks = ?ticks, "plant running");
     let mut k = 0u64;
@@ -135,6 +135,30 @@ pub fn run_driver(
                 )? {
                     Some(a) => a,
                     None => break, // stopped
+                }
+            }
+            // Realtime starts its clock only after tick 0 went round the whole loop, so
+            // start-up (peers connecting) never counts as deadline misses.
+            ClockMode::Realtime if k == 0 => {
+                match await_lockstep(
+                    k,
+                    &sensor,
+                    &sensor_tx,
+                    &actuator_rx,
+                    &waitset,
+                    &ep,
+                    &actuator,
+                    &mut watch,
+                    clock,
+                    stop,
+                    &mut summary,
+                )? {
+                    Some(a) => {
+                        t0 = clock.now();
+                        held = a;
+                        a
+                    }
+                    None => break,
                 }
             }
             ClockMode::Realtime => {

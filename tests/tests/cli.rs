@@ -1,5 +1,7 @@
 //! Bad input exits 2 with a message naming the value; lashctl's file formats.
 
+#![allow(clippy::unwrap_used)]
+
 use std::process::Command;
 use std::time::Duration;
 

@@ -1,5 +1,7 @@
 //! The real binaries as a process set over iceoryx2, each test in its own namespace.
 
+#![allow(clippy::unwrap_used)]
+
 use std::os::unix::process::CommandExt;
 use std::process::Command;
 use std::time::Duration;
