@@ -20,7 +20,11 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|t| t.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
         .unwrap_or_else(|| "unknown CPU".into());
     let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
     format!("{cpu}, {cores} cores")
@@ -45,7 +49,11 @@ fn lockstep_rate(ns: &str, cfg: &std::path::Path) -> f64 {
     }
     // "plant-proc: N ticks in S s (R ticks/s), ..."
     let text = String::from_utf8_lossy(&out.stdout);
-    let rate = text.split('(').nth(1).and_then(|r| r.split_whitespace().next()).and_then(|r| r.parse().ok());
+    let rate = text
+        .split('(')
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|r| r.parse().ok());
     rate.unwrap_or_else(|| panic!("no rate in plant output: {text}"))
 }
 
@@ -79,6 +87,10 @@ fn main() {
         median(speeds.clone()) / cfg.timing.period_s / 1e6,
         speeds.len()
     );
-    println!("| lockstep process set, 20 000 ticks | {:.0} ticks/s | {} |", median(rates.clone()), rates.len());
+    println!(
+        "| lockstep process set, 20 000 ticks | {:.0} ticks/s | {} |",
+        median(rates.clone()),
+        rates.len()
+    );
     println!("all runs: sim {speeds:.0?}; lockstep {rates:.0?}");
 }
