@@ -126,37 +126,20 @@ fn ctrl_c_on_launch_stops_everything_and_leaves_no_process_and_no_file() {
 fn killing_the_supervisor_makes_the_others_exit_with_a_message() {
     let ns = namespace("kill");
     let dir = scratch("kill");
-    let cfg = dir.join("run.toml");
-    let s = run(
-        "lashctl scenario",
-        Command::new(bin("lashctl")).args(["scenario", "--duration", "0", "--out"]).arg(&cfg),
-        LONG,
-    );
-    assert_eq!(code(&s.status), 0);
-    let common = |c: &mut Command| {
-        c.args(["--namespace", &ns, "--config"]).arg(&cfg);
-    };
-    let spawn = |name: &str, exe: &str, args: &[&str]| {
-        let mut c = Command::new(bin(exe));
-        common(&mut c);
-        c.args(args);
-        Proc::spawn(name, &mut c)
-    };
-    let contact = spawn("contact", "controller-proc", &["--slot", "contact"]);
-    let backlash = spawn("backlash", "controller-proc", &["--slot", "backlash"]);
-    let reference = spawn("reference", "reference-proc", &[]);
-    let mut supervisor = spawn("supervisor", "supervisor-proc", &[]);
-    let plant = spawn("plant", "plant-proc", &["--clock", "lockstep"]);
+    let cfg = endless_config(&dir);
+    let mut procs = start_loop(&ns, &cfg);
+    let (_, plant) = procs.pop().unwrap();
+    let (_, mut supervisor) = procs.pop().unwrap();
+    let mut procs: Vec<_> = procs
+        .into_iter()
+        .map(|(n, p)| (n, p, if n == "reference" { "plant" } else { "supervisor" }))
+        .collect();
+    procs.insert(0, ("plant", plant, "supervisor"));
     std::thread::sleep(Duration::from_millis(1500));
     assert!(supervisor.running(), "the loop should be running");
     supervisor.signal(libc::SIGKILL);
 
-    for (name, p, peer) in [
-        ("plant", plant, "supervisor"),
-        ("contact", contact, "supervisor"),
-        ("backlash", backlash, "supervisor"),
-        ("reference", reference, "plant"),
-    ] {
+    for (name, p, peer) in procs {
         let out = p.wait(Duration::from_secs(10));
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(code(&out.status), 1, "{name} should fail; stderr:\n{err}");
@@ -198,4 +181,75 @@ fn a_config_key_of_the_wrong_type_exits_2_naming_the_key_in_every_process() {
         assert!(err.contains("backlash_rad"), "{exe} should name the key: {err}");
     }
     assert!(iceoryx_files(&ns).is_empty(), "bad input must not create iceoryx2 resources");
+}
+
+/// Starts the five loop processes of an endless lockstep run in `ns`.
+fn start_loop(ns: &str, cfg: &std::path::Path) -> Vec<(&'static str, Proc)> {
+    let spawn = |name: &'static str, exe: &str, args: &[&str]| {
+        let mut c = Command::new(bin(exe));
+        c.args(["--namespace", ns, "--config"]).arg(cfg).args(args);
+        (name, Proc::spawn(name, &mut c))
+    };
+    vec![
+        spawn("contact", "controller-proc", &["--slot", "contact"]),
+        spawn("backlash", "controller-proc", &["--slot", "backlash"]),
+        spawn("reference", "reference-proc", &[]),
+        spawn("supervisor", "supervisor-proc", &[]),
+        spawn("plant", "plant-proc", &["--clock", "lockstep"]),
+    ]
+}
+
+fn endless_config(dir: &std::path::Path) -> std::path::PathBuf {
+    let cfg = dir.join("run.toml");
+    let s = run(
+        "lashctl scenario",
+        Command::new(bin("lashctl")).args(["scenario", "--duration", "0", "--out"]).arg(&cfg),
+        LONG,
+    );
+    assert_eq!(code(&s.status), 0);
+    cfg
+}
+
+#[test]
+fn killing_the_plant_makes_the_others_exit_with_a_message() {
+    let ns = namespace("killplant");
+    let dir = scratch("killplant");
+    let cfg = endless_config(&dir);
+    let mut procs = start_loop(&ns, &cfg);
+    std::thread::sleep(Duration::from_millis(1500));
+    let (_, plant) = procs.pop().unwrap();
+    plant.signal(libc::SIGKILL);
+    plant.wait(Duration::from_secs(5));
+    for (name, p) in procs {
+        let out = p.wait(Duration::from_secs(10));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(code(&out.status), 1, "{name} should fail; stderr:\n{err}");
+        assert!(err.contains("is gone"), "{name} should name the lost peer; stderr:\n{err}");
+    }
+    remove_iceoryx_files(&ns);
+}
+
+#[test]
+fn a_loop_restarts_cleanly_in_the_namespace_of_a_crashed_one() {
+    let ns = namespace("restart");
+    let dir = scratch("restart");
+    let cfg = endless_config(&dir);
+    let procs = start_loop(&ns, &cfg);
+    std::thread::sleep(Duration::from_millis(1500));
+    for (_, p) in &procs {
+        p.signal(libc::SIGKILL);
+    }
+    for (_, p) in procs {
+        p.wait(Duration::from_secs(5));
+    }
+    assert!(!only_node_counter_left(&ns).is_empty(), "a crash leaves stale resources behind");
+    let out = run("launch.sh", &mut launch(&ns, &dir, &["--duration", "1"]), LONG);
+    assert_eq!(code(&out.status), 0, "restart failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    assert_eq!(trace.lines().count(), 1001);
+    assert!(
+        iceoryx_files(&ns).is_empty(),
+        "leftovers after the clean run: {:?}",
+        iceoryx_files(&ns)
+    );
 }
