@@ -2,6 +2,7 @@
 //! parses, starts logging, installs the stop flag and maps the outcome to an exit code.
 
 pub mod cli;
+pub mod plot;
 pub mod record;
 
 use std::path::Path;

@@ -1,0 +1,1 @@
+//! PNG plots of traces and Bode diagrams (being written).
