@@ -9,10 +9,12 @@
 # DIR/run.toml (the resolved configuration every process ran) and DIR/logs/*.log.
 # Ctrl-C stops every process cleanly; nothing of the loop is left behind.
 # LASHLESS_BIN_DIR=DIR uses prebuilt binaries instead of building with cargo.
+# Exit codes: 0 success, 2 bad input, 1 a process failed, 130/143 interrupted.
+# (Started in the background by a non-interactive shell, SIGINT is ignored; use SIGTERM.)
 set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-clock=lockstep namespace=default out="$root/out/latest" rate=""
+clock=lockstep namespace=default out="$root/out/latest"
 scenario_args=()
 
 usage() { sed -n '2,13p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
@@ -22,14 +24,17 @@ while [ $# -gt 0 ]; do
     --clock) need "$@"; clock=$2; shift 2 ;;
     --namespace) need "$@"; namespace=$2; shift 2 ;;
     --out) need "$@"; out=$2; shift 2 ;;
-    --rate) need "$@"; rate=$2; shift 2 ;;
-    --scenario|--duration|--compensation|--backlash|--freq|--amplitude)
+    --scenario|--duration|--compensation|--backlash|--freq|--amplitude|--rate)
       need "$@"; scenario_args+=("$1" "$2"); shift 2 ;;
     -h|--help) usage; exit 0 ;;
     *) echo "launch.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
 case "$clock" in lockstep|realtime) ;; *) echo "launch.sh: --clock $clock is invalid: use lockstep or realtime" >&2; exit 2 ;; esac
+if ! [[ "$namespace" =~ ^[A-Za-z0-9_-]{1,64}$ ]]; then
+  echo "launch.sh: --namespace \"$namespace\" is invalid: use 1-64 characters from A-Z, a-z, 0-9, '-' and '_'" >&2
+  exit 2
+fi
 
 if [ -n "${LASHLESS_BIN_DIR:-}" ]; then
   bin=$LASHLESS_BIN_DIR
@@ -40,7 +45,9 @@ fi
 
 mkdir -p "$out/logs"
 rm -f "$out/trace.csv" "$out/metrics.json" "$out/events.csv" "$out/.recorder-ready"
-"$bin/lashctl" scenario "${scenario_args[@]}" --out "$out/run.toml"
+# Every process runs this one resolved configuration, so the run can be reproduced
+# bit for bit with `lashctl sim --config run.toml`.
+"$bin/lashctl" scenario ${scenario_args[@]+"${scenario_args[@]}"} --out "$out/run.toml"
 cfg=(--namespace "$namespace" --config "$out/run.toml")
 
 pids=()
@@ -60,29 +67,30 @@ teardown() { # stop whatever still runs: TERM, then KILL after 5 s
   for i in $(seq 50); do [ "$(alive)" -eq 0 ] && break; sleep 0.1; done
   for p in "${pids[@]}"; do kill -KILL "$p" 2>/dev/null || true; done
   wait 2>/dev/null || true
-  # iceoryx2 keeps a 16-byte node counter per prefix on purpose; with the loop gone it is ours to remove.
-  rm -f /dev/shm/lashless_"${namespace}"_*global_mgmt 2>/dev/null || true
+  # Removes what a killed process left, and iceoryx2's per-prefix node counter.
+  "$bin/lashctl" cleanup --namespace "$namespace" >/dev/null 2>&1 || true
 }
 
 interrupted() {
+  trap '' INT TERM
   echo "launch.sh: interrupted; stopping the process set" >&2
   teardown
   echo "launch.sh: partial trace in $out/trace.csv" >&2
-  exit 130
+  exit "$1"
 }
-trap interrupted INT TERM
+trap 'interrupted 130' INT
+trap 'interrupted 143' TERM
 
 # The recorder subscribes first, so it sees tick 0.
 gaps=()
 [ "$clock" = realtime ] && gaps=(--allow-gaps)
-start recorder "$bin/lashctl" record "${cfg[@]}" "${gaps[@]}" --out "$out/trace.csv" --metrics "$out/metrics.json" \
+start recorder "$bin/lashctl" record "${cfg[@]}" ${gaps[@]+"${gaps[@]}"} --out "$out/trace.csv" --metrics "$out/metrics.json" \
   --events "$out/events.csv" --ready-file "$out/.recorder-ready"
 for i in $(seq 100); do [ -e "$out/.recorder-ready" ] && break; sleep 0.05; done
 [ -e "$out/.recorder-ready" ] || { echo "launch.sh: the recorder did not start (see $out/logs/recorder.log)" >&2; teardown; exit 1; }
 rm -f "$out/.recorder-ready"
 
 plant_args=(--clock "$clock")
-[ -n "$rate" ] && plant_args+=(--rate "$rate")
 start contact-a "$bin/controller-proc" "${cfg[@]}" --slot contact --instance contact-a
 start backlash-a "$bin/controller-proc" "${cfg[@]}" --slot backlash --instance backlash-a
 start reference "$bin/reference-proc" "${cfg[@]}"
@@ -90,22 +98,45 @@ start supervisor "$bin/supervisor-proc" "${cfg[@]}"
 start plant "$bin/plant-proc" "${cfg[@]}" "${plant_args[@]}"
 
 began=$(date +%s.%N)
+# Watch every process: the run ends when the recorder has the last tick; any process
+# that fails first ends it early (its exit code decides ours: 2 stays bad input).
+declare -A status=()
 rc=0
-wait "${pids[0]}" || rc=$?
+while :; do
+  for idx in "${!pids[@]}"; do
+    [ -n "${status[$idx]:-}" ] && continue
+    kill -0 "${pids[$idx]}" 2>/dev/null && continue
+    code=0
+    wait "${pids[$idx]}" 2>/dev/null || code=$?
+    status[$idx]=$code
+    if [ "$code" -ne 0 ] && [ "$rc" -eq 0 ]; then rc=$code; fi
+  done
+  [ -n "${status[0]:-}" ] && break                       # the recorder finished
+  [ "$rc" -ne 0 ] && break                               # something failed
+  sleep 0.05
+done
 ended=$(date +%s.%N)
 # The others end by themselves after the last tick; give them a moment, then stop them.
 for i in $(seq 50); do [ "$(alive)" -eq 0 ] && break; sleep 0.1; done
-failed=()
 for idx in "${!pids[@]}"; do
-  if kill -0 "${pids[$idx]}" 2>/dev/null; then continue; fi
-  if ! wait "${pids[$idx]}" 2>/dev/null; then failed+=("${names[$idx]}"); fi
+  [ -n "${status[$idx]:-}" ] && continue
+  kill -0 "${pids[$idx]}" 2>/dev/null && continue
+  code=0
+  wait "${pids[$idx]}" 2>/dev/null || code=$?
+  status[$idx]=$code
+  if [ "$code" -ne 0 ] && [ "$rc" -eq 0 ]; then rc=$code; fi
 done
 teardown
 trap - INT TERM
 
-if [ "$rc" -ne 0 ] || [ ${#failed[@]} -gt 0 ]; then
-  echo "launch.sh: the run failed (recorder exit $rc; failed: ${failed[*]:-none}); logs in $out/logs" >&2
-  tail -n 3 "$out"/logs/*.log >&2 || true
+if [ "$rc" -ne 0 ]; then
+  failed=()
+  for idx in "${!pids[@]}"; do
+    if [ "${status[$idx]:-0}" -ne 0 ]; then failed+=("${names[$idx]} (exit ${status[$idx]})"); fi
+  done
+  echo "launch.sh: the run failed: ${failed[*]:-unknown}; logs in $out/logs" >&2
+  for f in "$out"/logs/*.log; do grep -h "error" "$f" >&2 || true; done
+  [ "$rc" -eq 2 ] && exit 2
   exit 1
 fi
 ticks=$(($(wc -l <"$out/trace.csv") - 1))

@@ -35,9 +35,12 @@ pub struct ScenarioArgs {
     /// Reference amplitude, rad.
     #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
     pub amplitude: Option<f64>,
-    /// Run length, s.
+    /// Run length, s (0 = endless, for process sets stopped by Ctrl-C).
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration: Option<f64>,
+    /// Control rate, Hz (sets timing.period_s = 1/rate).
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    pub rate: Option<f64>,
 }
 
 /// Subcommands.
@@ -114,6 +117,12 @@ pub enum Command {
         /// Accept ticks that cannot be joined (a realtime run's deadline misses) instead of failing.
         #[arg(long)]
         allow_gaps: bool,
+    },
+    /// Remove what crashed processes of a namespace left behind (and, when none of its processes runs, iceoryx2's node counter).
+    Cleanup {
+        /// Loop namespace.
+        #[arg(long, default_value = "default")]
+        namespace: String,
     },
     /// Compute the DESIGN §5 metrics of a trace CSV.
     Metrics {

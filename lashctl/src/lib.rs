@@ -151,6 +151,17 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             };
             record::run(&cfg, &opts, stop)
         }
+        Command::Cleanup { namespace } => {
+            lashless::topics::validate_namespace(&namespace).map_err(RunError::BadInput)?;
+            let r = lashless::ipc::cleanup_namespace(&namespace)?;
+            println!(
+                "namespace {namespace}: removed {} dead node(s); {} alive; node counter {}",
+                r.dead_removed,
+                r.alive,
+                if r.counter_removed { "removed" } else { "kept" }
+            );
+            Ok(())
+        }
         Command::Metrics { trace: path, scenario } => {
             let cfg = scenario_config(&scenario)?;
             let rows = trace::parse_csv(&read(&path)?)
@@ -178,13 +189,22 @@ pub fn scenario_config(a: &ScenarioArgs) -> Result<Config, RunError> {
             })
         })
         .transpose()?;
-    let overrides = Overrides {
+    let mut overrides = Overrides {
         compensation,
         backlash_rad: a.backlash,
         frequency_hz: a.freq,
         amplitude_rad: a.amplitude,
         duration_s: a.duration,
+        period_s: None,
     };
+    if let Some(r) = a.rate {
+        if !(r.is_finite() && r > 0.0) {
+            return Err(RunError::BadInput(format!(
+                "--rate {r} is invalid: must be a finite number of Hz > 0"
+            )));
+        }
+        overrides.period_s = Some(1.0 / r);
+    }
     resolve(a.config.as_deref(), a.scenario.as_deref(), &overrides)
         .map_err(|e: ConfigError| e.into())
 }

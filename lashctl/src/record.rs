@@ -57,6 +57,14 @@ fn push_new<T>(q: &mut VecDeque<T>, last: &mut Option<u64>, tick: u64, v: T) {
 /// Records until the run ends (the end-of-run tick was joined), the loop's producers
 /// are gone, the time limit passes, or `stop`. Fails if ticks were lost.
 pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), RunError> {
+    let limit = match opts.max_seconds {
+        0.0 => None,
+        s => Some(Duration::try_from_secs_f64(s).map_err(|_| {
+            RunError::BadInput(format!(
+                "--max-seconds {s} is invalid: use a finite number of seconds >= 0"
+            ))
+        })?),
+    };
     let ep = Endpoint::open(&opts.namespace, "recorder")?;
     let sensor = ep.topic::<SensorSample>(topics::SENSOR)?;
     let sensor_rx = sensor.receiver(RECORDER_BUFFER)?;
@@ -101,7 +109,6 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
     let mut line = String::with_capacity(256);
     let mut watch = PeerWatch::new();
     let started = Instant::now();
-    let limit = (opts.max_seconds > 0.0).then(|| Duration::from_secs_f64(opts.max_seconds));
     let mut why = "stopped";
     loop {
         while let Some(s) = sensor_rx.try_recv()? {
@@ -142,7 +149,7 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
             {
                 lost += tick - n;
             }
-            next_tick = Some(tick + 1);
+            next_tick = tick.checked_add(1);
             line.clear();
             row.write_csv(&mut line);
             trace.write_all(line.as_bytes()).map_err(|e| io(&opts.out, e))?;

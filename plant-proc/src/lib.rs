@@ -103,6 +103,7 @@ pub fn run_driver(
     let mut watch = PeerWatch::new();
     let mut held = 0.0;
     let mut misses_in_row = 0u32;
+    let mut supervisor_lost = false;
     let mut t0 = clock.now();
     let mut first_done = t0;
     tracing::info!(namespace = %opts.namespace, clock = ?opts.clock, ticks = ?ticks, "plant running");
@@ -165,11 +166,27 @@ pub fn run_driver(
                 let deadline = t0 + period.mul_f64((k + 1) as f64);
                 match await_realtime(k, &actuator_rx, &waitset, clock, deadline)? {
                     Some(a) => {
+                        supervisor_lost = false;
                         misses_in_row = 0;
                         held = a.torque;
                         a.torque
                     }
                     None => {
+                        if !supervisor_lost && watch.gone(&ep, &actuator, clock.now()) {
+                            // Realtime keeps ticking safely (zero torque after the hold) so
+                            // a restarted supervisor can take over; say so once.
+                            supervisor_lost = true;
+                            tracing::warn!(
+                                tick = k,
+                                "the supervisor is gone; holding, then zero torque"
+                            );
+                            let _ = events_tx.send(EventSample::new(
+                                k,
+                                EventKind::PeerLost,
+                                0.0,
+                                "the supervisor is gone",
+                            ));
+                        }
                         summary.deadline_misses += 1;
                         misses_in_row = misses_in_row.saturating_add(1);
                         if misses_in_row > opts.hold_ticks {

@@ -46,6 +46,10 @@ pub fn run(
     while !stopped(stop) {
         while let Some(s) = sensor_rx.try_recv()? {
             watch.saw_data();
+            if s.tick == u64::MAX {
+                tracing::warn!("ignoring a sensor sample with tick u64::MAX");
+                continue;
+            }
             // A repeated sensor(k) means a consumer may have joined late: send θr(k) again.
             let repeat = seen.is_some_and(|last| s.tick <= last);
             let first =

@@ -62,6 +62,10 @@ impl ConfigError {
     }
 }
 
+/// Longest finite run, ticks: 10⁹ ticks is 11.6 days at 1 kHz; beyond that use an
+/// endless run (`duration_s = 0`).
+pub const MAX_TICKS: u64 = 1_000_000_000;
+
 /// `[timing]`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -496,6 +500,19 @@ impl Config {
             return Err(ConfigError::value("timing.period_s", t.period_s, "must be at most 0.1 s"));
         }
         non_negative("timing.duration_s", t.duration_s)?;
+        if t.duration_s > 0.0 {
+            let ticks = t.duration_s / t.period_s;
+            if !(0.5..=MAX_TICKS as f64).contains(&ticks) {
+                return Err(ConfigError::value(
+                    "timing.duration_s",
+                    t.duration_s,
+                    &format!(
+                        "must give between 1 and {MAX_TICKS} ticks of {} s (0 = endless)",
+                        t.period_s
+                    ),
+                ));
+            }
+        }
         let p = &self.plant;
         self.plant
             .params()
@@ -644,6 +661,8 @@ pub struct Overrides {
     pub amplitude_rad: Option<f64>,
     /// `--duration`, s.
     pub duration_s: Option<f64>,
+    /// `--rate` as a period, s.
+    pub period_s: Option<f64>,
 }
 
 impl Overrides {
@@ -663,6 +682,9 @@ impl Overrides {
         }
         if let Some(v) = self.duration_s {
             cfg.timing.duration_s = v;
+        }
+        if let Some(v) = self.period_s {
+            cfg.timing.period_s = v;
         }
     }
 }

@@ -26,6 +26,11 @@ impl SpeedEstimator {
     /// Feeds the angle of the next tick and returns the speed estimate, rad/s. The first
     /// sample has no predecessor and yields 0. Real-time path: no allocation.
     pub fn update(&mut self, theta: f64) -> f64 {
+        // A non-finite angle (a glitching encoder or peer) is skipped: one bad sample
+        // must not poison the estimate for the rest of the run.
+        if !theta.is_finite() {
+            return self.estimate;
+        }
         if let Some(prev) = self.previous {
             let raw = (theta - prev) / self.period_s;
             self.estimate = self.lambda * self.estimate + (1.0 - self.lambda) * raw;
@@ -71,6 +76,15 @@ mod tests {
             w = est.update(3.0 * k as f64 * 0.001);
         }
         assert!((w - 3.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_non_finite_angle_is_skipped_without_poisoning_the_estimate() {
+        let mut est = SpeedEstimator::new(0.001, 0.0);
+        est.update(0.0);
+        est.update(0.001);
+        assert_eq!(est.update(f64::NAN), 1.0);
+        assert!((est.update(0.002) - 1.0).abs() < 1e-9);
     }
 
     #[test]

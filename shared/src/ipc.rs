@@ -359,3 +359,42 @@ impl PeerWatch {
         self.seen && !alive
     }
 }
+
+/// What [`cleanup_namespace`] did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CleanupReport {
+    /// Dead nodes whose resources were removed.
+    pub dead_removed: u64,
+    /// Nodes still alive in the namespace (other loops' processes).
+    pub alive: u64,
+    /// Whether iceoryx2's per-prefix node counter was removed (only when nothing is alive).
+    pub counter_removed: bool,
+}
+
+/// Removes everything crashed processes of `namespace` left, and — when no process of
+/// the namespace is alive — the node counter iceoryx2 keeps per prefix, so that a
+/// finished loop leaves no file at all.
+pub fn cleanup_namespace(namespace: &str) -> Result<CleanupReport, IpcError> {
+    let mut report = CleanupReport::default();
+    {
+        let ep = Endpoint::open(namespace, "cleanup")?;
+        report.dead_removed = ep.cleanup_dead_peers();
+        let own = ep.node.id().clone();
+        let _ = Node::<Svc>::list(ep.node.config(), |state| {
+            if let NodeState::Alive(view) = &state
+                && *view.id() != own
+            {
+                report.alive += 1;
+            }
+            CallbackProgression::Continue
+        });
+    }
+    if report.alive == 0 {
+        for f in leftover_files(namespace) {
+            if f.to_string_lossy().ends_with("global_mgmt") && std::fs::remove_file(&f).is_ok() {
+                report.counter_removed = true;
+            }
+        }
+    }
+    Ok(report)
+}

@@ -86,7 +86,7 @@ pub fn simulate(cfg: &Config) -> Result<SimOutput, SimError> {
         Controller::new(cfg, Slot::Contact, cfg.laws.contact, DEFAULT_CONTACT_INSTANCE)?;
     let mut backlash =
         Controller::new(cfg, Slot::Backlash, cfg.laws.backlash, DEFAULT_BACKLASH_INSTANCE)?;
-    let mut rows = Vec::with_capacity(ticks as usize);
+    let mut rows = Vec::with_capacity(ticks.min(1 << 20) as usize);
     let mut events = Vec::new();
     for k in 0..ticks {
         let mut sensor = driver.sense(k);

@@ -16,7 +16,7 @@
 //!   second part of (25), |U−| < μ, is evaluated on the compensator's output of the
 //!   same tick, and then the contact controller's output of that tick is applied.
 
-use crate::config::{Config, DirectionSignal, SupervisorSection};
+use crate::config::{Config, DirectionSignal, LawKind, SupervisorSection};
 use crate::estimate::SpeedEstimator;
 use crate::wire::{
     ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN,
@@ -220,6 +220,9 @@ pub struct SupervisorCore {
     applied_prev: f64,
     contact_prev: f64,
     reported_mode: ModeCode,
+    /// Last finite (θm, θl, θr), held when a peer sends a non-finite value.
+    last_good: (f64, f64, f64),
+    rejected_input: bool,
 }
 
 impl SupervisorCore {
@@ -245,6 +248,8 @@ impl SupervisorCore {
             applied_prev: 0.0,
             contact_prev: 0.0,
             reported_mode: ModeCode::Contact,
+            last_good: (0.0, 0.0, 0.0),
+            rejected_input: false,
         }
     }
 
@@ -255,10 +260,17 @@ impl SupervisorCore {
         sensor: &SensorSample,
         reference: &ReferenceSample,
     ) -> CycleSample {
-        let (theta_m, theta_l) = (sensor.theta_m, sensor.theta_l);
+        // A non-finite value from a peer is replaced by the last good one and reported.
+        let (mut theta_m, mut theta_l, mut theta_r) =
+            (sensor.theta_m, sensor.theta_l, reference.theta);
+        if theta_m.is_finite() && theta_l.is_finite() && theta_r.is_finite() {
+            self.last_good = (theta_m, theta_l, theta_r);
+        } else {
+            self.rejected_input = true;
+            (theta_m, theta_l, theta_r) = self.last_good;
+        }
         let omega_m_hat = self.speed_m.update(theta_m);
         let omega_l_hat = self.speed_l.update(theta_l);
-        let theta_r = reference.theta;
         let delta_theta_r = self.previous_theta_r.map_or(0.0, |p| theta_r - p);
         self.previous_theta_r = Some(theta_r);
         let theta_m_prev = self.previous_theta_m.unwrap_or(theta_m);
@@ -309,9 +321,16 @@ impl SupervisorCore {
     ) -> (ActuatorSample, TickEvents) {
         let mut events = TickEvents::default();
         let mut flags = 0;
+        if std::mem::take(&mut self.rejected_input) {
+            let what = "non-finite sensor or reference sample; held the last good one";
+            events.push(EventSample::new(cycle.tick, EventKind::RejectedValue, f64::NAN, what));
+        }
         let u_c = contact.map(|c| c.u);
+        // (25)'s |U−| < μ concerns the paper's deceleration law only; other backlash-slot
+        // laws (`none`, `pi-p`) have no U−.
         if let Some(b) = backlash
             && cycle.mode == ModeCode::Decelerate as u8
+            && b.law == LawKind::Paper.code()
         {
             self.machine.check_deceleration_exit(b.u);
         }
@@ -500,6 +519,50 @@ mod tests {
         // A clear negative demand starts negative movement.
         m.observe(-0.06, A + 0.001, 0.0, 0.0);
         assert_eq!(in_backlash(&m).direction, -1);
+    }
+
+    #[test]
+    fn a_non_finite_sensor_sample_is_held_at_the_last_good_value_and_reported() {
+        let mut core = SupervisorCore::new(&Config::default());
+        let good = SensorSample { theta_m: 0.2, theta_l: 0.05, ..SensorSample::default() };
+        let reference = ReferenceSample { theta: 0.1, ..ReferenceSample::default() };
+        let c0 = core.begin_tick(&good, &reference);
+        core.finish_tick(&c0, None, None);
+        let bad = SensorSample { tick: 1, theta_m: f64::NAN, ..good };
+        let c1 = core.begin_tick(&bad, &reference);
+        assert_eq!((c1.theta_m, c1.theta_l), (0.2, 0.05));
+        assert!(c1.omega_m_hat.is_finite());
+        let (_, ev) = core.finish_tick(&c1, None, None);
+        assert!(
+            ev.iter().any(|e| crate::wire::decode_name(&e.detail).contains("non-finite sensor"))
+        );
+    }
+
+    #[test]
+    fn the_mu_exit_applies_only_to_the_papers_deceleration_law() {
+        let mut cfg = Config::default();
+        cfg.laws = crate::config::Compensation::None.laws();
+        let mut core = SupervisorCore::new(&cfg);
+        let reference = ReferenceSample { theta: 1.0, ..ReferenceSample::default() };
+        // Positive movement from the negative flank, then into the deceleration window.
+        let s0 = SensorSample { theta_m: -0.1, ..SensorSample::default() };
+        let c0 = core.begin_tick(&s0, &reference);
+        let none = ControlSample {
+            law: LawKind::None.code(),
+            contact_gain: 1.0,
+            ..ControlSample::default()
+        };
+        let contact = ControlSample { u: 1.0, ..ControlSample::default() };
+        core.finish_tick(&c0, Some(&contact), Some(&none));
+        let s1 = SensorSample { tick: 1, theta_m: 0.05, ..SensorSample::default() };
+        let c1 = core.begin_tick(&s1, &reference);
+        assert_eq!(c1.mode, ModeCode::Decelerate as u8);
+        let (act, _) = core.finish_tick(&c1, Some(&contact), Some(&none));
+        assert_eq!(act.mode, ModeCode::Decelerate as u8, "u = 0 of `none` is not |U−| < μ");
+        let paper = ControlSample { law: LawKind::Paper.code(), ..ControlSample::default() };
+        let c2 = core.begin_tick(&SensorSample { tick: 2, ..s1 }, &reference);
+        let (act, _) = core.finish_tick(&c2, Some(&contact), Some(&paper));
+        assert_eq!(act.mode, ModeCode::Contact as u8);
     }
 
     #[test]

@@ -109,8 +109,8 @@ pub enum TraceError {
     /// The header does not start with the contract columns.
     #[error("trace header {0:?} does not start with `tick,t,theta_r,...`")]
     Header(String),
-    /// A cell is not a number.
-    #[error("trace line {line}: cell {cell:?} in column {column} is not a number")]
+    /// A cell is not a number (or not a whole number in range, for integer columns).
+    #[error("trace line {line}: cell {cell:?} in column {column} is not a valid number")]
     Cell {
         /// 1-based line number.
         line: usize,
@@ -176,6 +176,22 @@ pub fn parse_csv(text: &str) -> Result<Vec<TraceRow>, TraceError> {
             v[j] = num(j, name)?;
         }
         let opt = |c: Option<usize>, name: &'static str| c.map(|j| num(j, name)).transpose();
+        // Integer columns must hold whole numbers in range.
+        let int = |v: f64,
+                   idx: usize,
+                   column: &'static str,
+                   lo: f64,
+                   hi: f64|
+         -> Result<f64, TraceError> {
+            if v.fract() == 0.0 && (lo..=hi).contains(&v) {
+                Ok(v)
+            } else {
+                let cell = cells.get(idx).copied().unwrap_or("").to_string();
+                Err(TraceError::Cell { line: line_no, column, cell })
+            }
+        };
+        int(v[0], 0, "tick", 0.0, 2f64.powi(53))?;
+        int(v[9], 9, "mode", 0.0, 2.0)?;
         rows.push(TraceRow {
             tick: v[0] as u64,
             t: v[1],
@@ -187,10 +203,10 @@ pub fn parse_csv(text: &str) -> Result<Vec<TraceRow>, TraceError> {
             shaft_torque: v[7],
             torque: v[8],
             mode: v[9] as u8,
-            direction: opt(dir_col, "direction")?.unwrap_or(0.0) as i8,
+            direction: opt(dir_col, "direction")?.unwrap_or(0.0).clamp(-1.0, 1.0) as i8,
             omega_m_hat: opt(wm_col, "omega_m_hat")?.unwrap_or(0.0),
             omega_l_hat: opt(wl_col, "omega_l_hat")?.unwrap_or(0.0),
-            flags: opt(flags_col, "flags")?.unwrap_or(0.0) as u32,
+            flags: opt(flags_col, "flags")?.unwrap_or(0.0).clamp(0.0, u32::MAX as f64) as u32,
         });
     }
     Ok(rows)
@@ -222,6 +238,14 @@ mod tests {
         assert_eq!(back.len(), 1);
         assert_eq!(back[0].theta_m.to_bits(), row.theta_m.to_bits());
         assert_eq!(back[0], row);
+    }
+
+    #[test]
+    fn a_fractional_tick_or_an_unknown_mode_is_rejected() {
+        let text = format!("{HEADER}\n0.5,0,0,0,0,0,0,0,0,0\n");
+        assert!(parse_csv(&text).unwrap_err().to_string().contains("tick"));
+        let text = format!("{HEADER}\n0,0,0,0,0,0,0,0,0,7\n");
+        assert!(parse_csv(&text).unwrap_err().to_string().contains("mode"));
     }
 
     #[test]

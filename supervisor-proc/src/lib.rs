@@ -66,11 +66,12 @@ pub fn run(
     let ep = Endpoint::open(&opts.namespace, "supervisor")?;
     let sensor = ep.topic::<SensorSample>(topics::SENSOR)?;
     let sensor_rx = sensor.receiver(LOOP_BUFFER)?;
-    let reference_rx = ep.topic::<ReferenceSample>(topics::REFERENCE)?.receiver(LOOP_BUFFER)?;
-    let contact_rx =
-        ep.topic::<ControlSample>(topics::control(Slot::Contact))?.receiver(LOOP_BUFFER)?;
-    let backlash_rx =
-        ep.topic::<ControlSample>(topics::control(Slot::Backlash))?.receiver(LOOP_BUFFER)?;
+    let reference = ep.topic::<ReferenceSample>(topics::REFERENCE)?;
+    let reference_rx = reference.receiver(LOOP_BUFFER)?;
+    let contact = ep.topic::<ControlSample>(topics::control(Slot::Contact))?;
+    let contact_rx = contact.receiver(LOOP_BUFFER)?;
+    let backlash = ep.topic::<ControlSample>(topics::control(Slot::Backlash))?;
+    let backlash_rx = backlash.receiver(LOOP_BUFFER)?;
     let cycle_tx = ep.topic::<CycleSample>(topics::CYCLE)?.sender()?;
     let actuator_tx = ep.topic::<ActuatorSample>(topics::ACTUATOR)?.sender()?;
     let events_tx = ep.topic::<EventSample>(topics::EVENTS)?.sender()?;
@@ -95,6 +96,8 @@ pub fn run(
     let mut last_done: Option<(u64, ActuatorSample)> = None;
     let mut ended = false;
     let mut watch = PeerWatch::new();
+    let mut watch_inputs = [PeerWatch::new(), PeerWatch::new(), PeerWatch::new()];
+    let period = cfg.timing.period_s;
     let mut summary = SupervisorSummary::default();
     tracing::info!(namespace = %opts.namespace, contact = %opts.contact_instance, backlash = %opts.backlash_instance, "supervisor running");
     loop {
@@ -104,6 +107,15 @@ pub fn run(
         }
         while let Some(s) = sensor_rx.try_recv()? {
             watch.saw_data();
+            // Every process must run the same configuration: a plant at another period
+            // would silently desynchronise the reference and the discretised laws.
+            let expected = s.tick as f64 * period;
+            if (s.t - expected).abs() > 1e-9 * expected.abs().max(1.0) {
+                return Err(RunError::Runtime(format!(
+                    "supervisor-proc: sensor tick {} has t = {} s but this supervisor runs at timing.period_s = {period} s; give every process the same --config",
+                    s.tick, s.t
+                )));
+            }
             match last_done {
                 Some((t, a)) if s.tick == t => actuator_tx.send(a)?, // the plant asked again
                 Some((t, _)) if s.tick < t => {}
@@ -193,6 +205,24 @@ pub fn run(
                     &detail,
                 ));
             }
+        }
+        let lost = [
+            ("reference", watch_inputs[0].gone(&ep, &reference, now)),
+            ("contact controller", watch_inputs[1].gone(&ep, &contact, now)),
+            ("backlash controller", watch_inputs[2].gone(&ep, &backlash, now)),
+        ];
+        if !ended && let Some((who, _)) = lost.iter().find(|(_, gone)| *gone) {
+            let detail = format!("the {who} is gone");
+            let _ = events_tx.send(EventSample::new(
+                summary.ticks,
+                EventKind::PeerLost,
+                f64::NAN,
+                &detail,
+            ));
+            return Err(RunError::Runtime(format!(
+                "supervisor-proc: {detail} (no publisher left in namespace {:?}); stopping",
+                ep.namespace()
+            )));
         }
         if watch.gone(&ep, &sensor, now) {
             if ended {

@@ -253,3 +253,37 @@ fn a_loop_restarts_cleanly_in_the_namespace_of_a_crashed_one() {
         iceoryx_files(&ns)
     );
 }
+
+#[test]
+fn killing_a_controller_makes_the_supervisor_stop_naming_it() {
+    let ns = namespace("killctl");
+    let dir = scratch("killctl");
+    let cfg = endless_config(&dir);
+    let mut procs = start_loop(&ns, &cfg);
+    std::thread::sleep(Duration::from_millis(1500));
+    let (_, backlash) = procs.remove(1);
+    backlash.signal(libc::SIGKILL);
+    backlash.wait(Duration::from_secs(5));
+    let (_, supervisor) = procs.remove(2);
+    let out = supervisor.wait(Duration::from_secs(10));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(code(&out.status), 1, "{err}");
+    assert!(err.contains("the backlash controller is gone"), "{err}");
+    for (name, p) in procs {
+        let out = p.wait(Duration::from_secs(10));
+        assert_eq!(code(&out.status), 1, "{name}: {}", String::from_utf8_lossy(&out.stderr));
+    }
+    remove_iceoryx_files(&ns);
+}
+
+#[test]
+fn launch_reports_bad_input_with_exit_2_and_a_process_that_fails_at_start() {
+    let ns = namespace("badlaunch");
+    let dir = scratch("badlaunch");
+    let out = run("launch.sh", &mut launch(&ns, &dir, &["--freq", "NaN"]), LONG);
+    assert_eq!(code(&out.status), 2, "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("frequency_hz"));
+    let out = run("launch.sh", &mut launch("bad ns", &dir, &[]), LONG);
+    assert_eq!(code(&out.status), 2);
+    assert!(processes_mentioning(&ns).is_empty());
+}
