@@ -379,7 +379,7 @@ pub fn cleanup_namespace(namespace: &str) -> Result<CleanupReport, IpcError> {
     {
         let ep = Endpoint::open(namespace, "cleanup")?;
         report.dead_removed = ep.cleanup_dead_peers();
-        let own = ep.node.id().clone();
+        let own = *ep.node.id();
         let _ = Node::<Svc>::list(ep.node.config(), |state| {
             if let NodeState::Alive(view) = &state
                 && *view.id() != own

@@ -540,8 +540,7 @@ mod tests {
 
     #[test]
     fn the_mu_exit_applies_only_to_the_papers_deceleration_law() {
-        let mut cfg = Config::default();
-        cfg.laws = crate::config::Compensation::None.laws();
+        let cfg = Config { laws: crate::config::Compensation::None.laws(), ..Config::default() };
         let mut core = SupervisorCore::new(&cfg);
         let reference = ReferenceSample { theta: 1.0, ..ReferenceSample::default() };
         // Positive movement from the negative flank, then into the deceleration window.
