@@ -56,6 +56,18 @@ pub enum Command {
         /// Print the DESIGN §5 metrics as JSON on stdout.
         #[arg(long)]
         json: bool,
+        /// Also plot the run (θr/θl, θd with the ±a band, Tm/Ts, mode) to this PNG.
+        #[arg(long, value_name = "FILE.png")]
+        plot: Option<PathBuf>,
+    },
+    /// Reproduce the paper's Figs. 4–11 as PNGs, with DIR/metrics.json and a comparison table DIR/metrics.md.
+    Figures {
+        /// Output directory.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Base configuration instead of the nominal scenario.
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
     },
     /// Drive the plant open loop with a torque table and write its states.
     ReplayPlant {
@@ -83,6 +95,9 @@ pub enum Command {
         /// Print the design and margins as JSON.
         #[arg(long)]
         json: bool,
+        /// Also write a Bode plot of plant, controller and loop gain to this PNG.
+        #[arg(long, value_name = "FILE.png")]
+        plot: Option<PathBuf>,
     },
     /// Print the resolved run configuration (TOML) of a scenario, for `--config`.
     Scenario {

@@ -2,6 +2,7 @@
 //! parses, starts logging, installs the stop flag and maps the outcome to an exit code.
 
 pub mod cli;
+pub mod figures;
 pub mod plot;
 pub mod record;
 
@@ -20,11 +21,40 @@ use crate::cli::{Cli, Command, ScenarioArgs};
 /// Runs one lashctl command.
 pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
     match cli.command {
-        Command::Sim { scenario, out, json } => {
+        Command::Figures { out, config } => {
+            let base = match config {
+                Some(p) => {
+                    let c = Config::from_file(&p)?;
+                    c.validate()?;
+                    c
+                }
+                None => figures::nominal()?,
+            };
+            figures::write_all(&base, &out)?;
+            eprintln!("figures, metrics.json and metrics.md written to {}", out.display());
+            Ok(())
+        }
+        Command::Sim { scenario, out, json, plot } => {
             let cfg = scenario_config(&scenario)?;
             let result = sim::simulate(&cfg).map_err(|e| RunError::BadInput(e.to_string()))?;
             if let Some(path) = out {
                 write(&path, &trace::to_csv(&result.rows))?;
+            }
+            if let Some(path) = plot {
+                let title = format!(
+                    "{} compensation, sine {} Hz, true a = {} rad (controllers assume {})",
+                    cfg.laws.backlash.name(),
+                    cfg.reference.frequency_hz,
+                    cfg.plant.backlash_rad,
+                    cfg.model.backlash_rad
+                );
+                let meta = plot::TracePlot {
+                    title,
+                    a_nominal_rad: cfg.model.backlash_rad,
+                    a_true_rad: cfg.plant.backlash_rad,
+                };
+                plot::plot_trace(&result.rows, &meta, &path)
+                    .map_err(|e| RunError::Runtime(e.to_string()))?;
             }
             let m = sim::metrics(&cfg, &result.rows);
             if json {
@@ -63,7 +93,7 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             let csv = replay(&cfg, &rows)?;
             write(&out, &csv)
         }
-        Command::Design { config, json } => {
+        Command::Design { config, json, plot } => {
             let cfg = match config {
                 Some(p) => Config::from_file(&p)?,
                 None => Config::default(),
@@ -73,6 +103,21 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             let d = design_contact_controller(&plant, &cfg.contact, cfg.timing.period_s)
                 .map_err(|e| RunError::BadInput(e.to_string()))?;
             let m = margins(&plant, &d);
+            if let Some(path) = plot {
+                let points = lashless::design::bode(
+                    &plant,
+                    &d,
+                    0.1,
+                    std::f64::consts::PI / d.period_s,
+                    2000,
+                );
+                let title = format!(
+                    "contact controller: Bode design on eq. (7), Tustin at {} ms",
+                    d.period_s * 1e3
+                );
+                plot::plot_bode(&points, &m, &title, &path)
+                    .map_err(|e| RunError::Runtime(e.to_string()))?;
+            }
             if json {
                 let v = serde_json::json!({
                     "crossover_rad_s": m.crossover_rad_s,

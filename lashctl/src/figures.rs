@@ -1,0 +1,274 @@
+//! `lashctl figures`: the paper's figure set (DESIGN §5: Figs. 4–11) as PNGs, with the
+//! metrics of every figure and a table that compares `none`, `pi-p` and `paper` on
+//! every scenario.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use lashless::config::{Compensation, Config, Overrides, scenario};
+use lashless::metrics::Metrics;
+use lashless::runtime::RunError;
+use lashless::sim;
+use lashless::trace::TraceRow;
+use serde::Serialize;
+
+use crate::plot::{TracePlot, plot_trace};
+
+/// One figure of the paper and how we reproduce it.
+#[derive(Debug, Clone, Copy)]
+pub struct Figure {
+    /// File stem, e.g. `fig04`.
+    pub id: &'static str,
+    /// What the paper's figure shows.
+    pub caption: &'static str,
+    /// The scenario overrides.
+    pub compensation: Compensation,
+    /// True half gap, rad.
+    pub backlash_rad: Option<f64>,
+    /// Reference frequency, Hz.
+    pub frequency_hz: Option<f64>,
+    /// Run length, s.
+    pub duration_s: Option<f64>,
+    /// Plot only [from, to) s (a zoom on one reversal), or the whole run.
+    pub window_s: Option<(f64, f64)>,
+}
+
+/// The paper's set, in order. Fig. 6 is the run of Fig. 4 zoomed on one reversal in the
+/// steady window, where the paper compares it with Fig. 5.
+pub const FIGURES: [Figure; 8] = [
+    fig(
+        "fig04",
+        "Fig. 4: sine 0.16 Hz, paper compensation",
+        Compensation::Paper,
+        None,
+        None,
+        None,
+        None,
+    ),
+    fig(
+        "fig05",
+        "Fig. 5: sine 0.16 Hz, without compensation",
+        Compensation::None,
+        None,
+        None,
+        None,
+        None,
+    ),
+    fig(
+        "fig06",
+        "Fig. 6: sine 0.16 Hz, paper compensation, one reversal",
+        Compensation::Paper,
+        None,
+        None,
+        None,
+        Some((7.3, 8.8)),
+    ),
+    fig(
+        "fig07",
+        "Fig. 7: true backlash 0.08 rad (controllers assume 0.1)",
+        Compensation::Paper,
+        Some(0.08),
+        None,
+        None,
+        None,
+    ),
+    fig(
+        "fig08",
+        "Fig. 8: true backlash 0.12 rad (controllers assume 0.1)",
+        Compensation::Paper,
+        Some(0.12),
+        None,
+        None,
+        None,
+    ),
+    fig(
+        "fig09",
+        "Fig. 9: sine 1 Hz, paper compensation",
+        Compensation::Paper,
+        None,
+        Some(1.0),
+        Some(3.0),
+        None,
+    ),
+    fig(
+        "fig10",
+        "Fig. 10: sine 5 Hz, paper compensation",
+        Compensation::Paper,
+        None,
+        Some(5.0),
+        Some(3.0),
+        None,
+    ),
+    fig(
+        "fig11",
+        "Fig. 11: sine 10 Hz, paper compensation",
+        Compensation::Paper,
+        None,
+        Some(10.0),
+        Some(3.0),
+        None,
+    ),
+];
+
+const fn fig(
+    id: &'static str,
+    caption: &'static str,
+    compensation: Compensation,
+    backlash_rad: Option<f64>,
+    frequency_hz: Option<f64>,
+    duration_s: Option<f64>,
+    window_s: Option<(f64, f64)>,
+) -> Figure {
+    Figure { id, caption, compensation, backlash_rad, frequency_hz, duration_s, window_s }
+}
+
+/// The scenarios of the comparison table: (name, backlash, frequency, duration).
+const TABLE: [(&str, Option<f64>, Option<f64>, Option<f64>); 6] = [
+    ("nominal (0.16 Hz, a = 0.1)", None, None, None),
+    ("backlash 0.08", Some(0.08), None, None),
+    ("backlash 0.12", Some(0.12), None, None),
+    ("1 Hz, 3 s", None, Some(1.0), Some(3.0)),
+    ("5 Hz, 3 s", None, Some(5.0), Some(3.0)),
+    ("10 Hz, 3 s", None, Some(10.0), Some(3.0)),
+];
+
+fn config(base: &Config, o: &Overrides) -> Result<Config, RunError> {
+    let mut cfg = base.clone();
+    o.apply(&mut cfg);
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+fn run(cfg: &Config) -> Result<(Vec<TraceRow>, Metrics), RunError> {
+    let out = sim::simulate(cfg).map_err(|e| RunError::BadInput(e.to_string()))?;
+    let m = sim::metrics(cfg, &out.rows);
+    Ok((out.rows, m))
+}
+
+#[derive(Debug, Serialize)]
+struct FigureRecord<'a> {
+    id: &'a str,
+    caption: &'a str,
+    file: String,
+    compensation: &'a str,
+    true_backlash_rad: f64,
+    frequency_hz: f64,
+    duration_s: f64,
+    metrics: Metrics,
+}
+
+#[derive(Debug, Serialize)]
+struct TableRecord<'a> {
+    scenario: &'a str,
+    compensation: &'a str,
+    metrics: Metrics,
+}
+
+fn compensation_name(c: Compensation) -> &'static str {
+    match c {
+        Compensation::None => "none",
+        Compensation::Paper => "paper",
+        Compensation::PiP => "pi-p",
+    }
+}
+
+/// Writes `DIR/figNN.png` for Figs. 4–11, `DIR/metrics.json` and `DIR/metrics.md`,
+/// starting from `base` (the nominal scenario unless `--config` says otherwise).
+/// Progress goes to stderr.
+pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| RunError::Runtime(format!("cannot create {}: {e}", dir.display())))?;
+    let total = FIGURES.len() + TABLE.len() * 3;
+    let mut done = 0;
+    let mut progress = |what: &str| {
+        done += 1;
+        eprintln!("[{done:>2}/{total}] {what}");
+    };
+    let mut figures = Vec::new();
+    for f in FIGURES {
+        let o = Overrides {
+            compensation: Some(f.compensation),
+            backlash_rad: f.backlash_rad,
+            frequency_hz: f.frequency_hz,
+            duration_s: f.duration_s,
+            ..Overrides::default()
+        };
+        let cfg = config(base, &o)?;
+        let (rows, metrics) = run(&cfg)?;
+        let shown: Vec<TraceRow> = match f.window_s {
+            Some((a, b)) => rows.iter().copied().filter(|r| r.t >= a && r.t < b).collect(),
+            None => rows,
+        };
+        let file = format!("{}.png", f.id);
+        let meta = TracePlot {
+            title: f.caption.to_string(),
+            a_nominal_rad: cfg.model.backlash_rad,
+            a_true_rad: cfg.plant.backlash_rad,
+        };
+        plot_trace(&shown, &meta, &dir.join(&file))
+            .map_err(|e| RunError::Runtime(e.to_string()))?;
+        progress(&format!("{file}  {}", f.caption));
+        figures.push(FigureRecord {
+            id: f.id,
+            caption: f.caption,
+            file,
+            compensation: compensation_name(f.compensation),
+            true_backlash_rad: cfg.plant.backlash_rad,
+            frequency_hz: cfg.reference.frequency_hz,
+            duration_s: cfg.timing.duration_s,
+            metrics,
+        });
+    }
+    let mut table = Vec::new();
+    for (name, backlash_rad, frequency_hz, duration_s) in TABLE {
+        for c in [Compensation::None, Compensation::PiP, Compensation::Paper] {
+            let o = Overrides {
+                compensation: Some(c),
+                backlash_rad,
+                frequency_hz,
+                duration_s,
+                ..Overrides::default()
+            };
+            let (_, metrics) = run(&config(base, &o)?)?;
+            progress(&format!("table: {name}, {}", compensation_name(c)));
+            table.push(TableRecord { scenario: name, compensation: compensation_name(c), metrics });
+        }
+    }
+    let json = serde_json::json!({ "figures": figures, "comparison": table });
+    let text = serde_json::to_string_pretty(&json).map_err(|e| RunError::Runtime(e.to_string()))?;
+    write(&dir.join("metrics.json"), &(text + "\n"))?;
+    write(&dir.join("metrics.md"), &markdown(&table))?;
+    Ok(())
+}
+
+fn write(path: &Path, text: &str) -> Result<(), RunError> {
+    std::fs::write(path, text)
+        .map_err(|e| RunError::Runtime(format!("cannot write {}: {e}", path.display())))
+}
+
+fn markdown(table: &[TableRecord<'_>]) -> String {
+    let mut s = String::from(
+        "| scenario | compensation | rms error (rad) | max error (rad) | impacts | mean impact speed (rad/s) | max impact speed (rad/s) | torque variation (N·m/tick) |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in table {
+        let m = &r.metrics;
+        let _ = writeln!(
+            s,
+            "| {} | `{}` | {:.3e} | {:.3e} | {} | {:.3e} | {:.3e} | {:.3e} |",
+            r.scenario,
+            r.compensation,
+            m.rms_error,
+            m.max_error,
+            m.impacts,
+            m.mean_impact_velocity,
+            m.max_impact_velocity,
+            m.torque_variation
+        );
+    }
+    s
+}
+
+/// The standard scenario as the base of the figure set.
+pub fn nominal() -> Result<Config, RunError> {
+    Ok(scenario("nominal")?)
+}
