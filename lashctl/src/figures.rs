@@ -122,8 +122,11 @@ const fn fig(
     Figure { id, caption, compensation, backlash_rad, frequency_hz, duration_s, window_s }
 }
 
-/// The scenarios of the comparison table: (name, backlash, frequency, duration).
-const TABLE: [(&str, Option<f64>, Option<f64>, Option<f64>); 6] = [
+/// A row group of the comparison table: (name, true backlash, frequency, duration).
+type TableScenario = (&'static str, Option<f64>, Option<f64>, Option<f64>);
+
+/// The scenarios of the comparison table.
+const TABLE: [TableScenario; 6] = [
     ("nominal (0.16 Hz, a = 0.1)", None, None, None),
     ("backlash 0.08", Some(0.08), None, None),
     ("backlash 0.12", Some(0.12), None, None),
