@@ -327,6 +327,10 @@ pub enum DirectionSignal {
     /// (e ≈ −θr/|L|), so its sign no longer tells which tooth flank must carry the load;
     /// the demanded torque does.
     Demand,
+    /// The sign of the shaft torque the load needs to follow θr: the rigid-body
+    /// feedforward Jl·θ̈r + cl·θ̇r plus a load-side PD correction
+    /// Jl·(ωb²·e + 2ωb·(θ̇r − ω̂l)) with ωb = `direction_bandwidth_rad_s`.
+    Load,
 }
 
 /// `[supervisor]`: mode estimation (§3.4), switching and safety.
@@ -343,11 +347,16 @@ pub struct SupervisorSection {
     pub torque_limit_nm: f64,
     /// Direction indicator for eqs. (17)–(23).
     pub direction_signal: DirectionSignal,
-    /// Hysteresis on the direction indicator (rad for `error`, N·m for `demand`).
-    /// 0.2 N·m is about half the steady torque a 0.16 Hz, 1 rad sine needs at peak speed
-    /// (cl·ω ≈ 0.5 N·m): small braking demands after a landing then do not send the
-    /// motor back through the gap, which otherwise sustains a gap-crossing limit cycle.
+    /// Hysteresis on the direction indicator (rad for `error`, N·m for `demand`/`load`).
+    /// 0.05 N·m is a tenth of the load friction torque at the nominal peak speed
+    /// (cl·ω ≈ 0.5 N·m): it ignores numerical dither around zero demand but is far below
+    /// the demand swing of a real reversal.
     pub direction_hysteresis: f64,
+    /// ωb of the `load` direction signal, rad/s. 10 rad/s, a third of the contact
+    /// crossover: the indicator follows what the reference asks of the load, not the
+    /// contact loop's own transients at ωc, which would otherwise flip it after every
+    /// landing.
+    pub direction_bandwidth_rad_s: f64,
     /// First-order low-pass cutoff on the encoder-difference speed estimate, Hz; 0 = raw
     /// backward difference.
     pub velocity_filter_hz: f64,
@@ -360,8 +369,9 @@ impl Default for SupervisorSection {
             gamma: 0.5,
             mu_nm: 0.5,
             torque_limit_nm: 100.0,
-            direction_signal: DirectionSignal::Demand,
-            direction_hysteresis: 0.2,
+            direction_signal: DirectionSignal::Load,
+            direction_hysteresis: 0.05,
+            direction_bandwidth_rad_s: 10.0,
             velocity_filter_hz: 0.0,
         }
     }

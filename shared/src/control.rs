@@ -70,12 +70,44 @@ impl Compensator {
     }
 }
 
+/// The rigid-body inverse of the drive in contact: with the teeth engaged the two
+/// masses move together, so following θr takes Tm ≈ (Jm+Jl)·θ̈r + (cm+cl)·θ̇r. Fed
+/// forward, it gives the contact controller the torque a reversal needs at once — the
+/// integrator no longer has to unwind the friction torque of the previous direction,
+/// which otherwise keeps demanding the old flank after a landing and sends the motor
+/// back through the gap.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Feedforward {
+    inertia: f64,
+    friction: f64,
+}
+
+impl Feedforward {
+    /// From the nominal model.
+    pub fn new(p: &crate::params::PlantParams) -> Self {
+        Self { inertia: p.jm + p.jl, friction: p.cm + p.cl }
+    }
+
+    /// The feedforward torque for the reference of `cycle`, N·m.
+    pub fn torque(&self, cycle: &CycleSample) -> f64 {
+        self.inertia * cycle.dd_theta_r + self.friction * cycle.d_theta_r
+    }
+}
+
 /// A law in a slot.
 #[derive(Debug, Clone)]
 pub enum Law {
     /// Contact slot, §3.2: the Bode-designed controller on e, always running (so that
-    /// eq. (11)'s U2 = k2·Ul has a live Ul inside the gap too).
-    Linear(LinearController),
+    /// eq. (11)'s U2 = k2·Ul has a live Ul inside the gap too), plus the reference
+    /// feedforward when configured.
+    Linear {
+        /// The feedback part.
+        c: LinearController,
+        /// The rigid-body feedforward, if enabled.
+        feedforward: Option<Feedforward>,
+        /// Follow the applied torque during deceleration.
+        bumpless: bool,
+    },
     /// Contact slot of the `pi-p` baseline: the same controller, integrator frozen
     /// outside contact.
     PiPContact(LinearController),
@@ -110,6 +142,7 @@ pub struct Controller {
     kind: LawKind,
     instance: [u8; NAME_LEN],
     law: Law,
+    last_ff: f64,
 }
 
 impl Controller {
@@ -125,7 +158,7 @@ impl Controller {
             design_contact_controller(&cfg.model_params(), &cfg.contact, cfg.timing.period_s)
                 .map_err(|e| ConfigureError::Design(e.to_string()))?;
         let law = Self::law(&design, cfg, slot, kind)?;
-        Ok(Self { slot, kind, instance: encode_name(instance), law })
+        Ok(Self { slot, kind, instance: encode_name(instance), law, last_ff: 0.0 })
     }
 
     fn law(
@@ -136,7 +169,11 @@ impl Controller {
     ) -> Result<Law, LawSlotError> {
         let lin = || LinearController::new(design);
         Ok(match (slot, kind) {
-            (Slot::Contact, LawKind::Linear) => Law::Linear(lin()),
+            (Slot::Contact, LawKind::Linear) => Law::Linear {
+                c: lin(),
+                feedforward: cfg.contact.feedforward.then(|| Feedforward::new(&cfg.model_params())),
+                bumpless: cfg.contact.bumpless_return,
+            },
             (Slot::Contact, LawKind::PiP) => Law::PiPContact(lin()),
             (Slot::Backlash, LawKind::Paper) => {
                 Law::Paper(Compensator::new(cfg.compensator, cfg.timing.period_s))
@@ -161,7 +198,21 @@ impl Controller {
     pub fn update(&mut self, cycle: &CycleSample) -> ControlSample {
         let in_contact = cycle.mode == ModeCode::Contact as u8;
         let out = match &mut self.law {
-            Law::Linear(c) => LawOutput { u: c.update(cycle.error), contact_gain: 0.0 },
+            Law::Linear { c, feedforward, bumpless } => {
+                let ff = feedforward.map_or(0.0, |f| f.torque(cycle));
+                // Bumpless return: while the compensator decelerates the motor (eq. 13) the
+                // contact controller follows the torque actually applied, so that when the
+                // supervisor hands back to it (eq. 25) it continues from U− instead of
+                // slamming the motor into the flank with the error it saw in the gap.
+                if *bumpless
+                    && cycle.mode == ModeCode::Decelerate as u8
+                    && (cycle.applied_prev - (c.last_output() + self.last_ff)).abs() > 1e-12
+                {
+                    c.start_at(cycle.applied_prev - ff, cycle.error);
+                }
+                self.last_ff = ff;
+                LawOutput { u: c.update(cycle.error) + ff, contact_gain: 0.0 }
+            }
             Law::PiPContact(c) => {
                 let u = if in_contact {
                     c.update(cycle.error)
@@ -191,7 +242,7 @@ impl Controller {
     pub fn snapshot(&self) -> [f64; STATE_LEN] {
         let mut out = [0.0; STATE_LEN];
         match &self.law {
-            Law::Linear(c) | Law::PiPContact(c) => {
+            Law::Linear { c, .. } | Law::PiPContact(c) => {
                 out[..SNAPSHOT_LEN].copy_from_slice(&c.snapshot())
             }
             Law::Paper(c) => out[0] = c.previous_e_omega.unwrap_or(f64::NAN),
@@ -203,7 +254,7 @@ impl Controller {
     /// Takes over another instance's state (same law) for a bumpless switch.
     pub fn restore(&mut self, state: &[f64; STATE_LEN]) {
         match &mut self.law {
-            Law::Linear(c) | Law::PiPContact(c) => {
+            Law::Linear { c, .. } | Law::PiPContact(c) => {
                 let mut s = [0.0; SNAPSHOT_LEN];
                 s.copy_from_slice(&state[..SNAPSHOT_LEN]);
                 c.restore(&s);

@@ -181,6 +181,12 @@ pub struct ContactDesignSpec {
     /// Low-pass pole as a multiple of the contact resonance ωn (pole at `ratio·ωn`);
     /// 0 = no low-pass.
     pub lowpass_ratio: f64,
+    /// Add the rigid-body reference feedforward (Jm+Jl)·θ̈r + (cm+cl)·θ̇r to the
+    /// feedback (a two-degree-of-freedom design; not part of the loop gain).
+    pub feedforward: bool,
+    /// During the compensator's deceleration (eq. 13) follow the applied torque, so the
+    /// return to this controller (eq. 25) is bumpless.
+    pub bumpless_return: bool,
 }
 
 impl Default for ContactDesignSpec {
@@ -214,6 +220,8 @@ impl Default for ContactDesignSpec {
             notch_zeta_zero: 0.05,
             notch_zeta_pole: 0.7,
             lowpass_ratio: 3.0,
+            feedforward: true,
+            bumpless_return: true,
         }
     }
 }
@@ -883,6 +891,11 @@ impl FirstOrder {
         let y = self.b0 * x + s;
         (y, self.b1 * x - self.a1 * y)
     }
+
+    /// The state of the section after a long constant input `v` (output `v`: unit DC gain).
+    fn steady(&self, v: f64) -> f64 {
+        (self.b1 - self.a1) * v
+    }
 }
 
 /// Biquad `(b0 + b1 z⁻¹ + b2 z⁻²)/(1 + a1 z⁻¹ + a2 z⁻²)`, transposed direct form II.
@@ -930,6 +943,12 @@ impl Biquad {
     fn step(&self, x: f64, s1: f64, s2: f64) -> (f64, f64, f64) {
         let y = self.b0 * x + s1;
         (y, self.b1 * x - self.a1 * y + s2, self.b2 * x - self.a2 * y)
+    }
+
+    /// The states after a long constant input `v` (output `v`: unit DC gain).
+    fn steady(&self, v: f64) -> (f64, f64) {
+        let s2 = (self.b2 - self.a2) * v;
+        ((self.b1 - self.a1) * v + s2, s2)
     }
 }
 
@@ -1122,6 +1141,43 @@ impl LinearController {
         self.last = f(s[5]);
     }
 
+    /// Bumpless start: puts the controller in the steady state in which it outputs
+    /// `torque_nm` for a constant `error_rad`, so its next [`update`](Self::update) with
+    /// that error returns `torque_nm` (up to rounding). This is how a controller takes
+    /// over from another law without a torque step.
+    pub fn start_at(&mut self, torque_nm: f64, error_rad: f64) {
+        if !(torque_nm.is_finite() && error_rad.is_finite()) {
+            return;
+        }
+        let s = &self.sections;
+        let x = s.k * error_rad;
+        // Chain input x + yi = T with yi = g·x + integ on the next tick.
+        self.integ = torque_nm - x - s.g_int * x;
+        self.lead = s.lead.steady(torque_nm);
+        let (n1, n2) = s.notch.steady(torque_nm);
+        self.notch = [n1, n2];
+        self.lowpass = s.lowpass.steady(torque_nm);
+        self.last = torque_nm;
+    }
+
+    /// The last output, N·m.
+    pub fn last_output(&self) -> f64 {
+        self.last
+    }
+
+    /// The PI integrator's state: its contribution to the steady output, N·m (the lead,
+    /// notch and low-pass all have unit DC gain).
+    pub fn integrator(&self) -> f64 {
+        self.integ
+    }
+
+    /// Sets the PI integrator's state (non-finite values are ignored).
+    pub fn set_integrator(&mut self, value: f64) {
+        if value.is_finite() {
+            self.integ = value;
+        }
+    }
+
     /// Clears every state (as after [`new`](Self::new)).
     pub fn reset(&mut self) {
         self.integ = 0.0;
@@ -1129,6 +1185,27 @@ impl LinearController {
         self.notch = [0.0; 2];
         self.lowpass = 0.0;
         self.last = 0.0;
+    }
+}
+
+#[cfg(test)]
+mod start_at_tests {
+    use super::*;
+
+    #[test]
+    fn start_at_makes_the_next_output_the_requested_torque() {
+        let p = PlantParams::default();
+        let d = design_contact_controller(&p, &ContactDesignSpec::default(), 0.001).unwrap();
+        let mut c = LinearController::new(&d);
+        for k in 0..200 {
+            c.update(0.01 * (k as f64 * 0.05).sin());
+        }
+        c.start_at(-2.5, 0.004);
+        let u = c.update(0.004);
+        assert!((u + 2.5).abs() < 1e-9, "{u}");
+        // and it stays there while the error stays (steady state), drifting only by the integral
+        let u2 = c.update(0.004);
+        assert!((u2 - u).abs() < 0.05, "{u2}");
     }
 }
 

@@ -5,9 +5,10 @@
 //!
 //! How this project reads the paper where it is vague:
 //! - The direction of movement is the sign of an *indicator*: the paper's e = θr − θl,
-//!   or (default, see [`DirectionSignal::Demand`]) the contact controller's torque
-//!   demand. A hysteresis band keeps the last direction until the indicator clearly
-//!   crosses zero. With zero hysteresis and `error`, e ≥ 0 means positive as in (17).
+//!   the contact controller's torque demand, or (default, [`DirectionSignal::Load`]) the
+//!   shaft torque the load needs to follow θr. A hysteresis band keeps the last direction
+//!   until the indicator clearly crosses zero. With zero hysteresis and `error`, e ≥ 0
+//!   means positive as in (17).
 //! - Eqs. (20)–(23) decide *entry* into backlash mode from contact. Once inside,
 //!   (24)–(27) govern; a reversed direction mid-gap starts a new episode (if the gap to
 //!   the new flank exceeds β) or returns to contact (if that flank is already reached).
@@ -223,6 +224,8 @@ pub struct SupervisorCore {
     /// Last finite (θm, θl, θr), held when a peer sends a non-finite value.
     last_good: (f64, f64, f64),
     rejected_input: bool,
+    load_inertia: f64,
+    load_friction: f64,
 }
 
 impl SupervisorCore {
@@ -250,6 +253,8 @@ impl SupervisorCore {
             reported_mode: ModeCode::Contact,
             last_good: (0.0, 0.0, 0.0),
             rejected_input: false,
+            load_inertia: cfg.plant.inertia_load_kgm2,
+            load_friction: cfg.plant.friction_load_nms_per_rad,
         }
     }
 
@@ -280,6 +285,14 @@ impl SupervisorCore {
         let indicator = match self.settings.direction_signal {
             DirectionSignal::Error => error,
             DirectionSignal::Demand => self.contact_prev,
+            DirectionSignal::Load => {
+                let (jl, cl) = (self.load_inertia, self.load_friction);
+                let wb = self.settings.direction_bandwidth_rad_s;
+                let (d, dd) = (reference.d_theta, reference.dd_theta);
+                let (d, dd) =
+                    (if d.is_finite() { d } else { 0.0 }, if dd.is_finite() { dd } else { 0.0 });
+                jl * dd + cl * d + jl * (wb * wb * error + 2.0 * wb * (d - omega_l_hat))
+            }
         };
         let mode = self.machine.observe(indicator, theta_d, theta_m, theta_m_prev);
         let (entry_theta_m, entry_theta_m_prev, entry_gap) = match mode {
@@ -291,6 +304,8 @@ impl SupervisorCore {
             t: sensor.t,
             theta_r,
             delta_theta_r,
+            d_theta_r: if reference.d_theta.is_finite() { reference.d_theta } else { 0.0 },
+            dd_theta_r: if reference.dd_theta.is_finite() { reference.dd_theta } else { 0.0 },
             theta_m,
             theta_l,
             omega_m_hat,

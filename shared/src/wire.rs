@@ -138,6 +138,10 @@ pub struct CycleSample {
     pub theta_r: f64,
     /// Δθr = θr(k) − θr(k−1), rad (eq. 15).
     pub delta_theta_r: f64,
+    /// θ̇r(k), rad/s (0 where the signal has no derivative).
+    pub d_theta_r: f64,
+    /// θ̈r(k), rad/s².
+    pub dd_theta_r: f64,
     /// Encoder θm(k), rad.
     pub theta_m: f64,
     /// Encoder θl(k), rad.
@@ -330,7 +334,7 @@ impl EventSample {
 
 const _: () = assert!(std::mem::size_of::<SensorSample>() == 80);
 const _: () = assert!(std::mem::size_of::<ReferenceSample>() == 48);
-const _: () = assert!(std::mem::size_of::<CycleSample>() == 128);
+const _: () = assert!(std::mem::size_of::<CycleSample>() == 144);
 const _: () = assert!(std::mem::size_of::<ControlSample>() == 128);
 const _: () = assert!(std::mem::size_of::<ActuatorSample>() == 88);
 const _: () = assert!(std::mem::size_of::<EventSample>() == 120);
