@@ -275,3 +275,36 @@ fn markdown(table: &[TableRecord<'_>]) -> String {
 pub fn nominal() -> Result<Config, RunError> {
     Ok(scenario("nominal")?)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn figures_writes_every_promised_file_and_the_pngs_decode() {
+        let dir = std::env::temp_dir().join(format!("lashless-figures-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        write_all(&nominal().unwrap(), &dir).unwrap();
+        for f in FIGURES {
+            let path = dir.join(format!("{}.png", f.id));
+            let decoder =
+                png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&path).unwrap()));
+            let reader = decoder.read_info().unwrap();
+            assert_eq!(
+                (reader.info().width, reader.info().height),
+                crate::plot::TRACE_SIZE,
+                "{}",
+                path.display()
+            );
+        }
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap())
+                .unwrap();
+        assert_eq!(json["figures"].as_array().unwrap().len(), FIGURES.len());
+        assert_eq!(json["comparison"].as_array().unwrap().len(), TABLE.len() * 3);
+        assert!(json["figures"][0]["metrics"]["mean_impact_velocity"].is_number());
+        let md = std::fs::read_to_string(dir.join("metrics.md")).unwrap();
+        assert_eq!(md.lines().count(), 2 + TABLE.len() * 3);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -306,13 +306,51 @@ pub struct CompensatorGains {
     pub k5: f64,
 }
 
+impl CompensatorGains {
+    /// The gains derived from the drive's physics (Jm the motor inertia, Jl the load
+    /// inertia, a the nominal half gap, Ts the period), with the reasoning of each:
+    ///
+    /// * Acceleration, eq. (9). With the load decoupled the motor sees only Jm, and the
+    ///   gap term U3 = k3·g makes Jm·g″ = −k3·g a spring of ω3 = √(k3/Jm). k3 = 100 N·m/rad
+    ///   gives ω3 = 26.7 rad/s: the first half of a full 2a = 0.2 rad gap is crossed in
+    ///   acos(γ)/ω3 ≈ 39 ms with a peak torque k3·2a = 20 N·m, a fifth of the limit.
+    /// * k1 = √(k3·Jm)/Ts ≈ 3742: U1 = k1(θm − θ′m) = k1·Ts·ω0 removes the entry speed ω0
+    ///   (eq. 10) on the same time scale 1/ω3, so neither term dominates the other.
+    /// * k2 = Jm/(Jm + Jl) ≈ 0.467 (eq. 11): in the gap the contact controller's torque
+    ///   drives Jm alone instead of Jm + Jl; scaling it by the inertia ratio gives the motor
+    ///   the acceleration the contact controller asked of the whole drive.
+    /// * Deceleration, eq. (13): with the load coasting, g = a − d·θd obeys
+    ///   Jm·g″ + kp4·g′ + k5·g = 0 (DESIGN §4). ζ = 1 lands without overshooting into the
+    ///   flank as long as the closing speed at the switch, v0, is below ωn·g0; the
+    ///   acceleration phase delivers v0 = ω3·√(s² − (γs)²) ≈ 4.6 rad/s at g0 = γs = 0.1 rad,
+    ///   so ωn = 60 rad/s (≥ v0/g0 = 46 with 30 % margin): k5 = Jm·ωn² = 504 N·m/rad,
+    ///   kp = 2ζ·ωn·Jm = 16.8 N·m·s/rad.
+    /// * kd4 = 0: ėω is a second difference of encoder angles (noise × 1/Ts²), and it only
+    ///   adds kd4 to the apparent inertia of the oscillator above, which ωn and ζ already set.
+    /// * α = 50 1/rad (eq. 15): kp4 stays ≥ 95 % of kp for reference steps up to 1 mrad per
+    ///   tick (the nominal 0.16 Hz, 1 rad sine peaks at 1.0 mrad), halves at 14 mrad
+    ///   (≈ 2.2 Hz at 1 rad), and is below 5 % at the 10 Hz of Fig. 11, where a braking
+    ///   term built for slow reversals would reverse the motor.
+    pub fn derived(jm: f64, jl: f64, period_s: f64) -> Self {
+        let k3 = 100.0;
+        let omega_n = 60.0;
+        Self {
+            k1: (k3 * jm).sqrt() / period_s,
+            k2: jm / (jm + jl),
+            k3,
+            kp: 2.0 * omega_n * jm,
+            kd4: 0.0,
+            alpha: 50.0,
+            k5: jm * omega_n * omega_n,
+        }
+    }
+}
+
 impl Default for CompensatorGains {
-    /// Placeholder physics-based values: the deceleration pair (kp, k5) makes
-    /// Jm·g″ + kp·g′ + k5·g = 0 a damped oscillator with ωn = 60 rad/s, ζ = 1 (DESIGN §4):
-    /// k5 = Jm·ωn² ≈ 504, kp = 2ζωn·Jm ≈ 16.8. k3 = 100 pushes 14 N·m into the motor at a
-    /// full 0.2 rad gap; k1 = Jm/(τ·Ts) with τ = 20 ms cancels the entry speed in ~τ.
+    /// [`CompensatorGains::derived`] for eq. (28) at 1 ms, rounded to the figures quoted
+    /// in its documentation.
     fn default() -> Self {
-        Self { k1: 7000.0, k2: 0.3, k3: 100.0, kp: 16.8, kd4: 0.0, alpha: 50.0, k5: 504.0 }
+        Self { k1: 3742.0, k2: 0.467, k3: 100.0, kp: 16.8, kd4: 0.0, alpha: 50.0, k5: 504.0 }
     }
 }
 
@@ -334,6 +372,17 @@ pub enum DirectionSignal {
 }
 
 /// `[supervisor]`: mode estimation (§3.4), switching and safety.
+///
+/// * β = 0.01 rad (eqs. 20–23): 2.5× the tooth compression under the largest
+///   compensator torque (k3·2a/k = 4 mrad) and above the micro-gaps of a landing's
+///   bounces, yet a tenth of a, so real reversals are never mistaken for jitter.
+/// * γ = 0.5 (eqs. 24/26): accelerate over the first half of the gap and brake over the
+///   second, the split for which the ζ = 1 landing of the compensator gains has its 30 %
+///   margin.
+/// * μ = 0.5 N·m (eqs. 25/27): near the flank U− ≈ k5·g, so the compensator hands over
+///   once the motor is within μ/k5 ≈ 1 mrad of where it expects the flank; the contact
+///   controller then continues bumplessly from U−. A larger μ (to catch a smaller true
+///   gap) hands over early and costs more at the nominal gap than it gains.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SupervisorSection {
@@ -757,5 +806,43 @@ impl CommonArgs {
             Some(p) => Config::from_file(p),
             None => Ok(Config::default()),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_gains_are_the_derived_ones_rounded() {
+        let p = PlantParams::default();
+        let d = CompensatorGains::derived(p.jm, p.jl, 0.001);
+        let r = CompensatorGains::default();
+        for (x, y) in [
+            (d.k1, r.k1),
+            (d.k2, r.k2),
+            (d.k3, r.k3),
+            (d.kp, r.kp),
+            (d.kd4, r.kd4),
+            (d.alpha, r.alpha),
+            (d.k5, r.k5),
+        ] {
+            assert!((x - y).abs() <= 1e-3 * x.abs().max(1.0), "derived {x} vs default {y}");
+        }
+    }
+
+    #[test]
+    fn the_commented_default_config_file_is_the_default_configuration() {
+        let text = include_str!("../../config/default.toml");
+        let cfg = Config::from_toml(text, "config/default.toml").unwrap();
+        assert_eq!(cfg, Config::default());
+    }
+
+    #[test]
+    fn a_resolved_configuration_round_trips_through_toml_exactly() {
+        let mut cfg = Config::default();
+        cfg.reference.frequency_hz = 0.1 + 0.2;
+        let back = Config::from_toml(&cfg.to_toml(), "x").unwrap();
+        assert_eq!(back, cfg);
     }
 }

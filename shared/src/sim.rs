@@ -119,3 +119,67 @@ pub fn metrics(cfg: &Config, rows: &[TraceRow]) -> Metrics {
     let records: Vec<_> = rows.iter().map(TraceRow::record).collect();
     compute(&records, &metrics_spec(cfg))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{Compensation, Overrides, scenario};
+    use crate::wire::ModeCode;
+
+    fn run(c: Compensation) -> (Vec<TraceRow>, Metrics) {
+        let mut cfg = scenario("nominal").unwrap();
+        Overrides { compensation: Some(c), ..Overrides::default() }.apply(&mut cfg);
+        let out = simulate(&cfg).unwrap();
+        let m = metrics(&cfg, &out.rows);
+        (out.rows, m)
+    }
+
+    /// The targets on the standard scenario (0.16 Hz, true backlash 0.1): the
+    /// paper's strategy against the same contact controller without compensation, and
+    /// against the PI/P switching of the paper's reference [3].
+    #[test]
+    fn on_the_nominal_scenario_paper_beats_none_and_pi_p() {
+        let (_, none) = run(Compensation::None);
+        let (_, pip) = run(Compensation::PiP);
+        let (_, paper) = run(Compensation::Paper);
+        assert!(
+            paper.mean_impact_velocity * 20.0 <= none.mean_impact_velocity,
+            "impact velocity: paper {} vs none {}",
+            paper.mean_impact_velocity,
+            none.mean_impact_velocity
+        );
+        assert!(
+            paper.rms_error * 4.0 <= none.rms_error,
+            "rms: paper {} vs none {}",
+            paper.rms_error,
+            none.rms_error
+        );
+        assert!(paper.mean_impact_velocity < pip.mean_impact_velocity);
+    }
+
+    /// Regression pin for the tuning: in the steady window (one period of the 0.16 Hz
+    /// sine, two reversals) the supervisor crosses the gap exactly once per reversal. The
+    /// bounce cycles this replaced came from the contact controller slamming the motor
+    /// into the flank after eq. (25) and from an integrator-driven direction indicator.
+    #[test]
+    fn the_nominal_run_crosses_the_gap_once_per_reversal() {
+        let (rows, _) = run(Compensation::Paper);
+        let episodes = rows
+            .windows(2)
+            .filter(|w| {
+                w[0].t >= 6.25
+                    && w[0].mode == ModeCode::Contact as u8
+                    && w[1].mode == ModeCode::Accelerate as u8
+            })
+            .count();
+        assert_eq!(episodes, 2);
+    }
+
+    #[test]
+    fn simulation_is_deterministic() {
+        let (a, _) = run(Compensation::Paper);
+        let (b, _) = run(Compensation::Paper);
+        assert!(a.iter().zip(&b).all(|(x, y)| x.theta_l.to_bits() == y.theta_l.to_bits()
+            && x.torque.to_bits() == y.torque.to_bits()));
+    }
+}
