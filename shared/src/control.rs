@@ -80,17 +80,22 @@ impl Compensator {
 pub struct Feedforward {
     inertia: f64,
     friction: f64,
+    limit: f64,
 }
 
 impl Feedforward {
-    /// From the nominal model.
-    pub fn new(p: &crate::params::PlantParams) -> Self {
-        Self { inertia: p.jm + p.jl, friction: p.cm + p.cl }
+    /// From the nominal model. The feedforward is clipped at a fifth of the torque
+    /// limit: a reference that asks for more than the drive can give (1 rad at 10 Hz
+    /// needs (Jm+Jl)·ω²·A ≈ 1200 N·m) must not drive the loop into saturation and windup;
+    /// feedback keeps the remaining authority.
+    pub fn new(p: &crate::params::PlantParams, torque_limit_nm: f64) -> Self {
+        Self { inertia: p.jm + p.jl, friction: p.cm + p.cl, limit: 0.2 * torque_limit_nm }
     }
 
-    /// The feedforward torque for the reference of `cycle`, N·m.
+    /// The feedforward torque for the reference of `cycle`, N·m, clipped to ±`limit`.
     pub fn torque(&self, cycle: &CycleSample) -> f64 {
-        self.inertia * cycle.dd_theta_r + self.friction * cycle.d_theta_r
+        (self.inertia * cycle.dd_theta_r + self.friction * cycle.d_theta_r)
+            .clamp(-self.limit, self.limit)
     }
 }
 
@@ -171,7 +176,10 @@ impl Controller {
         Ok(match (slot, kind) {
             (Slot::Contact, LawKind::Linear) => Law::Linear {
                 c: lin(),
-                feedforward: cfg.contact.feedforward.then(|| Feedforward::new(&cfg.model_params())),
+                feedforward: cfg
+                    .contact
+                    .feedforward
+                    .then(|| Feedforward::new(&cfg.model_params(), cfg.supervisor.torque_limit_nm)),
                 bumpless: cfg.contact.bumpless_return,
             },
             (Slot::Contact, LawKind::PiP) => Law::PiPContact(lin()),
@@ -210,8 +218,17 @@ impl Controller {
                 {
                     c.start_at(cycle.applied_prev - ff, cycle.error);
                 }
+                // Anti-windup: in contact, a previous output that did not reach the motor
+                // as computed was clipped at the torque limit; integrating on would wind up.
+                let clipped = in_contact
+                    && (cycle.applied_prev - (c.last_output() + self.last_ff)).abs() > 1e-9;
                 self.last_ff = ff;
-                LawOutput { u: c.update(cycle.error) + ff, contact_gain: 0.0 }
+                let u = if clipped {
+                    c.update_integrator_frozen(cycle.error)
+                } else {
+                    c.update(cycle.error)
+                };
+                LawOutput { u: u + ff, contact_gain: 0.0 }
             }
             Law::PiPContact(c) => {
                 let u = if in_contact {
