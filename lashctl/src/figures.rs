@@ -175,13 +175,13 @@ fn compensation_name(c: Compensation) -> &'static str {
     }
 }
 
-/// Writes `DIR/figNN.png` for Figs. 4–11, `DIR/metrics.json` and `DIR/metrics.md`,
+/// Writes `DIR/figNN.png` for Figs. 4–11, `DIR/bode.png`, `DIR/metrics.json` and `DIR/metrics.md`,
 /// starting from `base` (the nominal scenario unless `--config` says otherwise).
 /// Progress goes to stderr.
 pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
     std::fs::create_dir_all(dir)
         .map_err(|e| RunError::Runtime(format!("cannot create {}: {e}", dir.display())))?;
-    let total = FIGURES.len() + TABLE.len() * 3;
+    let total = FIGURES.len() + TABLE.len() * 3 + 1;
     let mut done = 0;
     let mut progress = |what: &str| {
         done += 1;
@@ -237,7 +237,21 @@ pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
             table.push(TableRecord { scenario: name, compensation: compensation_name(c), metrics });
         }
     }
-    let json = serde_json::json!({ "figures": figures, "comparison": table });
+    let plant = base.model_params();
+    let design =
+        lashless::design::design_contact_controller(&plant, &base.contact, base.timing.period_s)
+            .map_err(|e| RunError::BadInput(e.to_string()))?;
+    let margins = lashless::design::margins(&plant, &design);
+    let points =
+        lashless::design::bode(&plant, &design, 0.1, std::f64::consts::PI / design.period_s, 2000);
+    let title = format!(
+        "contact controller: Bode design on eq. (7), Tustin at {} ms",
+        design.period_s * 1e3
+    );
+    crate::plot::plot_bode(&points, &margins, &title, &dir.join("bode.png"))
+        .map_err(|e| RunError::Runtime(e.to_string()))?;
+    eprintln!("[{total:>2}/{total}] bode.png  contact loop");
+    let json = serde_json::json!({ "figures": figures, "comparison": table, "design": { "crossover_rad_s": margins.crossover_rad_s, "phase_margin_deg": margins.phase_margin_deg, "gain_margin_db": margins.gain_margin_db, "resonance_loop_gain_db": margins.resonance_loop_gain_db } });
     let text = serde_json::to_string_pretty(&json).map_err(|e| RunError::Runtime(e.to_string()))?;
     write(&dir.join("metrics.json"), &(text + "\n"))?;
     write(&dir.join("metrics.md"), &markdown(&table))?;
@@ -297,6 +311,10 @@ mod tests {
                 path.display()
             );
         }
+        let bode = png::Decoder::new(std::io::BufReader::new(
+            std::fs::File::open(dir.join("bode.png")).unwrap(),
+        ));
+        assert_eq!(bode.read_info().unwrap().info().width, crate::plot::BODE_SIZE.0);
         let json: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap())
                 .unwrap();
