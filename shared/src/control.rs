@@ -202,8 +202,16 @@ impl Controller {
         self.kind
     }
 
-    /// Computes the output for `cycle`. Real-time path: no allocation, no logging.
+    /// Computes the output for `cycle`. A hot standby (not the active instance of its
+    /// slot) first loads the active instance's state from the cycle's handover when the
+    /// law is the same, so it produces the active's output bit for bit and can take over
+    /// without a torque step. Real-time path: no allocation, no logging.
     pub fn update(&mut self, cycle: &CycleSample) -> ControlSample {
+        let slot = self.slot as usize;
+        let active = cycle.active[slot];
+        if active[0] != 0 && active != self.instance && cycle.active_law[slot] == self.kind.code() {
+            self.restore(&cycle.handover_state[slot]);
+        }
         let in_contact = cycle.mode == ModeCode::Contact as u8;
         let out = match &mut self.law {
             Law::Linear { c, feedforward, bumpless } => {

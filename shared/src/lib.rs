@@ -6,6 +6,7 @@
 //! touches iceoryx2 beyond the wire-type derives. Equation numbers refer to Ling et al.,
 //! "Robust Switching Control Strategy for a Transmission System with Unknown Backlash".
 
+pub mod arbiter;
 pub mod config;
 pub mod control;
 pub mod design;

@@ -20,7 +20,7 @@
 use crate::config::{Config, DirectionSignal, LawKind, SupervisorSection};
 use crate::estimate::SpeedEstimator;
 use crate::wire::{
-    ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN,
+    NAME_LEN, STATE_LEN, ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN,
     FLAG_FALLBACK, FLAG_SATURATED, ModeCode, ReferenceSample, SensorSample,
 };
 
@@ -226,6 +226,7 @@ pub struct SupervisorCore {
     rejected_input: bool,
     load_inertia: f64,
     load_friction: f64,
+    active_prev: [Option<ControlSample>; 2],
 }
 
 impl SupervisorCore {
@@ -255,6 +256,7 @@ impl SupervisorCore {
             rejected_input: false,
             load_inertia: cfg.plant.inertia_load_kgm2,
             load_friction: cfg.plant.friction_load_nms_per_rad,
+            active_prev: [None; 2],
         }
     }
 
@@ -317,9 +319,12 @@ impl SupervisorCore {
             entry_theta_m_prev,
             entry_gap,
             applied_prev: self.applied_prev,
+            handover_u: [0, 1].map(|i| self.active_prev[i].map_or(0.0, |c| c.u)),
+            handover_state: [0, 1].map(|i| self.active_prev[i].map_or([0.0; STATE_LEN], |c| c.state)),
+            active: [0, 1].map(|i| self.active_prev[i].map_or([0; NAME_LEN], |c| c.instance)),
             mode: mode.code() as u8,
             direction: mode.direction(),
-            reserved: [0; 2],
+            active_law: [0, 1].map(|i| self.active_prev[i].map_or(0, |c| c.law)),
             flags: sensor.flags & FLAG_END_OF_RUN,
         }
     }
@@ -380,6 +385,8 @@ impl SupervisorCore {
         if let Some(uc) = u_c.filter(|u| u.is_finite()) {
             self.contact_prev = uc;
         }
+        // What the active instances computed, for the standbys' handover next tick.
+        self.active_prev = [contact.filter(|c| c.u.is_finite()).copied(), backlash.filter(|c| c.u.is_finite()).copied()];
         self.applied_prev = torque;
         let code = mode.code();
         if code != self.reported_mode {

@@ -128,7 +128,7 @@ impl ModeCode {
 /// Built from encoder angles and the reference only (no simulation truth).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("lashless.CycleSample.v1")]
+#[type_name("lashless.CycleSample.v2")]
 pub struct CycleSample {
     /// Control tick k.
     pub tick: u64,
@@ -164,12 +164,21 @@ pub struct CycleSample {
     pub entry_gap: f64,
     /// Torque applied at tick k−1, N·m (for anti-windup and bumpless handover).
     pub applied_prev: f64,
+    /// Per slot (contact, backlash): the active instance's output u at tick k−1.
+    pub handover_u: [f64; 2],
+    /// Per slot: the active instance's state snapshot after tick k−1. A hot standby of
+    /// the same law loads it before computing tick k, so it produces exactly what the
+    /// active produces and a swap is bumpless.
+    pub handover_state: [[f64; STATE_LEN]; 2],
+    /// Per slot: the active instance's name (empty before the first output or while the
+    /// supervisor's built-in fallback is in charge).
+    pub active: [[u8; NAME_LEN]; 2],
     /// [`ModeCode`] as `u8`.
     pub mode: u8,
     /// Direction of the movement through the gap: +1 positive, −1 negative, 0 in contact.
     pub direction: i8,
-    /// Padding, always zero.
-    pub reserved: [u8; 2],
+    /// Per slot: the active instance's law code (0 = none yet).
+    pub active_law: [u8; 2],
     /// `FLAG_*` bits.
     pub flags: u32,
 }
@@ -334,7 +343,7 @@ impl EventSample {
 
 const _: () = assert!(std::mem::size_of::<SensorSample>() == 80);
 const _: () = assert!(std::mem::size_of::<ReferenceSample>() == 48);
-const _: () = assert!(std::mem::size_of::<CycleSample>() == 144);
+const _: () = assert!(std::mem::size_of::<CycleSample>() == 352);
 const _: () = assert!(std::mem::size_of::<ControlSample>() == 128);
 const _: () = assert!(std::mem::size_of::<ActuatorSample>() == 88);
 const _: () = assert!(std::mem::size_of::<EventSample>() == 120);
