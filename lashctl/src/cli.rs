@@ -139,6 +139,30 @@ pub enum Command {
         #[arg(long, default_value = "default")]
         namespace: String,
     },
+    /// Ask the supervisor to hand a slot to another instance at the next tick boundary (bumpless, or refused with the reason; exit 1 when refused).
+    Swap {
+        /// Loop namespace.
+        #[arg(long, default_value = "default")]
+        namespace: String,
+        /// Slot: `contact` or `backlash`.
+        #[arg(long, value_parser = ["contact", "backlash"])]
+        slot: String,
+        /// Target instance (or `fallback`, the supervisor's built-in law).
+        #[arg(long, value_name = "NAME")]
+        to: String,
+        /// Print the reply as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Show the running loop: active and standby instances (warm or not), tick, rate, deadline misses, failovers, swaps, uptime.
+    Status {
+        /// Loop namespace.
+        #[arg(long, default_value = "default")]
+        namespace: String,
+        /// Print as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Compute the DESIGN §5 metrics of a trace CSV.
     Metrics {
         /// Trace CSV.

@@ -2,6 +2,7 @@
 //! parses, starts logging, installs the stop flag and maps the outcome to an exit code.
 
 pub mod cli;
+pub mod command;
 pub mod figures;
 pub mod plot;
 pub mod record;
@@ -196,6 +197,8 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             };
             record::run(&cfg, &opts, stop)
         }
+        Command::Swap { namespace, slot, to, json } => command::swap(&namespace, &slot, &to, json),
+        Command::Status { namespace, json } => command::status(&namespace, json),
         Command::Cleanup { namespace } => {
             lashless::topics::validate_namespace(&namespace).map_err(RunError::BadInput)?;
             let r = lashless::ipc::cleanup_namespace(&namespace)?;

@@ -80,11 +80,21 @@ pub struct SlotArbiter {
     fallback: Controller,
     fallback_out: Option<ControlSample>,
     warm_ticks: u32,
+    /// Ticks of the previous and the current published cycle: warmth counts answered
+    /// cycles, so a tick the supervisor skipped (realtime) does not cool anyone down.
+    cycles: (Option<u64>, u64),
+    /// Consecutive ticks the active instance missed.
+    misses: u32,
 }
 
 impl SlotArbiter {
     /// `active` is the instance expected in charge at start; `warm_ticks` is W.
-    pub fn new(cfg: &Config, slot: Slot, active: &str, warm_ticks: u32) -> Result<Self, ConfigureError> {
+    pub fn new(
+        cfg: &Config,
+        slot: Slot,
+        active: &str,
+        warm_ticks: u32,
+    ) -> Result<Self, ConfigureError> {
         // Fallback: the contact controller alone, in every mode (safe without any
         // knowledge of the gap: the paper's "without compensation").
         let law = match slot {
@@ -98,6 +108,8 @@ impl SlotArbiter {
             fallback: Controller::new(cfg, slot, law, FALLBACK)?,
             fallback_out: None,
             warm_ticks: warm_ticks.max(1),
+            cycles: (None, 0),
+            misses: 0,
         })
     }
 
@@ -120,9 +132,10 @@ impl SlotArbiter {
         let slot = self.instances.iter().position(|i| i.is_some_and(|i| i.name == c.instance));
         let slot = slot.or_else(|| self.instances.iter().position(Option::is_none));
         let Some(idx) = slot else { return };
+        let previous = if c.tick == self.cycles.1 { self.cycles.0 } else { c.tick.checked_sub(1) };
         let streak = match self.instances[idx] {
             Some(i) if i.last.tick == c.tick => return, // a repeat of a tick already seen
-            Some(i) if finite && i.last.tick + 1 == c.tick => i.streak.saturating_add(1),
+            Some(i) if finite && Some(i.last.tick) == previous => i.streak.saturating_add(1),
             _ if finite => 1,
             _ => 0,
         };
@@ -131,6 +144,10 @@ impl SlotArbiter {
 
     /// Runs the fallback law in shadow on this tick's input, so it is always warm.
     pub fn shadow(&mut self, cycle: &CycleSample) {
+        let previous = self.fallback_out.map(|f| f.tick);
+        if previous != Some(cycle.tick) {
+            self.cycles = (previous, cycle.tick);
+        }
         self.fallback_out = Some(self.fallback.update(cycle));
     }
 
@@ -151,9 +168,39 @@ impl SlotArbiter {
         self.find(&self.active).map(|i| i.last).filter(|c| c.tick == tick && c.u.is_finite())
     }
 
-    /// The active instance missed `tick`: take a warm standby that answered it, else
-    /// the fallback. Returns the output to apply and what switched.
+    /// The active instance answered `tick` in time.
+    pub fn answered(&mut self) {
+        self.misses = 0;
+    }
+
+    /// The active instance missed `tick`. A first miss is bridged: the output of a warm
+    /// standby, else of the fallback, is applied for this tick only and nothing switches
+    /// (one late wake-up on a busy machine is not a failure). A second miss in a row
+    /// fails over for good. Returns the output to apply and the switch, if any.
+    pub fn missed(&mut self, tick: u64) -> Option<(ControlSample, Option<Switch>)> {
+        self.misses = self.misses.saturating_add(1);
+        if self.misses >= 2 || self.on_fallback() {
+            return self.failover(tick).map(|(c, s)| (c, Some(s)));
+        }
+        let standby = self
+            .instances
+            .iter()
+            .flatten()
+            .filter(|i| i.name != self.active && self.warm_at(i, tick))
+            .max_by_key(|i| i.streak);
+        standby.map(|i| i.last).or(self.fallback_out.filter(|c| c.tick == tick)).map(|c| (c, None))
+    }
+
+    /// Takes a warm standby that answered `tick`, else the fallback, for good. Returns
+    /// the output to apply and what switched.
     pub fn failover(&mut self, tick: u64) -> Option<(ControlSample, Switch)> {
+        self.misses = 0;
+        if self.on_fallback() {
+            return self
+                .fallback_out
+                .filter(|c| c.tick == tick)
+                .map(|c| (c, Switch { from: FALLBACK.into(), to: FALLBACK.into(), du: 0.0 }));
+        }
         let from = self.active_name().to_string();
         let standby = self
             .instances
@@ -194,10 +241,16 @@ impl SlotArbiter {
             (self.fallback_out.map(|c| c.u), [0; NAME_LEN])
         } else {
             let name = encode_name(to);
-            let i = self.find(&name).ok_or_else(|| SwapRefused::Unknown(to.into(), self.slot.name()))?;
+            let i = self
+                .find(&name)
+                .ok_or_else(|| SwapRefused::Unknown(to.into(), self.slot.name()))?;
             if !self.warm_at(i, tick) {
                 let streak = if i.last.tick == tick { i.streak } else { 0 };
-                return Err(SwapRefused::NotWarm { name: to.into(), streak, needed: self.warm_ticks });
+                return Err(SwapRefused::NotWarm {
+                    name: to.into(),
+                    streak,
+                    needed: self.warm_ticks,
+                });
             }
             (Some(i.last.u), name)
         };
@@ -228,7 +281,14 @@ mod tests {
     use super::*;
 
     fn sample(name: &str, tick: u64, u: f64) -> ControlSample {
-        ControlSample { tick, u, instance: encode_name(name), slot: 0, law: LawKind::Linear.code(), ..ControlSample::default() }
+        ControlSample {
+            tick,
+            u,
+            instance: encode_name(name),
+            slot: 0,
+            law: LawKind::Linear.code(),
+            ..ControlSample::default()
+        }
     }
 
     fn arbiter() -> SlotArbiter {

@@ -398,3 +398,65 @@ pub fn cleanup_namespace(namespace: &str) -> Result<CleanupReport, IpcError> {
     }
     Ok(report)
 }
+
+/// Name of the command channel (request-response; the supervisor serves it).
+pub const COMMAND: &str = "command";
+
+/// The command service type.
+pub type CommandService = iceoryx2::service::port_factory::request_response::PortFactory<
+    Svc,
+    crate::wire::CommandRequest,
+    (),
+    crate::wire::CommandReply,
+    (),
+>;
+
+impl Endpoint {
+    /// Opens (or creates) the command channel with the project's QoS.
+    pub fn command_service(&self) -> Result<CommandService, IpcError> {
+        let name = self.service_name(COMMAND)?;
+        self.node
+            .service_builder(&name)
+            .request_response::<crate::wire::CommandRequest, crate::wire::CommandReply>()
+            .max_servers(2)
+            .max_clients(8)
+            .max_nodes(MAX_NODES)
+            .max_active_requests_per_client(2)
+            .max_response_buffer_size(2)
+            .open_or_create()
+            .map_err(|e| err("opening the command channel", e))
+    }
+}
+
+/// Sends one command to the supervisor of `namespace` and waits up to `timeout` for the
+/// reply. Errors when no supervisor serves the channel.
+pub fn send_command(
+    namespace: &str,
+    request: crate::wire::CommandRequest,
+    timeout: Duration,
+) -> Result<crate::wire::CommandReply, IpcError> {
+    let ep = Endpoint::open(namespace, "lashctl-command")?;
+    let service = ep.command_service()?;
+    if service.dynamic_config().number_of_servers() == 0 {
+        return Err(IpcError {
+            context: format!("namespace {namespace:?}"),
+            message: "no supervisor is running (nobody serves the command channel)".into(),
+        });
+    }
+    let client =
+        service.client_builder().create().map_err(|e| err("creating a command client", e))?;
+    let pending = client.send_copy(request).map_err(|e| err("sending the command", e))?;
+    let start = std::time::Instant::now();
+    loop {
+        if let Some(reply) = pending.receive().map_err(|e| err("receiving the reply", e))? {
+            return Ok(*reply.payload());
+        }
+        if start.elapsed() > timeout {
+            return Err(IpcError {
+                context: format!("namespace {namespace:?}"),
+                message: format!("the supervisor did not answer within {timeout:?}"),
+            });
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+}

@@ -20,8 +20,8 @@
 use crate::config::{Config, DirectionSignal, LawKind, SupervisorSection};
 use crate::estimate::SpeedEstimator;
 use crate::wire::{
-    NAME_LEN, STATE_LEN, ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN,
-    FLAG_FALLBACK, FLAG_SATURATED, ModeCode, ReferenceSample, SensorSample,
+    ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN,
+    FLAG_FALLBACK, FLAG_SATURATED, ModeCode, NAME_LEN, ReferenceSample, STATE_LEN, SensorSample,
 };
 
 /// Thresholds of the mode machine.
@@ -320,7 +320,8 @@ impl SupervisorCore {
             entry_gap,
             applied_prev: self.applied_prev,
             handover_u: [0, 1].map(|i| self.active_prev[i].map_or(0.0, |c| c.u)),
-            handover_state: [0, 1].map(|i| self.active_prev[i].map_or([0.0; STATE_LEN], |c| c.state)),
+            handover_state: [0, 1]
+                .map(|i| self.active_prev[i].map_or([0.0; STATE_LEN], |c| c.state)),
             active: [0, 1].map(|i| self.active_prev[i].map_or([0; NAME_LEN], |c| c.instance)),
             mode: mode.code() as u8,
             direction: mode.direction(),
@@ -386,7 +387,10 @@ impl SupervisorCore {
             self.contact_prev = uc;
         }
         // What the active instances computed, for the standbys' handover next tick.
-        self.active_prev = [contact.filter(|c| c.u.is_finite()).copied(), backlash.filter(|c| c.u.is_finite()).copied()];
+        self.active_prev = [
+            contact.filter(|c| c.u.is_finite()).copied(),
+            backlash.filter(|c| c.u.is_finite()).copied(),
+        ];
         self.applied_prev = torque;
         let code = mode.code();
         if code != self.reported_mode {

@@ -369,3 +369,94 @@ mod tests {
         assert_eq!(Slot::parse("gap"), None);
     }
 }
+
+/// Command kinds of [`CommandRequest`].
+pub const COMMAND_SWAP: u32 = 1;
+/// Ask for the loop's status.
+pub const COMMAND_STATUS: u32 = 2;
+/// Instances listed in a [`CommandReply`].
+pub const REPLY_INSTANCES: usize = 16;
+/// [`CommandReply::instance_flags`]: the instance serves the backlash slot (else contact).
+pub const INSTANCE_BACKLASH: u8 = 1 << 0;
+/// The instance is warm.
+pub const INSTANCE_WARM: u8 = 1 << 1;
+/// The instance is active.
+pub const INSTANCE_ACTIVE: u8 = 1 << 2;
+
+/// `command` (request): an operator request to the supervisor.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("lashless.CommandRequest.v1")]
+pub struct CommandRequest {
+    /// `COMMAND_SWAP` or `COMMAND_STATUS`.
+    pub kind: u32,
+    /// [`Slot`] as `u32` (swap).
+    pub slot: u32,
+    /// Target instance name (swap).
+    pub target: [u8; NAME_LEN],
+}
+
+/// `command` (response): the supervisor's answer.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("lashless.CommandReply.v1")]
+pub struct CommandReply {
+    /// Swap: the first tick under the new instance; status: the last completed tick.
+    pub tick: u64,
+    /// Swap: the torque step between the two outputs, N·m.
+    pub du: f64,
+    /// Seconds since the supervisor started.
+    pub uptime_s: f64,
+    /// Measured tick rate over the last second, Hz.
+    pub rate_hz: f64,
+    /// Deadline misses the plant reported.
+    pub deadline_misses: u64,
+    /// Failovers so far.
+    pub failovers: u64,
+    /// Swaps so far.
+    pub swaps: u64,
+    /// 1 if the swap was done (or the status is valid), 0 if refused.
+    pub accepted: u32,
+    /// The slot (swap).
+    pub slot: u32,
+    /// Swap: from.
+    pub from: [u8; NAME_LEN],
+    /// Swap: to.
+    pub to: [u8; NAME_LEN],
+    /// Refusal reason, or empty.
+    pub reason: [u8; DETAIL_LEN],
+    /// Active instance per slot.
+    pub active: [[u8; NAME_LEN]; 2],
+    /// Known instances.
+    pub instances: [[u8; NAME_LEN]; REPLY_INSTANCES],
+    /// `INSTANCE_*` bits per listed instance.
+    pub instance_flags: [u8; REPLY_INSTANCES],
+    /// Law code per listed instance.
+    pub instance_law: [u8; REPLY_INSTANCES],
+}
+
+impl Default for CommandReply {
+    fn default() -> Self {
+        Self {
+            tick: 0,
+            du: 0.0,
+            uptime_s: 0.0,
+            rate_hz: 0.0,
+            deadline_misses: 0,
+            failovers: 0,
+            swaps: 0,
+            accepted: 0,
+            slot: 0,
+            from: [0; NAME_LEN],
+            to: [0; NAME_LEN],
+            reason: [0; DETAIL_LEN],
+            active: [[0; NAME_LEN]; 2],
+            instances: [[0; NAME_LEN]; REPLY_INSTANCES],
+            instance_flags: [0; REPLY_INSTANCES],
+            instance_law: [0; REPLY_INSTANCES],
+        }
+    }
+}
+
+const _: () = assert!(std::mem::size_of::<CommandRequest>() == 40);
+const _: () = assert!(std::mem::size_of::<CommandReply>().is_multiple_of(8));

@@ -2,34 +2,55 @@
 //!
 //! Per tick: take `sensor(k)` and `reference(k)`, run [`SupervisorCore::begin_tick`]
 //! and publish `cycle(k)`; collect `control/contact(k)` and `control/backlash(k)` from
-//! the active instances; run [`SupervisorCore::finish_tick`] and publish `actuator(k)`
-//! and any events. While outputs are missing, `cycle(k)` is re-sent every
-//! [`RETRANSMIT`] (controllers answer a repeated tick with their stored output). If a
-//! newer sensor sample arrives first (realtime: the deadline passed), the pending tick
-//! is abandoned and the plant's deadline handling applies.
+//! every instance (the active ones and the hot standbys); run
+//! [`SupervisorCore::finish_tick`] on the active outputs and publish `actuator(k)` and
+//! any events. Between ticks it serves the `command` channel (swap, status).
+//!
+//! - lockstep: while an active output is missing, `cycle(k)` is re-sent every
+//!   [`RETRANSMIT`]; after [`LOCKSTEP_FAILOVER`] without it the slot fails over.
+//! - realtime: an active output missing half a period after `sensor(k)` arrived fails
+//!   the slot over at once, so the command still makes the plant's deadline.
+//!
+//! Failover takes a warm standby of the slot (one that answered each of the last W
+//! ticks), else the supervisor's built-in fallback (the contact controller alone), which
+//! runs in shadow every tick and is therefore always warm.
 
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
+use lashless::arbiter::{SlotArbiter, Switch};
 use lashless::config::Config;
 use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch};
 use lashless::runtime::{Clock, RETRANSMIT, RunError, stopped};
 use lashless::supervisor::SupervisorCore;
 use lashless::topics;
 use lashless::wire::{
-    ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN, NAME_LEN,
-    ReferenceSample, SensorSample, Slot, decode_name, encode_name,
+    ActuatorSample, COMMAND_STATUS, COMMAND_SWAP, CommandReply, CommandRequest, ControlSample,
+    CycleSample, EventKind, EventSample, FLAG_END_OF_RUN, FLAG_FALLBACK, INSTANCE_ACTIVE,
+    INSTANCE_BACKLASH, INSTANCE_WARM, REPLY_INSTANCES, ReferenceSample, SensorSample, Slot,
+    decode_name, encode_name,
 };
+
+/// How long lockstep waits for an active output before failing the slot over: long
+/// enough that a descheduled controller on a busy 2-core machine is not mistaken for a
+/// dead one, short enough that a crash costs a fraction of a second.
+pub const LOCKSTEP_FAILOVER: Duration = Duration::from_millis(250);
 
 /// Options beyond the run configuration.
 #[derive(Debug, Clone)]
 pub struct SupervisorOptions {
     /// Loop namespace.
     pub namespace: String,
-    /// Active instance of the contact slot.
+    /// Active instance of the contact slot at start.
     pub contact_instance: String,
-    /// Active instance of the backlash slot.
+    /// Active instance of the backlash slot at start.
     pub backlash_instance: String,
+    /// Whether the plant runs on the wall clock (sets the failover deadline).
+    pub realtime: bool,
+    /// W: ticks of finite output that make an instance warm.
+    pub warm_ticks: u32,
+    /// Largest torque step a swap may cause, N·m.
+    pub max_swap_step_nm: f64,
 }
 
 /// What a finished run reports.
@@ -41,6 +62,10 @@ pub struct SupervisorSummary {
     pub abandoned: u64,
     /// `cycle` retransmissions.
     pub retransmissions: u64,
+    /// Failovers (to a standby or to the fallback).
+    pub failovers: u64,
+    /// Operator swaps done.
+    pub swaps: u64,
 }
 
 const REF_RING: usize = 64;
@@ -48,14 +73,108 @@ const REF_RING: usize = 64;
 struct Pending {
     sensor: SensorSample,
     cycle: CycleSample,
-    contact: Option<ControlSample>,
-    backlash: Option<ControlSample>,
+    arrived: Duration,
     sent_at: Duration,
-    first_sent_at: Duration,
-    warned: bool,
 }
 
-/// Runs the supervisor until the plant ends the run, a peer is lost, or `stop`.
+struct Supervisor<'a> {
+    core: SupervisorCore,
+    arbiters: [SlotArbiter; 2],
+    events_tx: &'a ipc::Sender<EventSample>,
+    summary: SupervisorSummary,
+    deadline_misses: u64,
+    last_tick: Option<u64>,
+    rate: (Duration, u64, f64),
+    started: Duration,
+    max_step: f64,
+}
+
+impl Supervisor<'_> {
+    fn event(&self, tick: u64, kind: EventKind, value: f64, detail: &str) {
+        let _ = self.events_tx.send(EventSample::new(tick, kind, value, detail));
+    }
+
+    fn switched(&mut self, tick: u64, slot: Slot, kind: EventKind, s: &Switch) {
+        let detail = format!("{}: {} -> {} (du {:.4} N*m)", slot.name(), s.from, s.to, s.du);
+        tracing::warn!(tick, %detail, "{}", kind.name());
+        self.event(tick, kind, s.du, &detail);
+    }
+
+    /// Answers one operator command at a tick boundary.
+    fn command(&mut self, req: &CommandRequest, now: Duration) -> CommandReply {
+        let next = self.last_tick.map_or(0, |t| t + 1);
+        let mut reply = self.status(now);
+        match req.kind {
+            COMMAND_SWAP => {
+                let Some(slot) = Slot::ALL.get(req.slot as usize).copied() else {
+                    reply.accepted = 0;
+                    reply.reason = encode_name(&format!("unknown slot {}", req.slot));
+                    return reply;
+                };
+                let target = decode_name(&req.target).to_string();
+                reply.slot = slot as u32;
+                reply.from = encode_name(self.arbiters[slot as usize].active_name());
+                reply.to = req.target;
+                reply.tick = next;
+                match self.arbiters[slot as usize].swap(
+                    &target,
+                    self.last_tick.unwrap_or(0),
+                    self.max_step,
+                ) {
+                    Ok(s) => {
+                        reply.accepted = 1;
+                        reply.du = s.du;
+                        self.summary.swaps += 1;
+                        self.switched(next, slot, EventKind::Swap, &s);
+                    }
+                    Err(e) => {
+                        reply.accepted = 0;
+                        reply.reason = encode_name(&e.to_string());
+                        tracing::info!(%e, "swap refused");
+                    }
+                }
+            }
+            COMMAND_STATUS => {}
+            other => {
+                reply.accepted = 0;
+                reply.reason = encode_name(&format!("unknown command kind {other}"));
+            }
+        }
+        reply
+    }
+
+    fn status(&self, now: Duration) -> CommandReply {
+        let mut r = CommandReply {
+            tick: self.last_tick.unwrap_or(0),
+            uptime_s: (now - self.started).as_secs_f64(),
+            rate_hz: self.rate.2,
+            deadline_misses: self.deadline_misses,
+            failovers: self.summary.failovers,
+            swaps: self.summary.swaps,
+            accepted: 1,
+            ..CommandReply::default()
+        };
+        let tick = self.last_tick.unwrap_or(0);
+        let mut n = 0;
+        for (i, arb) in self.arbiters.iter().enumerate() {
+            r.active[i] = encode_name(arb.active_name());
+            for s in arb.status(tick) {
+                if n == REPLY_INSTANCES {
+                    break;
+                }
+                r.instances[n] = encode_name(&s.name);
+                r.instance_law[n] = s.law;
+                r.instance_flags[n] = if i == 1 { INSTANCE_BACKLASH } else { 0 }
+                    | if s.warm { INSTANCE_WARM } else { 0 }
+                    | if s.active { INSTANCE_ACTIVE } else { 0 };
+                n += 1;
+            }
+        }
+        r
+    }
+}
+
+/// Runs the supervisor until the plant ends the run, the plant is lost, or `stop`.
 pub fn run(
     cfg: &Config,
     opts: &SupervisorOptions,
@@ -63,18 +182,31 @@ pub fn run(
     stop: &AtomicBool,
 ) -> Result<SupervisorSummary, RunError> {
     cfg.validate()?;
+    let bad = |e: lashless::control::ConfigureError| RunError::BadInput(e.to_string());
+    let arbiters = [
+        SlotArbiter::new(cfg, Slot::Contact, &opts.contact_instance, opts.warm_ticks)
+            .map_err(bad)?,
+        SlotArbiter::new(cfg, Slot::Backlash, &opts.backlash_instance, opts.warm_ticks)
+            .map_err(bad)?,
+    ];
     let ep = Endpoint::open(&opts.namespace, "supervisor")?;
     let sensor = ep.topic::<SensorSample>(topics::SENSOR)?;
     let sensor_rx = sensor.receiver(LOOP_BUFFER)?;
     let reference = ep.topic::<ReferenceSample>(topics::REFERENCE)?;
     let reference_rx = reference.receiver(LOOP_BUFFER)?;
-    let contact = ep.topic::<ControlSample>(topics::control(Slot::Contact))?;
-    let contact_rx = contact.receiver(LOOP_BUFFER)?;
-    let backlash = ep.topic::<ControlSample>(topics::control(Slot::Backlash))?;
-    let backlash_rx = backlash.receiver(LOOP_BUFFER)?;
+    let control_rx = [
+        ep.topic::<ControlSample>(topics::control(Slot::Contact))?.receiver(LOOP_BUFFER)?,
+        ep.topic::<ControlSample>(topics::control(Slot::Backlash))?.receiver(LOOP_BUFFER)?,
+    ];
     let cycle_tx = ep.topic::<CycleSample>(topics::CYCLE)?.sender()?;
     let actuator_tx = ep.topic::<ActuatorSample>(topics::ACTUATOR)?.sender()?;
     let events_tx = ep.topic::<EventSample>(topics::EVENTS)?.sender()?;
+    let commands = ep.command_service()?;
+    let server = commands.server_builder().create().map_err(|e| {
+        RunError::Runtime(format!(
+            "serving the command channel (is another supervisor running?): {e:?}"
+        ))
+    })?;
     let waitset = ipc::waitset()?;
     let attach = |l| {
         waitset
@@ -84,27 +216,36 @@ pub fn run(
     let _g = [
         attach(sensor_rx.listener())?,
         attach(reference_rx.listener())?,
-        attach(contact_rx.listener())?,
-        attach(backlash_rx.listener())?,
+        attach(control_rx[0].listener())?,
+        attach(control_rx[1].listener())?,
     ];
-    let active: [[u8; NAME_LEN]; 2] =
-        [encode_name(&opts.contact_instance), encode_name(&opts.backlash_instance)];
-    let mut core = SupervisorCore::new(cfg);
+    let period = cfg.timing.period_s;
+    let half_period = Duration::from_secs_f64(0.5 * period);
+    let started = clock.now();
+    let mut sup = Supervisor {
+        core: SupervisorCore::new(cfg),
+        arbiters,
+        events_tx: &events_tx,
+        summary: SupervisorSummary::default(),
+        deadline_misses: 0,
+        last_tick: None,
+        rate: (started, 0, 0.0),
+        started,
+        max_step: opts.max_swap_step_nm,
+    };
     let mut refs: [Option<ReferenceSample>; REF_RING] = [None; REF_RING];
     let mut next_sensor: Option<SensorSample> = None;
     let mut pending: Option<Pending> = None;
-    let mut last_done: Option<(u64, ActuatorSample)> = None;
+    let mut last_done: Option<ActuatorSample> = None;
     let mut ended = false;
     let mut watch = PeerWatch::new();
-    let mut watch_inputs = [PeerWatch::new(), PeerWatch::new(), PeerWatch::new()];
-    let period = cfg.timing.period_s;
-    let mut summary = SupervisorSummary::default();
-    tracing::info!(namespace = %opts.namespace, contact = %opts.contact_instance, backlash = %opts.backlash_instance, "supervisor running");
+    tracing::info!(namespace = %opts.namespace, contact = %opts.contact_instance, backlash = %opts.backlash_instance, realtime = opts.realtime, "supervisor running");
     loop {
         if stopped(stop) {
             tracing::info!("stop requested");
             break;
         }
+        let now = clock.now();
         while let Some(s) = sensor_rx.try_recv()? {
             watch.saw_data();
             // Every process must run the same configuration: a plant at another period
@@ -116,13 +257,14 @@ pub fn run(
                     s.tick, s.t
                 )));
             }
+            sup.deadline_misses = sup.deadline_misses.max(s.deadline_misses);
             match last_done {
-                Some((t, a)) if s.tick == t => actuator_tx.send(a)?, // the plant asked again
-                Some((t, _)) if s.tick < t => {}
+                Some(a) if s.tick == a.tick => actuator_tx.send(a)?, // the plant asked again
+                Some(a) if s.tick < a.tick => {}
                 _ => {
                     if pending.as_ref().is_some_and(|p| s.tick > p.cycle.tick) {
                         pending = None; // realtime: its deadline passed
-                        summary.abandoned += 1;
+                        sup.summary.abandoned += 1;
                     }
                     if pending.as_ref().is_none_or(|p| s.tick != p.cycle.tick) {
                         next_sensor = Some(s);
@@ -133,110 +275,119 @@ pub fn run(
         while let Some(r) = reference_rx.try_recv()? {
             refs[(r.tick % REF_RING as u64) as usize] = Some(r);
         }
-        for (slot, rx) in [(0usize, &contact_rx), (1, &backlash_rx)] {
+        for (i, rx) in control_rx.iter().enumerate() {
             while let Some(c) = rx.try_recv()? {
-                if let Some(p) = pending.as_mut()
-                    && c.tick == p.cycle.tick
-                    && c.instance == active[slot]
-                {
-                    if slot == 0 { p.contact = Some(c) } else { p.backlash = Some(c) }
-                }
+                sup.arbiters[i].observe(&c);
             }
         }
-        let now = clock.now();
+        // Operator commands are served between ticks, so a swap takes effect at a tick
+        // boundary and never delays the loop.
+        if pending.is_none() {
+            while let Some(req) = server
+                .receive()
+                .map_err(|e| RunError::Runtime(format!("command channel: {e:?}")))?
+            {
+                let reply = sup.command(req.payload(), now);
+                let _ = req.send_copy(reply);
+            }
+        }
         if pending.is_none()
             && let Some(s) = next_sensor
             && let Some(r) = refs[(s.tick % REF_RING as u64) as usize].filter(|r| r.tick == s.tick)
         {
             next_sensor = None;
-            let cycle = core.begin_tick(&s, &r);
+            let cycle = sup.core.begin_tick(&s, &r);
             cycle_tx.send(cycle)?;
-            pending = Some(Pending {
-                sensor: s,
-                cycle,
-                contact: None,
-                backlash: None,
-                sent_at: now,
-                first_sent_at: now,
-                warned: false,
-            });
+            for arb in &mut sup.arbiters {
+                arb.shadow(&cycle);
+            }
+            pending = Some(Pending { sensor: s, cycle, arrived: now, sent_at: now });
         }
-        if let Some(p) = pending.as_ref()
-            && p.contact.is_some()
-            && p.backlash.is_some()
-        {
-            let (act, events) = core.finish_tick(&p.cycle, p.contact.as_ref(), p.backlash.as_ref());
-            actuator_tx.send(act)?;
-            for e in events.iter() {
-                let _ = events_tx.send(*e);
+        if let Some(p) = pending.as_ref() {
+            let tick = p.cycle.tick;
+            let late = if opts.realtime {
+                now - p.arrived >= half_period
+            } else {
+                now - p.arrived >= LOCKSTEP_FAILOVER
+            };
+            let mut outputs = [sup.arbiters[0].output_for(tick), sup.arbiters[1].output_for(tick)];
+            if late {
+                for (i, slot) in Slot::ALL.iter().enumerate() {
+                    if outputs[i].is_none()
+                        && let Some((out, switch)) = sup.arbiters[i].missed(tick)
+                    {
+                        outputs[i] = Some(out);
+                        if let Some(s) = switch.filter(|s| s.from != s.to) {
+                            sup.summary.failovers += 1;
+                            sup.switched(tick, *slot, EventKind::Failover, &s);
+                        }
+                    }
+                }
             }
-            if p.sensor.flags & FLAG_END_OF_RUN != 0 {
-                ended = true;
-                tracing::info!(tick = act.tick, "end of run");
+            if let [Some(c), Some(b)] = outputs {
+                for (i, arb) in sup.arbiters.iter_mut().enumerate() {
+                    if outputs[i].is_some_and(|o| {
+                        o.instance == encode_name::<{ lashless::wire::NAME_LEN }>(arb.active_name())
+                    }) {
+                        arb.answered();
+                    }
+                }
+                let (mut act, events) = sup.core.finish_tick(&p.cycle, Some(&c), Some(&b));
+                if sup.arbiters.iter().any(SlotArbiter::on_fallback) {
+                    act.flags |= FLAG_FALLBACK;
+                }
+                actuator_tx.send(act)?;
+                for e in events.iter() {
+                    let _ = events_tx.send(*e);
+                }
+                if p.sensor.flags & FLAG_END_OF_RUN != 0 {
+                    ended = true;
+                    tracing::info!(tick = act.tick, "end of run");
+                }
+                last_done = Some(act);
+                sup.last_tick = Some(tick);
+                sup.summary.ticks += 1;
+                let (t0, n0, _) = sup.rate;
+                if now - t0 >= Duration::from_secs(1) {
+                    sup.rate = (
+                        now,
+                        sup.summary.ticks,
+                        (sup.summary.ticks - n0) as f64 / (now - t0).as_secs_f64(),
+                    );
+                }
+                pending = None;
+                continue;
             }
-            last_done = Some((act.tick, act));
-            summary.ticks += 1;
-            pending = None;
-            continue;
         }
         if let Some(p) = pending.as_mut()
+            && !opts.realtime
             && now - p.sent_at >= RETRANSMIT
         {
             cycle_tx.send(p.cycle)?;
             p.sent_at = now;
-            summary.retransmissions += 1;
-            if !p.warned && now - p.first_sent_at > Duration::from_secs(2) {
-                p.warned = true;
-                let missing: Vec<&str> = [(p.contact.is_none(), 0), (p.backlash.is_none(), 1)]
-                    .iter()
-                    .filter(|(m, _)| *m)
-                    .map(|(_, i)| decode_name(&active[*i]))
-                    .collect();
-                tracing::warn!(
-                    tick = p.cycle.tick,
-                    ?missing,
-                    "still waiting for controller outputs"
-                );
-                let detail = format!("waiting for {}", missing.join(", "));
-                let _ = events_tx.send(EventSample::new(
-                    p.cycle.tick,
-                    EventKind::RejectedValue,
-                    f64::NAN,
-                    &detail,
-                ));
-            }
-        }
-        let lost = [
-            ("reference", watch_inputs[0].gone(&ep, &reference, now)),
-            ("contact controller", watch_inputs[1].gone(&ep, &contact, now)),
-            ("backlash controller", watch_inputs[2].gone(&ep, &backlash, now)),
-        ];
-        if !ended && let Some((who, _)) = lost.iter().find(|(_, gone)| *gone) {
-            let detail = format!("the {who} is gone");
-            let _ = events_tx.send(EventSample::new(
-                summary.ticks,
-                EventKind::PeerLost,
-                f64::NAN,
-                &detail,
-            ));
-            return Err(RunError::Runtime(format!(
-                "supervisor-proc: {detail} (no publisher left in namespace {:?}); stopping",
-                ep.namespace()
-            )));
+            sup.summary.retransmissions += 1;
         }
         if watch.gone(&ep, &sensor, now) {
             if ended {
-                tracing::info!(?summary, "plant finished the run; supervisor exits");
-                return Ok(summary);
+                tracing::info!(?sup.summary, "plant finished the run; supervisor exits");
+                return Ok(sup.summary);
             }
-            return Err(RunError::Runtime(format!(
-                "supervisor-proc: the plant is gone (no publisher on `sensor` in namespace {:?}); stopping",
-                ep.namespace()
-            )));
+            if !opts.realtime {
+                return Err(RunError::Runtime(format!(
+                    "supervisor-proc: the plant is gone (no publisher on `sensor` in namespace {:?}); stopping",
+                    ep.namespace()
+                )));
+            }
         }
-        ipc::wait(&waitset, RETRANSMIT)?;
+        let wait = match pending.as_ref() {
+            Some(p) if opts.realtime => {
+                half_period.saturating_sub(now - p.arrived).max(Duration::from_micros(20))
+            }
+            _ => RETRANSMIT,
+        };
+        ipc::wait(&waitset, wait)?;
     }
-    Ok(summary)
+    Ok(sup.summary)
 }
 
 /// Command line of supervisor-proc.
@@ -244,20 +395,29 @@ pub fn run(
 #[command(
     name = "supervisor-proc",
     version,
-    about = "Lashless supervisor: mode estimation and switching (§3.4), arbitration and safety."
+    about = "Lashless supervisor: mode estimation and switching (§3.4), arbitration, failover, safety and the command channel."
 )]
 pub struct Args {
     #[command(flatten)]
     pub common: lashless::config::CommonArgs,
-    /// Active instance of the contact slot.
+    /// Active instance of the contact slot at start.
     #[arg(long, default_value = lashless::sim::DEFAULT_CONTACT_INSTANCE, value_name = "NAME")]
     pub contact_instance: String,
-    /// Active instance of the backlash slot.
+    /// Active instance of the backlash slot at start.
     #[arg(long, default_value = lashless::sim::DEFAULT_BACKLASH_INSTANCE, value_name = "NAME")]
     pub backlash_instance: String,
     /// |Tm| limit, N·m (overrides supervisor.torque_limit_nm).
     #[arg(long, value_name = "NM", allow_negative_numbers = true)]
     pub torque_limit: Option<f64>,
+    /// The plant's clock: `realtime` fails a silent slot over half a period after the sensor sample, `lockstep` after 250 ms.
+    #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
+    pub clock: String,
+    /// W: consecutive ticks of finite output that make an instance warm (eligible for swap and failover).
+    #[arg(long, default_value_t = 50, value_name = "TICKS")]
+    pub warm_ticks: u32,
+    /// Largest torque step |Δu| a swap may cause, N·m.
+    #[arg(long, default_value_t = 0.5, value_name = "NM", allow_negative_numbers = true)]
+    pub max_swap_step: f64,
 }
 
 /// Resolves the command line and runs.
@@ -267,10 +427,19 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<SupervisorSummary, Run
         cfg.supervisor.torque_limit_nm = l;
     }
     cfg.validate()?;
+    if !(args.max_swap_step.is_finite() && args.max_swap_step >= 0.0) {
+        return Err(RunError::BadInput(format!(
+            "--max-swap-step {} is invalid: use N·m >= 0",
+            args.max_swap_step
+        )));
+    }
     let opts = SupervisorOptions {
         namespace: args.common.namespace,
         contact_instance: args.contact_instance,
         backlash_instance: args.backlash_instance,
+        realtime: args.clock == "realtime",
+        warm_ticks: args.warm_ticks.max(1),
+        max_swap_step_nm: args.max_swap_step,
     };
     run(&cfg, &opts, &lashless::runtime::SystemClock::default(), stop)
 }

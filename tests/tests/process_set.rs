@@ -255,7 +255,7 @@ fn a_loop_restarts_cleanly_in_the_namespace_of_a_crashed_one() {
 }
 
 #[test]
-fn killing_a_controller_makes_the_supervisor_stop_naming_it() {
+fn killing_the_only_backlash_controller_fails_over_to_the_fallback_and_the_loop_goes_on() {
     let ns = namespace("killctl");
     let dir = scratch("killctl");
     let cfg = endless_config(&dir);
@@ -264,14 +264,33 @@ fn killing_a_controller_makes_the_supervisor_stop_naming_it() {
     let (_, backlash) = procs.remove(1);
     backlash.signal(libc::SIGKILL);
     backlash.wait(Duration::from_secs(5));
-    let (_, supervisor) = procs.remove(2);
-    let out = supervisor.wait(Duration::from_secs(10));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(code(&out.status), 1, "{err}");
-    assert!(err.contains("the backlash controller is gone"), "{err}");
-    for (name, p) in procs {
+    let status = || {
+        let out = run(
+            "lashctl status",
+            Command::new(bin("lashctl")).args(["status", "--json", "--namespace", &ns]),
+            LONG,
+        );
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap_or_default()
+    };
+    assert!(
+        eventually(Duration::from_secs(10), || status()["active"]["backlash"] == "fallback"),
+        "the supervisor should fail over: {}",
+        status()
+    );
+    let t0 = status()["tick"].as_u64().unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    let s = status();
+    assert!(s["tick"].as_u64().unwrap() > t0 + 100, "the loop goes on: {s}");
+    assert_eq!(s["failovers"], 1);
+    for (name, mut p) in procs {
+        assert!(p.running(), "{name} should still run");
+        p.signal(libc::SIGTERM);
         let out = p.wait(Duration::from_secs(10));
-        assert_eq!(code(&out.status), 1, "{name}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            matches!(code(&out.status), 0 | 1),
+            "{name}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
     remove_iceoryx_files(&ns);
 }
