@@ -1,9 +1,16 @@
 #!/usr/bin/env bash
 # Start the Lashless process set for one scenario, record every tick, tear it all down.
 #
-#   scripts/launch.sh [--clock lockstep|realtime] [--scenario NAME] [--duration S]
+#   scripts/launch.sh [--clock realtime|lockstep] [--scenario NAME] [--duration S]
 #                     [--namespace NS] [--out DIR] [--compensation none|paper|pi-p]
 #                     [--backlash RAD] [--freq HZ] [--amplitude RAD] [--rate HZ]
+#                     [--standbys] [--cpus LIST] [--fifo PRIO]
+#
+# Default: the nominal scenario on the wall clock at 1 kHz, with controller instances
+# contact-a (linear) and backlash-a (paper); --standbys adds hot standbys contact-b and
+# backlash-b for `lashctl swap`. --cpus pins every process (taskset -c LIST), --fifo
+# runs them SCHED_FIFO at PRIO (chrt; needs the privilege). lockstep is deterministic
+# and bit-identical to `lashctl sim`.
 #
 # Writes DIR/trace.csv (one row per tick), DIR/metrics.json (DESIGN §5), DIR/events.csv,
 # DIR/run.toml (the resolved configuration every process ran) and DIR/logs/*.log.
@@ -14,16 +21,19 @@
 set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-clock=lockstep namespace=default out="$root/out/latest"
+clock=realtime namespace=default out="$root/out/latest" standbys=0 cpus="" fifo=""
 scenario_args=()
 
-usage() { sed -n '2,13p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 need() { [ $# -ge 2 ] || { echo "launch.sh: $1 needs a value" >&2; exit 2; }; }
 while [ $# -gt 0 ]; do
   case "$1" in
     --clock) need "$@"; clock=$2; shift 2 ;;
     --namespace) need "$@"; namespace=$2; shift 2 ;;
     --out) need "$@"; out=$2; shift 2 ;;
+    --standbys) standbys=1; shift ;;
+    --cpus) need "$@"; cpus=$2; shift 2 ;;
+    --fifo) need "$@"; fifo=$2; shift 2 ;;
     --scenario|--duration|--compensation|--backlash|--freq|--amplitude|--rate)
       need "$@"; scenario_args+=("$1" "$2"); shift 2 ;;
     -h|--help) usage; exit 0 ;;
@@ -52,9 +62,12 @@ cfg=(--namespace "$namespace" --config "$out/run.toml")
 
 pids=()
 names=()
+wrap=()
+[ -n "$cpus" ] && wrap+=(taskset -c "$cpus")
+[ -n "$fifo" ] && wrap+=(chrt -f "$fifo")
 start() { # name, command...
   local name=$1; shift
-  "$@" >"$out/logs/$name.log" 2>&1 &
+  ${wrap[@]+"${wrap[@]}"} "$@" >"$out/logs/$name.log" 2>&1 &
   pids+=($!)
   names+=("$name")
 }
@@ -90,12 +103,16 @@ for i in $(seq 100); do [ -e "$out/.recorder-ready" ] && break; sleep 0.05; done
 [ -e "$out/.recorder-ready" ] || { echo "launch.sh: the recorder did not start (see $out/logs/recorder.log)" >&2; teardown; exit 1; }
 rm -f "$out/.recorder-ready"
 
-plant_args=(--clock "$clock")
-start contact-a "$bin/controller-proc" "${cfg[@]}" --slot contact --instance contact-a
-start backlash-a "$bin/controller-proc" "${cfg[@]}" --slot backlash --instance backlash-a
-start reference "$bin/reference-proc" "${cfg[@]}"
-start supervisor "$bin/supervisor-proc" "${cfg[@]}"
-start plant "$bin/plant-proc" "${cfg[@]}" "${plant_args[@]}"
+clk=(--clock "$clock")
+start contact-a "$bin/controller-proc" "${cfg[@]}" "${clk[@]}" --slot contact --instance contact-a
+start backlash-a "$bin/controller-proc" "${cfg[@]}" "${clk[@]}" --slot backlash --instance backlash-a
+if [ "$standbys" = 1 ]; then
+  start contact-b "$bin/controller-proc" "${cfg[@]}" "${clk[@]}" --slot contact --instance contact-b
+  start backlash-b "$bin/controller-proc" "${cfg[@]}" "${clk[@]}" --slot backlash --instance backlash-b
+fi
+start reference "$bin/reference-proc" "${cfg[@]}" "${clk[@]}"
+start supervisor "$bin/supervisor-proc" "${cfg[@]}" "${clk[@]}"
+start plant "$bin/plant-proc" "${cfg[@]}" "${clk[@]}"
 
 began=$(date +%s.%N)
 # Watch every process: the run ends when the recorder has the last tick; any process
@@ -143,4 +160,5 @@ ticks=$(($(wc -l <"$out/trace.csv") - 1))
 wall=$(awk -v a="$began" -v b="$ended" 'BEGIN { printf "%.2f", b - a }')
 echo "lashless: $ticks ticks ($clock) in ${wall}s wall, namespace $namespace"
 sed -n 's/^ *"\(rms_error\|max_error\|impacts\|mean_impact_velocity\|max_impact_velocity\|torque_variation\)": \(.*\),\{0,1\}$/  \1 = \2/p' "$out/metrics.json" | sed 's/,$//'
+sed -n 's/^ *"\(deadline_misses\|failovers\|swaps\)": \(.*\),\{0,1\}$/  \1 = \2/p' "$out/metrics.json" | sed 's/,$//'
 echo "  trace: $out/trace.csv  metrics: $out/metrics.json  events: $out/events.csv"

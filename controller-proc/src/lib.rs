@@ -24,6 +24,8 @@ pub struct ControllerOptions {
     pub law: Option<LawKind>,
     /// Instance name (unique per slot).
     pub instance: String,
+    /// Realtime loops: wait for a lost supervisor to be restarted instead of exiting.
+    pub wait_for_peers: bool,
 }
 
 /// What a finished run reports.
@@ -61,6 +63,7 @@ pub fn run(
     let mut last: Option<ControlSample> = None;
     let mut ended = false;
     let mut watch = PeerWatch::new();
+    let mut waiting = false;
     let mut summary = ControllerSummary::default();
     tracing::info!(namespace = %opts.namespace, slot = opts.slot.name(), law = law.name(), instance = %opts.instance, "controller running");
     while !stopped(stop) {
@@ -81,7 +84,13 @@ pub fn run(
             last = Some(out);
             ended |= c.flags & FLAG_END_OF_RUN != 0;
         }
-        if watch.gone(&ep, &cycle, clock.now()) {
+        let gone = watch.gone(&ep, &cycle, clock.now());
+        if gone && !ended && opts.wait_for_peers {
+            if !waiting {
+                waiting = true;
+                tracing::warn!("the supervisor is gone; waiting for one to rejoin");
+            }
+        } else if gone {
             if ended {
                 tracing::info!(?summary, "run ended; controller exits");
                 return Ok(summary);
@@ -91,6 +100,10 @@ pub fn run(
                 opts.instance,
                 ep.namespace()
             )));
+        }
+        if !gone && waiting {
+            waiting = false;
+            tracing::info!("a supervisor is back; rejoined as {}", opts.instance);
         }
         ipc::wait(&waitset, RETRANSMIT)?;
     }
@@ -117,6 +130,9 @@ pub struct Args {
     /// Instance name, unique per slot (default `<slot>-a`).
     #[arg(long, value_name = "NAME")]
     pub instance: Option<String>,
+    /// The loop's clock: with `realtime` a lost supervisor is waited for (it may be restarted) instead of ending this process.
+    #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
+    pub clock: String,
 }
 
 /// Resolves the command line and runs.
@@ -132,6 +148,8 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<ControllerSummary, Run
             "--instance {instance:?} is invalid: use 1-32 bytes"
         )));
     }
-    let opts = ControllerOptions { namespace: args.common.namespace, slot, law, instance };
+    let wait_for_peers = args.clock == "realtime";
+    let opts =
+        ControllerOptions { namespace: args.common.namespace, slot, law, instance, wait_for_peers };
     run(&cfg, &opts, &lashless::runtime::SystemClock::default(), stop)
 }

@@ -1177,6 +1177,8 @@ mod tests {
                     omega_m_hat: 0.0,
                     omega_l_hat: 0.0,
                     flags: 0,
+                    contact_instance: [0; lashless::wire::NAME_LEN],
+                    backlash_instance: [0; lashless::wire::NAME_LEN],
                 }
             })
             .collect()

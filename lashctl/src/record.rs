@@ -108,11 +108,14 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
     let mut ended = false;
     let mut line = String::with_capacity(256);
     let mut watch = PeerWatch::new();
+    let mut deadline_misses = 0u64;
+    let mut counts = [0u64; 2]; // failovers, swaps
     let started = Instant::now();
     let mut why = "stopped";
     loop {
         while let Some(s) = sensor_rx.try_recv()? {
             watch.saw_data();
+            deadline_misses = deadline_misses.max(s.deadline_misses);
             push_new(&mut qs, &mut ls, s.tick, s);
         }
         while let Some(c) = cycle_rx.try_recv()? {
@@ -122,6 +125,11 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
             push_new(&mut qa, &mut la, a.tick, a);
         }
         while let Some(e) = events_rx.try_recv()? {
+            match EventKind::from_u32(e.kind) {
+                Some(EventKind::Failover) => counts[0] += 1,
+                Some(EventKind::Swap) => counts[1] += 1,
+                _ => {}
+            }
             if let Some((p, w)) = events_out.as_mut() {
                 let kind = EventKind::from_u32(e.kind).map_or("unknown", |k| k.name());
                 let detail = decode_name(&e.detail).replace([',', '\n'], ";");
@@ -183,8 +191,15 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
     }
     let m = acc.finish();
     if let Some(p) = &opts.metrics {
+        let mut v = serde_json::to_value(m).map_err(|e| RunError::Runtime(e.to_string()))?;
+        if let Some(o) = v.as_object_mut() {
+            o.insert("deadline_misses".into(), deadline_misses.into());
+            o.insert("failovers".into(), counts[0].into());
+            o.insert("swaps".into(), counts[1].into());
+            o.insert("lost_ticks".into(), lost.into());
+        }
         let json =
-            serde_json::to_string_pretty(&m).map_err(|e| RunError::Runtime(e.to_string()))?;
+            serde_json::to_string_pretty(&v).map_err(|e| RunError::Runtime(e.to_string()))?;
         std::fs::write(p, json + "\n").map_err(|e| io(p, e))?;
     }
     tracing::info!(rows, lost, why, "recorder finished");

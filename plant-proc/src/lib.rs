@@ -166,6 +166,15 @@ pub fn run_driver(
                 let deadline = t0 + period.mul_f64((k + 1) as f64);
                 match await_realtime(k, &actuator_rx, &waitset, clock, deadline)? {
                     Some(a) => {
+                        if misses_in_row > opts.hold_ticks {
+                            tracing::info!(tick = k, "watchdog: commands are back");
+                            let _ = events_tx.send(EventSample::new(
+                                k,
+                                EventKind::Watchdog,
+                                a.torque,
+                                "commands resumed",
+                            ));
+                        }
                         supervisor_lost = false;
                         misses_in_row = 0;
                         held = a.torque;
@@ -189,14 +198,30 @@ pub fn run_driver(
                         }
                         summary.deadline_misses += 1;
                         misses_in_row = misses_in_row.saturating_add(1);
-                        if misses_in_row > opts.hold_ticks {
+                        // Watchdog: hold the last command for `hold_ticks` misses, then zero.
+                        let detail = if misses_in_row > opts.hold_ticks {
+                            if held != 0.0 || misses_in_row == opts.hold_ticks + 1 {
+                                tracing::warn!(
+                                    tick = k,
+                                    "watchdog: no command for {misses_in_row} ticks; zero torque"
+                                );
+                                let _ = events_tx.send(EventSample::new(
+                                    k,
+                                    EventKind::Watchdog,
+                                    0.0,
+                                    "no fresh command; zero torque",
+                                ));
+                            }
                             held = 0.0;
-                        }
+                            "no actuator command by the deadline; zero torque (watchdog)"
+                        } else {
+                            "no actuator command by the deadline; holding the last one"
+                        };
                         let _ = events_tx.send(EventSample::new(
                             k,
                             EventKind::DeadlineMiss,
                             held,
-                            "no actuator command by the deadline; holding",
+                            detail,
                         ));
                         held
                     }

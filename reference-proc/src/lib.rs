@@ -18,6 +18,8 @@ use lashless::wire::{FLAG_END_OF_RUN, ReferenceSample, SensorSample};
 pub struct ReferenceOptions {
     /// Loop namespace.
     pub namespace: String,
+    /// Realtime loops: wait for a lost plant to be restarted instead of exiting.
+    pub wait_for_peers: bool,
 }
 
 /// Runs until the plant ends the run, is lost, or `stop`. Returns the samples sent.
@@ -42,10 +44,12 @@ pub fn run(
     let mut sent = 0u64;
     let mut ended = false;
     let mut watch = PeerWatch::new();
+    let mut waiting = false;
     tracing::info!(namespace = %opts.namespace, signal = ?cfg.reference.signal, "reference running");
     while !stopped(stop) {
         while let Some(s) = sensor_rx.try_recv()? {
             watch.saw_data();
+            waiting = false;
             if s.tick == u64::MAX {
                 tracing::warn!("ignoring a sensor sample with tick u64::MAX");
                 continue;
@@ -62,7 +66,13 @@ pub fn run(
             ahead = Some(ahead.map_or(s.tick + 1, |a| a.max(s.tick + 1)));
             ended |= s.flags & FLAG_END_OF_RUN != 0;
         }
-        if watch.gone(&ep, &sensor, clock.now()) {
+        let gone = watch.gone(&ep, &sensor, clock.now());
+        if gone && !ended && opts.wait_for_peers {
+            if !waiting {
+                waiting = true;
+                tracing::warn!("the plant is gone; waiting for it to rejoin");
+            }
+        } else if gone {
             if ended {
                 tracing::info!(sent, "run ended; reference exits");
                 return Ok(sent);
@@ -117,6 +127,9 @@ pub struct Args {
     /// CSV table `t,theta` for `--signal file`.
     #[arg(long, value_name = "FILE")]
     pub file: Option<std::path::PathBuf>,
+    /// The loop's clock: with `realtime` a lost plant is waited for instead of ending this process.
+    #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
+    pub clock: String,
 }
 
 /// Resolves the command line and runs.
@@ -146,6 +159,9 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<u64, RunError> {
         r.file = args.file;
     }
     cfg.validate()?;
-    let opts = ReferenceOptions { namespace: args.common.namespace };
+    let opts = ReferenceOptions {
+        namespace: args.common.namespace,
+        wait_for_peers: args.clock == "realtime",
+    };
     run(&cfg, &opts, &lashless::runtime::SystemClock::default(), stop)
 }

@@ -319,6 +319,7 @@ pub fn leftover_files(namespace: &str) -> Vec<std::path::PathBuf> {
 #[derive(Debug)]
 pub struct PeerWatch {
     seen: bool,
+    last_data: Option<std::time::Instant>,
     next_check: Duration,
 }
 
@@ -331,12 +332,13 @@ impl Default for PeerWatch {
 impl PeerWatch {
     /// A watch that has not seen its producer yet.
     pub fn new() -> Self {
-        Self { seen: false, next_check: Duration::ZERO }
+        Self { seen: false, last_data: None, next_check: Duration::ZERO }
     }
 
     /// Notes that data arrived (the producer exists).
     pub fn saw_data(&mut self) {
         self.seen = true;
+        self.last_data = Some(std::time::Instant::now());
     }
 
     /// Checks at most every [`crate::runtime::LIVENESS_PERIOD`]; true when the producer
@@ -347,7 +349,12 @@ impl PeerWatch {
         topic: &Topic<T>,
         now: Duration,
     ) -> bool {
-        if now < self.next_check {
+        // While data flows the producer is alive: skip the check, whose dead-node scan
+        // (a directory walk) would otherwise cost every process milliseconds per second
+        // and show up as deadline misses.
+        if now < self.next_check
+            || self.last_data.is_some_and(|t| t.elapsed() < crate::runtime::LIVENESS_PERIOD)
+        {
             return false;
         }
         self.next_check = now + crate::runtime::LIVENESS_PERIOD;

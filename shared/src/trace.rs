@@ -6,10 +6,10 @@
 use std::fmt::Write as _;
 
 use crate::metrics::TickRecord;
-use crate::wire::{ActuatorSample, CycleSample, SensorSample};
+use crate::wire::{ActuatorSample, CycleSample, NAME_LEN, SensorSample, decode_name, encode_name};
 
 /// The CSV header.
-pub const HEADER: &str = "tick,t,theta_r,theta_m,theta_l,omega_m,omega_l,shaft_torque,torque,mode,direction,theta_d,error,omega_m_hat,omega_l_hat,flags";
+pub const HEADER: &str = "tick,t,theta_r,theta_m,theta_l,omega_m,omega_l,shaft_torque,torque,mode,direction,theta_d,error,omega_m_hat,omega_l_hat,flags,contact_instance,backlash_instance";
 
 /// One tick of a run: truth from the sensor, the supervisor's view, the applied torque.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -42,6 +42,10 @@ pub struct TraceRow {
     pub omega_l_hat: f64,
     /// Actuator flags.
     pub flags: u32,
+    /// Instance in charge of the contact slot.
+    pub contact_instance: [u8; NAME_LEN],
+    /// Instance in charge of the backlash slot.
+    pub backlash_instance: [u8; NAME_LEN],
 }
 
 impl TraceRow {
@@ -62,6 +66,8 @@ impl TraceRow {
             omega_m_hat: c.omega_m_hat,
             omega_l_hat: c.omega_l_hat,
             flags: a.flags,
+            contact_instance: a.contact_instance,
+            backlash_instance: a.backlash_instance,
         }
     }
 
@@ -82,7 +88,7 @@ impl TraceRow {
     pub fn write_csv(&self, out: &mut String) {
         let _ = writeln!(
             out,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             self.tick,
             self.t,
             self.theta_r,
@@ -98,7 +104,9 @@ impl TraceRow {
             self.theta_r - self.theta_l,
             self.omega_m_hat,
             self.omega_l_hat,
-            self.flags
+            self.flags,
+            decode_name(&self.contact_instance).replace(',', ";"),
+            decode_name(&self.backlash_instance).replace(',', ";")
         );
     }
 }
@@ -207,6 +215,12 @@ pub fn parse_csv(text: &str) -> Result<Vec<TraceRow>, TraceError> {
             omega_m_hat: opt(wm_col, "omega_m_hat")?.unwrap_or(0.0),
             omega_l_hat: opt(wl_col, "omega_l_hat")?.unwrap_or(0.0),
             flags: opt(flags_col, "flags")?.unwrap_or(0.0).clamp(0.0, u32::MAX as f64) as u32,
+            contact_instance: encode_name(
+                col("contact_instance").and_then(|j| cells.get(j)).copied().unwrap_or(""),
+            ),
+            backlash_instance: encode_name(
+                col("backlash_instance").and_then(|j| cells.get(j)).copied().unwrap_or(""),
+            ),
         });
     }
     Ok(rows)
@@ -233,6 +247,8 @@ mod tests {
             omega_m_hat: 1.5,
             omega_l_hat: -2.5,
             flags: 4,
+            contact_instance: encode_name("contact-a"),
+            backlash_instance: encode_name("backlash-b"),
         };
         let back = parse_csv(&to_csv(&[row])).unwrap();
         assert_eq!(back.len(), 1);

@@ -286,6 +286,8 @@ pub enum EventKind {
     Swap = 6,
     /// The supervisor failed over to a standby or the fallback.
     Failover = 7,
+    /// The plant's watchdog zeroed the torque, or commands resumed.
+    Watchdog = 8,
 }
 
 impl EventKind {
@@ -299,6 +301,7 @@ impl EventKind {
             EventKind::PeerLost => "peer_lost",
             EventKind::Swap => "swap",
             EventKind::Failover => "failover",
+            EventKind::Watchdog => "watchdog",
         }
     }
 
@@ -312,6 +315,7 @@ impl EventKind {
             5 => EventKind::PeerLost,
             6 => EventKind::Swap,
             7 => EventKind::Failover,
+            8 => EventKind::Watchdog,
             _ => return None,
         })
     }

@@ -239,6 +239,7 @@ pub fn run(
     let mut last_done: Option<ActuatorSample> = None;
     let mut ended = false;
     let mut watch = PeerWatch::new();
+    let mut plant_lost = false;
     tracing::info!(namespace = %opts.namespace, contact = %opts.contact_instance, backlash = %opts.backlash_instance, realtime = opts.realtime, "supervisor running");
     loop {
         if stopped(stop) {
@@ -248,6 +249,7 @@ pub fn run(
         let now = clock.now();
         while let Some(s) = sensor_rx.try_recv()? {
             watch.saw_data();
+            plant_lost = false;
             // Every process must run the same configuration: a plant at another period
             // would silently desynchronise the reference and the discretised laws.
             let expected = s.tick as f64 * period;
@@ -305,11 +307,9 @@ pub fn run(
         }
         if let Some(p) = pending.as_ref() {
             let tick = p.cycle.tick;
-            let late = if opts.realtime {
-                now - p.arrived >= half_period
-            } else {
-                now - p.arrived >= LOCKSTEP_FAILOVER
-            };
+            // Until the first tick has gone round, peers may still be starting: no deadline.
+            let late = sup.last_tick.is_some()
+                && now - p.arrived >= if opts.realtime { half_period } else { LOCKSTEP_FAILOVER };
             let mut outputs = [sup.arbiters[0].output_for(tick), sup.arbiters[1].output_for(tick)];
             if late {
                 for (i, slot) in Slot::ALL.iter().enumerate() {
@@ -360,7 +360,7 @@ pub fn run(
             }
         }
         if let Some(p) = pending.as_mut()
-            && !opts.realtime
+            && (!opts.realtime || sup.last_tick.is_none())
             && now - p.sent_at >= RETRANSMIT
         {
             cycle_tx.send(p.cycle)?;
@@ -372,7 +372,12 @@ pub fn run(
                 tracing::info!(?sup.summary, "plant finished the run; supervisor exits");
                 return Ok(sup.summary);
             }
-            if !opts.realtime {
+            if opts.realtime {
+                if !plant_lost {
+                    plant_lost = true;
+                    tracing::warn!("the plant is gone; waiting for it to rejoin");
+                }
+            } else {
                 return Err(RunError::Runtime(format!(
                     "supervisor-proc: the plant is gone (no publisher on `sensor` in namespace {:?}); stopping",
                     ep.namespace()

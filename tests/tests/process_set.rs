@@ -95,7 +95,7 @@ fn ctrl_c_on_launch_stops_everything_and_leaves_no_process_and_no_file() {
     let ns = namespace("ctrlc");
     let dir = scratch("ctrlc");
     // Endless lockstep run in its own process group, as a shell would start it.
-    let mut cmd = launch(&ns, &dir, &["--duration", "0"]);
+    let mut cmd = launch(&ns, &dir, &["--clock", "lockstep", "--duration", "0"]);
     cmd.process_group(0);
     let p = Proc::spawn("launch.sh", &mut cmd);
     let trace = dir.join("trace.csv");
@@ -243,7 +243,8 @@ fn a_loop_restarts_cleanly_in_the_namespace_of_a_crashed_one() {
         p.wait(Duration::from_secs(5));
     }
     assert!(!only_node_counter_left(&ns).is_empty(), "a crash leaves stale resources behind");
-    let out = run("launch.sh", &mut launch(&ns, &dir, &["--duration", "1"]), LONG);
+    let out =
+        run("launch.sh", &mut launch(&ns, &dir, &["--clock", "lockstep", "--duration", "1"]), LONG);
     assert_eq!(code(&out.status), 0, "restart failed:\n{}", String::from_utf8_lossy(&out.stderr));
     let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
     assert_eq!(trace.lines().count(), 1001);
