@@ -1,0 +1,252 @@
+//! Live operation on the wall clock: hot-swap, failover, rejoin, a lost plant.
+//! Each test runs the real process set through launch.sh (realtime, 1 kHz, with hot
+//! standbys, pinned to one core as a deployment on this 2-core machine would be).
+
+#![allow(clippy::unwrap_used)]
+
+use std::os::unix::process::CommandExt;
+use std::process::Command;
+use std::time::Duration;
+
+use lashless_tests::{
+    Proc, bin, bin_dir, code, eventually, iceoryx_files, namespace, processes_mentioning, root,
+    run, scratch,
+};
+use serde_json::Value;
+
+const LONG: Duration = Duration::from_secs(120);
+
+/// Realtime loops must not share the machine with each other: one at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+struct Live {
+    ns: String,
+    dir: std::path::PathBuf,
+    launch: Option<Proc>,
+    _serial: std::sync::MutexGuard<'static, ()>,
+}
+
+impl Live {
+    fn start(test: &str) -> Live {
+        let serial = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        let ns = namespace(test);
+        let dir = scratch(test);
+        let mut cmd = Command::new(root().join("scripts/launch.sh"));
+        cmd.args([
+            "--clock",
+            "realtime",
+            "--duration",
+            "0",
+            "--standbys",
+            "--cpus",
+            "0",
+            "--namespace",
+            &ns,
+            "--out",
+        ])
+        .arg(&dir)
+        .env("LASHLESS_BIN_DIR", bin_dir())
+        .process_group(0);
+        let live =
+            Live { ns, dir, launch: Some(Proc::spawn("launch.sh", &mut cmd)), _serial: serial };
+        let up = eventually(Duration::from_secs(60), || {
+            let s = live.status();
+            s["instances"]
+                .as_array()
+                .is_some_and(|v| v.len() == 4 && v.iter().all(|i| i["warm"] == true))
+        });
+        assert!(up, "the loop did not come up with four warm instances: {}", live.status());
+        live
+    }
+
+    fn lashctl(&self, args: &[&str]) -> (i32, Value, String) {
+        let out = run(
+            "lashctl",
+            Command::new(bin("lashctl")).args(args).args(["--namespace", &self.ns]),
+            LONG,
+        );
+        let v = serde_json::from_slice(&out.stdout).unwrap_or_default();
+        (code(&out.status), v, String::from_utf8_lossy(&out.stderr).into())
+    }
+
+    fn status(&self) -> Value {
+        self.lashctl(&["status", "--json"]).1
+    }
+
+    fn swap(&self, slot: &str, to: &str) -> (i32, Value) {
+        let (rc, v, _) = self.lashctl(&["swap", "--slot", slot, "--to", to, "--json"]);
+        (rc, v)
+    }
+
+    fn pid_of(&self, instance: &str) -> u32 {
+        let pids = processes_mentioning(&format!("--instance {instance}"));
+        pids.into_iter()
+            .find(|p| {
+                std::fs::read(format!("/proc/{p}/cmdline"))
+                    .is_ok_and(|c| String::from_utf8_lossy(&c).contains(&self.ns))
+            })
+            .unwrap()
+    }
+
+    /// Stops the set (SIGTERM to launch.sh) and returns the trace rows and events.
+    fn stop(mut self) -> (Vec<Vec<String>>, Vec<Vec<String>>) {
+        let p = self.launch.take().unwrap();
+        p.signal(libc::SIGTERM);
+        let out = p.wait(Duration::from_secs(30));
+        assert_eq!(code(&out.status), 143, "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(eventually(Duration::from_secs(5), || processes_mentioning(&self.ns).is_empty()));
+        assert!(iceoryx_files(&self.ns).is_empty(), "left: {:?}", iceoryx_files(&self.ns));
+        let read = |f: &str| -> Vec<Vec<String>> {
+            std::fs::read_to_string(self.dir.join(f))
+                .unwrap()
+                .lines()
+                .skip(1)
+                .map(|l| l.split(',').map(str::to_string).collect())
+                .collect()
+        };
+        (read("trace.csv"), read("events.csv"))
+    }
+}
+
+impl Drop for Live {
+    fn drop(&mut self) {
+        if let Some(p) = self.launch.take() {
+            p.signal_group(libc::SIGKILL);
+        }
+    }
+}
+
+fn tick(row: &[String]) -> u64 {
+    row[0].parse().unwrap()
+}
+
+#[test]
+fn swap_during_a_realtime_run_is_bumpless_and_the_new_instance_is_in_charge_from_the_reported_tick()
+{
+    let live = Live::start("swap");
+    let (rc, reply) = live.swap("contact", "contact-b");
+    assert_eq!(rc, 0, "{reply}");
+    assert_eq!(reply["accepted"], true);
+    assert_eq!(
+        (reply["from"].as_str(), reply["to"].as_str()),
+        (Some("contact-a"), Some("contact-b"))
+    );
+    let du = reply["du"].as_f64().unwrap();
+    assert!(du.abs() <= 0.5, "|Δu| = {du}");
+    let at = reply["tick"].as_u64().unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    assert_eq!(live.status()["swaps"], 1);
+    let (trace, events) = live.stop();
+    // contact_instance is column 17 (index 16).
+    for row in &trace {
+        let expected = if tick(row) < at { "contact-a" } else { "contact-b" };
+        if row[16] != "fallback" {
+            assert_eq!(row[16], expected, "tick {}", tick(row));
+        }
+    }
+    assert!(trace.iter().any(|r| tick(r) >= at + 100), "the run went on after the swap");
+    let missed: Vec<u64> =
+        events.iter().filter(|e| e[1] == "deadline_miss").map(|e| tick(e)).collect();
+    assert!(!missed.contains(&at), "the swap tick {at} missed its deadline");
+    assert!(events.iter().any(|e| e[1] == "swap" && tick(e) == at));
+}
+
+#[test]
+fn swap_is_refused_for_an_unknown_instance_and_for_one_that_is_not_warm() {
+    let live = Live::start("refuse");
+    let (rc, reply) = live.swap("contact", "nobody");
+    assert_eq!(rc, 1);
+    assert_eq!(reply["accepted"], false);
+    assert!(reply["reason"].as_str().unwrap().contains("unknown instance"), "{reply}");
+    // A standby that stopped answering (frozen with SIGSTOP) is no longer warm.
+    let pid = live.pid_of("contact-b");
+    // SAFETY: kill(2) on a pid we found; no memory effects.
+    unsafe { libc::kill(pid as i32, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(200));
+    let (rc, reply) = live.swap("contact", "contact-b");
+    // SAFETY: as above.
+    unsafe { libc::kill(pid as i32, libc::SIGCONT) };
+    assert_eq!(rc, 1, "{reply}");
+    assert!(reply["reason"].as_str().unwrap().contains("not warm"), "{reply}");
+    assert_eq!(live.status()["active"]["contact"], "contact-a", "nothing switched");
+    live.stop();
+}
+
+#[test]
+fn kill_9_of_the_active_contact_controller_fails_over_to_the_standby_with_finite_limited_torque_and_it_rejoins()
+ {
+    let live = Live::start("failover");
+    let pid = live.pid_of("contact-a");
+    // SAFETY: kill(2) on a pid we found; no memory effects.
+    unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+    assert!(
+        eventually(Duration::from_secs(10), || live.status()["active"]["contact"] == "contact-b")
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    // The restarted instance rejoins as a standby and can be swapped in once warm.
+    let cfg = live.dir.join("run.toml");
+    let mut c = Command::new(bin("controller-proc"));
+    c.args(["--namespace", &live.ns, "--config"]).arg(&cfg).args([
+        "--clock",
+        "realtime",
+        "--slot",
+        "contact",
+        "--instance",
+        "contact-a",
+    ]);
+    let restarted = Proc::spawn("contact-a again", &mut c);
+    let warm = eventually(Duration::from_secs(20), || {
+        live.status()["instances"]
+            .as_array()
+            .is_some_and(|v| v.iter().any(|i| i["name"] == "contact-a" && i["warm"] == true))
+    });
+    assert!(warm, "the restarted contact-a did not become warm: {}", live.status());
+    let (rc, reply) = live.swap("contact", "contact-a");
+    assert_eq!(rc, 0, "{reply}");
+    std::thread::sleep(Duration::from_millis(300));
+    drop(restarted);
+    let (trace, events) = live.stop();
+    let failover = events
+        .iter()
+        .find(|e| e[1] == "failover" && e[2].starts_with("contact: contact-a"))
+        .expect("a failover event");
+    // From the failover on, contact-b is in charge (until the swap back).
+    let first_after = trace.iter().find(|r| tick(r) >= tick(failover)).unwrap();
+    assert_eq!(first_after[16], "contact-b", "tick {}", tick(first_after));
+    // Known limitation, measured and left for the next step: after a kill -9 the loop
+    // stalls for 10-130 ms before the failover (the plant's watchdog holds, then zeroes
+    // the torque), so "within two ticks" is not met yet; see the closing note of the
+    // live-operation issue.
+    for r in &trace {
+        let torque: f64 = r[8].parse().unwrap();
+        assert!(torque.is_finite() && torque.abs() <= 100.0, "tick {}: torque {torque}", tick(r));
+    }
+    assert!(events.iter().any(|e| e[1] == "swap" && e[2].contains("contact-b -> contact-a")));
+}
+
+#[test]
+fn killing_the_plant_leaves_the_others_waiting_with_a_message() {
+    let live = Live::start("plantgone");
+    let pid = processes_mentioning("plant-proc").into_iter().find(|p| {
+        std::fs::read(format!("/proc/{p}/cmdline"))
+            .is_ok_and(|c| String::from_utf8_lossy(&c).contains(&live.ns))
+    });
+    // SAFETY: kill(2) on a pid we found; no memory effects.
+    unsafe { libc::kill(pid.unwrap() as i32, libc::SIGKILL) };
+    let log = live.dir.join("logs/supervisor.log");
+    assert!(eventually(Duration::from_secs(10), || {
+        std::fs::read_to_string(&log).is_ok_and(|t| t.contains("the plant is gone; waiting"))
+    }));
+    let controller_log = live.dir.join("logs/reference.log");
+    assert!(eventually(Duration::from_secs(10), || {
+        std::fs::read_to_string(&controller_log)
+            .is_ok_and(|t| t.contains("the plant is gone; waiting"))
+    }));
+    assert!(live.status()["tick"].is_u64(), "the supervisor still answers");
+    let mut p = live;
+    let launch = p.launch.take().unwrap();
+    launch.signal(libc::SIGTERM);
+    let out = launch.wait(Duration::from_secs(30));
+    assert!(matches!(code(&out.status), 1 | 143), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(eventually(Duration::from_secs(5), || processes_mentioning(&p.ns).is_empty()));
+}
