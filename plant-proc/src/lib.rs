@@ -50,6 +50,9 @@ pub struct PlantSummary {
     pub retransmissions: u64,
     /// Wall time from the end of tick 0 (all peers present) to the end of the run, s.
     pub elapsed_s: f64,
+    /// Sensor-to-actuator latency of the answered ticks after tick 0, µs:
+    /// p50, p99, p99.9, max (sensor(k) sent → actuator(k) received).
+    pub latency_us: [f64; 4],
 }
 
 impl std::fmt::Display for PlantSummary {
@@ -61,8 +64,15 @@ impl std::fmt::Display for PlantSummary {
         };
         write!(
             f,
-            "{} ticks in {:.3} s ({rate:.0} ticks/s), {} deadline misses, {} retransmissions",
-            self.ticks, self.elapsed_s, self.deadline_misses, self.retransmissions
+            "{} ticks in {:.3} s ({rate:.0} ticks/s), {} deadline misses, {} retransmissions, latency p50 {:.1} us p99 {:.1} us p99.9 {:.1} us max {:.1} us",
+            self.ticks,
+            self.elapsed_s,
+            self.deadline_misses,
+            self.retransmissions,
+            self.latency_us[0],
+            self.latency_us[1],
+            self.latency_us[2],
+            self.latency_us[3]
         )
     }
 }
@@ -104,6 +114,8 @@ pub fn run_driver(
     let mut held = 0.0;
     let mut misses_in_row = 0u32;
     let mut supervisor_lost = false;
+    let mut latencies: Vec<u32> =
+        Vec::with_capacity(ticks.map_or(1 << 20, |n| n.min(MAX_LATENCY_SAMPLES as u64) as usize));
     let mut t0 = clock.now();
     let mut first_done = t0;
     tracing::info!(namespace = %opts.namespace, clock = ?opts.clock, ticks = ?ticks, "plant running");
@@ -119,6 +131,8 @@ pub fn run_driver(
             sensor.flags |= FLAG_END_OF_RUN;
         }
         sensor_tx.send(sensor)?;
+        let sent_at = clock.now();
+        let misses_before = summary.deadline_misses;
         let command = match opts.clock {
             ClockMode::Lockstep => {
                 match await_lockstep(
@@ -228,6 +242,12 @@ pub fn run_driver(
                 }
             }
         };
+        if k > 0
+            && summary.deadline_misses == misses_before
+            && latencies.len() < MAX_LATENCY_SAMPLES
+        {
+            latencies.push((clock.now() - sent_at).as_nanos().min(u32::MAX as u128) as u32);
+        }
         driver.actuate(command);
         summary.ticks += 1;
         if k == 0 {
@@ -239,8 +259,23 @@ pub fn run_driver(
         k += 1;
     }
     summary.elapsed_s = (clock.now() - first_done).as_secs_f64();
+    summary.latency_us = percentiles_us(&mut latencies);
     tracing::info!(%summary, "plant finished");
     Ok(summary)
+}
+
+/// Latency samples kept (ns each; 40 MB at most): beyond that an endless run stops
+/// adding to its statistics.
+const MAX_LATENCY_SAMPLES: usize = 10_000_000;
+
+/// p50, p99, p99.9 and max of nanosecond samples, in µs (zeros when empty).
+fn percentiles_us(samples: &mut [u32]) -> [f64; 4] {
+    if samples.is_empty() {
+        return [0.0; 4];
+    }
+    samples.sort_unstable();
+    let at = |q: f64| samples[((samples.len() - 1) as f64 * q).round() as usize] as f64 / 1e3;
+    [at(0.5), at(0.99), at(0.999), at(1.0)]
 }
 
 /// Waits for `actuator(k)`, re-sending `sensor(k)` while none comes. `None` if stopped.
