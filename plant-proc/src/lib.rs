@@ -178,7 +178,7 @@ pub fn run_driver(
             }
             ClockMode::Realtime => {
                 let deadline = t0 + period.mul_f64((k + 1) as f64);
-                match await_realtime(k, &actuator_rx, &waitset, clock, deadline)? {
+                match await_realtime(k, &mut watch, &actuator_rx, &waitset, clock, deadline)? {
                     Some(a) => {
                         if misses_in_row > opts.hold_ticks {
                             tracing::info!(tick = k, "watchdog: commands are back");
@@ -244,7 +244,7 @@ pub fn run_driver(
         };
         if k > 0
             && summary.deadline_misses == misses_before
-            && latencies.len() < MAX_LATENCY_SAMPLES
+            && latencies.len() < latencies.capacity()
         {
             latencies.push((clock.now() - sent_at).as_nanos().min(u32::MAX as u128) as u32);
         }
@@ -323,6 +323,7 @@ fn await_lockstep(
 /// Waits for `actuator(k)` until `deadline`; later commands are dropped.
 fn await_realtime(
     k: u64,
+    watch: &mut PeerWatch,
     rx: &ipc::Receiver<ActuatorSample>,
     waitset: &iceoryx2::prelude::WaitSet<ipc::Svc>,
     clock: &dyn Clock,
@@ -331,6 +332,7 @@ fn await_realtime(
     loop {
         while let Some(a) = rx.try_recv()? {
             if a.tick == k {
+                watch.saw_data();
                 return Ok(Some(a));
             }
             // a.tick < k: late, dropped, never applied.

@@ -8,6 +8,8 @@ use crate::wire::{ControlSample, CycleSample, NAME_LEN, Slot, decode_name, encod
 
 /// Instances tracked per slot (= the topic's publisher limit).
 pub const MAX_INSTANCES: usize = crate::ipc::MAX_PUBLISHERS;
+/// Largest forward step in tick numbers between two answers that keeps a streak.
+pub const MAX_TICK_GAP: u64 = 3;
 /// Name under which the built-in fallback appears.
 pub const FALLBACK: &str = "fallback";
 
@@ -80,9 +82,6 @@ pub struct SlotArbiter {
     fallback: Controller,
     fallback_out: Option<ControlSample>,
     warm_ticks: u32,
-    /// Ticks of the previous and the current published cycle: warmth counts answered
-    /// cycles, so a tick the supervisor skipped (realtime) does not cool anyone down.
-    cycles: (Option<u64>, u64),
     /// Consecutive ticks the active instance missed.
     misses: u32,
 }
@@ -108,7 +107,6 @@ impl SlotArbiter {
             fallback: Controller::new(cfg, slot, law, FALLBACK)?,
             fallback_out: None,
             warm_ticks: warm_ticks.max(1),
-            cycles: (None, 0),
             misses: 0,
         })
     }
@@ -118,6 +116,15 @@ impl SlotArbiter {
         if self.active[0] == 0 { FALLBACK } else { decode_name(&self.active) }
     }
 
+    /// Whether `instance` (raw wire name) is the one in charge.
+    pub fn is_active(&self, instance: &[u8; NAME_LEN]) -> bool {
+        if self.on_fallback() {
+            *instance == encode_name::<NAME_LEN>(FALLBACK)
+        } else {
+            *instance == self.active
+        }
+    }
+
     /// Whether the built-in fallback is in charge.
     pub fn on_fallback(&self) -> bool {
         self.active[0] == 0
@@ -125,17 +132,23 @@ impl SlotArbiter {
 
     /// Records an instance's output. Real-time path.
     pub fn observe(&mut self, c: &ControlSample) {
-        if c.slot != self.slot as u8 || c.instance[0] == 0 {
+        // The built-in law's name is reserved: a peer calling itself `fallback` is ignored.
+        if c.slot != self.slot as u8
+            || c.instance[0] == 0
+            || c.instance == encode_name::<NAME_LEN>(FALLBACK)
+        {
             return;
         }
         let finite = c.u.is_finite() && c.contact_gain.is_finite();
         let slot = self.instances.iter().position(|i| i.is_some_and(|i| i.name == c.instance));
         let slot = slot.or_else(|| self.instances.iter().position(Option::is_none));
         let Some(idx) = slot else { return };
-        let previous = if c.tick == self.cycles.1 { self.cycles.0 } else { c.tick.checked_sub(1) };
+        // Warmth counts answered cycles. Realtime supervisors skip a cycle now and then
+        // (a late sensor sample), and a standby's answer may arrive after the next cycle
+        // went out, so a forward step of up to MAX_TICK_GAP ticks keeps the streak.
         let streak = match self.instances[idx] {
-            Some(i) if i.last.tick == c.tick => return, // a repeat of a tick already seen
-            Some(i) if finite && Some(i.last.tick) == previous => i.streak.saturating_add(1),
+            Some(i) if c.tick <= i.last.tick => return, // a repeat, or stale
+            Some(i) if finite && c.tick - i.last.tick <= MAX_TICK_GAP => i.streak.saturating_add(1),
             _ if finite => 1,
             _ => 0,
         };
@@ -144,10 +157,6 @@ impl SlotArbiter {
 
     /// Runs the fallback law in shadow on this tick's input, so it is always warm.
     pub fn shadow(&mut self, cycle: &CycleSample) {
-        let previous = self.fallback_out.map(|f| f.tick);
-        if previous != Some(cycle.tick) {
-            self.cycles = (previous, cycle.tick);
-        }
         self.fallback_out = Some(self.fallback.update(cycle));
     }
 
@@ -155,8 +164,15 @@ impl SlotArbiter {
         self.instances.iter().flatten().find(|i| &i.name == name)
     }
 
+    /// Warm and holding an output for `tick`: can take over this very tick.
     fn warm_at(&self, i: &Instance, tick: u64) -> bool {
         i.last.tick == tick && i.streak >= self.warm_ticks
+    }
+
+    /// Warm as of the boundary after `tick`: a streak of W and an answer for `tick` or
+    /// the tick before (a standby's answer may still be on its way).
+    fn warm(&self, i: &Instance, tick: u64) -> bool {
+        i.streak >= self.warm_ticks && i.last.tick.saturating_add(1) >= tick
     }
 
     /// The output in charge for `tick`: the active instance's, or the fallback's.
@@ -216,12 +232,32 @@ impl SlotArbiter {
                 (i.last, decode_name(&i.name).to_string())
             }
             None => {
+                let out = fallback?;
                 self.active = [0; NAME_LEN];
-                (fallback?, FALLBACK.to_string())
+                (out, FALLBACK.to_string())
             }
         };
         let du = fallback.map_or(0.0, |f| out.u - f.u);
         Some((out, Switch { from, to, du }))
+    }
+
+    /// While the fallback is in charge, hands the slot to the warmest standby as soon as
+    /// one is warm at the boundary after `tick` (the fallback is a stop-gap, not a choice).
+    pub fn promote_from_fallback(&mut self, tick: u64) -> Option<Switch> {
+        if !self.on_fallback() {
+            return None;
+        }
+        let best = self
+            .instances
+            .iter()
+            .flatten()
+            .filter(|i| self.warm(i, tick))
+            .max_by_key(|i| i.streak)
+            .copied()?;
+        let du = self.fallback_out.map_or(0.0, |f| best.last.u - f.u);
+        self.active = best.name;
+        self.misses = 0;
+        Some(Switch { from: FALLBACK.into(), to: decode_name(&best.name).into(), du })
     }
 
     /// Operator swap to `to` at the boundary after `tick` (the last completed tick):
@@ -244,8 +280,8 @@ impl SlotArbiter {
             let i = self
                 .find(&name)
                 .ok_or_else(|| SwapRefused::Unknown(to.into(), self.slot.name()))?;
-            if !self.warm_at(i, tick) {
-                let streak = if i.last.tick == tick { i.streak } else { 0 };
+            if !self.warm(i, tick) {
+                let streak = if i.last.tick.saturating_add(1) >= tick { i.streak } else { 0 };
                 return Err(SwapRefused::NotWarm {
                     name: to.into(),
                     streak,
@@ -262,6 +298,7 @@ impl SlotArbiter {
             return Err(SwapRefused::StepTooLarge { du: du.abs(), bound: max_du });
         }
         self.active = name;
+        self.misses = 0;
         Ok(Switch { from, to: to.into(), du })
     }
 
@@ -270,7 +307,8 @@ impl SlotArbiter {
         self.instances.iter().flatten().map(move |i| InstanceStatus {
             name: decode_name(&i.name).to_string(),
             law: i.last.law,
-            warm: self.warm_at(i, tick) || (i.last.tick + 1 == tick && i.streak >= self.warm_ticks),
+            warm: self.warm_at(i, tick)
+                || (i.last.tick.checked_add(1) == Some(tick) && i.streak >= self.warm_ticks),
             active: i.name == self.active,
         })
     }

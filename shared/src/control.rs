@@ -273,11 +273,19 @@ impl Controller {
             Law::Paper(c) => out[0] = c.previous_e_omega.unwrap_or(f64::NAN),
             Law::PiPGap { .. } | Law::None => {}
         }
+        // The feedforward of the previous tick is part of the linear law's state (its
+        // anti-windup and bumpless tests use it); the design's snapshot leaves slot 6 spare.
+        if matches!(self.law, Law::Linear { .. }) {
+            out[6] = self.last_ff;
+        }
         out
     }
 
     /// Takes over another instance's state (same law) for a bumpless switch.
     pub fn restore(&mut self, state: &[f64; STATE_LEN]) {
+        if matches!(self.law, Law::Linear { .. }) && state[6].is_finite() {
+            self.last_ff = state[6];
+        }
         match &mut self.law {
             Law::Linear { c, .. } | Law::PiPContact(c) => {
                 let mut s = [0.0; SNAPSHOT_LEN];

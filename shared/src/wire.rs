@@ -170,8 +170,9 @@ pub struct CycleSample {
     /// the same law loads it before computing tick k, so it produces exactly what the
     /// active produces and a swap is bumpless.
     pub handover_state: [[f64; STATE_LEN]; 2],
-    /// Per slot: the active instance's name (empty before the first output or while the
-    /// supervisor's built-in fallback is in charge).
+    /// Per slot: the name of the instance whose output was applied at tick k−1 (empty
+    /// before the first output; `fallback` while the supervisor's built-in law is in
+    /// charge, so standbys of its law follow it too).
     pub active: [[u8; NAME_LEN]; 2],
     /// [`ModeCode`] as `u8`.
     pub mode: u8,

@@ -36,6 +36,9 @@ use lashless::wire::{
 /// dead one, short enough that a crash costs a fraction of a second.
 pub const LOCKSTEP_FAILOVER: Duration = Duration::from_millis(250);
 
+/// How long the first tick waits for the named active instances before failing over.
+pub const STARTUP_GRACE: Duration = Duration::from_secs(5);
+
 /// Options beyond the run configuration.
 #[derive(Debug, Clone)]
 pub struct SupervisorOptions {
@@ -253,7 +256,8 @@ pub fn run(
             // Every process must run the same configuration: a plant at another period
             // would silently desynchronise the reference and the discretised laws.
             let expected = s.tick as f64 * period;
-            if (s.t - expected).abs() > 1e-9 * expected.abs().max(1.0) {
+            let drift = (s.t - expected).abs();
+            if drift.is_nan() || drift > 1e-9 * expected.abs().max(1.0) {
                 return Err(RunError::Runtime(format!(
                     "supervisor-proc: sensor tick {} has t = {} s but this supervisor runs at timing.period_s = {period} s; give every process the same --config",
                     s.tick, s.t
@@ -277,20 +281,35 @@ pub fn run(
         while let Some(r) = reference_rx.try_recv()? {
             refs[(r.tick % REF_RING as u64) as usize] = Some(r);
         }
+        // A controller's broken connection must not end the motor's supervisor: log it
+        // (the arbiter fails that instance over) and carry on.
         for (i, rx) in control_rx.iter().enumerate() {
-            while let Some(c) = rx.try_recv()? {
-                sup.arbiters[i].observe(&c);
+            loop {
+                match rx.try_recv() {
+                    Ok(Some(c)) => sup.arbiters[i].observe(&c),
+                    Ok(None) => break,
+                    Err(e) => {
+                        tracing::warn!(%e, "receiving controller outputs failed");
+                        break;
+                    }
+                }
             }
         }
         // Operator commands are served between ticks, so a swap takes effect at a tick
         // boundary and never delays the loop.
         if pending.is_none() {
-            while let Some(req) = server
-                .receive()
-                .map_err(|e| RunError::Runtime(format!("command channel: {e:?}")))?
-            {
-                let reply = sup.command(req.payload(), now);
-                let _ = req.send_copy(reply);
+            loop {
+                match server.receive() {
+                    Ok(Some(req)) => {
+                        let reply = sup.command(req.payload(), now);
+                        let _ = req.send_copy(reply);
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        tracing::warn!(error = ?e, "command channel");
+                        break;
+                    }
+                }
             }
         }
         if pending.is_none()
@@ -308,8 +327,13 @@ pub fn run(
         if let Some(p) = pending.as_ref() {
             let tick = p.cycle.tick;
             // Until the first tick has gone round, peers may still be starting: no deadline.
-            let late = sup.last_tick.is_some()
-                && now - p.arrived >= if opts.realtime { half_period } else { LOCKSTEP_FAILOVER };
+            // A start-up grace of STARTUP_GRACE covers an active instance that is named
+            // but never comes (a typo): then the slot fails over like any other.
+            let late = if sup.last_tick.is_some() {
+                now - p.arrived >= if opts.realtime { half_period } else { LOCKSTEP_FAILOVER }
+            } else {
+                now - p.arrived >= STARTUP_GRACE
+            };
             let mut outputs = [sup.arbiters[0].output_for(tick), sup.arbiters[1].output_for(tick)];
             if late {
                 for (i, slot) in Slot::ALL.iter().enumerate() {
@@ -325,15 +349,18 @@ pub fn run(
                 }
             }
             if let [Some(c), Some(b)] = outputs {
+                let mut bridged = false;
                 for (i, arb) in sup.arbiters.iter_mut().enumerate() {
-                    if outputs[i].is_some_and(|o| {
-                        o.instance == encode_name::<{ lashless::wire::NAME_LEN }>(arb.active_name())
-                    }) {
+                    if outputs[i].is_some_and(|o| arb.is_active(&o.instance)) {
                         arb.answered();
+                    } else {
+                        bridged = true;
                     }
                 }
                 let (mut act, events) = sup.core.finish_tick(&p.cycle, Some(&c), Some(&b));
-                if sup.arbiters.iter().any(SlotArbiter::on_fallback) {
+                // Flagged whenever an output other than the active instance's was applied
+                // (the built-in fallback, or a standby bridging one missed tick).
+                if bridged || sup.arbiters.iter().any(SlotArbiter::on_fallback) {
                     act.flags |= FLAG_FALLBACK;
                 }
                 actuator_tx.send(act)?;
@@ -346,6 +373,12 @@ pub fn run(
                 }
                 last_done = Some(act);
                 sup.last_tick = Some(tick);
+                for slot in Slot::ALL {
+                    if let Some(s) = sup.arbiters[slot as usize].promote_from_fallback(tick) {
+                        sup.summary.failovers += 1;
+                        sup.switched(tick + 1, slot, EventKind::Failover, &s);
+                    }
+                }
                 sup.summary.ticks += 1;
                 let (t0, n0, _) = sup.rate;
                 if now - t0 >= Duration::from_secs(1) {
