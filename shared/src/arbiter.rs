@@ -241,6 +241,11 @@ impl SlotArbiter {
         Some((out, Switch { from, to, du }))
     }
 
+    /// The output in charge at the last tick it answered (for the composed swap step).
+    pub fn last_output(&self) -> Option<ControlSample> {
+        if self.on_fallback() { self.fallback_out } else { self.find(&self.active).map(|i| i.last) }
+    }
+
     /// While the fallback is in charge, hands the slot to the warmest standby as soon as
     /// one is warm at the boundary after `tick` (the fallback is a stop-gap, not a choice).
     pub fn promote_from_fallback(&mut self, tick: u64) -> Option<Switch> {
@@ -263,18 +268,24 @@ impl SlotArbiter {
     /// Operator swap to `to` at the boundary after `tick` (the last completed tick):
     /// the target must be known, warm (a finite output for each of the last W ticks up to
     /// `tick`) and within `max_du` of the active output of `tick`.
-    pub fn swap(&mut self, to: &str, tick: u64, max_du: f64) -> Result<Switch, SwapRefused> {
+    pub fn swap(
+        &mut self,
+        to: &str,
+        tick: u64,
+        max_du: f64,
+        contact_u: f64,
+    ) -> Result<Switch, SwapRefused> {
         let from = self.active_name().to_string();
         if to == from {
             return Err(SwapRefused::AlreadyActive(to.into()));
         }
-        let active_u = if self.on_fallback() {
-            self.fallback_out.map(|c| c.u)
+        let active = if self.on_fallback() {
+            self.fallback_out
         } else {
-            self.find(&self.active).map(|i| i.last.u)
+            self.find(&self.active).map(|i| i.last)
         };
-        let (target_u, name) = if to == FALLBACK {
-            (self.fallback_out.map(|c| c.u), [0; NAME_LEN])
+        let (target, name) = if to == FALLBACK {
+            (self.fallback_out, [0; NAME_LEN])
         } else {
             let name = encode_name(to);
             let i = self
@@ -288,10 +299,12 @@ impl SlotArbiter {
                     needed: self.warm_ticks,
                 });
             }
-            (Some(i.last.u), name)
+            (Some(i.last), name)
         };
-        let du = match (target_u, active_u) {
-            (Some(a), Some(b)) => a - b,
+        // The step of the composed torque u + contact_gain·u_contact (what reaches the
+        // motor), not of u alone: swapping backlash laws changes the contact share too.
+        let du = match (target, active) {
+            (Some(t), Some(a)) => (t.u - a.u) + (t.contact_gain - a.contact_gain) * contact_u,
             _ => 0.0,
         };
         if du.abs() > max_du {
@@ -341,8 +354,8 @@ mod tests {
         }
         arb.observe(&sample("b", 8, 1.0));
         arb.observe(&sample("b", 9, 1.0));
-        assert!(matches!(arb.swap("zz", 9, 1.0), Err(SwapRefused::Unknown(..))));
-        assert!(matches!(arb.swap("b", 9, 1.0), Err(SwapRefused::NotWarm { streak: 2, .. })));
+        assert!(matches!(arb.swap("zz", 9, 1.0, 0.0), Err(SwapRefused::Unknown(..))));
+        assert!(matches!(arb.swap("b", 9, 1.0, 0.0), Err(SwapRefused::NotWarm { streak: 2, .. })));
     }
 
     #[test]
@@ -352,8 +365,8 @@ mod tests {
             arb.observe(&sample("a", k, 1.0));
             arb.observe(&sample("b", k, 1.01));
         }
-        assert!(matches!(arb.swap("b", 9, 0.001), Err(SwapRefused::StepTooLarge { .. })));
-        let s = arb.swap("b", 9, 0.1).unwrap();
+        assert!(matches!(arb.swap("b", 9, 0.001, 0.0), Err(SwapRefused::StepTooLarge { .. })));
+        let s = arb.swap("b", 9, 0.1, 0.0).unwrap();
         assert_eq!((s.from.as_str(), s.to.as_str()), ("a", "b"));
         assert!((s.du - 0.01).abs() < 1e-12);
         assert_eq!(arb.active_name(), "b");
@@ -384,12 +397,31 @@ mod tests {
     }
 
     #[test]
+    fn the_swap_step_is_that_of_the_composed_torque() {
+        let mut arb = SlotArbiter::new(&Config::default(), Slot::Backlash, "p", 5).unwrap();
+        for k in 0..10 {
+            let mut p = sample("p", k, 1.0);
+            p.slot = Slot::Backlash as u8;
+            p.contact_gain = 0.5;
+            let mut n = sample("n", k, 1.0);
+            n.slot = Slot::Backlash as u8;
+            n.contact_gain = 1.0;
+            arb.observe(&p);
+            arb.observe(&n);
+        }
+        // Same u, but the contact share grows from 0.5 to 1.0 of a 4 N·m contact output.
+        assert!(matches!(arb.swap("n", 9, 1.0, 4.0), Err(SwapRefused::StepTooLarge { .. })));
+        let s = arb.swap("n", 9, 2.5, 4.0).unwrap();
+        assert!((s.du - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
     fn a_non_finite_output_resets_warmth() {
         let mut arb = arbiter();
         for k in 0..10 {
             arb.observe(&sample("a", k, 1.0));
             arb.observe(&sample("b", k, if k == 7 { f64::NAN } else { 1.0 }));
         }
-        assert!(matches!(arb.swap("b", 9, 1.0), Err(SwapRefused::NotWarm { streak: 2, .. })));
+        assert!(matches!(arb.swap("b", 9, 1.0, 0.0), Err(SwapRefused::NotWarm { streak: 2, .. })));
     }
 }

@@ -115,6 +115,7 @@ impl Supervisor<'_> {
                     return reply;
                 };
                 let target = decode_name(&req.target).to_string();
+                let contact_u = self.arbiters[0].last_output().map_or(0.0, |c| c.u);
                 reply.slot = slot as u32;
                 reply.from = encode_name(self.arbiters[slot as usize].active_name());
                 reply.to = req.target;
@@ -123,6 +124,7 @@ impl Supervisor<'_> {
                     &target,
                     self.last_tick.unwrap_or(0),
                     self.max_step,
+                    contact_u,
                 ) {
                     Ok(s) => {
                         reply.accepted = 1;
