@@ -297,20 +297,19 @@ pub fn run(
                 }
             }
         }
-        // Operator commands are served between ticks, so a swap takes effect at a tick
-        // boundary and never delays the loop.
-        if pending.is_none() {
-            loop {
-                match server.receive() {
-                    Ok(Some(req)) => {
-                        let reply = sup.command(req.payload(), now);
-                        let _ = req.send_copy(reply);
-                    }
-                    Ok(None) => break,
-                    Err(e) => {
-                        tracing::warn!(error = ?e, "command channel");
-                        break;
-                    }
+        // Operator commands are served at every wake-up. A swap takes effect with the
+        // first tick not yet completed (the reply's `tick`): its output is taken from the
+        // new active instance, which, being warm, computes every tick anyway.
+        loop {
+            match server.receive() {
+                Ok(Some(req)) => {
+                    let reply = sup.command(req.payload(), now);
+                    let _ = req.send_copy(reply);
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    tracing::warn!(error = ?e, "command channel");
+                    break;
                 }
             }
         }
