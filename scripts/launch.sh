@@ -119,7 +119,8 @@ began=$(date +%s.%N)
 # that fails first ends it early (its exit code decides ours: 2 stays bad input).
 declare -A status=()
 rc=0
-while :; do
+collect() { # note the exit code of every process that has ended; the first failure is ours
+  local idx code
   for idx in "${!pids[@]}"; do
     [ -n "${status[$idx]:-}" ] && continue
     kill -0 "${pids[$idx]}" 2>/dev/null && continue
@@ -128,6 +129,9 @@ while :; do
     status[$idx]=$code
     if [ "$code" -ne 0 ] && [ "$rc" -eq 0 ]; then rc=$code; fi
   done
+}
+while :; do
+  collect
   [ -n "${status[0]:-}" ] && break                       # the recorder finished
   [ "$rc" -ne 0 ] && break                               # something failed
   sleep 0.05
@@ -135,14 +139,7 @@ done
 ended=$(date +%s.%N)
 # The others end by themselves after the last tick; give them a moment, then stop them.
 for i in $(seq 50); do [ "$(alive)" -eq 0 ] && break; sleep 0.1; done
-for idx in "${!pids[@]}"; do
-  [ -n "${status[$idx]:-}" ] && continue
-  kill -0 "${pids[$idx]}" 2>/dev/null && continue
-  code=0
-  wait "${pids[$idx]}" 2>/dev/null || code=$?
-  status[$idx]=$code
-  if [ "$code" -ne 0 ] && [ "$rc" -eq 0 ]; then rc=$code; fi
-done
+collect
 teardown
 trap - INT TERM
 

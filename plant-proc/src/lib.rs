@@ -133,9 +133,12 @@ pub fn run_driver(
         sensor_tx.send(sensor)?;
         let sent_at = clock.now();
         let misses_before = summary.deadline_misses;
+        // Lockstep waits for every command; realtime does so for tick 0 only and starts its
+        // clock after tick 0 went round the whole loop, so start-up (peers connecting)
+        // never counts as deadline misses.
         let command = match opts.clock {
-            ClockMode::Lockstep => {
-                match await_lockstep(
+            _ if opts.clock == ClockMode::Lockstep || k == 0 => {
+                let answer = await_lockstep(
                     k,
                     &sensor,
                     &sensor_tx,
@@ -147,36 +150,15 @@ pub fn run_driver(
                     clock,
                     stop,
                     &mut summary,
-                )? {
-                    Some(a) => a,
-                    None => break, // stopped
+                )?;
+                let Some(a) = answer else { break }; // stopped
+                if opts.clock == ClockMode::Realtime {
+                    t0 = clock.now();
+                    held = a;
                 }
+                a
             }
-            // Realtime starts its clock only after tick 0 went round the whole loop, so
-            // start-up (peers connecting) never counts as deadline misses.
-            ClockMode::Realtime if k == 0 => {
-                match await_lockstep(
-                    k,
-                    &sensor,
-                    &sensor_tx,
-                    &actuator_rx,
-                    &waitset,
-                    &ep,
-                    &actuator,
-                    &mut watch,
-                    clock,
-                    stop,
-                    &mut summary,
-                )? {
-                    Some(a) => {
-                        t0 = clock.now();
-                        held = a;
-                        a
-                    }
-                    None => break,
-                }
-            }
-            ClockMode::Realtime => {
+            _ => {
                 let deadline = t0 + period.mul_f64((k + 1) as f64);
                 match await_realtime(k, &mut watch, &actuator_rx, &waitset, clock, deadline)? {
                     Some(a) => {

@@ -84,7 +84,13 @@ pub struct SlotArbiter {
     warm_ticks: u32,
     /// Consecutive ticks the active instance missed.
     misses: u32,
+    /// Ring of the last published cycle ticks (for warmth across skipped cycles).
+    published: [Option<u64>; PUBLISHED],
+    next_published: usize,
 }
+
+/// Published cycles remembered for warmth.
+const PUBLISHED: usize = 16;
 
 impl SlotArbiter {
     /// `active` is the instance expected in charge at start; `warm_ticks` is W.
@@ -108,6 +114,8 @@ impl SlotArbiter {
             fallback_out: None,
             warm_ticks: warm_ticks.max(1),
             misses: 0,
+            published: [None; PUBLISHED],
+            next_published: 0,
         })
     }
 
@@ -143,12 +151,23 @@ impl SlotArbiter {
         let slot = self.instances.iter().position(|i| i.is_some_and(|i| i.name == c.instance));
         let slot = slot.or_else(|| self.instances.iter().position(Option::is_none));
         let Some(idx) = slot else { return };
-        // Warmth counts answered cycles. Realtime supervisors skip a cycle now and then
-        // (a late sensor sample), and a standby's answer may arrive after the next cycle
-        // went out, so a forward step of up to MAX_TICK_GAP ticks keeps the streak.
+        // Warmth counts answered *published* cycles: a realtime supervisor skips a cycle
+        // now and then (a late sensor sample), which must not cool anyone down. The
+        // streak goes on when the previous answer was for the cycle published just before
+        // this one.
+        let predecessor = self.published.iter().position(|&t| t == Some(c.tick)).and_then(|at| {
+            let before = (at + PUBLISHED - 1) % PUBLISHED;
+            self.published[before].filter(|&t| t < c.tick)
+        });
         let streak = match self.instances[idx] {
             Some(i) if c.tick <= i.last.tick => return, // a repeat, or stale
-            Some(i) if finite && c.tick - i.last.tick <= MAX_TICK_GAP => i.streak.saturating_add(1),
+            Some(i)
+                if finite
+                    && (Some(i.last.tick) == predecessor
+                        || predecessor.is_none() && c.tick - i.last.tick <= MAX_TICK_GAP) =>
+            {
+                i.streak.saturating_add(1)
+            }
             _ if finite => 1,
             _ => 0,
         };
@@ -157,6 +176,11 @@ impl SlotArbiter {
 
     /// Runs the fallback law in shadow on this tick's input, so it is always warm.
     pub fn shadow(&mut self, cycle: &CycleSample) {
+        let last = self.published[(self.next_published + PUBLISHED - 1) % PUBLISHED];
+        if last != Some(cycle.tick) {
+            self.published[self.next_published] = Some(cycle.tick);
+            self.next_published = (self.next_published + 1) % PUBLISHED;
+        }
         self.fallback_out = Some(self.fallback.update(cycle));
     }
 
