@@ -109,9 +109,15 @@ impl Live {
 }
 
 impl Drop for Live {
+    /// A failing test still leaves nothing behind: kill the set, then remove what the
+    /// killed processes left in the namespace.
     fn drop(&mut self) {
         if let Some(p) = self.launch.take() {
             p.signal_group(libc::SIGKILL);
+            drop(p);
+            std::thread::sleep(Duration::from_millis(200));
+            let _ =
+                Command::new(bin("lashctl")).args(["cleanup", "--namespace", &self.ns]).output();
         }
     }
 }
