@@ -1316,14 +1316,7 @@ mod tests {
         bad[3].loop_db = f64::NAN;
         bad[4].w_rad_s = -1.0;
         bad[5].plant_deg = f64::INFINITY;
-        let no_margins = Margins {
-            crossover_rad_s: f64::NAN,
-            phase_margin_deg: f64::INFINITY,
-            gain_margin_db: f64::INFINITY,
-            phase_crossover_rad_s: f64::NAN,
-            resonance_rad_s: f64::NAN,
-            resonance_loop_gain_db: f64::NAN,
-        };
+        let no_margins = Margins::NONE;
         plot_bode(&bad, &no_margins, "bad", &out.0).unwrap();
         plot_bode(&points[7..8], &m, "one point", &out.0).unwrap();
         assert_eq!(decode(&out.0).0, BODE_SIZE.0);

@@ -163,13 +163,13 @@ pub fn run_driver(
                 match await_realtime(k, &mut watch, &actuator_rx, &waitset, clock, deadline)? {
                     Some(a) => {
                         if misses_in_row > opts.hold_ticks {
-                            tracing::info!(tick = k, "watchdog: commands are back");
-                            let _ = events_tx.send(EventSample::new(
+                            notable(
+                                &events_tx,
                                 k,
                                 EventKind::Watchdog,
                                 a.torque,
                                 "commands resumed",
-                            ));
+                            );
                         }
                         supervisor_lost = false;
                         misses_in_row = 0;
@@ -181,32 +181,16 @@ pub fn run_driver(
                             // Realtime keeps ticking safely (zero torque after the hold) so
                             // a restarted supervisor can take over; say so once.
                             supervisor_lost = true;
-                            tracing::warn!(
-                                tick = k,
-                                "the supervisor is gone; holding, then zero torque"
-                            );
-                            let _ = events_tx.send(EventSample::new(
-                                k,
-                                EventKind::PeerLost,
-                                0.0,
-                                "the supervisor is gone",
-                            ));
+                            let what = "the supervisor is gone; holding, then zero torque";
+                            notable(&events_tx, k, EventKind::PeerLost, 0.0, what);
                         }
                         summary.deadline_misses += 1;
                         misses_in_row = misses_in_row.saturating_add(1);
                         // Watchdog: hold the last command for `hold_ticks` misses, then zero.
                         let detail = if misses_in_row > opts.hold_ticks {
                             if held != 0.0 || misses_in_row == opts.hold_ticks + 1 {
-                                tracing::warn!(
-                                    tick = k,
-                                    "watchdog: no command for {misses_in_row} ticks; zero torque"
-                                );
-                                let _ = events_tx.send(EventSample::new(
-                                    k,
-                                    EventKind::Watchdog,
-                                    0.0,
-                                    "no fresh command; zero torque",
-                                ));
+                                let what = "no fresh command; zero torque";
+                                notable(&events_tx, k, EventKind::Watchdog, 0.0, what);
                             }
                             held = 0.0;
                             "no actuator command by the deadline; zero torque (watchdog)"
@@ -244,6 +228,18 @@ pub fn run_driver(
     summary.latency_us = percentiles_us(&mut latencies);
     tracing::info!(%summary, "plant finished");
     Ok(summary)
+}
+
+/// Logs a rare happening and reports it on `events` (a monitor's view of the plant).
+fn notable(
+    events: &ipc::Sender<EventSample>,
+    tick: u64,
+    kind: EventKind,
+    value: f64,
+    detail: &str,
+) {
+    tracing::warn!(tick, kind = kind.name(), "{detail}");
+    let _ = events.send(EventSample::new(tick, kind, value, detail));
 }
 
 /// Latency samples kept (ns each; 40 MB at most): beyond that an endless run stops

@@ -662,6 +662,18 @@ fn bisect(mut a: f64, mut b: f64, f: impl Fn(f64) -> f64) -> f64 {
     (a * b).sqrt()
 }
 
+impl Margins {
+    /// Nothing found: no crossover (NaN), infinite margins, no resonance peak (NaN).
+    pub const NONE: Margins = Margins {
+        crossover_rad_s: f64::NAN,
+        phase_margin_deg: f64::INFINITY,
+        gain_margin_db: f64::INFINITY,
+        phase_crossover_rad_s: f64::NAN,
+        resonance_rad_s: f64::NAN,
+        resonance_loop_gain_db: f64::NAN,
+    };
+}
+
 /// Stability margins of the loop `L = C_d(e^{jωTs})·G(jω)·e^{−jωTs/2}`
 /// (see [`loop_response`]) for `plant`, which need not be the plant the controller was
 /// designed for (robustness checks).
@@ -690,14 +702,7 @@ fn bisect(mut a: f64, mut b: f64, f: impl Fn(f64) -> f64) -> f64 {
 pub fn margins(plant: &PlantParams, design: &ContactDesign) -> Margins {
     let sections = Sections::new(design);
     let nyquist = PI / design.period_s;
-    let mut out = Margins {
-        crossover_rad_s: f64::NAN,
-        phase_margin_deg: f64::INFINITY,
-        gain_margin_db: f64::INFINITY,
-        phase_crossover_rad_s: f64::NAN,
-        resonance_rad_s: f64::NAN,
-        resonance_loop_gain_db: f64::NAN,
-    };
+    let mut out = Margins::NONE;
     if !(nyquist.is_finite() && nyquist > MARGIN_GRID_MIN_RAD_S) {
         return out;
     }
