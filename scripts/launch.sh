@@ -5,12 +5,15 @@
 #                     [--namespace NS] [--out DIR] [--compensation none|paper|pi-p]
 #                     [--backlash RAD] [--freq HZ] [--amplitude RAD] [--rate HZ]
 #                     [--standbys] [--cpus LIST] [--fifo PRIO]
+#                     [--wait event|spin|spin-then-block] [--spin-us US]
 #
 # Default: the nominal scenario on the wall clock at 1 kHz, with controller instances
 # contact-a (linear) and backlash-a (paper); --standbys adds hot standbys contact-b and
 # backlash-b for `lashctl swap`. --cpus pins every process (taskset -c LIST), --fifo
 # runs them SCHED_FIFO at PRIO (chrt; needs the privilege). lockstep is deterministic
-# and bit-identical to `lashctl sim`.
+# and bit-identical to `lashctl sim`. --wait sets how the processes on the critical path
+# (plant, supervisor, controllers) wait for samples (default event; the README's latency
+# table compares them); the reference and the recorder always sleep until notified.
 #
 # Writes DIR/trace.csv (one row per tick), DIR/metrics.json (DESIGN §5), DIR/events.csv,
 # DIR/run.toml (the resolved configuration every process ran) and DIR/logs/*.log.
@@ -22,9 +25,10 @@ set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 clock=realtime namespace=default out="$root/out/latest" standbys=0 cpus="" fifo=""
+wait_args=()
 scenario_args=()
 
-usage() { sed -n '2,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,24p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 need() { [ $# -ge 2 ] || { echo "launch.sh: $1 needs a value" >&2; exit 2; }; }
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -34,6 +38,7 @@ while [ $# -gt 0 ]; do
     --standbys) standbys=1; shift ;;
     --cpus) need "$@"; cpus=$2; shift 2 ;;
     --fifo) need "$@"; fifo=$2; shift 2 ;;
+    --wait|--spin-us) need "$@"; wait_args+=("$1" "$2"); shift 2 ;;
     --scenario|--duration|--compensation|--backlash|--freq|--amplitude|--rate)
       need "$@"; scenario_args+=("$1" "$2"); shift 2 ;;
     -h|--help) usage; exit 0 ;;
@@ -103,14 +108,15 @@ for i in $(seq 100); do [ -e "$out/.recorder-ready" ] && break; sleep 0.05; done
 [ -e "$out/.recorder-ready" ] || { echo "launch.sh: the recorder did not start (see $out/logs/recorder.log)" >&2; teardown; exit 1; }
 rm -f "$out/.recorder-ready"
 
-clk=(--clock "$clock")
+clk=(--clock "$clock" ${wait_args[@]+"${wait_args[@]}"})
+ref=(--clock "$clock")
 start contact-a "$bin/controller-proc" "${cfg[@]}" "${clk[@]}" --slot contact --instance contact-a
 start backlash-a "$bin/controller-proc" "${cfg[@]}" "${clk[@]}" --slot backlash --instance backlash-a
 if [ "$standbys" = 1 ]; then
   start contact-b "$bin/controller-proc" "${cfg[@]}" "${clk[@]}" --slot contact --instance contact-b
   start backlash-b "$bin/controller-proc" "${cfg[@]}" "${clk[@]}" --slot backlash --instance backlash-b
 fi
-start reference "$bin/reference-proc" "${cfg[@]}" "${clk[@]}"
+start reference "$bin/reference-proc" "${cfg[@]}" "${ref[@]}"
 start supervisor "$bin/supervisor-proc" "${cfg[@]}" "${clk[@]}"
 start plant "$bin/plant-proc" "${cfg[@]}" "${clk[@]}"
 

@@ -26,6 +26,8 @@ pub struct ControllerOptions {
     pub instance: String,
     /// Realtime loops: wait for a lost supervisor to be restarted instead of exiting.
     pub wait_for_peers: bool,
+    /// How to wait for `cycle` samples.
+    pub wait: ipc::WaitStrategy,
 }
 
 /// What a finished run reports.
@@ -105,7 +107,7 @@ pub fn run(
             waiting = false;
             tracing::info!("a supervisor is back; rejoined as {}", opts.instance);
         }
-        ipc::wait(&waitset, RETRANSMIT)?;
+        ipc::wait_for(opts.wait, &waitset, RETRANSMIT, || cycle_rx.has_samples())?;
     }
     tracing::info!("stop requested");
     Ok(summary)
@@ -149,7 +151,14 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<ControllerSummary, Run
         )));
     }
     let wait_for_peers = args.clock == "realtime";
-    let opts =
-        ControllerOptions { namespace: args.common.namespace, slot, law, instance, wait_for_peers };
+    let wait = args.common.wait_strategy()?;
+    let opts = ControllerOptions {
+        namespace: args.common.namespace,
+        slot,
+        law,
+        instance,
+        wait_for_peers,
+        wait,
+    };
     run(&cfg, &opts, &lashless::runtime::SystemClock::default(), stop)
 }

@@ -37,6 +37,8 @@ pub struct PlantOptions {
     /// Realtime: consecutive misses during which the last command is held before the
     /// plant falls back to zero torque.
     pub hold_ticks: u32,
+    /// How to wait for `actuator` samples.
+    pub wait: ipc::WaitStrategy,
 }
 
 /// What a finished run reports.
@@ -139,6 +141,7 @@ pub fn run_driver(
         let command = match opts.clock {
             _ if opts.clock == ClockMode::Lockstep || k == 0 => {
                 let answer = await_lockstep(
+                    opts.wait,
                     k,
                     &sensor,
                     &sensor_tx,
@@ -160,7 +163,15 @@ pub fn run_driver(
             }
             _ => {
                 let deadline = t0 + period.mul_f64((k + 1) as f64);
-                match await_realtime(k, &mut watch, &actuator_rx, &waitset, clock, deadline)? {
+                match await_realtime(
+                    opts.wait,
+                    k,
+                    &mut watch,
+                    &actuator_rx,
+                    &waitset,
+                    clock,
+                    deadline,
+                )? {
                     Some(a) => {
                         if misses_in_row > opts.hold_ticks {
                             notable(
@@ -259,6 +270,7 @@ fn percentiles_us(samples: &mut [u32]) -> [f64; 4] {
 /// Waits for `actuator(k)`, re-sending `sensor(k)` while none comes. `None` if stopped.
 #[allow(clippy::too_many_arguments)]
 fn await_lockstep(
+    wait: ipc::WaitStrategy,
     k: u64,
     sensor: &SensorSample,
     sensor_tx: &ipc::Sender<SensorSample>,
@@ -282,7 +294,7 @@ fn await_lockstep(
         if stopped(stop) {
             return Ok(None);
         }
-        ipc::wait(waitset, RETRANSMIT)?;
+        ipc::wait_for(wait, waitset, RETRANSMIT, || rx.has_samples())?;
         let now = clock.now();
         if now - last_send >= RETRANSMIT {
             sensor_tx.send(*sensor)?;
@@ -300,6 +312,7 @@ fn await_lockstep(
 
 /// Waits for `actuator(k)` until `deadline`; later commands are dropped.
 fn await_realtime(
+    wait: ipc::WaitStrategy,
     k: u64,
     watch: &mut PeerWatch,
     rx: &ipc::Receiver<ActuatorSample>,
@@ -319,7 +332,7 @@ fn await_realtime(
         if now >= deadline {
             return Ok(None);
         }
-        ipc::wait(waitset, deadline - now)?;
+        ipc::wait_for(wait, waitset, deadline - now, || rx.has_samples())?;
     }
 }
 
@@ -372,7 +385,11 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<PlantSummary, RunError
     }
     cfg.validate()?;
     let clock = if args.clock == "realtime" { ClockMode::Realtime } else { ClockMode::Lockstep };
-    let opts =
-        PlantOptions { namespace: args.common.namespace, clock, hold_ticks: args.hold_ticks };
+    let opts = PlantOptions {
+        wait: args.common.wait_strategy()?,
+        namespace: args.common.namespace,
+        clock,
+        hold_ticks: args.hold_ticks,
+    };
     run(&cfg, &opts, &lashless::runtime::SystemClock::default(), stop)
 }

@@ -20,6 +20,8 @@ pub struct ReferenceOptions {
     pub namespace: String,
     /// Realtime loops: wait for a lost plant to be restarted instead of exiting.
     pub wait_for_peers: bool,
+    /// How to wait for `sensor` samples.
+    pub wait: ipc::WaitStrategy,
 }
 
 /// Runs until the plant ends the run, is lost, or `stop`. Returns the samples sent.
@@ -82,7 +84,7 @@ pub fn run(
                 ep.namespace()
             )));
         }
-        ipc::wait(&waitset, RETRANSMIT)?;
+        ipc::wait_for(opts.wait, &waitset, RETRANSMIT, || sensor_rx.has_samples())?;
     }
     Ok(sent)
 }
@@ -160,6 +162,7 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<u64, RunError> {
     }
     cfg.validate()?;
     let opts = ReferenceOptions {
+        wait: args.common.wait_strategy()?,
         namespace: args.common.namespace,
         wait_for_peers: args.clock == "realtime",
     };

@@ -795,9 +795,30 @@ pub struct CommonArgs {
     /// Run configuration (TOML, unknown keys rejected; see `lashctl scenario`). Flags override it.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// How the process waits for samples: `event` (sleep until notified), `spin` (busy-poll; one core per process) or `spin-then-block` (busy-poll up to --spin-us, then sleep).
+    #[arg(long, default_value = "event", value_name = "STRATEGY", value_parser = crate::ipc::WaitStrategy::NAMES)]
+    pub wait: String,
+    /// Spin budget of `--wait spin-then-block`, µs.
+    #[arg(long, default_value_t = 200.0, value_name = "US", allow_negative_numbers = true)]
+    pub spin_us: f64,
 }
 
 impl CommonArgs {
+    /// The wait strategy of the command line (exit 2 naming a bad --spin-us).
+    pub fn wait_strategy(&self) -> Result<crate::ipc::WaitStrategy, ConfigError> {
+        if !(self.spin_us.is_finite() && (0.0..=1e6).contains(&self.spin_us)) {
+            return Err(ConfigError::value(
+                "--spin-us",
+                self.spin_us,
+                "must be between 0 and 1000000 µs",
+            ));
+        }
+        let spin = std::time::Duration::from_secs_f64(self.spin_us * 1e-6);
+        crate::ipc::WaitStrategy::parse(&self.wait, spin).ok_or_else(|| {
+            ConfigError::value("--wait", &self.wait, "use event, spin or spin-then-block")
+        })
+    }
+
     /// The configuration file, or the defaults (the nominal scenario), not yet validated.
     pub fn load(&self) -> Result<Config, ConfigError> {
         crate::topics::validate_namespace(&self.namespace)

@@ -268,6 +268,93 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Receiver<T> {
     }
 }
 
+impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Receiver<T> {
+    /// Whether a sample is queued (cheap: no syscall; what a spinning wait polls).
+    pub fn has_samples(&self) -> bool {
+        // A broken connection reads as "ready", so the caller's `try_recv` reports it.
+        self.subscriber.has_samples().unwrap_or(true)
+    }
+}
+
+/// How a loop process waits for its next sample.
+///
+/// On the 2-core VM of the README an event wake-up costs ~4 µs when producer and consumer
+/// share a core and ~35 µs across cores (an idle vCPU must be woken), while a spinning
+/// consumer sees a sample within ~0.5 µs but burns its core — and two spinners on one
+/// core cost a 4 ms time slice. `lashctl`'s latency benchmark measures all three.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WaitStrategy {
+    /// Sleep in the WaitSet until a publisher's notification: the CPU idles between ticks.
+    Event,
+    /// Busy-poll the subscribers: lowest hand-over latency, one core per process.
+    Spin,
+    /// Busy-poll for up to the given time, then sleep like [`WaitStrategy::Event`]: fast
+    /// hand-over for replies that come quickly (a controller's output, the actuator
+    /// command), idle CPU between ticks.
+    SpinThenBlock(Duration),
+}
+
+impl WaitStrategy {
+    /// The default spin budget of `spin-then-block`.
+    pub const DEFAULT_SPIN: Duration = Duration::from_micros(200);
+
+    /// Parses a strategy name (`event`, `spin`, `spin-then-block`), with the spin budget
+    /// for the last.
+    pub fn parse(name: &str, spin: Duration) -> Option<Self> {
+        match name {
+            "event" => Some(Self::Event),
+            "spin" => Some(Self::Spin),
+            "spin-then-block" => Some(Self::SpinThenBlock(spin)),
+            _ => None,
+        }
+    }
+
+    /// The strategy's command-line name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Event => "event",
+            Self::Spin => "spin",
+            Self::SpinThenBlock(_) => "spin-then-block",
+        }
+    }
+
+    /// Names accepted by [`WaitStrategy::parse`].
+    pub const NAMES: [&'static str; 3] = ["event", "spin", "spin-then-block"];
+}
+
+/// Waits with `strategy` until `ready()` (spinning) or an attachment of `waitset` fires
+/// (blocking), at most `timeout`. Returns whether something arrived. The caller drains its
+/// receivers afterwards either way; `ready` is the cheap check of those receivers.
+pub fn wait_for(
+    strategy: WaitStrategy,
+    waitset: &WaitSet<Svc>,
+    timeout: Duration,
+    ready: impl Fn() -> bool,
+) -> Result<bool, IpcError> {
+    let spin = match strategy {
+        WaitStrategy::Event => Duration::ZERO,
+        WaitStrategy::Spin => timeout,
+        WaitStrategy::SpinThenBlock(s) => s.min(timeout),
+    };
+    if !spin.is_zero() {
+        let start = std::time::Instant::now();
+        loop {
+            if ready() {
+                return Ok(true);
+            }
+            if start.elapsed() >= spin {
+                break;
+            }
+            std::hint::spin_loop();
+        }
+        if strategy == WaitStrategy::Spin {
+            return Ok(false);
+        }
+        return wait(waitset, timeout.saturating_sub(start.elapsed()));
+    }
+    wait(waitset, timeout)
+}
+
 /// Sleeps in `waitset` (listeners attached by the caller) until an attachment fires
 /// or `timeout` passes. Returns `Ok(true)` if something fired.
 pub fn wait(waitset: &WaitSet<Svc>, timeout: Duration) -> Result<bool, IpcError> {

@@ -54,6 +54,8 @@ pub struct SupervisorOptions {
     pub warm_ticks: u32,
     /// Largest torque step a swap may cause, N·m.
     pub max_swap_step_nm: f64,
+    /// How to wait for samples.
+    pub wait: ipc::WaitStrategy,
 }
 
 /// What a finished run reports.
@@ -424,7 +426,11 @@ pub fn run(
             }
             _ => RETRANSMIT,
         };
-        ipc::wait(&waitset, wait)?;
+        ipc::wait_for(opts.wait, &waitset, wait, || {
+            sensor_rx.has_samples()
+                || control_rx.iter().any(ipc::Receiver::has_samples)
+                || reference_rx.has_samples()
+        })?;
     }
     Ok(sup.summary)
 }
@@ -473,6 +479,7 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<SupervisorSummary, Run
         )));
     }
     let opts = SupervisorOptions {
+        wait: args.common.wait_strategy()?,
         namespace: args.common.namespace,
         contact_instance: args.contact_instance,
         backlash_instance: args.backlash_instance,

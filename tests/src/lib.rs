@@ -12,10 +12,14 @@ pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
 }
 
-/// Directory of the release binaries, built once per test process.
+/// Directory of the release binaries, built once per test process (or, as for
+/// `scripts/launch.sh`, prebuilt ones named by `LASHLESS_BIN_DIR`).
 pub fn bin_dir() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
+        if let Some(dir) = std::env::var_os("LASHLESS_BIN_DIR") {
+            return PathBuf::from(dir);
+        }
         let status = Command::new(env!("CARGO"))
             .args(["build", "--release", "--workspace", "--bins", "-q"])
             .current_dir(root())

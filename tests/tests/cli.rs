@@ -37,6 +37,28 @@ fn bad_values_exit_2_and_name_the_value() {
 }
 
 #[test]
+fn a_bad_wait_strategy_or_spin_budget_exits_2_naming_it() {
+    let cases: [(&str, &[&str], &[&str]); 3] = [
+        ("plant-proc", &["--wait", "nap"], &["nap", "--wait"]),
+        (
+            "supervisor-proc",
+            &["--wait", "spin-then-block", "--spin-us", "-5"],
+            &["--spin-us", "-5"],
+        ),
+        ("controller-proc", &["--slot", "contact", "--spin-us", "NaN"], &["--spin-us", "NaN"]),
+    ];
+    for (exe, args, needles) in cases {
+        let out =
+            run(exe, Command::new(bin(exe)).args(["--namespace", "badwait"]).args(args), LONG);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(code(&out.status), 2, "{exe} {args:?}: {err}");
+        for n in needles {
+            assert!(err.contains(n), "{exe} {args:?} should mention {n}: {err}");
+        }
+    }
+}
+
+#[test]
 fn a_non_numeric_torque_cell_exits_2_naming_line_and_cell() {
     let dir = scratch("badtorque");
     let input = dir.join("in.csv");
