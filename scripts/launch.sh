@@ -121,10 +121,12 @@ start supervisor "$bin/supervisor-proc" "${cfg[@]}" "${clk[@]}"
 start plant "$bin/plant-proc" "${cfg[@]}" "${clk[@]}"
 
 began=$(date +%s.%N)
-# Watch every process: the run ends when the recorder has the last tick; any process
-# that fails first ends it early (its exit code decides ours: 2 stays bad input).
+# Watch every process: the run ends when the recorder has the last tick. A failing
+# plant, supervisor, reference or recorder ends it early (its exit code decides ours: 2
+# stays bad input); a controller instance that dies does not — the supervisor fails its
+# slot over and the loop runs on — but the run still ends with exit 1 and names it.
 declare -A status=()
-rc=0
+rc=0 fatal=0
 collect() { # note the exit code of every process that has ended; the first failure is ours
   local idx code
   for idx in "${!pids[@]}"; do
@@ -133,13 +135,18 @@ collect() { # note the exit code of every process that has ended; the first fail
     code=0
     wait "${pids[$idx]}" 2>/dev/null || code=$?
     status[$idx]=$code
-    if [ "$code" -ne 0 ] && [ "$rc" -eq 0 ]; then rc=$code; fi
+    [ "$code" -eq 0 ] && continue
+    [ "$rc" -eq 0 ] && rc=$code
+    case "${names[$idx]}" in
+      contact-*|backlash-*) echo "launch.sh: ${names[$idx]} exited with $code; the loop runs on" >&2 ;;
+      *) fatal=1 ;;
+    esac
   done
 }
 while :; do
   collect
   [ -n "${status[0]:-}" ] && break                       # the recorder finished
-  [ "$rc" -ne 0 ] && break                               # something failed
+  [ "$fatal" -ne 0 ] && break                            # the loop itself failed
   sleep 0.05
 done
 ended=$(date +%s.%N)

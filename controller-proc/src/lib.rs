@@ -71,6 +71,17 @@ pub fn run(
     while !stopped(stop) {
         while let Some(c) = cycle_rx.try_recv()? {
             watch.saw_data();
+            // A restarted plant counts from tick 0 again: a new run, the law from rest.
+            if c.tick == 0 && last.is_some_and(|l| l.tick > 0) {
+                tracing::warn!(
+                    "cycle 0 after tick {}: the plant restarted; new run",
+                    last.map_or(0, |l| l.tick)
+                );
+                controller = Controller::new(cfg, opts.slot, law, &opts.instance)
+                    .map_err(|e| RunError::BadInput(e.to_string()))?;
+                last = None;
+                ended = false;
+            }
             let out = match last {
                 Some(l) if l.tick == c.tick => {
                     summary.repeats += 1;

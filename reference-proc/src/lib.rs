@@ -56,6 +56,16 @@ pub fn run(
                 tracing::warn!("ignoring a sensor sample with tick u64::MAX");
                 continue;
             }
+            // A restarted plant counts from tick 0 again: a new run.
+            if s.tick == 0 && seen.is_some_and(|last| last > 0) {
+                tracing::warn!(
+                    "sensor 0 after tick {}: the plant restarted; new run",
+                    seen.unwrap_or(0)
+                );
+                seen = None;
+                ahead = None;
+                ended = false;
+            }
             // A repeated sensor(k) means a consumer may have joined late: send θr(k) again.
             let repeat = seen.is_some_and(|last| s.tick <= last);
             let first =

@@ -80,6 +80,8 @@ pub struct SlotArbiter {
     active: [u8; NAME_LEN],
     instances: [Option<Instance>; MAX_INSTANCES],
     fallback: Controller,
+    /// The fallback as built, for a new run.
+    fallback_initial: Controller,
     fallback_out: Option<ControlSample>,
     warm_ticks: u32,
     /// Consecutive ticks the active instance missed.
@@ -106,17 +108,31 @@ impl SlotArbiter {
             Slot::Contact => LawKind::Linear,
             Slot::Backlash => LawKind::None,
         };
+        let fallback = Controller::new(cfg, slot, law, FALLBACK)?;
         Ok(Self {
             slot,
             active: encode_name(active),
             instances: [None; MAX_INSTANCES],
-            fallback: Controller::new(cfg, slot, law, FALLBACK)?,
+            fallback_initial: fallback.clone(),
+            fallback,
             fallback_out: None,
             warm_ticks: warm_ticks.max(1),
             misses: 0,
             published: [None; PUBLISHED],
             next_published: 0,
         })
+    }
+
+    /// A restarted plant counts ticks from 0 again: forget every instance's tick history
+    /// (each registers again with its first output of the new run, and warms up again)
+    /// and restart the fallback law. The instance in charge stays in charge.
+    pub fn new_run(&mut self) {
+        self.instances = [None; MAX_INSTANCES];
+        self.fallback = self.fallback_initial.clone();
+        self.fallback_out = None;
+        self.misses = 0;
+        self.published = [None; PUBLISHED];
+        self.next_published = 0;
     }
 
     /// The active instance's name (`fallback` when the built-in law is in charge).
@@ -418,6 +434,23 @@ mod tests {
         assert_eq!(decode_name(&out.instance), FALLBACK);
         assert!(arb.on_fallback());
         assert!(arb.output_for(11).is_some());
+    }
+
+    #[test]
+    fn a_new_run_takes_outputs_from_tick_0_again_and_warms_up_afresh() {
+        let mut arb = arbiter();
+        for k in 0..10 {
+            arb.observe(&sample("a", k, 1.0));
+            arb.observe(&sample("b", k, 1.0));
+        }
+        arb.observe(&sample("a", 0, 3.0));
+        assert_eq!(arb.output_for(0), None, "without a new run tick 0 is stale");
+        arb.new_run();
+        arb.observe(&sample("a", 0, 3.0));
+        arb.observe(&sample("b", 0, 3.0));
+        assert_eq!(arb.output_for(0).map(|c| c.u), Some(3.0));
+        assert_eq!(arb.active_name(), "a");
+        assert!(matches!(arb.swap("b", 0, 1.0, 0.0), Err(SwapRefused::NotWarm { streak: 1, .. })));
     }
 
     #[test]

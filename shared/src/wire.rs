@@ -289,6 +289,8 @@ pub enum EventKind {
     Failover = 7,
     /// The plant's watchdog zeroed the torque, or commands resumed.
     Watchdog = 8,
+    /// A restarted peer was taken into the running loop (detail names it).
+    Rejoined = 9,
 }
 
 impl EventKind {
@@ -303,6 +305,7 @@ impl EventKind {
             EventKind::Swap => "swap",
             EventKind::Failover => "failover",
             EventKind::Watchdog => "watchdog",
+            EventKind::Rejoined => "rejoined",
         }
     }
 
@@ -317,6 +320,7 @@ impl EventKind {
             6 => EventKind::Swap,
             7 => EventKind::Failover,
             8 => EventKind::Watchdog,
+            9 => EventKind::Rejoined,
             _ => return None,
         })
     }

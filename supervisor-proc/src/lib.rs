@@ -268,6 +268,22 @@ pub fn run(
                 )));
             }
             sup.deadline_misses = sup.deadline_misses.max(s.deadline_misses);
+            // A restarted plant counts from tick 0 again: start a new run — fresh mode
+            // machine and estimators, no tick history — with the instances in charge.
+            if s.tick == 0 && sup.last_tick.is_some_and(|t| t > 0) {
+                sup.core = SupervisorCore::new(cfg);
+                for arb in &mut sup.arbiters {
+                    arb.new_run();
+                }
+                sup.last_tick = None;
+                refs = [None; REF_RING];
+                pending = None;
+                last_done = None;
+                ended = false;
+                let what = "plant restarted at tick 0; new run";
+                tracing::warn!("{what}");
+                sup.event(0, EventKind::Rejoined, 0.0, what);
+            }
             match last_done {
                 Some(a) if s.tick == a.tick => actuator_tx.send(a)?, // the plant asked again
                 Some(a) if s.tick < a.tick => {}

@@ -268,3 +268,73 @@ fn killing_the_plant_leaves_the_others_waiting_with_a_message() {
     assert!(matches!(code(&out.status), 1 | 143), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(eventually(Duration::from_secs(5), || processes_mentioning(&p.ns).is_empty()));
 }
+
+#[test]
+fn a_restarted_plant_is_taken_into_the_running_loop_as_a_new_run() {
+    let _serial = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let ns = namespace("plantback");
+    let dir = scratch("plantback");
+    let cfg = dir.join("run.toml");
+    let out = run(
+        "lashctl scenario",
+        Command::new(bin("lashctl")).args(["scenario", "--duration", "0", "--out"]).arg(&cfg),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 0);
+    let spawn = |name: &str, exe: &str, args: &[&str]| {
+        let mut c = Command::new(bin(exe));
+        c.args(["--namespace", &ns, "--config"]).arg(&cfg).args(["--clock", "realtime"]).args(args);
+        Proc::spawn(name, &mut c)
+    };
+    let status = || -> Value {
+        let out = run(
+            "lashctl status",
+            Command::new(bin("lashctl")).args(["status", "--json", "--namespace", &ns]),
+            LONG,
+        );
+        serde_json::from_slice(&out.stdout).unwrap_or_default()
+    };
+    let tick = || status()["tick"].as_u64();
+    let others = [
+        spawn("contact-a", "controller-proc", &["--slot", "contact", "--instance", "contact-a"]),
+        spawn("backlash-a", "controller-proc", &["--slot", "backlash", "--instance", "backlash-a"]),
+        spawn("reference", "reference-proc", &[]),
+        spawn("supervisor", "supervisor-proc", &[]),
+    ];
+    let plant = spawn("plant", "plant-proc", &[]);
+    assert!(eventually(Duration::from_secs(30), || tick().is_some_and(|t| t > 1500)));
+    // SAFETY: kill(2) on our own child; no memory effects.
+    unsafe { libc::kill(plant.pid() as i32, libc::SIGKILL) };
+    drop(plant.wait(Duration::from_secs(5)));
+    std::thread::sleep(Duration::from_millis(500));
+    let before = tick().unwrap();
+    assert!(before > 1500, "the supervisor still answers with the old run's tick: {before}");
+    let plant = spawn("plant again", "plant-proc", &[]);
+    // The new run counts from 0 and goes on: the supervisor, the reference and the
+    // controllers all took it in (each answers its tick 0 and onwards).
+    assert!(
+        eventually(Duration::from_secs(20), || tick().is_some_and(|t| t > 300 && t < before)),
+        "the restarted plant's run did not get going: {}",
+        status()
+    );
+    let s = status();
+    assert_eq!(
+        (s["active"]["contact"].as_str(), s["active"]["backlash"].as_str()),
+        (Some("contact-a"), Some("backlash-a")),
+        "{s}"
+    );
+    plant.signal(libc::SIGINT);
+    let plant_out = plant.wait(Duration::from_secs(10));
+    assert_eq!(code(&plant_out.status), 0, "{}", String::from_utf8_lossy(&plant_out.stderr));
+    let mut logs = String::new();
+    for p in others {
+        p.signal(libc::SIGINT);
+        let o = p.wait(Duration::from_secs(10));
+        assert_eq!(code(&o.status), 0, "{}", String::from_utf8_lossy(&o.stderr));
+        logs += &String::from_utf8_lossy(&o.stderr);
+    }
+    assert!(logs.contains("plant restarted at tick 0; new run"), "{logs}");
+    assert!(logs.contains("the plant restarted; new run"), "{logs}");
+    let _ = Command::new(bin("lashctl")).args(["cleanup", "--namespace", &ns]).output();
+    assert!(iceoryx_files(&ns).is_empty(), "left: {:?}", iceoryx_files(&ns));
+}
