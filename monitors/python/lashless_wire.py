@@ -1,0 +1,326 @@
+"""ctypes mirrors of the Lashless wire types (`shared/src/wire.rs`) and topic names
+(`shared/src/topics.rs`), for Python peers of a running loop.
+
+These classes are protocol, exactly like their Rust originals: field order, types and
+sizes follow the `#[repr(C)]` structs field by field, and `type_name()` returns the
+Rust `#[type_name(...)]`, so iceoryx2 refuses to connect (`IncompatibleTypes`) when the
+two sides disagree instead of handing out garbage. The size and alignment asserts at
+the bottom are the Rust `const _: () = assert!(size_of ...)` values; keep both in step
+and bump the `.vN` of a type on every layout change.
+"""
+
+import ctypes
+import math
+import re
+
+NAME_LEN = 32
+"""Length of a fixed instance-name field in bytes (UTF-8, zero padded)."""
+STATE_LEN = 8
+"""Floats a controller publishes as its internal state, for bumpless handover."""
+DETAIL_LEN = 96
+"""Length of the free-text field of an event, bytes."""
+REPLY_INSTANCES = 16
+"""Instances listed in a `CommandReply`."""
+
+FLAG_END_OF_RUN = 1 << 0
+FLAG_FALLBACK = 1 << 1
+FLAG_SATURATED = 1 << 2
+FLAG_TRUTH = 1 << 3
+
+COMMAND_SWAP = 1
+COMMAND_STATUS = 2
+
+MODES = {0: "contact", 1: "accelerate", 2: "decelerate"}
+"""`ModeCode` wire values."""
+SLOTS = {0: "contact", 1: "backlash"}
+"""`Slot` wire values."""
+EVENT_KINDS = {
+    1: "mode",
+    2: "rejected",
+    3: "deadline_miss",
+    4: "saturated",
+    5: "peer_lost",
+    6: "swap",
+    7: "failover",
+    8: "watchdog",
+    9: "rejoined",
+}
+"""`EventKind` wire values and the short names Rust uses in `events.csv`."""
+
+_u8, _i8, _u32, _i32, _u64, _f64 = (
+    ctypes.c_uint8,
+    ctypes.c_int8,
+    ctypes.c_uint32,
+    ctypes.c_int32,
+    ctypes.c_uint64,
+    ctypes.c_double,
+)
+_Name = _u8 * NAME_LEN
+_Detail = _u8 * DETAIL_LEN
+
+PADDING = ("reserved",)
+"""Fields that are padding (always zero); `to_dict` leaves them out."""
+TEXT_FIELDS = (
+    "contact_instance",
+    "backlash_instance",
+    "instance",
+    "detail",
+    "target",
+    "from_",
+    "to",
+    "reason",
+)
+"""Byte fields that hold zero-padded UTF-8 text."""
+TEXT_ARRAYS = ("active", "instances")
+"""Arrays of such text fields."""
+
+
+def decode_name(field) -> str:
+    """Decodes a zero-padded name field; invalid UTF-8 from a peer becomes `"?"`, as in Rust."""
+    raw = bytes(field)
+    end = raw.find(b"\0")
+    raw = raw if end < 0 else raw[:end]
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        return "?"
+
+
+class _Wire(ctypes.Structure):
+    """Common helpers of every wire type."""
+
+    _TYPE_NAME = ""
+
+    @classmethod
+    def type_name(cls) -> str:
+        """The iceoryx2 type identity, equal to the Rust `#[type_name(...)]`."""
+        return cls._TYPE_NAME
+
+    def to_dict(self) -> dict:
+        """Every field by name, in wire order, as plain Python values: names decoded to
+        `str`, arrays to lists; padding left out."""
+        out = {}
+        for name, _ in self._fields_:
+            if name in PADDING:
+                continue
+            value = getattr(self, name)
+            key = "from" if name == "from_" else name
+            if name in TEXT_FIELDS:
+                out[key] = decode_name(value)
+            elif name in TEXT_ARRAYS:
+                out[key] = [decode_name(v) for v in value]
+            elif isinstance(value, ctypes.Array):
+                out[key] = [list(v) if isinstance(v, ctypes.Array) else v for v in value]
+            else:
+                out[key] = value
+        return out
+
+
+class SensorSample(_Wire):
+    """`sensor`: what the plant (or a hardware driver) measured at t_k = k·Ts.
+    Angles rad, speeds rad/s, torques N·m; `truth_*` valid only with `FLAG_TRUTH`."""
+
+    _TYPE_NAME = "lashless.SensorSample.v1"
+    _fields_ = [
+        ("tick", _u64),
+        ("t", _f64),
+        ("theta_m", _f64),
+        ("theta_l", _f64),
+        ("truth_omega_m", _f64),
+        ("truth_omega_l", _f64),
+        ("truth_shaft_torque", _f64),
+        ("applied_torque", _f64),
+        ("deadline_misses", _u64),
+        ("truth_contact", _i32),
+        ("flags", _u32),
+    ]
+
+
+class ReferenceSample(_Wire):
+    """`reference`: θr at tick k (rad) with θ̇r (rad/s) and θ̈r (rad/s²)."""
+
+    _TYPE_NAME = "lashless.ReferenceSample.v1"
+    _fields_ = [
+        ("tick", _u64),
+        ("t", _f64),
+        ("theta", _f64),
+        ("d_theta", _f64),
+        ("dd_theta", _f64),
+        ("flags", _u32),
+        ("reserved", _u32),
+    ]
+
+
+class CycleSample(_Wire):
+    """`cycle`: everything a controller needs for tick k, from the supervisor (v2)."""
+
+    _TYPE_NAME = "lashless.CycleSample.v2"
+    _fields_ = [
+        ("tick", _u64),
+        ("t", _f64),
+        ("theta_r", _f64),
+        ("delta_theta_r", _f64),
+        ("d_theta_r", _f64),
+        ("dd_theta_r", _f64),
+        ("theta_m", _f64),
+        ("theta_l", _f64),
+        ("omega_m_hat", _f64),
+        ("omega_l_hat", _f64),
+        ("error", _f64),
+        ("theta_d", _f64),
+        ("a_nominal", _f64),
+        ("entry_theta_m", _f64),
+        ("entry_theta_m_prev", _f64),
+        ("entry_gap", _f64),
+        ("applied_prev", _f64),
+        ("handover_u", _f64 * 2),
+        ("handover_state", (_f64 * STATE_LEN) * 2),
+        ("active", _Name * 2),
+        ("mode", _u8),
+        ("direction", _i8),
+        ("active_law", _u8 * 2),
+        ("flags", _u32),
+    ]
+
+
+class ControlSample(_Wire):
+    """`control/<slot>`: one controller instance's output u (N·m) for tick k."""
+
+    _TYPE_NAME = "lashless.ControlSample.v1"
+    _fields_ = [
+        ("tick", _u64),
+        ("u", _f64),
+        ("contact_gain", _f64),
+        ("state", _f64 * STATE_LEN),
+        ("instance", _Name),
+        ("slot", _u8),
+        ("law", _u8),
+        ("reserved", _u8 * 2),
+        ("flags", _u32),
+    ]
+
+
+class ActuatorSample(_Wire):
+    """`actuator`: the motor torque Tm (N·m) the supervisor commands for [t_k, t_{k+1})."""
+
+    _TYPE_NAME = "lashless.ActuatorSample.v1"
+    _fields_ = [
+        ("tick", _u64),
+        ("torque", _f64),
+        ("contact_instance", _Name),
+        ("backlash_instance", _Name),
+        ("mode", _u8),
+        ("direction", _i8),
+        ("reserved", _u8 * 2),
+        ("flags", _u32),
+    ]
+
+
+class EventSample(_Wire):
+    """`events`: something noteworthy happened at a tick (`value` may be NaN)."""
+
+    _TYPE_NAME = "lashless.EventSample.v1"
+    _fields_ = [
+        ("tick", _u64),
+        ("value", _f64),
+        ("kind", _u32),
+        ("reserved", _u32),
+        ("detail", _Detail),
+    ]
+
+
+class CommandRequest(_Wire):
+    """`command` (request): an operator request to the supervisor."""
+
+    _TYPE_NAME = "lashless.CommandRequest.v1"
+    _fields_ = [
+        ("kind", _u32),
+        ("slot", _u32),
+        ("target", _Name),
+    ]
+
+
+class CommandReply(_Wire):
+    """`command` (response): the supervisor's answer. `from` is a Python keyword, so the
+    field is `from_` here (and `from` in `to_dict`)."""
+
+    _TYPE_NAME = "lashless.CommandReply.v1"
+    _fields_ = [
+        ("tick", _u64),
+        ("du", _f64),
+        ("uptime_s", _f64),
+        ("rate_hz", _f64),
+        ("deadline_misses", _u64),
+        ("failovers", _u64),
+        ("swaps", _u64),
+        ("accepted", _u32),
+        ("slot", _u32),
+        ("from_", _Name),
+        ("to", _Name),
+        ("reason", _Detail),
+        ("active", _Name * 2),
+        ("instances", _Name * REPLY_INSTANCES),
+        ("instance_flags", _u8 * REPLY_INSTANCES),
+        ("instance_law", _u8 * REPLY_INSTANCES),
+    ]
+
+
+# The Rust compile-time layout guards, mirrored (CommandReply: Rust asserts a multiple of
+# 8; 832 is what its fields add up to).
+for _t, _size in (
+    (SensorSample, 80),
+    (ReferenceSample, 48),
+    (CycleSample, 352),
+    (ControlSample, 128),
+    (ActuatorSample, 88),
+    (EventSample, 120),
+    (CommandRequest, 40),
+    (CommandReply, 832),
+):
+    assert ctypes.sizeof(_t) == _size, f"{_t.__name__}: {ctypes.sizeof(_t)} bytes, Rust has {_size}"
+    _align = 4 if _t is CommandRequest else 8
+    assert ctypes.alignment(_t) == _align, f"{_t.__name__}: alignment {ctypes.alignment(_t)}"
+
+TOPICS = {
+    "sensor": SensorSample,
+    "reference": ReferenceSample,
+    "cycle": CycleSample,
+    "control/contact": ControlSample,
+    "control/backlash": ControlSample,
+    "actuator": ActuatorSample,
+    "events": EventSample,
+}
+"""Every loop topic (`topics::ALL`, in data-flow order) and its payload type."""
+
+COMMAND = "command"
+"""The request-response command channel (`CommandRequest` → `CommandReply`)."""
+
+_NAMESPACE = re.compile(r"[A-Za-z0-9_-]{1,64}")
+
+
+def validate_namespace(ns: str) -> None:
+    """Raises `ValueError` naming the value unless `ns` is 1–64 characters of
+    `[A-Za-z0-9_-]` (the rule of `topics::validate_namespace`)."""
+    if not _NAMESPACE.fullmatch(ns):
+        raise ValueError(
+            f"namespace {ns!r} is invalid: use 1-64 characters from A-Z, a-z, 0-9, '-' and '_'"
+        )
+
+
+def service_name(namespace: str, topic: str) -> str:
+    """The full service name of `topic` in `namespace`: `lashless/<namespace>/<topic>`."""
+    return f"lashless/{namespace}/{topic}"
+
+
+def prefix(namespace: str) -> str:
+    """The iceoryx2 file prefix of a namespace (`ipc::prefix`)."""
+    return f"lashless_{namespace}_"
+
+
+def json_safe(value):
+    """`value` with non-finite floats replaced by `None`, so the output is strict JSON."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, list):
+        return [json_safe(v) for v in value]
+    return value

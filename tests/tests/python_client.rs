@@ -1,0 +1,367 @@
+//! The Python client (`monitors/python/echo.py`, on the official `iceoryx2` package from
+//! PyPI) reads a live loop through its ctypes mirrors of the wire types.
+//!
+//! Needs `python3` with `iceoryx2==0.10.0` (`python3 -m pip install -r
+//! monitors/python/requirements.txt`, as `.ci/run` does). A missing package fails the
+//! test with that hint instead of skipping it: a skipped client test would let the
+//! mirrors drift from `shared/src/wire.rs` unnoticed.
+
+#![allow(clippy::unwrap_used)]
+
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::Duration;
+
+use lashless_tests::{
+    Proc, bin, bin_dir, code, eventually, iceoryx_files, namespace, processes_mentioning,
+    remove_iceoryx_files, root, run, scratch,
+};
+use serde_json::Value;
+
+const LONG: Duration = Duration::from_secs(120);
+/// `FLAG_TRUTH` of `shared/src/wire.rs`: the simulated plant fills the truth fields.
+const FLAG_TRUTH: u64 = 1 << 3;
+
+/// The interpreter: `$PYTHON` if set, else `python3` from `PATH`.
+fn python() -> String {
+    std::env::var("PYTHON").unwrap_or_else(|_| "python3".into())
+}
+
+/// Fails (never skips) unless python3 and the pinned iceoryx2 package are there.
+fn require_python_client() {
+    let hint = "run `python3 -m pip install -r monitors/python/requirements.txt`";
+    let probe = Command::new(python())
+        .args(["-c", "import importlib.metadata as m, iceoryx2; print(m.version('iceoryx2'))"])
+        .output();
+    let out = match probe {
+        Ok(out) => out,
+        Err(e) => panic!("cannot run {} ({e}): install Python 3, then {hint}", python()),
+    };
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "the iceoryx2 Python package is missing for {}: {hint} ({})",
+        python(),
+        err.lines().last().unwrap_or_default()
+    );
+    let version = String::from_utf8_lossy(&out.stdout).trim().to_string();
+    assert_eq!(version, "0.10.0", "iceoryx2 {version} is installed for Python; {hint}");
+}
+
+fn echo(args: &[&str]) -> Command {
+    let mut cmd = Command::new(python());
+    cmd.arg(root().join("monitors/python/echo.py")).args(args);
+    cmd
+}
+
+/// Runs echo.py to completion.
+fn run_echo(args: &[&str]) -> (i32, String, String) {
+    let out: Output = run("echo.py", &mut echo(args), LONG);
+    (
+        code(&out.status),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+/// The node-monitor files of a namespace: one per live iceoryx2 node.
+fn nodes(ns: &str) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = iceoryx_files(ns)
+        .into_iter()
+        .filter(|p| p.to_string_lossy().ends_with(".node_monitor"))
+        .collect();
+    v.sort();
+    v
+}
+
+/// A realtime loop (1 kHz, until stopped) started through launch.sh, killed with its
+/// namespace cleaned if the test fails.
+struct Loop {
+    ns: String,
+    dir: PathBuf,
+    launch: Option<Proc>,
+}
+
+impl Loop {
+    fn start(test: &str) -> Loop {
+        let ns = namespace(test);
+        let dir = scratch(test);
+        remove_iceoryx_files(&ns);
+        let mut cmd = Command::new(root().join("scripts/launch.sh"));
+        cmd.args(["--clock", "realtime", "--duration", "0", "--namespace", &ns, "--out"])
+            .arg(&dir)
+            .env("LASHLESS_BIN_DIR", bin_dir())
+            .process_group(0);
+        let lp = Loop { launch: Some(Proc::spawn("launch.sh", &mut cmd)), ns, dir };
+        let trace = lp.dir.join("trace.csv");
+        let up = eventually(Duration::from_secs(60), || {
+            std::fs::read_to_string(&trace).is_ok_and(|t| t.lines().count() > 200)
+        });
+        assert!(up, "the loop did not start; see {}", lp.dir.join("logs").display());
+        lp
+    }
+
+    /// Stops the set as an operator would (SIGTERM), checks nothing is left and returns
+    /// the trace rows (header skipped).
+    fn stop(mut self) -> Vec<Vec<String>> {
+        let p = self.launch.take().unwrap();
+        p.signal(libc::SIGTERM);
+        let out = p.wait(Duration::from_secs(30));
+        assert_eq!(code(&out.status), 143, "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            eventually(Duration::from_secs(5), || processes_mentioning(&self.ns).is_empty()),
+            "processes left: {:?}",
+            processes_mentioning(&self.ns)
+        );
+        assert!(
+            iceoryx_files(&self.ns).is_empty(),
+            "iceoryx2 files left: {:?}",
+            iceoryx_files(&self.ns)
+        );
+        std::fs::read_to_string(self.dir.join("trace.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(str::to_string).collect())
+            .collect()
+    }
+}
+
+impl Drop for Loop {
+    fn drop(&mut self) {
+        if let Some(p) = self.launch.take() {
+            p.signal_group(libc::SIGKILL);
+            drop(p);
+            std::thread::sleep(Duration::from_millis(200));
+            let _ =
+                Command::new(bin("lashctl")).args(["cleanup", "--namespace", &self.ns]).output();
+            remove_iceoryx_files(&self.ns);
+        }
+    }
+}
+
+/// `echo.py --json --count N` on a topic of a running loop: the parsed samples.
+fn echo_json(ns: &str, topic: &str, count: usize) -> Vec<Value> {
+    let n = count.to_string();
+    let args = ["--namespace", ns, "--topic", topic, "--count", &n, "--json", "--timeout", "30"];
+    let (rc, out, err) = run_echo(&args);
+    assert_eq!(rc, 0, "echo.py --topic {topic}: {err}");
+    objects(&out)
+}
+
+/// Parses `--json` output: one object per line.
+fn objects(stdout: &str) -> Vec<Value> {
+    stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("not JSON ({e}): {l}")))
+        .collect()
+}
+
+/// Every number in `v` is finite (echo.py writes a non-finite float as `null`).
+fn assert_finite(v: &Value, path: &str) {
+    match v {
+        Value::Null => panic!("{path} is not finite (null)"),
+        Value::Number(n) => assert!(n.as_f64().is_some_and(f64::is_finite), "{path} = {n}"),
+        Value::Array(a) => {
+            a.iter().enumerate().for_each(|(i, x)| assert_finite(x, &format!("{path}[{i}]")))
+        }
+        Value::Object(o) => o.iter().for_each(|(k, x)| assert_finite(x, &format!("{path}.{k}"))),
+        Value::Bool(_) | Value::String(_) => {}
+    }
+}
+
+/// Checks the samples of one topic: `count` lines, all fields present and finite, ticks
+/// strictly increasing. Returns the ticks.
+fn check_samples(topic: &str, samples: &[Value], count: usize, fields: &[&str]) -> Vec<u64> {
+    assert_eq!(samples.len(), count, "{topic}: {count} lines expected");
+    for (i, s) in samples.iter().enumerate() {
+        assert_finite(s, &format!("{topic}[{i}]"));
+        for f in fields {
+            assert!(s.get(*f).is_some(), "{topic}[{i}] lacks {f}: {s}");
+        }
+    }
+    let ticks: Vec<u64> = samples.iter().map(|s| s["tick"].as_u64().unwrap()).collect();
+    assert!(ticks.windows(2).all(|w| w[0] < w[1]), "{topic}: ticks not increasing: {ticks:?}");
+    ticks
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-12 * (1.0 + a.abs().max(b.abs()))
+}
+
+/// A number from the resolved configuration every process of the run used.
+fn run_setting(run_toml: &Path, section: &str, key: &str) -> f64 {
+    let cfg: toml::Table = std::fs::read_to_string(run_toml).unwrap().parse().unwrap();
+    cfg[section][key].as_float().unwrap()
+}
+
+#[test]
+fn echo_reads_live_samples_that_match_the_recorded_trace_and_stops_cleanly_on_ctrl_c() {
+    require_python_client();
+    let lp = Loop::start("pyecho");
+    let ns = lp.ns.clone();
+    let nodes_of_the_loop = nodes(&ns);
+    assert_eq!(
+        nodes_of_the_loop.len(),
+        6,
+        "recorder and five loop processes: {nodes_of_the_loop:?}"
+    );
+
+    let run_toml = lp.dir.join("run.toml");
+    let period = run_setting(&run_toml, "timing", "period_s");
+    let limit = run_setting(&run_toml, "supervisor", "torque_limit_nm");
+
+    let sensor = echo_json(&ns, "sensor", 20);
+    let sensor_ticks = check_samples(
+        "sensor",
+        &sensor,
+        20,
+        &[
+            "t",
+            "theta_m",
+            "theta_l",
+            "truth_omega_m",
+            "truth_shaft_torque",
+            "applied_torque",
+            "deadline_misses",
+            "truth_contact",
+            "flags",
+        ],
+    );
+    for s in &sensor {
+        let tick = s["tick"].as_u64().unwrap() as f64;
+        assert!(close(s["t"].as_f64().unwrap(), tick * period), "t_k = k·Ts: {s}");
+        assert!(
+            s["flags"].as_u64().unwrap() & FLAG_TRUTH != 0,
+            "the simulated plant fills the truth: {s}"
+        );
+        assert!((-1..=1).contains(&s["truth_contact"].as_i64().unwrap()), "{s}");
+    }
+
+    let actuator = echo_json(&ns, "actuator", 20);
+    let actuator_ticks =
+        check_samples("actuator", &actuator, 20, &["torque", "mode", "direction", "flags"]);
+    assert!(actuator_ticks[0] > sensor_ticks[19], "the second echo starts later in the same run");
+    for a in &actuator {
+        assert!(a["torque"].as_f64().unwrap().abs() <= limit, "|Tm| ≤ {limit} N·m: {a}");
+        assert_eq!(a["contact_instance"], "contact-a");
+        assert_eq!(a["backlash_instance"], "backlash-a");
+        assert!(a["mode"].as_u64().unwrap() <= 2, "a ModeCode: {a}");
+    }
+
+    let cycle = echo_json(&ns, "cycle", 5);
+    check_samples(
+        "cycle",
+        &cycle,
+        5,
+        &["theta_r", "theta_d", "handover_state", "active", "active_law"],
+    );
+    for c in &cycle {
+        assert!(
+            close(
+                c["theta_d"].as_f64().unwrap(),
+                c["theta_m"].as_f64().unwrap() - c["theta_l"].as_f64().unwrap()
+            ),
+            "θd = θm − θl: {c}"
+        );
+        assert_eq!(c["handover_state"].as_array().map(Vec::len), Some(2));
+    }
+
+    // The text form names every field too.
+    let (rc, out, err) = run_echo(&[
+        "--namespace",
+        &ns,
+        "--topic",
+        "control/contact",
+        "--count",
+        "1",
+        "--timeout",
+        "30",
+    ]);
+    assert_eq!(rc, 0, "{err}");
+    let line = out.lines().next().unwrap_or_default();
+    for key in [
+        "tick=",
+        " u=",
+        " contact_gain=",
+        " state=[",
+        " instance=contact-a",
+        " slot=0",
+        " law=",
+        " flags=",
+    ] {
+        assert!(line.contains(key), "{key:?} missing in {line:?}");
+    }
+
+    // Ctrl-C (SIGINT) ends an endless echo with success and without a traceback. The
+    // events topic is quiet, so its output cannot fill the pipe while we wait.
+    let mut p = Proc::spawn("echo.py", &mut echo(&["--namespace", &ns, "--topic", "events"]));
+    let opened = eventually(Duration::from_secs(20), || nodes(&ns).len() == 7);
+    assert!(opened && p.running(), "echo.py did not attach to the loop");
+    std::thread::sleep(Duration::from_millis(300));
+    p.signal(libc::SIGINT);
+    let out = p.wait(Duration::from_secs(10));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(code(&out.status), 0, "{err}");
+    assert!(!err.contains("Traceback"), "{err}");
+    assert_eq!(nodes(&ns), nodes_of_the_loop, "every echo.py dropped its iceoryx2 node");
+
+    let trace = lp.stop();
+    // The recorder saw the same samples: the trace row of a tick holds that tick's
+    // sensor angles and actuator torque.
+    let row = |tick: u64| trace.iter().find(|r| r[0] == tick.to_string());
+    let col = |r: &[String], i: usize| r[i].parse::<f64>().unwrap();
+    let mut matched = 0;
+    for s in &sensor {
+        if let Some(r) = row(s["tick"].as_u64().unwrap()) {
+            assert!(
+                close(col(r, 3), s["theta_m"].as_f64().unwrap()),
+                "θm: trace {r:?} vs echo {s}"
+            );
+            assert!(
+                close(col(r, 4), s["theta_l"].as_f64().unwrap()),
+                "θl: trace {r:?} vs echo {s}"
+            );
+            matched += 1;
+        }
+    }
+    for a in &actuator {
+        if let Some(r) = row(a["tick"].as_u64().unwrap()) {
+            assert!(close(col(r, 8), a["torque"].as_f64().unwrap()), "Tm: trace {r:?} vs echo {a}");
+            assert_eq!(r[16], a["contact_instance"].as_str().unwrap());
+            matched += 1;
+        }
+    }
+    assert!(matched >= 20, "only {matched} of the 40 echoed ticks are in the trace");
+}
+
+#[test]
+fn echo_exits_2_naming_a_bad_topic_or_namespace_and_1_when_no_loop_runs() {
+    require_python_client();
+    let ns = namespace("pyecho-none");
+    remove_iceoryx_files(&ns);
+
+    let (rc, _, err) = run_echo(&["--namespace", &ns, "--topic", "gears"]);
+    assert_eq!(rc, 2, "{err}");
+    assert!(err.contains("'gears'") && err.contains("control/backlash"), "{err}");
+
+    let (rc, _, err) = run_echo(&["--namespace", "no/slash", "--topic", "sensor"]);
+    assert_eq!(rc, 2, "{err}");
+    assert!(err.contains("'no/slash'"), "{err}");
+
+    let (rc, _, err) = run_echo(&["--namespace", &ns, "--topic", "sensor", "--count", "-3"]);
+    assert_eq!(rc, 2, "{err}");
+    assert!(err.contains("-3"), "{err}");
+
+    // No loop in the namespace: the service is opened, never created.
+    let (rc, out, err) = run_echo(&["--namespace", &ns, "--topic", "sensor", "--count", "1"]);
+    assert_eq!(rc, 1, "{err}");
+    assert!(out.is_empty(), "{out}");
+    assert!(
+        err.contains("no loop is running") && err.contains(&format!("lashless/{ns}/sensor")),
+        "{err}"
+    );
+    assert!(!err.contains("Traceback"), "{err}");
+    assert!(iceoryx_files(&ns).is_empty(), "iceoryx2 files left: {:?}", iceoryx_files(&ns));
+}
