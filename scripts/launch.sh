@@ -4,13 +4,15 @@
 #   scripts/launch.sh [--clock realtime|lockstep] [--scenario NAME] [--duration S]
 #                     [--namespace NS] [--out DIR] [--compensation none|paper|pi-p]
 #                     [--backlash RAD] [--freq HZ] [--amplitude RAD] [--rate HZ]
-#                     [--standbys] [--cpus LIST] [--fifo PRIO]
+#                     [--standbys] [--cpus LIST] [--fifo PRIO|auto|off]
 #                     [--wait event|spin|spin-then-block] [--spin-us US]
 #
 # Default: the nominal scenario on the wall clock at 1 kHz, with controller instances
 # contact-a (linear) and backlash-a (paper); --standbys adds hot standbys contact-b and
 # backlash-b for `lashctl swap`. --cpus pins every process (taskset -c LIST), --fifo
-# runs them SCHED_FIFO at PRIO (chrt; needs the privilege). lockstep is deterministic
+# runs them SCHED_FIFO at PRIO (chrt); the default `auto` uses priority 50 where that is
+# permitted (root or CAP_SYS_NICE) and the wait strategy sleeps, `off` never (the README's
+# latency table shows why: misses fall ~50x on a loaded machine). lockstep is deterministic
 # and bit-identical to `lashctl sim`. --wait sets how the processes on the critical path
 # (plant, supervisor, controllers) wait for samples (default event; the README's latency
 # table compares them); the reference and the recorder always sleep until notified.
@@ -24,11 +26,11 @@
 set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-clock=realtime namespace=default out="$root/out/latest" standbys=0 cpus="" fifo=""
+clock=realtime namespace=default out="$root/out/latest" standbys=0 cpus="" fifo=auto
 wait_args=()
 scenario_args=()
 
-usage() { sed -n '2,24p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,25p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 need() { [ $# -ge 2 ] || { echo "launch.sh: $1 needs a value" >&2; exit 2; }; }
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -50,6 +52,17 @@ if ! [[ "$namespace" =~ ^[A-Za-z0-9_-]{1,64}$ ]]; then
   echo "launch.sh: --namespace \"$namespace\" is invalid: use 1-64 characters from A-Z, a-z, 0-9, '-' and '_'" >&2
   exit 2
 fi
+
+spinning=0
+for w in ${wait_args[@]+"${wait_args[@]}"}; do case "$w" in spin|spin-then-block) spinning=1 ;; esac; done
+case "$fifo" in
+  off|0) fifo="" ;;
+  auto) fifo=""
+    if [ "$clock" = realtime ] && [ "$spinning" = 0 ] && chrt -f 50 true 2>/dev/null; then fifo=50; fi ;;
+  *) if ! [[ "$fifo" =~ ^[0-9]+$ ]] || [ "$fifo" -lt 1 ] || [ "$fifo" -gt 99 ]; then
+       echo "launch.sh: --fifo $fifo is invalid: use a priority 1-99, auto or off" >&2; exit 2
+     fi ;;
+esac
 
 if [ -n "${LASHLESS_BIN_DIR:-}" ]; then
   bin=$LASHLESS_BIN_DIR

@@ -58,10 +58,8 @@ pub fn run(
     let cycle = ep.topic::<CycleSample>(topics::CYCLE)?;
     let cycle_rx = cycle.receiver(LOOP_BUFFER)?;
     let control_tx = ep.topic::<ControlSample>(topics::control(opts.slot))?.sender()?;
-    let waitset = ipc::waitset()?;
-    let _g = waitset
-        .attach_notification(cycle_rx.listener())
-        .map_err(|e| RunError::Runtime(format!("attaching the cycle listener: {e:?}")))?;
+    let waiter = ipc::Waiter::new(opts.wait)?;
+    let _g = [waiter.attach(cycle_rx.listener())?, waiter.attach_timer()?];
     let mut last: Option<ControlSample> = None;
     let mut ended = false;
     let mut watch = PeerWatch::new();
@@ -118,7 +116,7 @@ pub fn run(
             waiting = false;
             tracing::info!("a supervisor is back; rejoined as {}", opts.instance);
         }
-        ipc::wait_for(opts.wait, &waitset, RETRANSMIT, || cycle_rx.has_samples())?;
+        waiter.wait(RETRANSMIT, || cycle_rx.has_samples())?;
     }
     tracing::info!("stop requested");
     Ok(summary)

@@ -105,10 +105,8 @@ pub fn run_driver(
     let actuator = ep.topic::<ActuatorSample>(topics::ACTUATOR)?;
     let actuator_rx = actuator.receiver(LOOP_BUFFER)?;
     let events_tx = ep.topic::<EventSample>(topics::EVENTS)?.sender()?;
-    let waitset = ipc::waitset()?;
-    let _guard = waitset
-        .attach_notification(actuator_rx.listener())
-        .map_err(|e| RunError::Runtime(format!("attaching the actuator listener: {e:?}")))?;
+    let waiter = ipc::Waiter::new(opts.wait)?;
+    let _guards = [waiter.attach(actuator_rx.listener())?, waiter.attach_timer()?];
     let ticks = cfg.timing.ticks();
     let period = Duration::from_secs_f64(cfg.timing.period_s);
     let mut summary = PlantSummary::default();
@@ -141,12 +139,11 @@ pub fn run_driver(
         let command = match opts.clock {
             _ if opts.clock == ClockMode::Lockstep || k == 0 => {
                 let answer = await_lockstep(
-                    opts.wait,
                     k,
                     &sensor,
                     &sensor_tx,
                     &actuator_rx,
-                    &waitset,
+                    &waiter,
                     &ep,
                     &actuator,
                     &mut watch,
@@ -163,15 +160,7 @@ pub fn run_driver(
             }
             _ => {
                 let deadline = t0 + period.mul_f64((k + 1) as f64);
-                match await_realtime(
-                    opts.wait,
-                    k,
-                    &mut watch,
-                    &actuator_rx,
-                    &waitset,
-                    clock,
-                    deadline,
-                )? {
+                match await_realtime(k, &mut watch, &actuator_rx, &waiter, clock, deadline)? {
                     Some(a) => {
                         if misses_in_row > opts.hold_ticks {
                             notable(
@@ -270,12 +259,11 @@ fn percentiles_us(samples: &mut [u32]) -> [f64; 4] {
 /// Waits for `actuator(k)`, re-sending `sensor(k)` while none comes. `None` if stopped.
 #[allow(clippy::too_many_arguments)]
 fn await_lockstep(
-    wait: ipc::WaitStrategy,
     k: u64,
     sensor: &SensorSample,
     sensor_tx: &ipc::Sender<SensorSample>,
     rx: &ipc::Receiver<ActuatorSample>,
-    waitset: &iceoryx2::prelude::WaitSet<ipc::Svc>,
+    waiter: &ipc::Waiter,
     ep: &Endpoint,
     actuator: &ipc::Topic<ActuatorSample>,
     watch: &mut PeerWatch,
@@ -294,7 +282,7 @@ fn await_lockstep(
         if stopped(stop) {
             return Ok(None);
         }
-        ipc::wait_for(wait, waitset, RETRANSMIT, || rx.has_samples())?;
+        waiter.wait(RETRANSMIT, || rx.has_samples())?;
         let now = clock.now();
         if now - last_send >= RETRANSMIT {
             sensor_tx.send(*sensor)?;
@@ -312,11 +300,10 @@ fn await_lockstep(
 
 /// Waits for `actuator(k)` until `deadline`; later commands are dropped.
 fn await_realtime(
-    wait: ipc::WaitStrategy,
     k: u64,
     watch: &mut PeerWatch,
     rx: &ipc::Receiver<ActuatorSample>,
-    waitset: &iceoryx2::prelude::WaitSet<ipc::Svc>,
+    waiter: &ipc::Waiter,
     clock: &dyn Clock,
     deadline: Duration,
 ) -> Result<Option<ActuatorSample>, RunError> {
@@ -332,7 +319,7 @@ fn await_realtime(
         if now >= deadline {
             return Ok(None);
         }
-        ipc::wait_for(wait, waitset, deadline - now, || rx.has_samples())?;
+        waiter.wait(deadline - now, || rx.has_samples())?;
     }
 }
 

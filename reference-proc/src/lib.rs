@@ -37,10 +37,8 @@ pub fn run(
     let sensor = ep.topic::<SensorSample>(topics::SENSOR)?;
     let sensor_rx = sensor.receiver(LOOP_BUFFER)?;
     let reference_tx = ep.topic::<ReferenceSample>(topics::REFERENCE)?.sender()?;
-    let waitset = ipc::waitset()?;
-    let _g = waitset
-        .attach_notification(sensor_rx.listener())
-        .map_err(|e| RunError::Runtime(format!("attaching the sensor listener: {e:?}")))?;
+    let waiter = ipc::Waiter::new(opts.wait)?;
+    let _g = [waiter.attach(sensor_rx.listener())?, waiter.attach_timer()?];
     let mut ahead: Option<u64> = None; // highest tick published
     let mut seen: Option<u64> = None; // highest sensor tick seen
     let mut sent = 0u64;
@@ -94,7 +92,7 @@ pub fn run(
                 ep.namespace()
             )));
         }
-        ipc::wait_for(opts.wait, &waitset, RETRANSMIT, || sensor_rx.has_samples())?;
+        waiter.wait(RETRANSMIT, || sensor_rx.has_samples())?;
     }
     Ok(sent)
 }

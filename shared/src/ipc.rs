@@ -322,37 +322,150 @@ impl WaitStrategy {
     pub const NAMES: [&'static str; 3] = ["event", "spin", "spin-then-block"];
 }
 
-/// Waits with `strategy` until `ready()` (spinning) or an attachment of `waitset` fires
-/// (blocking), at most `timeout`. Returns whether something arrived. The caller drains its
-/// receivers afterwards either way; `ready` is the cheap check of those receivers.
-pub fn wait_for(
-    strategy: WaitStrategy,
-    waitset: &WaitSet<Svc>,
-    timeout: Duration,
-    ready: impl Fn() -> bool,
-) -> Result<bool, IpcError> {
-    let spin = match strategy {
-        WaitStrategy::Event => Duration::ZERO,
-        WaitStrategy::Spin => timeout,
-        WaitStrategy::SpinThenBlock(s) => s.min(timeout),
-    };
-    if !spin.is_zero() {
-        let start = std::time::Instant::now();
-        loop {
-            if ready() {
-                return Ok(true);
-            }
-            if start.elapsed() >= spin {
-                break;
-            }
-            std::hint::spin_loop();
-        }
-        if strategy == WaitStrategy::Spin {
-            return Ok(false);
-        }
-        return wait(waitset, timeout.saturating_sub(start.elapsed()));
+/// A one-shot CLOCK_MONOTONIC timer (Linux `timerfd`) that a [`WaitSet`] can wait on.
+///
+/// iceoryx2's WaitSet timeout is epoll's, which rounds up to whole milliseconds: a
+/// 500 µs deadline becomes 1 ms, after the next tick of a 1 kHz loop has begun. Armed
+/// with the exact remaining time, this timer wakes the WaitSet on the deadline itself
+/// (hrtimer precision).
+#[derive(Debug)]
+pub struct DeadlineTimer {
+    fd: FileDescriptor,
+}
+
+impl DeadlineTimer {
+    /// A disarmed timer.
+    pub fn new() -> Result<Self, IpcError> {
+        // SAFETY: plain syscall; the returned descriptor is owned by `FileDescriptor`.
+        let raw = unsafe {
+            libc::timerfd_create(libc::CLOCK_MONOTONIC, libc::TFD_NONBLOCK | libc::TFD_CLOEXEC)
+        };
+        let fd = FileDescriptor::new(raw).ok_or_else(|| IpcError {
+            context: "creating a deadline timer (timerfd_create)".into(),
+            message: std::io::Error::last_os_error().to_string(),
+        })?;
+        Ok(Self { fd })
     }
-    wait(waitset, timeout)
+
+    /// Arms the timer to fire once after `after` (a zero duration disarms it).
+    pub fn arm(&self, after: Duration) {
+        let after = if after.is_zero() { Duration::from_nanos(1) } else { after };
+        self.set(after);
+    }
+
+    /// Disarms the timer and consumes a pending expiry.
+    pub fn disarm(&self) {
+        self.set(Duration::ZERO);
+        let mut expirations = 0u64;
+        // SAFETY: reads 8 bytes into a u64 we own from our non-blocking timerfd.
+        let _ = unsafe { libc::read(self.raw(), (&raw mut expirations).cast::<libc::c_void>(), 8) };
+    }
+
+    fn raw(&self) -> i32 {
+        // SAFETY: the descriptor stays owned by `self.fd`; we only pass it to syscalls.
+        unsafe { self.fd.native_handle() }
+    }
+
+    fn set(&self, after: Duration) {
+        let spec = libc::itimerspec {
+            it_interval: libc::timespec { tv_sec: 0, tv_nsec: 0 },
+            it_value: libc::timespec {
+                tv_sec: after.as_secs() as libc::time_t,
+                tv_nsec: after.subsec_nanos() as libc::c_long,
+            },
+        };
+        // SAFETY: valid timerfd and a fully initialised itimerspec; no old value wanted.
+        let _ = unsafe { libc::timerfd_settime(self.raw(), 0, &spec, std::ptr::null_mut()) };
+    }
+}
+
+impl FileDescriptorBased for DeadlineTimer {
+    fn file_descriptor(&self) -> &FileDescriptor {
+        &self.fd
+    }
+}
+
+impl SynchronousMultiplexing for DeadlineTimer {}
+
+/// How a loop process waits: a WaitSet for its listeners, a [`DeadlineTimer`] for exact
+/// deadlines, and the [`WaitStrategy`].
+///
+/// ```ignore
+/// let waiter = Waiter::new(strategy)?;
+/// let _guards = [waiter.attach(rx.listener())?, waiter.attach_timer()?];
+/// waiter.wait(timeout, || rx.has_samples())?;
+/// ```
+#[derive(Debug)]
+pub struct Waiter {
+    waitset: WaitSet<Svc>,
+    timer: DeadlineTimer,
+    strategy: WaitStrategy,
+}
+
+/// What attaching to a [`Waiter`] returns; the attachment lasts as long as the guard.
+pub type WaitGuard<'w, 'a> = iceoryx2::waitset::WaitSetGuard<'w, 'a, Svc>;
+
+impl Waiter {
+    /// A waiter with nothing attached yet.
+    pub fn new(strategy: WaitStrategy) -> Result<Self, IpcError> {
+        Ok(Self { waitset: waitset()?, timer: DeadlineTimer::new()?, strategy })
+    }
+
+    /// The strategy.
+    pub fn strategy(&self) -> WaitStrategy {
+        self.strategy
+    }
+
+    /// Wakes the waiter when `listener` is notified.
+    pub fn attach<'w, 'a>(
+        &'w self,
+        listener: &'a Listener<Svc>,
+    ) -> Result<WaitGuard<'w, 'a>, IpcError> {
+        self.waitset.attach_notification(listener).map_err(|e| err("attaching a listener", e))
+    }
+
+    /// Attaches the deadline timer (once, before the first [`Waiter::wait`]).
+    pub fn attach_timer(&self) -> Result<WaitGuard<'_, '_>, IpcError> {
+        self.waitset
+            .attach_notification(&self.timer)
+            .map_err(|e| err("attaching the deadline timer", e))
+    }
+
+    /// Waits with the strategy until `ready()` (spinning) or a listener fires (blocking),
+    /// at most `timeout`, which is kept to the microsecond. Returns whether something may
+    /// have arrived; the caller drains its receivers either way.
+    pub fn wait(&self, timeout: Duration, ready: impl Fn() -> bool) -> Result<bool, IpcError> {
+        let start = std::time::Instant::now();
+        let spin = match self.strategy {
+            WaitStrategy::Event => Duration::ZERO,
+            WaitStrategy::Spin => timeout,
+            WaitStrategy::SpinThenBlock(s) => s.min(timeout),
+        };
+        if !spin.is_zero() {
+            loop {
+                if ready() {
+                    return Ok(true);
+                }
+                if start.elapsed() >= spin {
+                    break;
+                }
+                std::hint::spin_loop();
+            }
+            if self.strategy == WaitStrategy::Spin {
+                return Ok(false);
+            }
+        }
+        let left = timeout.saturating_sub(start.elapsed());
+        if left.is_zero() {
+            return Ok(ready());
+        }
+        // The timer ends the wait on time; the WaitSet's own (millisecond) timeout is
+        // only a backstop.
+        self.timer.arm(left);
+        let fired = wait(&self.waitset, left + Duration::from_millis(2));
+        self.timer.disarm();
+        fired
+    }
 }
 
 /// Sleeps in `waitset` (listeners attached by the caller) until an attachment fires

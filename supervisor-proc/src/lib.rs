@@ -80,6 +80,9 @@ struct Pending {
     cycle: CycleSample,
     arrived: Duration,
     sent_at: Duration,
+    /// A newer sensor sample arrived before this tick was complete: its deadline has
+    /// passed, whatever the timers say.
+    overtaken: bool,
 }
 
 struct Supervisor<'a> {
@@ -214,17 +217,13 @@ pub fn run(
             "serving the command channel (is another supervisor running?): {e:?}"
         ))
     })?;
-    let waitset = ipc::waitset()?;
-    let attach = |l| {
-        waitset
-            .attach_notification(l)
-            .map_err(|e| RunError::Runtime(format!("attaching a listener: {e:?}")))
-    };
+    let waiter = ipc::Waiter::new(opts.wait)?;
     let _g = [
-        attach(sensor_rx.listener())?,
-        attach(reference_rx.listener())?,
-        attach(control_rx[0].listener())?,
-        attach(control_rx[1].listener())?,
+        waiter.attach(sensor_rx.listener())?,
+        waiter.attach(reference_rx.listener())?,
+        waiter.attach(control_rx[0].listener())?,
+        waiter.attach(control_rx[1].listener())?,
+        waiter.attach_timer()?,
     ];
     let period = cfg.timing.period_s;
     let half_period = Duration::from_secs_f64(0.5 * period);
@@ -288,9 +287,17 @@ pub fn run(
                 Some(a) if s.tick == a.tick => actuator_tx.send(a)?, // the plant asked again
                 Some(a) if s.tick < a.tick => {}
                 _ => {
-                    if pending.as_ref().is_some_and(|p| s.tick > p.cycle.tick) {
-                        pending = None; // realtime: its deadline passed
-                        sup.summary.abandoned += 1;
+                    if let Some(p) = pending.as_mut().filter(|p| s.tick > p.cycle.tick) {
+                        // Realtime: its deadline passed. Once the loop runs, the tick is
+                        // completed as late below (so a silent instance is failed over
+                        // whatever the wake-up timing); before the first tick went round,
+                        // peers may still be starting and it is dropped.
+                        if sup.last_tick.is_some() {
+                            p.overtaken = true;
+                        } else {
+                            pending = None;
+                            sup.summary.abandoned += 1;
+                        }
                     }
                     if pending.as_ref().is_none_or(|p| s.tick != p.cycle.tick) {
                         next_sensor = Some(s);
@@ -341,7 +348,8 @@ pub fn run(
             for arb in &mut sup.arbiters {
                 arb.shadow(&cycle);
             }
-            pending = Some(Pending { sensor: s, cycle, arrived: now, sent_at: now });
+            pending =
+                Some(Pending { sensor: s, cycle, arrived: now, sent_at: now, overtaken: false });
         }
         if let Some(p) = pending.as_ref() {
             let tick = p.cycle.tick;
@@ -349,7 +357,9 @@ pub fn run(
             // A start-up grace of STARTUP_GRACE covers an active instance that is named
             // but never comes (a typo): then the slot fails over like any other.
             let late = if sup.last_tick.is_some() {
-                now - p.arrived >= if opts.realtime { half_period } else { LOCKSTEP_FAILOVER }
+                p.overtaken
+                    || now - p.arrived
+                        >= if opts.realtime { half_period } else { LOCKSTEP_FAILOVER }
             } else {
                 now - p.arrived >= STARTUP_GRACE
             };
@@ -411,6 +421,12 @@ pub fn run(
                 continue;
             }
         }
+        if pending.as_ref().is_some_and(|p| p.overtaken) {
+            // Not even the fallback could complete it: drop it, the newer tick goes on.
+            pending = None;
+            sup.summary.abandoned += 1;
+            continue;
+        }
         if let Some(p) = pending.as_mut()
             && (!opts.realtime || sup.last_tick.is_none())
             && now - p.sent_at >= RETRANSMIT
@@ -442,7 +458,7 @@ pub fn run(
             }
             _ => RETRANSMIT,
         };
-        ipc::wait_for(opts.wait, &waitset, wait, || {
+        waiter.wait(wait, || {
             sensor_rx.has_samples()
                 || control_rx.iter().any(ipc::Receiver::has_samples)
                 || reference_rx.has_samples()

@@ -115,8 +115,8 @@ fn chain_plant(a: &RoleArgs) {
     let sensor_tx = ep.topic::<SensorSample>(topics::SENSOR).unwrap().sender().unwrap();
     let actuator_rx =
         ep.topic::<ActuatorSample>(topics::ACTUATOR).unwrap().receiver(LOOP_BUFFER).unwrap();
-    let waitset = ipc::waitset().unwrap();
-    let _g = waitset.attach_notification(actuator_rx.listener()).unwrap();
+    let waiter = ipc::Waiter::new(a.wait).unwrap();
+    let _g = [waiter.attach(actuator_rx.listener()).unwrap(), waiter.attach_timer().unwrap()];
     let clock = SystemClock::default();
     let period = Duration::from_secs_f64(1.0 / a.rate);
     // Handshake: resend tick 0 until it comes back (start-up order is free).
@@ -129,7 +129,7 @@ fn chain_plant(a: &RoleArgs) {
                     break 'handshake;
                 }
             }
-            ipc::wait(&waitset, Duration::from_millis(5)).unwrap();
+            waiter.wait(Duration::from_millis(5), || actuator_rx.has_samples()).unwrap();
         }
     }
     let mut lat = Vec::with_capacity(a.ticks as usize);
@@ -151,7 +151,7 @@ fn chain_plant(a: &RoleArgs) {
             if now >= deadline {
                 break false;
             }
-            ipc::wait_for(a.wait, &waitset, deadline - now, || actuator_rx.has_samples()).unwrap();
+            waiter.wait(deadline - now, || actuator_rx.has_samples()).unwrap();
         };
         if got {
             lat.push((clock.now() - sent).as_nanos() as u64);
@@ -173,11 +173,12 @@ fn chain_supervisor(a: &RoleArgs) {
     });
     let cycle_tx = ep.topic::<CycleSample>(topics::CYCLE).unwrap().sender().unwrap();
     let actuator_tx = ep.topic::<ActuatorSample>(topics::ACTUATOR).unwrap().sender().unwrap();
-    let waitset = ipc::waitset().unwrap();
+    let waiter = ipc::Waiter::new(a.wait).unwrap();
     let _g = [
-        waitset.attach_notification(sensor_rx.listener()).unwrap(),
-        waitset.attach_notification(control_rx[0].listener()).unwrap(),
-        waitset.attach_notification(control_rx[1].listener()).unwrap(),
+        waiter.attach(sensor_rx.listener()).unwrap(),
+        waiter.attach(control_rx[0].listener()).unwrap(),
+        waiter.attach(control_rx[1].listener()).unwrap(),
+        waiter.attach_timer().unwrap(),
     ];
     let mut pending: Option<u64> = None;
     let mut answered = [None; 2];
@@ -204,10 +205,11 @@ fn chain_supervisor(a: &RoleArgs) {
                 return;
             }
         }
-        ipc::wait_for(a.wait, &waitset, Duration::from_millis(20), || {
-            sensor_rx.has_samples() || control_rx.iter().any(ipc::Receiver::has_samples)
-        })
-        .unwrap();
+        waiter
+            .wait(Duration::from_millis(20), || {
+                sensor_rx.has_samples() || control_rx.iter().any(ipc::Receiver::has_samples)
+            })
+            .unwrap();
     }
 }
 
@@ -216,8 +218,8 @@ fn chain_controller(a: &RoleArgs, slot: Slot) {
     let ep = Endpoint::open(&a.namespace, &format!("chain-{}", slot.name())).unwrap();
     let cycle_rx = ep.topic::<CycleSample>(topics::CYCLE).unwrap().receiver(LOOP_BUFFER).unwrap();
     let control_tx = ep.topic::<ControlSample>(topics::control(slot)).unwrap().sender().unwrap();
-    let waitset = ipc::waitset().unwrap();
-    let _g = waitset.attach_notification(cycle_rx.listener()).unwrap();
+    let waiter = ipc::Waiter::new(a.wait).unwrap();
+    let _g = [waiter.attach(cycle_rx.listener()).unwrap(), waiter.attach_timer().unwrap()];
     loop {
         while let Some(c) = cycle_rx.try_recv().unwrap() {
             control_tx.send(ControlSample { tick: c.tick, ..Default::default() }).unwrap();
@@ -225,8 +227,7 @@ fn chain_controller(a: &RoleArgs, slot: Slot) {
                 return;
             }
         }
-        ipc::wait_for(a.wait, &waitset, Duration::from_millis(20), || cycle_rx.has_samples())
-            .unwrap();
+        waiter.wait(Duration::from_millis(20), || cycle_rx.has_samples()).unwrap();
     }
 }
 

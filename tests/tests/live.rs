@@ -161,6 +161,18 @@ fn swap_during_a_realtime_run_is_bumpless_and_the_new_instance_is_in_charge_from
     );
     assert!(trace.iter().any(|r| tick(r) >= at + 100), "the run went on after the swap");
     assert!(events.iter().any(|e| e[1] == "swap" && tick(e) == at));
+    // The swap costs no deadline: the ticks around the switch all made it to the plant.
+    let near: Vec<_> = events
+        .iter()
+        .filter(|e| e[1] == "deadline_miss" && (at.saturating_sub(1)..=at + 2).contains(&tick(e)))
+        .collect();
+    assert!(near.is_empty(), "deadline misses at the swap (tick {at}): {near:?}");
+    for k in at.saturating_sub(1)..=at + 2 {
+        assert!(
+            trace.iter().any(|r| tick(r) == k),
+            "tick {k} at the swap is missing from the trace"
+        );
+    }
 }
 
 #[test]
@@ -231,10 +243,24 @@ fn kill_9_of_the_active_contact_controller_fails_over_to_the_standby_with_finite
         tick(first_after),
         first_after[16]
     );
-    // Known limitation, measured and left for the next step: after a kill -9 the loop
-    // stalls for 10-130 ms before the failover (the plant's watchdog holds, then zeroes
-    // the torque), so "within two ticks" is not met yet; see the closing note of the
-    // live-operation issue.
+    // Within two ticks: the first tick contact-a misses is bridged (standby or fallback
+    // output, flagged), the second fails the slot over.
+    let last_own = trace
+        .iter()
+        .filter(|r| tick(r) < tick(failover) && r[16] == "contact-a")
+        .map(|r| tick(r))
+        .max()
+        .unwrap();
+    assert!(
+        tick(failover) <= last_own + 2,
+        "contact-a last answered tick {last_own}, failover at {}",
+        tick(failover)
+    );
+    let zeroed: Vec<_> = events
+        .iter()
+        .filter(|e| e[1] == "watchdog" && (last_own..=tick(failover) + 1).contains(&tick(e)))
+        .collect();
+    assert!(zeroed.is_empty(), "the plant's watchdog fired at the failover: {zeroed:?}");
     for r in &trace {
         let torque: f64 = r[8].parse().unwrap();
         assert!(torque.is_finite() && torque.abs() <= 100.0, "tick {}: torque {torque}", tick(r));
