@@ -107,7 +107,7 @@ pub enum Command {
         #[arg(long, value_name = "FILE")]
         out: Option<PathBuf>,
     },
-    /// Record a running loop: every tick joined from `sensor`, `cycle` and `actuator`.
+    /// Record a running loop: every tick joined from `sensor`, `cycle` and `actuator`. With `--duration S`, records S seconds of loop time (S/Ts ticks from the first one it sees) and stops; otherwise until the run ends.
     Record {
         /// Loop namespace.
         #[arg(long, default_value = "default")]
@@ -162,6 +162,43 @@ pub enum Command {
         /// Print as JSON.
         #[arg(long)]
         json: bool,
+    },
+    /// Print every sample of one loop topic, one line each with every field named (waits for the loop if none runs; Ctrl-C ends).
+    Echo {
+        /// Topic: sensor, reference, cycle, control/contact, control/backlash, actuator or events.
+        topic: String,
+        /// Loop namespace.
+        #[arg(long, default_value = "default")]
+        namespace: String,
+        /// Stop after this many samples.
+        #[arg(long, value_name = "N")]
+        count: Option<u64>,
+        /// One JSON object per line (JSON Lines) instead of `name=value` text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Live terminal dashboard of a running loop: angles, θd with the ±a band, torque, mode timeline, instances, rates, deadline misses, events. Keys: p or space pause, q, Esc or Ctrl-C quit.
+    Monitor {
+        /// Loop namespace.
+        #[arg(long, default_value = "default")]
+        namespace: String,
+        /// Seconds of history shown.
+        #[arg(long, value_name = "S", default_value_t = 10.0, allow_negative_numbers = true)]
+        window: f64,
+    },
+    /// Draw the standard plot (θr/θl, θd with the ±a band, Tm/Ts, mode) of a trace or recording CSV.
+    Plot {
+        /// Trace CSV (`lashctl sim --out`, launch.sh's trace.csv, `lashctl record --out`); columns are found by header name.
+        file: PathBuf,
+        /// PNG to write.
+        #[arg(long, value_name = "FILE.png")]
+        out: PathBuf,
+        /// The run's configuration (for the nominal and true half gap a and the title), e.g. launch.sh's run.toml.
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// True half gap of the plant, rad, when it differs from the nominal (drawn as dashed ±a lines).
+        #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
+        backlash: Option<f64>,
     },
     /// Compute the DESIGN §5 metrics of a trace CSV.
     Metrics {

@@ -13,7 +13,8 @@ use lashless::wire::{
 
 const TIMEOUT: Duration = Duration::from_secs(3);
 
-fn law_name(code: u8) -> &'static str {
+/// The name of a law code (`?` for a code this build does not know).
+pub(crate) fn law_name(code: u8) -> &'static str {
     [LawKind::Linear, LawKind::Paper, LawKind::PiP, LawKind::None]
         .into_iter()
         .find(|l| l.code() == code)

@@ -3,9 +3,12 @@
 
 pub mod cli;
 pub mod command;
+pub mod echo;
 pub mod figures;
+pub mod monitor;
 pub mod plot;
 pub mod record;
+pub mod tracecsv;
 
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
@@ -185,6 +188,7 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             max_seconds,
             allow_gaps,
         } => {
+            let duration_s = scenario.duration.filter(|&d| d != 0.0);
             let cfg = scenario_config(&scenario)?;
             let opts = record::RecordOptions {
                 namespace,
@@ -193,9 +197,13 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
                 events,
                 ready_file,
                 max_seconds,
+                duration_s,
                 allow_gaps,
             };
-            record::run(&cfg, &opts, stop)
+            let result = record::run(&cfg, &opts, stop);
+            // A recorder that waited for a loop that never came leaves no node counter.
+            let _ = lashless::ipc::cleanup_namespace(&opts.namespace);
+            result
         }
         Command::Swap { namespace, slot, to, json } => command::swap(&namespace, &slot, &to, json),
         Command::Status { namespace, json } => command::status(&namespace, json),
@@ -210,6 +218,11 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             );
             Ok(())
         }
+        Command::Echo { topic, namespace, count, json } => {
+            echo::run(&echo::EchoOptions { namespace, topic, count, json }, stop)
+        }
+        Command::Monitor { namespace, window } => monitor::run(&namespace, window, stop),
+        Command::Plot { file, out, config, backlash } => plot_file(&file, &out, config, backlash),
         Command::Metrics { trace: path, scenario } => {
             let cfg = scenario_config(&scenario)?;
             let rows = trace::parse_csv(&read(&path)?)
@@ -222,6 +235,54 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             Ok(())
         }
     }
+}
+
+/// `lashctl plot`: the standard trace plot of any trace or recording CSV.
+fn plot_file(
+    file: &Path,
+    out: &Path,
+    config: Option<std::path::PathBuf>,
+    backlash: Option<f64>,
+) -> Result<(), RunError> {
+    let args = ScenarioArgs {
+        scenario: None,
+        config,
+        compensation: None,
+        backlash,
+        freq: None,
+        amplitude: None,
+        duration: None,
+        rate: None,
+    };
+    let cfg = scenario_config(&args)?;
+    let rows = tracecsv::read(file).map_err(|e| RunError::BadInput(e.to_string()))?;
+    let name =
+        file.file_name().map_or_else(|| file.display().to_string(), |n| n.to_string_lossy().into());
+    let tick = |r: Option<&lashless::trace::TraceRow>| r.map_or(0, |r| r.tick);
+    let (first, last) = (tick(rows.first()), tick(rows.last()));
+    let title = format!(
+        "{name}: {} ticks ({first}..{last}), a = {} rad{}",
+        rows.len(),
+        cfg.model.backlash_rad,
+        if cfg.plant.backlash_rad == cfg.model.backlash_rad {
+            String::new()
+        } else {
+            format!(" (true {})", cfg.plant.backlash_rad)
+        }
+    );
+    let meta = plot::TracePlot {
+        title,
+        a_nominal_rad: cfg.model.backlash_rad,
+        a_true_rad: cfg.plant.backlash_rad,
+    };
+    plot::plot_trace(&rows, &meta, out).map_err(|e| match e {
+        plot::PlotError::EmptyTrace { .. } => {
+            RunError::BadInput(format!("{}: {e}", file.display()))
+        }
+        e => RunError::Runtime(e.to_string()),
+    })?;
+    eprintln!("plot of {} written to {}", file.display(), out.display());
+    Ok(())
 }
 
 /// Resolves `--scenario`/`--config` and the overrides into a validated configuration.

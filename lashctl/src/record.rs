@@ -37,6 +37,9 @@ pub struct RecordOptions {
     pub ready_file: Option<PathBuf>,
     /// Wall-clock limit, s (0 = none).
     pub max_seconds: f64,
+    /// Loop time to record, s: round(S/Ts) ticks from the first tick joined, then stop
+    /// (None = until the run ends).
+    pub duration_s: Option<f64>,
     /// Realtime runs: ticks whose command missed its deadline have no actuator sample;
     /// report them instead of failing.
     pub allow_gaps: bool,
@@ -64,6 +67,17 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
                 "--max-seconds {s} is invalid: use a finite number of seconds >= 0"
             ))
         })?),
+    };
+    let wanted_ticks = match opts.duration_s {
+        None => None,
+        Some(s) if s.is_finite() && s > 0.0 => {
+            Some((s / cfg.timing.period_s).round().max(1.0) as u64)
+        }
+        Some(s) => {
+            return Err(RunError::BadInput(format!(
+                "--duration {s} is invalid: use a finite number of seconds > 0 (or 0 for the whole run)"
+            )));
+        }
     };
     let ep = Endpoint::open(&opts.namespace, "recorder")?;
     let sensor = ep.topic::<SensorSample>(topics::SENSOR)?;
@@ -103,9 +117,11 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
     let (mut qs, mut qc, mut qa) = (VecDeque::new(), VecDeque::new(), VecDeque::new());
     let (mut ls, mut lc, mut la) = (None, None, None);
     let mut next_tick: Option<u64> = None;
+    let mut first_tick: Option<u64> = None;
     let mut lost = 0u64;
     let mut rows = 0u64;
     let mut ended = false;
+    let mut duration_done = false;
     let mut line = String::with_capacity(256);
     let mut watch = PeerWatch::new();
     let mut deadline_misses = 0u64;
@@ -158,6 +174,7 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
                 lost += tick - n;
             }
             next_tick = tick.checked_add(1);
+            let first = *first_tick.get_or_insert(tick);
             line.clear();
             row.write_csv(&mut line);
             trace.write_all(line.as_bytes()).map_err(|e| io(&opts.out, e))?;
@@ -167,9 +184,17 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
             qs.pop_front();
             qc.pop_front();
             qa.pop_front();
+            if wanted_ticks.is_some_and(|n| tick.saturating_sub(first) + 1 >= n) {
+                duration_done = true;
+                break;
+            }
         }
         if ended {
             why = "end of run";
+            break;
+        }
+        if duration_done {
+            why = "duration";
             break;
         }
         if stopped(stop) {

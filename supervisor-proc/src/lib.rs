@@ -8,8 +8,10 @@
 //!
 //! - lockstep: while an active output is missing, `cycle(k)` is re-sent every
 //!   [`RETRANSMIT`]; after [`LOCKSTEP_FAILOVER`] without it the slot fails over.
-//! - realtime: an active output missing half a period after `sensor(k)` arrived fails
-//!   the slot over at once, so the command still makes the plant's deadline.
+//! - realtime: an active output missing [`REALTIME_FAILOVER`] of a period after
+//!   `sensor(k)` arrived is bridged (a second miss in a row fails the slot over), early
+//!   enough that the command still makes the plant's deadline at t_{k+1}. A newer
+//!   sensor sample ends the wait for an older tick at once.
 //!
 //! Failover takes a warm standby of the slot (one that answered each of the last W
 //! ticks), else the supervisor's built-in fallback (the contact controller alone), which
@@ -35,6 +37,11 @@ use lashless::wire::{
 /// enough that a descheduled controller on a busy 2-core machine is not mistaken for a
 /// dead one, short enough that a crash costs a fraction of a second.
 pub const LOCKSTEP_FAILOVER: Duration = Duration::from_millis(250);
+
+/// Fraction of a period after `sensor(k)` arrived at which a missing active output is
+/// bridged: it leaves a quarter period (250 µs at 1 kHz) for composing and the actuator
+/// hop, while a controller woken late on a busy machine still counts.
+pub const REALTIME_FAILOVER: f64 = 0.75;
 
 /// How long the first tick waits for the named active instances before failing over.
 pub const STARTUP_GRACE: Duration = Duration::from_secs(5);
@@ -226,7 +233,7 @@ pub fn run(
         waiter.attach_timer()?,
     ];
     let period = cfg.timing.period_s;
-    let half_period = Duration::from_secs_f64(0.5 * period);
+    let failover_after = Duration::from_secs_f64(REALTIME_FAILOVER * period);
     let started = clock.now();
     let mut sup = Supervisor {
         core: SupervisorCore::new(cfg),
@@ -359,7 +366,7 @@ pub fn run(
             let late = if sup.last_tick.is_some() {
                 p.overtaken
                     || now - p.arrived
-                        >= if opts.realtime { half_period } else { LOCKSTEP_FAILOVER }
+                        >= if opts.realtime { failover_after } else { LOCKSTEP_FAILOVER }
             } else {
                 now - p.arrived >= STARTUP_GRACE
             };
@@ -454,7 +461,7 @@ pub fn run(
         }
         let wait = match pending.as_ref() {
             Some(p) if opts.realtime => {
-                half_period.saturating_sub(now - p.arrived).max(Duration::from_micros(20))
+                failover_after.saturating_sub(now - p.arrived).max(Duration::from_micros(20))
             }
             _ => RETRANSMIT,
         };
@@ -486,7 +493,7 @@ pub struct Args {
     /// |Tm| limit, N·m (overrides supervisor.torque_limit_nm).
     #[arg(long, value_name = "NM", allow_negative_numbers = true)]
     pub torque_limit: Option<f64>,
-    /// The plant's clock: `realtime` fails a silent slot over half a period after the sensor sample, `lockstep` after 250 ms.
+    /// The plant's clock: `realtime` bridges a silent slot 0.75 of a period after the sensor sample, `lockstep` after 250 ms.
     #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
     pub clock: String,
     /// W: consecutive ticks of finite output that make an instance warm (eligible for swap and failover).

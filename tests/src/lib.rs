@@ -179,3 +179,13 @@ pub fn remove_iceoryx_files(namespace: &str) {
         let _ = std::fs::remove_file(&f).or_else(|_| std::fs::remove_dir_all(&f));
     }
 }
+
+/// Tears down a process set that a failing test left running: kills `launch`'s whole
+/// process group, then removes what the killed processes left in `namespace`.
+pub fn kill_set(launch: Proc, namespace: &str) {
+    launch.signal_group(libc::SIGKILL);
+    drop(launch);
+    std::thread::sleep(Duration::from_millis(200));
+    let _ = Command::new(bin("lashctl")).args(["cleanup", "--namespace", namespace]).output();
+    remove_iceoryx_files(namespace);
+}

@@ -9,8 +9,8 @@ use std::process::Command;
 use std::time::Duration;
 
 use lashless_tests::{
-    Proc, bin, bin_dir, code, eventually, iceoryx_files, namespace, processes_mentioning, root,
-    run, scratch,
+    Proc, bin, bin_dir, code, eventually, iceoryx_files, kill_set, namespace, processes_mentioning,
+    root, run, scratch,
 };
 use serde_json::Value;
 
@@ -113,11 +113,7 @@ impl Drop for Live {
     /// killed processes left in the namespace.
     fn drop(&mut self) {
         if let Some(p) = self.launch.take() {
-            p.signal_group(libc::SIGKILL);
-            drop(p);
-            std::thread::sleep(Duration::from_millis(200));
-            let _ =
-                Command::new(bin("lashctl")).args(["cleanup", "--namespace", &self.ns]).output();
+            kill_set(p, &self.ns);
         }
     }
 }
@@ -307,8 +303,13 @@ fn a_restarted_plant_is_taken_into_the_running_loop_as_a_new_run() {
         LONG,
     );
     assert_eq!(code(&out.status), 0);
+    // As launch.sh deploys them: SCHED_FIFO where permitted.
+    let fifo = Command::new("chrt").args(["-f", "50", "true"]).status().is_ok_and(|s| s.success());
     let spawn = |name: &str, exe: &str, args: &[&str]| {
-        let mut c = Command::new(bin(exe));
+        let mut c = if fifo { Command::new("chrt") } else { Command::new(bin(exe)) };
+        if fifo {
+            c.args(["-f", "50"]).arg(bin(exe));
+        }
         c.args(["--namespace", &ns, "--config"]).arg(&cfg).args(["--clock", "realtime"]).args(args);
         Proc::spawn(name, &mut c)
     };

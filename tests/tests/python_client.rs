@@ -14,7 +14,7 @@ use std::process::{Command, Output};
 use std::time::Duration;
 
 use lashless_tests::{
-    Proc, bin, bin_dir, code, eventually, iceoryx_files, namespace, processes_mentioning,
+    Proc, bin_dir, code, eventually, iceoryx_files, kill_set, namespace, processes_mentioning,
     remove_iceoryx_files, root, run, scratch,
 };
 use serde_json::Value;
@@ -131,12 +131,7 @@ impl Loop {
 impl Drop for Loop {
     fn drop(&mut self) {
         if let Some(p) = self.launch.take() {
-            p.signal_group(libc::SIGKILL);
-            drop(p);
-            std::thread::sleep(Duration::from_millis(200));
-            let _ =
-                Command::new(bin("lashctl")).args(["cleanup", "--namespace", &self.ns]).output();
-            remove_iceoryx_files(&self.ns);
+            kill_set(p, &self.ns);
         }
     }
 }

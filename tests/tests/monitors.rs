@@ -1,0 +1,564 @@
+//! The monitors of a running loop: `lashctl echo`, `record`, `monitor` and `plot`,
+//! against the real process set on the wall clock (1 kHz), each test in its own namespace.
+
+#![allow(clippy::unwrap_used)]
+
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use lashless_tests::{
+    Proc, bin, bin_dir, code, eventually, iceoryx_files, kill_set, namespace, processes_mentioning,
+    root, run, scratch,
+};
+use serde_json::Value;
+
+const LONG: Duration = Duration::from_secs(60);
+
+/// Realtime loops must not share the machine with each other: one at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// A realtime process set started by launch.sh, killed (and its namespace cleaned) on drop.
+struct Loop {
+    ns: String,
+    dir: PathBuf,
+    launch: Option<Proc>,
+    _serial: std::sync::MutexGuard<'static, ()>,
+}
+
+impl Loop {
+    /// Starts the set; `duration` "0" runs until stopped. The loop is pinned to one core
+    /// (as live.rs does) so the monitors under test have the other.
+    fn start(test: &str, duration: &str, extra: &[&str]) -> Loop {
+        let serial = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        let ns = namespace(test);
+        let dir = scratch(test);
+        Loop { launch: Some(spawn_launch(&ns, &dir, duration, extra)), ns, dir, _serial: serial }
+    }
+
+    fn lashctl(&self, args: &[&str]) -> Command {
+        let mut c = Command::new(bin("lashctl"));
+        // The subcommand, the namespace, then the rest (which may end in a flag whose
+        // value the caller appends).
+        c.args(&args[..1]).args(["--namespace", &self.ns]).args(&args[1..]);
+        c
+    }
+
+    fn status(&self) -> Value {
+        let out = run("lashctl status", &mut self.lashctl(&["status", "--json"]), LONG);
+        serde_json::from_slice(&out.stdout).unwrap_or_default()
+    }
+
+    /// Waits until the supervisor reports `n` warm instances and the loop has ticked a
+    /// while.
+    fn wait_up(&self, n: usize) {
+        let up = eventually(Duration::from_secs(30), || {
+            let s = self.status();
+            s["tick"].as_u64().is_some_and(|t| t > 300)
+                && s["instances"]
+                    .as_array()
+                    .is_some_and(|v| v.len() == n && v.iter().all(|i| i["warm"] == true))
+        });
+        assert!(up, "the loop did not come up: {}", self.status());
+    }
+
+    /// Stops an endless set with SIGTERM (launch.sh exits 143) and checks that nothing
+    /// of the namespace is left: no process, no iceoryx2 file (the monitors' included).
+    fn stop(mut self) {
+        let p = self.launch.take().unwrap();
+        p.signal(libc::SIGTERM);
+        let out = p.wait(Duration::from_secs(30));
+        assert_eq!(code(&out.status), 143, "{}", String::from_utf8_lossy(&out.stderr));
+        self.assert_clean();
+    }
+
+    /// Waits for a set with a duration to finish by itself (exit 0), then checks.
+    fn finish(mut self) {
+        let out = self.launch.take().unwrap().wait(LONG);
+        assert_eq!(code(&out.status), 0, "launch.sh: {}", String::from_utf8_lossy(&out.stderr));
+        self.assert_clean();
+    }
+
+    fn assert_clean(&self) {
+        assert!(eventually(Duration::from_secs(5), || processes_mentioning(&self.ns).is_empty()));
+        assert!(
+            eventually(Duration::from_secs(5), || iceoryx_files(&self.ns).is_empty()),
+            "left: {:?}",
+            iceoryx_files(&self.ns)
+        );
+    }
+}
+
+impl Drop for Loop {
+    /// A failing test still leaves nothing behind.
+    fn drop(&mut self) {
+        if let Some(p) = self.launch.take() {
+            kill_set(p, &self.ns);
+        }
+    }
+}
+
+fn spawn_launch(ns: &str, dir: &Path, duration: &str, extra: &[&str]) -> Proc {
+    let mut cmd = Command::new(root().join("scripts/launch.sh"));
+    cmd.args(["--clock", "realtime", "--duration", duration, "--cpus", "0", "--namespace", ns])
+        .arg("--out")
+        .arg(dir)
+        .args(extra)
+        .env("LASHLESS_BIN_DIR", bin_dir())
+        .process_group(0);
+    Proc::spawn("launch.sh", &mut cmd)
+}
+
+fn ticks_of(csv: &str) -> Vec<u64> {
+    csv.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect()
+}
+
+/// Width and height from a PNG's IHDR chunk (the signature checked).
+fn png_size(path: &Path) -> (u32, u32) {
+    let bytes = std::fs::read(path).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{} is not a PNG", path.display());
+    assert_eq!(&bytes[12..16], b"IHDR");
+    let be = |i: usize| u32::from_be_bytes(bytes[i..i + 4].try_into().unwrap());
+    (be(16), be(20))
+}
+
+#[test]
+fn record_of_a_realtime_1khz_loop_has_every_tick_of_its_window_and_plots() {
+    let lp = Loop::start("record", "5", &[]);
+    // Subscribe once the loop runs: the recording window starts mid-run.
+    assert!(eventually(Duration::from_secs(30), || lp.status()["tick"].as_u64() > Some(500)));
+    let rec = lp.dir.join("rec.csv");
+    let metrics = lp.dir.join("rec.json");
+    let out = run(
+        "lashctl record",
+        lp.lashctl(&["record", "--duration", "2", "--allow-gaps", "--out"])
+            .arg(&rec)
+            .arg("--metrics")
+            .arg(&metrics),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
+    let recorded = ticks_of(&std::fs::read_to_string(&rec).unwrap());
+    let (first, last) = (recorded[0], *recorded.last().unwrap());
+    assert!(first > 0, "the recording started mid-run");
+    assert_eq!(last - first + 1, 2000, "--duration 2 at 1 kHz spans 2000 ticks");
+    let plant_misses = {
+        let dir = lp.dir.clone();
+        lp.finish();
+        let m: Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap())
+                .unwrap();
+        // launch.sh's own recorder, an independent subscriber, saw the whole run.
+        let full = ticks_of(&std::fs::read_to_string(dir.join("trace.csv")).unwrap());
+        let window: Vec<u64> =
+            full.iter().copied().filter(|t| (first..=last).contains(t)).collect();
+        assert_eq!(recorded, window, "both recorders hold the same ticks of the window");
+        m["deadline_misses"].as_u64().unwrap()
+    };
+    // A tick is missing from both only when the loop itself produced no command for it:
+    // a realtime deadline miss of the plant. Without misses the window is contiguous.
+    let missing = 2000 - recorded.len() as u64;
+    eprintln!(
+        "recorded ticks {first}..={last}: {missing} missing, {plant_misses} deadline misses in the run"
+    );
+    assert!(missing <= plant_misses, "{missing} ticks missing, {plant_misses} deadline misses");
+    if plant_misses == 0 {
+        assert_eq!(recorded, (first..=last).collect::<Vec<_>>(), "no tick may be missing");
+    }
+    let m: Value = serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
+    assert_eq!(m["lost_ticks"], missing);
+
+    // The recording plots like any trace.
+    let png = scratch("record-plot").join("rec.png");
+    let out = run(
+        "lashctl plot",
+        Command::new(bin("lashctl")).arg("plot").arg(&rec).arg("--out").arg(&png),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(png_size(&png), (1600, 1400));
+}
+
+#[test]
+fn echo_waits_for_a_loop_then_prints_every_topic_with_all_fields_named() {
+    let _serial = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let ns = namespace("echo");
+    let dir = scratch("echo");
+    // No loop yet: echo says once that it waits, and takes the samples when they come.
+    let mut early = Command::new(bin("lashctl"));
+    early.args(["echo", "sensor", "--count", "3", "--namespace", &ns]);
+    let early = Proc::spawn("lashctl echo (early)", &mut early);
+    std::thread::sleep(Duration::from_millis(500));
+    let lp = Loop { launch: Some(spawn_launch(&ns, &dir, "0", &[])), ns, dir, _serial };
+    let out = early.wait(LONG);
+    assert_eq!(code(&out.status), 0);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.matches("waiting").count(), 1, "{err}");
+    assert!(err.contains(&format!("lashless/{}/sensor", lp.ns)), "{err}");
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 3, "{text}");
+    assert!(
+        lines[0].starts_with("tick=")
+            && lines[0].contains(" theta_m=")
+            && lines[0].contains(" flags=truth")
+    );
+    lp.wait_up(2);
+
+    let expect: [(&str, &[&str]); 7] = [
+        (
+            "sensor",
+            &[
+                "tick",
+                "t",
+                "theta_m",
+                "theta_l",
+                "truth_omega_m",
+                "applied_torque",
+                "deadline_misses",
+                "truth_contact",
+                "flags",
+            ],
+        ),
+        ("reference", &["tick", "t", "theta", "d_theta", "dd_theta", "flags"]),
+        (
+            "cycle",
+            &[
+                "tick",
+                "theta_r",
+                "theta_d",
+                "a_nominal",
+                "mode",
+                "direction",
+                "active_contact",
+                "handover_state_backlash",
+            ],
+        ),
+        ("control/contact", &["tick", "u", "contact_gain", "state", "instance", "slot", "law"]),
+        ("control/backlash", &["tick", "u", "contact_gain", "state", "instance", "slot", "law"]),
+        (
+            "actuator",
+            &[
+                "tick",
+                "torque",
+                "contact_instance",
+                "backlash_instance",
+                "mode",
+                "direction",
+                "flags",
+            ],
+        ),
+        ("events", &["tick", "value", "kind", "detail"]),
+    ];
+    for (topic, fields) in expect {
+        let n = if topic == "events" { "1" } else { "4" };
+        let out = run(
+            "lashctl echo",
+            &mut lp.lashctl(&["echo", topic, "--count", n, "--json"]),
+            Duration::from_secs(30),
+        );
+        assert_eq!(code(&out.status), 0, "{topic}: {}", String::from_utf8_lossy(&out.stderr));
+        let samples: Vec<Value> = String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!(samples.len().to_string(), n, "{topic}");
+        for s in &samples {
+            for f in fields {
+                assert!(s.get(*f).is_some(), "{topic} lacks {f}: {s}");
+            }
+        }
+        match topic {
+            "sensor" | "reference" | "cycle" | "actuator" => {
+                // A fresh subscriber at 1 kHz: consecutive ticks from a live loop.
+                let ticks: Vec<u64> = samples.iter().map(|s| s["tick"].as_u64().unwrap()).collect();
+                assert!(
+                    ticks[0] > 300 && ticks.windows(2).all(|w| w[1] > w[0]),
+                    "{topic}: {ticks:?}"
+                );
+            }
+            "control/contact" => assert_eq!(samples[0]["slot"], "contact"),
+            "control/backlash" => assert_eq!(samples[0]["slot"], "backlash"),
+            _ => {}
+        }
+        if topic == "cycle" {
+            assert_eq!(samples[0]["a_nominal"], 0.1);
+            assert!(
+                ["contact", "accelerate", "decelerate"]
+                    .contains(&samples[0]["mode"].as_str().unwrap())
+            );
+            assert_eq!(samples[0]["active_contact"], "contact-a");
+        }
+    }
+    // Plain text names every field too.
+    let out = run("lashctl echo", &mut lp.lashctl(&["echo", "actuator", "--count", "1"]), LONG);
+    let line = String::from_utf8_lossy(&out.stdout);
+    for f in [
+        "tick=",
+        " torque=",
+        " contact_instance=contact-a",
+        " backlash_instance=backlash-a",
+        " mode=",
+        " direction=",
+        " flags=",
+    ] {
+        assert!(line.contains(f), "{f} missing in {line}");
+    }
+    lp.stop();
+}
+
+#[test]
+fn echo_of_an_unknown_topic_exits_2_naming_it_and_ctrl_c_while_waiting_exits_0_leaving_no_file() {
+    let out = run(
+        "lashctl echo",
+        Command::new(bin("lashctl")).args(["echo", "sensors", "--namespace", "x"]),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 2);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("\"sensors\"") && err.contains("control/backlash"), "{err}");
+
+    let ns = namespace("echo-wait");
+    let mut c = Command::new(bin("lashctl"));
+    c.args(["echo", "cycle", "--namespace", &ns]);
+    let p = Proc::spawn("lashctl echo", &mut c);
+    assert!(eventually(Duration::from_secs(10), || !iceoryx_files(&ns).is_empty()));
+    std::thread::sleep(Duration::from_millis(300));
+    p.signal(libc::SIGINT);
+    let out = p.wait(Duration::from_secs(10));
+    assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("waiting"));
+    assert!(out.stdout.is_empty());
+    assert!(iceoryx_files(&ns).is_empty(), "left: {:?}", iceoryx_files(&ns));
+}
+
+/// A tmux server of our own (its own socket), killed on drop.
+struct Tmux {
+    socket: String,
+}
+
+impl Tmux {
+    fn cmd(&self, args: &[&str]) -> std::process::Output {
+        Command::new("tmux")
+            .arg("-L")
+            .arg(&self.socket)
+            .args(args)
+            .env("TERM", "xterm-256color")
+            .output()
+            .unwrap()
+    }
+
+    fn screen(&self) -> String {
+        String::from_utf8_lossy(&self.cmd(&["capture-pane", "-p", "-t", "mon"]).stdout).into()
+    }
+
+    fn wait_screen(&self, what: &str, timeout: Duration, cond: impl Fn(&str) -> bool) -> String {
+        let start = Instant::now();
+        loop {
+            let s = self.screen();
+            if cond(&s) {
+                return s;
+            }
+            assert!(start.elapsed() < timeout, "the screen never showed {what}:\n{s}");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}
+
+impl Drop for Tmux {
+    fn drop(&mut self) {
+        let _ = self.cmd(&["kill-server"]);
+    }
+}
+
+fn header_tick(screen: &str) -> Option<u64> {
+    let head = screen.lines().next()?;
+    let rest = head.split(" tick ").nth(1)?;
+    rest.split_whitespace().next()?.parse().ok()
+}
+
+/// The sensor rate of the "loop" panel (`sen/cyc/act 1000/998/998`), Hz.
+fn sensor_rate(screen: &str) -> Option<f64> {
+    let rest = screen.split("sen/cyc/act ").nth(1)?;
+    rest.split('/').next()?.trim().parse().ok()
+}
+
+#[test]
+fn monitor_in_an_80x24_terminal_shows_the_live_loop_pauses_and_quits_cleanly() {
+    assert!(
+        Command::new("tmux").arg("-V").output().is_ok_and(|o| o.status.success()),
+        "tmux is needed"
+    );
+    let lp = Loop::start("monitor", "0", &["--standbys"]);
+    lp.wait_up(4);
+    let rc = lp.dir.join("monitor.rc");
+    let tmux = Tmux { socket: format!("lashless-{}", lp.ns) };
+    let shell = format!(
+        "{} monitor --namespace {} 2>{}; echo $? > {}; sleep 60",
+        bin("lashctl").display(),
+        lp.ns,
+        lp.dir.join("monitor.err").display(),
+        rc.display()
+    );
+    let started = tmux.cmd(&["new-session", "-d", "-x", "80", "-y", "24", "-s", "mon", &shell]);
+    assert!(started.status.success(), "{}", String::from_utf8_lossy(&started.stderr));
+
+    let modes = ["contact", "accelerate", "decelerate"];
+    let s = tmux.wait_screen("instances, rates and a mode", Duration::from_secs(20), |s| {
+        ["▶ contact-a", "contact-b", "▶ backlash-a", "backlash-b", "warm", "linear", "paper"]
+            .iter()
+            .all(|n| s.contains(n))
+            && header_tick(s).is_some()
+            && modes.iter().any(|m| s.lines().next().unwrap_or("").contains(m))
+            && sensor_rate(s).is_some_and(|hz| hz > 500.0)
+    });
+    let t1 = header_tick(&s).unwrap();
+    // The tick count grows, and mode changes of the sine reach the event log.
+    tmux.wait_screen(
+        &format!("a tick after {t1} and a mode-change event"),
+        Duration::from_secs(20),
+        |s| {
+            header_tick(s).is_some_and(|t2| t2 > t1 + 100)
+                && (s.contains("mode contact -> ")
+                    || s.contains("mode accelerate -> ")
+                    || s.contains("mode decelerate -> "))
+        },
+    );
+
+    tmux.cmd(&["send-keys", "-t", "mon", "p"]);
+    tmux.wait_screen("PAUSED", Duration::from_secs(5), |s| {
+        s.lines().next().is_some_and(|h| h.contains("PAUSED"))
+    });
+    tmux.cmd(&["send-keys", "-t", "mon", "Space"]);
+    tmux.wait_screen("LIVE again", Duration::from_secs(5), |s| {
+        s.lines().next().is_some_and(|h| h.contains("LIVE"))
+    });
+
+    tmux.cmd(&["send-keys", "-t", "mon", "q"]);
+    assert!(eventually(Duration::from_secs(10), || std::fs::read_to_string(&rc)
+        .is_ok_and(|t| !t.is_empty())));
+    assert_eq!(
+        std::fs::read_to_string(&rc).unwrap().trim(),
+        "0",
+        "{}",
+        std::fs::read_to_string(lp.dir.join("monitor.err")).unwrap_or_default()
+    );
+    // The terminal is back from the alternate screen: the dashboard is gone.
+    assert!(!tmux.screen().contains("instances (▶ active)"), "{}", tmux.screen());
+    drop(tmux);
+    lp.stop();
+}
+
+/// Whether process `pid` has ended (gone, or a zombie its parent has not reaped yet).
+fn ended(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map_or(true, |s| s.rsplit(')').next().is_some_and(|r| r.trim_start().starts_with('Z')))
+}
+
+#[test]
+fn monitor_ends_when_its_terminal_hangs_up_and_on_sigterm() {
+    let lp = Loop::start("monhup", "0", &[]);
+    lp.wait_up(2);
+    let tmux = Tmux { socket: format!("lashless-{}", lp.ns) };
+    let exe = format!("exec {} monitor --namespace {}", bin("lashctl").display(), lp.ns);
+    for how in ["hang-up", "SIGTERM"] {
+        let started = tmux.cmd(&["new-session", "-d", "-x", "80", "-y", "24", "-s", "mon", &exe]);
+        assert!(started.status.success(), "{}", String::from_utf8_lossy(&started.stderr));
+        tmux.wait_screen("the dashboard", Duration::from_secs(20), |s| s.contains("instances"));
+        let pane = tmux.cmd(&["display-message", "-p", "-t", "mon", "#{pane_pid}"]);
+        let pid: u32 = String::from_utf8_lossy(&pane.stdout).trim().parse().unwrap();
+        if how == "hang-up" {
+            tmux.cmd(&["kill-session", "-t", "mon"]); // closes the pty: SIGHUP, then EOF
+        } else {
+            // SAFETY: kill(2) on the monitor's pid; no memory effects.
+            unsafe { libc::kill(pid as i32, libc::SIGTERM) };
+        }
+        assert!(eventually(Duration::from_secs(5), || ended(pid)), "the monitor outlived a {how}");
+        let _ = tmux.cmd(&["kill-session", "-t", "mon"]);
+    }
+    drop(tmux);
+    lp.stop();
+}
+
+#[test]
+fn monitor_without_a_terminal_exits_2_saying_so() {
+    let out = run(
+        "lashctl monitor",
+        Command::new(bin("lashctl")).args(["monitor", "--namespace", &namespace("notty")]),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 2);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("must be a TTY"));
+}
+
+#[test]
+fn plot_draws_a_sim_trace_and_names_the_file_and_column_of_bad_input() {
+    let dir = scratch("plot");
+    let trace = dir.join("sim.csv");
+    let out = run(
+        "lashctl sim",
+        Command::new(bin("lashctl"))
+            .args(["sim", "--scenario", "nominal", "--duration", "2", "--out"])
+            .arg(&trace),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 0);
+    let png = dir.join("sim.png");
+    let out = run(
+        "lashctl plot",
+        Command::new(bin("lashctl"))
+            .arg("plot")
+            .arg(&trace)
+            .arg("--out")
+            .arg(&png)
+            .args(["--backlash", "0.12"]),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(png_size(&png), (1600, 1400));
+    assert!(std::fs::metadata(&png).unwrap().len() > 20_000, "a plot with curves and text");
+
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let plot_err = |name: &str, body: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, body).unwrap();
+        let out = run(
+            "lashctl plot",
+            Command::new(bin("lashctl")).arg("plot").arg(&p).arg("--out").arg(dir.join("bad.png")),
+            LONG,
+        );
+        assert_eq!(code(&out.status), 2, "{name}");
+        assert!(!dir.join("bad.png").exists(), "no picture from bad input");
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    // Without the torque column.
+    let no_torque: String = text
+        .lines()
+        .map(|l| {
+            let mut c: Vec<&str> = l.split(',').collect();
+            c.remove(8);
+            c.join(",") + "\n"
+        })
+        .collect();
+    let err = plot_err("no-torque.csv", &no_torque);
+    assert!(err.contains("no-torque.csv") && err.contains("`torque`"), "{err}");
+    // A non-numeric cell on line 3 in theta_l.
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let mut cells: Vec<&str> = lines[2].split(',').collect();
+    cells[4] = "abc";
+    lines[2] = cells.join(",");
+    let err = plot_err("bad-cell.csv", &(lines.join("\n") + "\n"));
+    assert!(
+        err.contains("bad-cell.csv line 3") && err.contains("`theta_l`") && err.contains("\"abc\""),
+        "{err}"
+    );
+    // A file that is not there.
+    let out = run(
+        "lashctl plot",
+        Command::new(bin("lashctl")).arg("plot").arg(dir.join("none.csv")).arg("--out").arg(&png),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 2);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("none.csv"));
+}
