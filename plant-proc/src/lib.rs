@@ -238,7 +238,28 @@ fn notable(
     value: f64,
     detail: &str,
 ) {
-    tracing::warn!(tick, kind = kind.name(), "{detail}");
+    // Every happening goes on `events`; the log gets at most one line a second, so a
+    // fast loop on a busy machine does not flood stderr with watchdog lines.
+    static LOGGED: std::sync::Mutex<(Option<std::time::Instant>, u64)> =
+        std::sync::Mutex::new((None, 0));
+    if let Ok(mut logged) = LOGGED.lock() {
+        let (last, suppressed) = &mut *logged;
+        if last.is_none_or(|t| t.elapsed() >= std::time::Duration::from_secs(1)) {
+            if *suppressed > 0 {
+                tracing::warn!(
+                    tick,
+                    kind = kind.name(),
+                    "{detail} ({suppressed} more since the last line; all on `events`)"
+                );
+            } else {
+                tracing::warn!(tick, kind = kind.name(), "{detail}");
+            }
+            *last = Some(std::time::Instant::now());
+            *suppressed = 0;
+        } else {
+            *suppressed += 1;
+        }
+    }
     let _ = events.send(EventSample::new(tick, kind, value, detail));
 }
 

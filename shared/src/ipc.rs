@@ -28,9 +28,29 @@ pub const LOOP_BUFFER: usize = 16;
 /// Samples a recorder may queue: 2 s of a 1 kHz loop, so a recorder that is descheduled
 /// for a while still loses no tick.
 pub const RECORDER_BUFFER: usize = 2048;
-/// Subscribers per topic: the loop consumers plus room for monitors, the recorder,
-/// `iox2` and Python probes.
+/// Subscribers per topic by default: the loop consumers plus room for monitors, the
+/// recorder, `iox2` and Python probes.
 pub const MAX_SUBSCRIBERS: usize = 16;
+/// Environment variable that sets the subscribers per topic (4–256) of the services a
+/// process creates; give every process of a loop the same value (launch.sh passes its
+/// environment on). Monitors that open a service ask for no more than it has.
+pub const MAX_SUBSCRIBERS_ENV: &str = "LASHLESS_MAX_SUBSCRIBERS";
+
+/// The subscribers per topic: [`MAX_SUBSCRIBERS`] or [`MAX_SUBSCRIBERS_ENV`].
+pub fn max_subscribers() -> Result<usize, IpcError> {
+    match std::env::var(MAX_SUBSCRIBERS_ENV) {
+        Err(_) => Ok(MAX_SUBSCRIBERS),
+        Ok(v) => {
+            v.trim().parse::<usize>().ok().filter(|n| (4..=256).contains(n)).ok_or_else(|| {
+                IpcError {
+                    context: format!("{MAX_SUBSCRIBERS_ENV}={v:?}"),
+                    message: "is invalid: use a whole number from 4 to 256".into(),
+                    bad_input: true,
+                }
+            })
+        }
+    }
+}
 /// Publishers per topic: several controller instances share a `control/<slot>` topic.
 pub const MAX_PUBLISHERS: usize = 8;
 /// Nodes per service.
@@ -46,10 +66,12 @@ pub struct IpcError {
     pub context: String,
     /// iceoryx2's error.
     pub message: String,
+    /// The error is the user's input (exit code 2), not a runtime failure.
+    pub bad_input: bool,
 }
 
 fn err(context: impl Into<String>, e: impl std::fmt::Debug) -> IpcError {
-    IpcError { context: context.into(), message: format!("{e:?}") }
+    IpcError { context: context.into(), message: format!("{e:?}"), bad_input: false }
 }
 
 /// The iceoryx2 file prefix of a namespace.
@@ -76,6 +98,7 @@ pub fn init_iceoryx_logging() {
 pub struct Endpoint {
     node: Node<Svc>,
     namespace: String,
+    max_subscribers: usize,
 }
 
 impl Endpoint {
@@ -83,8 +106,12 @@ impl Endpoint {
     /// (the process's one stop flag, set by `ctrlc`, decides). Creating a node also
     /// removes the resources of dead nodes a crashed process left behind.
     pub fn open(namespace: &str, name: &str) -> Result<Self, IpcError> {
-        topics::validate_namespace(namespace)
-            .map_err(|m| IpcError { context: "namespace".into(), message: m })?;
+        topics::validate_namespace(namespace).map_err(|m| IpcError {
+            context: "namespace".into(),
+            message: m,
+            bad_input: true,
+        })?;
+        let max_subscribers = max_subscribers()?;
         let cfg = iceoryx_config(namespace)?;
         let node_name: NodeName =
             name.try_into().map_err(|e| err(format!("node name {name:?}"), e))?;
@@ -94,7 +121,7 @@ impl Endpoint {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
             .map_err(|e| err(format!("creating node {name:?}"), e))?;
-        let ep = Self { node, namespace: namespace.into() };
+        let ep = Self { node, namespace: namespace.into(), max_subscribers };
         ep.cleanup_dead_peers();
         Ok(ep)
     }
@@ -138,29 +165,38 @@ impl Endpoint {
         topic: &str,
     ) -> Result<Topic<T>, IpcError> {
         let name = self.service_name(topic)?;
-        let data = self
-            .node
-            .service_builder(&name)
-            .publish_subscribe::<T>()
-            .max_publishers(MAX_PUBLISHERS)
-            .max_subscribers(MAX_SUBSCRIBERS)
-            .max_nodes(MAX_NODES)
-            .subscriber_max_buffer_size(RECORDER_BUFFER)
-            .subscriber_max_borrowed_samples(2)
-            .history_size(0)
-            .enable_safe_overflow(true)
-            .open_or_create()
+        // An existing service is taken with whatever room for subscribers it was created
+        // with (a monitor must not fail on a loop started with another
+        // LASHLESS_MAX_SUBSCRIBERS); a missing one is created with ours.
+        let data = |subscribers: usize| {
+            self.node
+                .service_builder(&name)
+                .publish_subscribe::<T>()
+                .max_publishers(MAX_PUBLISHERS)
+                .max_subscribers(subscribers)
+                .max_nodes(MAX_NODES)
+                .subscriber_max_buffer_size(RECORDER_BUFFER)
+                .subscriber_max_borrowed_samples(2)
+                .history_size(0)
+                .enable_safe_overflow(true)
+        };
+        let data = data(1)
+            .open()
+            .or_else(|_| data(self.max_subscribers).open_or_create())
             .map_err(|e| {
                 err(format!("opening topic {topic:?} (is a peer of another version running?)"), e)
             })?;
-        let wake = self
-            .node
-            .service_builder(&name)
-            .event()
-            .max_notifiers(MAX_PUBLISHERS)
-            .max_listeners(MAX_SUBSCRIBERS)
-            .max_nodes(MAX_NODES)
-            .open_or_create()
+        let wake = |listeners: usize| {
+            self.node
+                .service_builder(&name)
+                .event()
+                .max_notifiers(MAX_PUBLISHERS)
+                .max_listeners(listeners)
+                .max_nodes(MAX_NODES)
+        };
+        let wake = wake(1)
+            .open()
+            .or_else(|_| wake(self.max_subscribers).open_or_create())
             .map_err(|e| err(format!("opening event service of {topic:?}"), e))?;
         Ok(Topic { name: topic.to_string(), data, wake })
     }
@@ -343,6 +379,7 @@ impl DeadlineTimer {
         let fd = FileDescriptor::new(raw).ok_or_else(|| IpcError {
             context: "creating a deadline timer (timerfd_create)".into(),
             message: std::io::Error::last_os_error().to_string(),
+            bad_input: false,
         })?;
         Ok(Self { fd })
     }
@@ -648,6 +685,7 @@ pub fn send_command(
         return Err(IpcError {
             context: format!("namespace {namespace:?}"),
             message: "no supervisor is running (nobody serves the command channel)".into(),
+            bad_input: false,
         });
     }
     let client =
@@ -662,6 +700,7 @@ pub fn send_command(
             return Err(IpcError {
                 context: format!("namespace {namespace:?}"),
                 message: format!("the supervisor did not answer within {timeout:?}"),
+                bad_input: false,
             });
         }
         std::thread::sleep(Duration::from_micros(200));

@@ -77,7 +77,11 @@ impl RunError {
 
 impl From<crate::ipc::IpcError> for RunError {
     fn from(e: crate::ipc::IpcError) -> Self {
-        RunError::Runtime(e.to_string())
+        if e.bad_input {
+            RunError::BadInput(e.to_string())
+        } else {
+            RunError::Runtime(e.to_string())
+        }
     }
 }
 

@@ -17,11 +17,13 @@
 //!
 //! Environment: `LASHLESS_BENCH_TICKS` (default 100000 per measurement),
 //! `LASHLESS_BENCH_SETUPS` (comma-separated `WAIT[+fifo][@CPUS]`, default
-//! `event,spin-then-block,spin,event@0,event+fifo,event+fifo@0`: a wait strategy,
+//! `event,spin-then-block,event@0,event+fifo,event+fifo@0`: a wait strategy,
 //! optionally every process under `chrt -f 50` and pinned with `taskset -c CPUS`; fifo
 //! setups are skipped where SCHED_FIFO is not permitted), `LASHLESS_BENCH_RATES` (the
 //! zero-miss search, run with the 1 kHz setup that missed least; default
-//! `1000,2000,5000,10000`).
+//! `1000,2000,5000,10000`). `spin` is not in the default set: with five busy-polling
+//! processes on two cores every hop waits for a 4 ms time slice (the bare chain missed
+//! 98.7 % of its ticks, and the Lashless set did not get through 100 s of ticks in 160 s).
 
 #![allow(clippy::unwrap_used)]
 
@@ -404,7 +406,7 @@ fn main() {
     let ticks: u64 = env("LASHLESS_BENCH_TICKS", "100000").parse().unwrap();
     let fifo_ok = fifo_permitted();
     let setups: Vec<Setup> =
-        env("LASHLESS_BENCH_SETUPS", "event,spin-then-block,spin,event@0,event+fifo,event+fifo@0")
+        env("LASHLESS_BENCH_SETUPS", "event,spin-then-block,event@0,event+fifo,event+fifo@0")
             .split(',')
             .map(|t| Setup::parse(t, 1000.0, ticks))
             .filter(|s| {

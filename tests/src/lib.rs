@@ -52,17 +52,41 @@ pub fn scratch(test: &str) -> PathBuf {
 }
 
 /// A child process that is killed when dropped, so a failing test leaves nothing behind.
+/// Its stdout and stderr are read as they come (a chatty process never blocks on a full
+/// pipe).
 #[derive(Debug)]
 pub struct Proc {
     child: Option<Child>,
     name: String,
+    stdout: Option<std::thread::JoinHandle<Vec<u8>>>,
+    stderr: Option<std::thread::JoinHandle<Vec<u8>>>,
+}
+
+fn drain(
+    pipe: Option<impl std::io::Read + Send + 'static>,
+) -> Option<std::thread::JoinHandle<Vec<u8>>> {
+    let mut pipe = pipe?;
+    Some(std::thread::spawn(move || {
+        let mut buf = Vec::new();
+        let _ = pipe.read_to_end(&mut buf);
+        buf
+    }))
 }
 
 impl Proc {
     /// Spawns `cmd` with stdout and stderr captured.
     pub fn spawn(name: &str, cmd: &mut Command) -> Proc {
-        let child = cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn");
-        Proc { child: Some(child), name: name.into() }
+        let mut child = cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn");
+        let stdout = drain(child.stdout.take());
+        let stderr = drain(child.stderr.take());
+        Proc { child: Some(child), name: name.into(), stdout, stderr }
+    }
+
+    fn output(&mut self, status: ExitStatus) -> Output {
+        let take = |h: Option<std::thread::JoinHandle<Vec<u8>>>| {
+            h.map(|h| h.join().unwrap_or_default()).unwrap_or_default()
+        };
+        Output { status, stdout: take(self.stdout.take()), stderr: take(self.stderr.take()) }
     }
 
     /// The process id.
@@ -91,12 +115,13 @@ impl Proc {
         let start = Instant::now();
         let mut child = self.child.take().expect("child");
         loop {
-            if let Some(_status) = child.try_wait().expect("try_wait") {
-                return child.wait_with_output().expect("output");
+            if let Some(status) = child.try_wait().expect("try_wait") {
+                return self.output(status);
             }
             if start.elapsed() > timeout {
                 let _ = child.kill();
-                let out = child.wait_with_output().expect("output");
+                let status = child.wait().expect("wait");
+                let out = self.output(status);
                 panic!(
                     "{} did not exit within {timeout:?}; stderr:\n{}",
                     self.name,

@@ -59,6 +59,23 @@ fn a_bad_wait_strategy_or_spin_budget_exits_2_naming_it() {
 }
 
 #[test]
+fn a_bad_subscriber_count_in_the_environment_exits_2_naming_it() {
+    for bad in ["3", "many", "1000"] {
+        let out = run(
+            "plant-proc",
+            Command::new(bin("plant-proc"))
+                .args(["--namespace", "badsubs", "--clock", "lockstep"])
+                .env("LASHLESS_MAX_SUBSCRIBERS", bad),
+            LONG,
+        );
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(code(&out.status), 2, "{bad}: {err}");
+        assert!(err.contains("LASHLESS_MAX_SUBSCRIBERS") && err.contains(bad), "{bad}: {err}");
+    }
+    let _ = Command::new(bin("lashctl")).args(["cleanup", "--namespace", "badsubs"]).output();
+}
+
+#[test]
 fn a_non_numeric_torque_cell_exits_2_naming_line_and_cell() {
     let dir = scratch("badtorque");
     let input = dir.join("in.csv");

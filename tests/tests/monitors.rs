@@ -450,6 +450,63 @@ fn monitor_in_an_80x24_terminal_shows_the_live_loop_pauses_and_quits_cleanly() {
     lp.stop();
 }
 
+#[test]
+fn four_monitors_one_frozen_by_sigstop_add_no_deadline_miss_at_1khz() {
+    let lp = Loop::start("nodisturb", "0", &[]);
+    lp.wait_up(2);
+    let misses = || lp.status()["deadline_misses"].as_u64().unwrap();
+    let window = Duration::from_secs(4);
+    let before = misses();
+    std::thread::sleep(window);
+    let baseline = misses() - before;
+    // Four observers on the loop's own topics: three lashctl echo and the Python echo.
+    // Output goes to /dev/null so that a full pipe never freezes one by accident.
+    let observer = |name: &str, cmd: String| {
+        Proc::spawn(name, Command::new("sh").args(["-c", &format!("exec {cmd} >/dev/null")]))
+    };
+    let echo = |topic: &str| {
+        format!("{} echo {topic} --namespace {} --json", bin("lashctl").display(), lp.ns)
+    };
+    let python = format!(
+        "python3 {} --namespace {} --topic cycle --json",
+        root().join("monitors/python/echo.py").display(),
+        lp.ns
+    );
+    let frozen = observer("echo actuator", echo("actuator"));
+    let others = [
+        observer("echo sensor", echo("sensor")),
+        observer("echo events", echo("events")),
+        observer("echo.py cycle", python),
+    ];
+    let subscribed = eventually(Duration::from_secs(10), || {
+        !iceoryx_files(&lp.ns).is_empty() && processes_mentioning(&lp.ns).len() >= 4
+    });
+    assert!(subscribed);
+    std::thread::sleep(Duration::from_millis(500));
+    frozen.signal(libc::SIGSTOP); // its queue fills up; the supervisor must not care
+    let tick_before = lp.status()["tick"].as_u64().unwrap();
+    let before = misses();
+    std::thread::sleep(window);
+    let with_monitors = misses() - before;
+    let ticked = lp.status()["tick"].as_u64().unwrap() - tick_before;
+    frozen.signal(libc::SIGCONT);
+    // A publisher held by the frozen subscriber would miss every tick from the moment its
+    // queue filled (2 s at 1 kHz) — about 2000 of the window's 4000. What is allowed is
+    // the machine's own noise, which on the 2-core VM is 0-25 misses per 4 s window with
+    // or without monitors (README): twice the baseline plus 0.6 % of the window.
+    assert!(ticked > 3500, "the loop ran {ticked} ticks in {window:?} with a frozen monitor");
+    assert!(
+        with_monitors <= 2 * baseline + 25,
+        "{with_monitors} deadline misses with four monitors (one frozen) against {baseline} without"
+    );
+    for p in others.into_iter().chain([frozen]) {
+        p.signal(libc::SIGINT);
+        let out = p.wait(Duration::from_secs(10));
+        assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
+    }
+    lp.stop();
+}
+
 /// Whether process `pid` has ended (gone, or a zombie its parent has not reaped yet).
 fn ended(pid: u32) -> bool {
     std::fs::read_to_string(format!("/proc/{pid}/stat"))
