@@ -292,8 +292,19 @@ impl Setup {
     }
 }
 
+/// Removes what a measurement's processes left in its namespace, also when it panics.
+struct Cleanup(String);
+
+impl Drop for Cleanup {
+    fn drop(&mut self) {
+        let _ = Command::new(bin("lashctl")).args(["cleanup", "--namespace", &self.0]).output();
+        remove_iceoryx_files(&self.0);
+    }
+}
+
 fn run_chain(s: &Setup, tag: &str) -> Stats {
     let ns = namespace(tag);
+    let _cleanup = Cleanup(ns.clone());
     let exe = std::env::current_exe().unwrap();
     let spawn = |role: &str| {
         let mut c = s.command(&exe);
@@ -320,6 +331,7 @@ fn run_chain(s: &Setup, tag: &str) -> Stats {
 
 fn run_lashless(s: &Setup, tag: &str) -> Stats {
     let ns = namespace(tag);
+    let _cleanup = Cleanup(ns.clone());
     let dir = scratch(tag);
     let cfg = dir.join("run.toml");
     let duration = s.ticks as f64 / s.rate;
