@@ -8,7 +8,7 @@ use std::sync::atomic::AtomicBool;
 
 use lashless::config::{Config, LawKind};
 use lashless::control::Controller;
-use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch};
+use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch, Upstream};
 use lashless::runtime::{Clock, RETRANSMIT, RunError, stopped};
 use lashless::topics;
 use lashless::wire::{ControlSample, CycleSample, FLAG_END_OF_RUN, Slot};
@@ -63,7 +63,6 @@ pub fn run(
     let mut last: Option<ControlSample> = None;
     let mut ended = false;
     let mut watch = PeerWatch::new();
-    let mut waiting = false;
     let mut summary = ControllerSummary::default();
     tracing::info!(namespace = %opts.namespace, slot = opts.slot.name(), law = law.name(), instance = %opts.instance, "controller running");
     while !stopped(stop) {
@@ -95,26 +94,21 @@ pub fn run(
             last = Some(out);
             ended |= c.flags & FLAG_END_OF_RUN != 0;
         }
-        let gone = watch.gone(&ep, &cycle, clock.now());
-        if gone && !ended && opts.wait_for_peers {
-            if !waiting {
-                waiting = true;
-                tracing::warn!("the supervisor is gone; waiting for one to rejoin");
-            }
-        } else if gone {
-            if ended {
+        match watch.follow(&ep, &cycle, clock.now(), ended, opts.wait_for_peers) {
+            Upstream::Left => tracing::warn!("the supervisor is gone; waiting for one to rejoin"),
+            Upstream::Back => tracing::info!("a supervisor is back; rejoined as {}", opts.instance),
+            Upstream::Ended => {
                 tracing::info!(?summary, "run ended; controller exits");
                 return Ok(summary);
             }
-            return Err(RunError::Runtime(format!(
-                "controller-proc {}: the supervisor is gone (no publisher on `cycle` in namespace {:?}); stopping",
-                opts.instance,
-                ep.namespace()
-            )));
-        }
-        if !gone && waiting {
-            waiting = false;
-            tracing::info!("a supervisor is back; rejoined as {}", opts.instance);
+            Upstream::Lost => {
+                return Err(RunError::Runtime(format!(
+                    "controller-proc {}: the supervisor is gone (no publisher on `cycle` in namespace {:?}); stopping",
+                    opts.instance,
+                    ep.namespace()
+                )));
+            }
+            Upstream::Alive | Upstream::Waiting => {}
         }
         waiter.wait(RETRANSMIT, || cycle_rx.has_samples())?;
     }

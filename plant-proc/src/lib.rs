@@ -225,7 +225,7 @@ pub fn run_driver(
         k += 1;
     }
     summary.elapsed_s = (clock.now() - first_done).as_secs_f64();
-    summary.latency_us = percentiles_us(&mut latencies);
+    summary.latency_us = lashless::metrics::latency_percentiles_us(&mut latencies);
     tracing::info!(%summary, "plant finished");
     Ok(summary)
 }
@@ -266,16 +266,6 @@ fn notable(
 /// Latency samples kept (ns each; 40 MB at most): beyond that an endless run stops
 /// adding to its statistics.
 const MAX_LATENCY_SAMPLES: usize = 10_000_000;
-
-/// p50, p99, p99.9 and max of nanosecond samples, in µs (zeros when empty).
-fn percentiles_us(samples: &mut [u32]) -> [f64; 4] {
-    if samples.is_empty() {
-        return [0.0; 4];
-    }
-    samples.sort_unstable();
-    let at = |q: f64| samples[((samples.len() - 1) as f64 * q).round() as usize] as f64 / 1e3;
-    [at(0.5), at(0.99), at(0.999), at(1.0)]
-}
 
 /// Waits for `actuator(k)`, re-sending `sensor(k)` while none comes. `None` if stopped.
 #[allow(clippy::too_many_arguments)]

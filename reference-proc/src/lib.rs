@@ -7,7 +7,7 @@
 use std::sync::atomic::AtomicBool;
 
 use lashless::config::Config;
-use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch};
+use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch, Upstream};
 use lashless::runtime::{Clock, RETRANSMIT, RunError, stopped};
 use lashless::sim::ReferenceSource;
 use lashless::topics;
@@ -44,12 +44,10 @@ pub fn run(
     let mut sent = 0u64;
     let mut ended = false;
     let mut watch = PeerWatch::new();
-    let mut waiting = false;
     tracing::info!(namespace = %opts.namespace, signal = ?cfg.reference.signal, "reference running");
     while !stopped(stop) {
         while let Some(s) = sensor_rx.try_recv()? {
             watch.saw_data();
-            waiting = false;
             if s.tick == u64::MAX {
                 tracing::warn!("ignoring a sensor sample with tick u64::MAX");
                 continue;
@@ -76,21 +74,19 @@ pub fn run(
             ahead = Some(ahead.map_or(s.tick + 1, |a| a.max(s.tick + 1)));
             ended |= s.flags & FLAG_END_OF_RUN != 0;
         }
-        let gone = watch.gone(&ep, &sensor, clock.now());
-        if gone && !ended && opts.wait_for_peers {
-            if !waiting {
-                waiting = true;
-                tracing::warn!("the plant is gone; waiting for it to rejoin");
-            }
-        } else if gone {
-            if ended {
+        match watch.follow(&ep, &sensor, clock.now(), ended, opts.wait_for_peers) {
+            Upstream::Left => tracing::warn!("the plant is gone; waiting for it to rejoin"),
+            Upstream::Ended => {
                 tracing::info!(sent, "run ended; reference exits");
                 return Ok(sent);
             }
-            return Err(RunError::Runtime(format!(
-                "reference-proc: the plant is gone (no publisher on `sensor` in namespace {:?}); stopping",
-                ep.namespace()
-            )));
+            Upstream::Lost => {
+                return Err(RunError::Runtime(format!(
+                    "reference-proc: the plant is gone (no publisher on `sensor` in namespace {:?}); stopping",
+                    ep.namespace()
+                )));
+            }
+            Upstream::Alive | Upstream::Back | Upstream::Waiting => {}
         }
         waiter.wait(RETRANSMIT, || sensor_rx.has_samples())?;
     }

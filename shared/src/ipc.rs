@@ -492,9 +492,14 @@ impl Waiter {
                 return Ok(false);
             }
         }
-        let left = timeout.saturating_sub(start.elapsed());
+        let left = if spin.is_zero() { timeout } else { timeout.saturating_sub(start.elapsed()) };
         if left.is_zero() {
             return Ok(ready());
+        }
+        if left.subsec_nanos() % 1_000_000 == 0 {
+            // Whole milliseconds (the retransmit and liveness waits): epoll's own timeout
+            // is exact, and the timer's three syscalls are saved.
+            return wait(&self.waitset, left);
         }
         // The timer ends the wait on time; the WaitSet's own (millisecond) timeout is
         // only a backstop.
@@ -558,6 +563,24 @@ pub struct PeerWatch {
     seen: bool,
     last_data: Option<std::time::Instant>,
     next_check: Duration,
+    waiting: bool,
+}
+
+/// What [`PeerWatch::follow`] found out about the producer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Upstream {
+    /// There (or not seen yet).
+    Alive,
+    /// Back after it had left.
+    Back,
+    /// It just left; the consumer waits for a restarted one.
+    Left,
+    /// Still gone; still waiting.
+    Waiting,
+    /// Gone after it ended the run: the consumer's work is done.
+    Ended,
+    /// Gone without ending the run, and the consumer does not wait.
+    Lost,
 }
 
 impl Default for PeerWatch {
@@ -569,7 +592,7 @@ impl Default for PeerWatch {
 impl PeerWatch {
     /// A watch that has not seen its producer yet.
     pub fn new() -> Self {
-        Self { seen: false, last_data: None, next_check: Duration::ZERO }
+        Self { seen: false, last_data: None, next_check: Duration::ZERO, waiting: false }
     }
 
     /// Notes that data arrived (the producer exists).
@@ -601,6 +624,37 @@ impl PeerWatch {
             self.seen = true;
         }
         self.seen && !alive
+    }
+}
+
+impl PeerWatch {
+    /// [`PeerWatch::gone`] with a consumer's policy: after the run `ended` a gone producer
+    /// is the end; otherwise, with `wait_for_peers` (realtime loops), the consumer waits
+    /// for a restarted one — `Left` and `Back` come once each, for the caller to report.
+    pub fn follow<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
+        &mut self,
+        ep: &Endpoint,
+        topic: &Topic<T>,
+        now: Duration,
+        ended: bool,
+        wait_for_peers: bool,
+    ) -> Upstream {
+        if !self.gone(ep, topic, now) {
+            return if std::mem::take(&mut self.waiting) {
+                Upstream::Back
+            } else {
+                Upstream::Alive
+            };
+        }
+        if ended {
+            Upstream::Ended
+        } else if !wait_for_peers {
+            Upstream::Lost
+        } else if std::mem::replace(&mut self.waiting, true) {
+            Upstream::Waiting
+        } else {
+            Upstream::Left
+        }
     }
 }
 

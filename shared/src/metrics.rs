@@ -205,6 +205,16 @@ fn nan_sticky_max(current: f64, x: f64) -> f64 {
     if current.is_nan() || x.is_nan() { f64::NAN } else { current.max(x) }
 }
 
+/// p50, p99, p99.9 and max of nanosecond samples, in µs (zeros when empty).
+pub fn latency_percentiles_us(samples: &mut [u32]) -> [f64; 4] {
+    if samples.is_empty() {
+        return [0.0; 4];
+    }
+    samples.sort_unstable();
+    let at = |q: f64| samples[((samples.len() - 1) as f64 * q).round() as usize] as f64 / 1e3;
+    [at(0.5), at(0.99), at(0.999), at(1.0)]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -22,7 +22,7 @@ use std::time::Duration;
 
 use lashless::arbiter::{SlotArbiter, Switch};
 use lashless::config::Config;
-use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch};
+use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch, Upstream};
 use lashless::runtime::{Clock, RETRANSMIT, RunError, stopped};
 use lashless::supervisor::SupervisorCore;
 use lashless::topics;
@@ -252,7 +252,6 @@ pub fn run(
     let mut last_done: Option<ActuatorSample> = None;
     let mut ended = false;
     let mut watch = PeerWatch::new();
-    let mut plant_lost = false;
     tracing::info!(namespace = %opts.namespace, contact = %opts.contact_instance, backlash = %opts.backlash_instance, realtime = opts.realtime, "supervisor running");
     loop {
         if stopped(stop) {
@@ -262,7 +261,6 @@ pub fn run(
         let now = clock.now();
         while let Some(s) = sensor_rx.try_recv()? {
             watch.saw_data();
-            plant_lost = false;
             // Every process must run the same configuration: a plant at another period
             // would silently desynchronise the reference and the discretised laws.
             let expected = s.tick as f64 * period;
@@ -442,22 +440,19 @@ pub fn run(
             p.sent_at = now;
             sup.summary.retransmissions += 1;
         }
-        if watch.gone(&ep, &sensor, now) {
-            if ended {
+        match watch.follow(&ep, &sensor, now, ended, opts.realtime) {
+            Upstream::Left => tracing::warn!("the plant is gone; waiting for it to rejoin"),
+            Upstream::Ended => {
                 tracing::info!(?sup.summary, "plant finished the run; supervisor exits");
                 return Ok(sup.summary);
             }
-            if opts.realtime {
-                if !plant_lost {
-                    plant_lost = true;
-                    tracing::warn!("the plant is gone; waiting for it to rejoin");
-                }
-            } else {
+            Upstream::Lost => {
                 return Err(RunError::Runtime(format!(
                     "supervisor-proc: the plant is gone (no publisher on `sensor` in namespace {:?}); stopping",
                     ep.namespace()
                 )));
             }
+            Upstream::Alive | Upstream::Back | Upstream::Waiting => {}
         }
         let wait = match pending.as_ref() {
             Some(p) if opts.realtime => {

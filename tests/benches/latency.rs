@@ -36,7 +36,7 @@ use lashless::topics;
 use lashless::wire::{
     ActuatorSample, ControlSample, CycleSample, FLAG_END_OF_RUN, SensorSample, Slot,
 };
-use lashless_tests::{Proc, bin, namespace, remove_iceoryx_files, scratch};
+use lashless_tests::{Proc, bin, machine, namespace, remove_iceoryx_files, scratch};
 
 /// One latency measurement: ticks, deadline misses and the latency percentiles (µs).
 #[derive(Debug, Clone, Copy, Default)]
@@ -77,15 +77,6 @@ impl Stats {
             max: after("max ")?,
         })
     }
-}
-
-fn percentiles(mut ns: Vec<u64>) -> [f64; 4] {
-    if ns.is_empty() {
-        return [0.0; 4];
-    }
-    ns.sort_unstable();
-    let at = |q: f64| ns[((ns.len() - 1) as f64 * q).round() as usize] as f64 / 1e3;
-    [at(0.5), at(0.99), at(0.999), at(1.0)]
 }
 
 // ---------------------------------------------------------------------------------
@@ -156,12 +147,12 @@ fn chain_plant(a: &RoleArgs) {
             waiter.wait(deadline - now, || actuator_rx.has_samples()).unwrap();
         };
         if got {
-            lat.push((clock.now() - sent).as_nanos() as u64);
+            lat.push((clock.now() - sent).as_nanos().min(u32::MAX as u128) as u32);
         } else {
             misses += 1;
         }
     }
-    let [p50, p99, p999, max] = percentiles(lat);
+    let [p50, p99, p999, max] = lashless::metrics::latency_percentiles_us(&mut lat);
     println!("{}", Stats { ticks: a.ticks, misses, p50, p99, p999, max }.line());
 }
 
@@ -366,20 +357,6 @@ fn run_lashless(s: &Setup, tag: &str) -> Stats {
     Stats::parse(&text).unwrap_or_else(|| {
         panic!("plant-proc printed no stats: {text}\n{}", String::from_utf8_lossy(&out.stderr))
     })
-}
-
-fn machine() -> String {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown CPU".into());
-    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
-    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default();
-    format!("{cpu}, {cores} cores, Linux {}", kernel.trim())
 }
 
 fn fifo_permitted() -> bool {

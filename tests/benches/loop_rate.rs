@@ -10,24 +10,11 @@ use std::time::{Duration, Instant};
 
 use lashless::config::scenario;
 use lashless::sim::simulate;
-use lashless_tests::{Proc, bin, namespace, remove_iceoryx_files, scratch};
+use lashless_tests::{Proc, bin, machine, namespace, remove_iceoryx_files, scratch};
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
-}
-
-fn machine() -> String {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown CPU".into());
-    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
-    format!("{cpu}, {cores} cores")
 }
 
 /// One lockstep run of the real process set; returns the plant's ticks per second.

@@ -214,3 +214,18 @@ pub fn kill_set(launch: Proc, namespace: &str) {
     let _ = Command::new(bin("lashctl")).args(["cleanup", "--namespace", namespace]).output();
     remove_iceoryx_files(namespace);
 }
+
+/// The machine a benchmark ran on: CPU model, cores and kernel, for its report.
+pub fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
+    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default();
+    format!("{cpu}, {cores} cores, Linux {}", kernel.trim())
+}
