@@ -36,7 +36,9 @@ use lashless::topics;
 use lashless::wire::{
     ActuatorSample, ControlSample, CycleSample, FLAG_END_OF_RUN, SensorSample, Slot,
 };
-use lashless_tests::{Proc, bin, machine, namespace, remove_iceoryx_files, scratch};
+use lashless_tests::{
+    FIFO_PRIORITY, Proc, bin, fifo_permitted, machine, namespace, remove_iceoryx_files, scratch,
+};
 
 /// One latency measurement: ticks, deadline misses and the latency percentiles (µs).
 #[derive(Debug, Clone, Copy, Default)]
@@ -227,9 +229,6 @@ fn chain_controller(a: &RoleArgs, slot: Slot) {
 // ---------------------------------------------------------------------------------
 // The orchestrator.
 
-/// SCHED_FIFO priority of the `+fifo` setups.
-const FIFO_PRIORITY: &str = "50";
-
 #[derive(Debug, Clone)]
 struct Setup {
     wait: &'static str,
@@ -357,10 +356,6 @@ fn run_lashless(s: &Setup, tag: &str) -> Stats {
     Stats::parse(&text).unwrap_or_else(|| {
         panic!("plant-proc printed no stats: {text}\n{}", String::from_utf8_lossy(&out.stderr))
     })
-}
-
-fn fifo_permitted() -> bool {
-    Command::new("chrt").args(["-f", FIFO_PRIORITY, "true"]).status().is_ok_and(|s| s.success())
 }
 
 fn row(label: &str, rate: f64, what: &str, s: &Stats) {

@@ -229,3 +229,12 @@ pub fn machine() -> String {
     let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default();
     format!("{cpu}, {cores} cores, Linux {}", kernel.trim())
 }
+
+/// The SCHED_FIFO priority launch.sh's `--fifo auto` uses.
+pub const FIFO_PRIORITY: &str = "50";
+
+/// Whether this machine lets us run processes under SCHED_FIFO (launch.sh's `--fifo auto`
+/// test).
+pub fn fifo_permitted() -> bool {
+    Command::new("chrt").args(["-f", FIFO_PRIORITY, "true"]).status().is_ok_and(|s| s.success())
+}

@@ -9,8 +9,8 @@ use std::process::Command;
 use std::time::Duration;
 
 use lashless_tests::{
-    Proc, bin, bin_dir, code, eventually, iceoryx_files, kill_set, namespace, processes_mentioning,
-    root, run, scratch,
+    FIFO_PRIORITY, Proc, bin, bin_dir, code, eventually, fifo_permitted, iceoryx_files, kill_set,
+    namespace, processes_mentioning, root, run, scratch,
 };
 use serde_json::Value;
 
@@ -304,11 +304,11 @@ fn a_restarted_plant_is_taken_into_the_running_loop_as_a_new_run() {
     );
     assert_eq!(code(&out.status), 0);
     // As launch.sh deploys them: SCHED_FIFO where permitted.
-    let fifo = Command::new("chrt").args(["-f", "50", "true"]).status().is_ok_and(|s| s.success());
+    let fifo = fifo_permitted();
     let spawn = |name: &str, exe: &str, args: &[&str]| {
         let mut c = if fifo { Command::new("chrt") } else { Command::new(bin(exe)) };
         if fifo {
-            c.args(["-f", "50"]).arg(bin(exe));
+            c.args(["-f", FIFO_PRIORITY]).arg(bin(exe));
         }
         c.args(["--namespace", &ns, "--config"]).arg(&cfg).args(["--clock", "realtime"]).args(args);
         Proc::spawn(name, &mut c)
