@@ -222,6 +222,29 @@ fn encode_png(rgb: &[u8], (w, h): (u32, u32)) -> Result<Vec<u8>, png::EncodingEr
 // Trace plot.
 // ---------------------------------------------------------------------------------------
 
+/// One signal of a trace panel: legend label, line style and the column it draws.
+type Signal<'a> = (&'a str, ShapeStyle, fn(&TraceRow) -> f64);
+
+/// A time panel of two signals of the trace, each a line with its legend entry.
+fn signal_panel(
+    panel: &Area<'_>,
+    x: &Range<f64>,
+    ts: &[f64],
+    rows: &[&TraceRow],
+    y_label: &str,
+    signals: [Signal<'_>; 2],
+) -> DrawResult {
+    let (area, legend) = with_legend(panel, TRACE_LEGEND_W);
+    let y = axis_range(extent(rows.iter().flat_map(|r| signals.map(|(_, _, f)| f(r)))), 0.05);
+    let y_fmt = tick_formatter(y.end - y.start);
+    let mut chart = time_chart(&area, x.clone(), y, y_label, false, &y_fmt, 10)?;
+    let columns = chart.plotting_area().dim_in_pixel().0;
+    for (_, style, f) in signals {
+        draw_runs(&mut chart, &decimate(ts, rows.iter().map(|r| f(r)), x, columns), style)?;
+    }
+    draw_legend(&legend, &signals.map(|(label, style, _)| Entry::new(label, Swatch::Line(style))))
+}
+
 fn draw_trace(
     root: &Area<'_>,
     rows: &[&TraceRow],
@@ -243,26 +266,17 @@ fn draw_trace(
     let ts: Vec<f64> = rows.iter().map(|r| limit(r.t)).collect();
 
     // (1) θr and θl.
-    {
-        let (area, legend) = with_legend(p_angles, TRACE_LEGEND_W);
-        let y = axis_range(extent(rows.iter().flat_map(|r| [r.theta_r, r.theta_l])), 0.05);
-        let y_fmt = tick_formatter(y.end - y.start);
-        let mut chart = time_chart(&area, x.clone(), y, "angle (rad)", false, &y_fmt, 10)?;
-        let columns = chart.plotting_area().dim_in_pixel().0;
-        let reference = decimate(&ts, rows.iter().map(|r| r.theta_r), &x, columns);
-        let load = decimate(&ts, rows.iter().map(|r| r.theta_l), &x, columns);
-        let s_ref = C_DARK.stroke_width(3);
-        let s_load = C_BLUE.stroke_width(2);
-        draw_runs(&mut chart, &reference, s_ref)?;
-        draw_runs(&mut chart, &load, s_load)?;
-        draw_legend(
-            &legend,
-            &[
-                Entry::new("θr  reference", Swatch::Line(s_ref)),
-                Entry::new("θl  load (encoder)", Swatch::Line(s_load)),
-            ],
-        )?;
-    }
+    signal_panel(
+        p_angles,
+        &x,
+        &ts,
+        rows,
+        "angle (rad)",
+        [
+            ("θr  reference", C_DARK.stroke_width(3), |r| r.theta_r),
+            ("θl  load (encoder)", C_BLUE.stroke_width(2), |r| r.theta_l),
+        ],
+    )?;
 
     // (2) θd = θm − θl with the ±a band.
     {
@@ -308,28 +322,17 @@ fn draw_trace(
     }
 
     // (3) Tm and Ts.
-    {
-        let (area, legend) = with_legend(p_torque, TRACE_LEGEND_W);
-        let y = axis_range(extent(rows.iter().flat_map(|r| [r.torque, r.shaft_torque])), 0.05);
-        let y_fmt = tick_formatter(y.end - y.start);
-        let mut chart = time_chart(&area, x.clone(), y, "torque (N·m)", false, &y_fmt, 10)?;
-        let columns = chart.plotting_area().dim_in_pixel().0;
-        let s_motor = C_ORANGE.stroke_width(2);
-        let s_shaft = C_GREEN.stroke_width(2);
-        draw_runs(&mut chart, &decimate(&ts, rows.iter().map(|r| r.torque), &x, columns), s_motor)?;
-        draw_runs(
-            &mut chart,
-            &decimate(&ts, rows.iter().map(|r| r.shaft_torque), &x, columns),
-            s_shaft,
-        )?;
-        draw_legend(
-            &legend,
-            &[
-                Entry::new("Tm  motor torque", Swatch::Line(s_motor)),
-                Entry::new("Ts  shaft torque", Swatch::Line(s_shaft)),
-            ],
-        )?;
-    }
+    signal_panel(
+        p_torque,
+        &x,
+        &ts,
+        rows,
+        "torque (N·m)",
+        [
+            ("Tm  motor torque", C_ORANGE.stroke_width(2), |r| r.torque),
+            ("Ts  shaft torque", C_GREEN.stroke_width(2), |r| r.shaft_torque),
+        ],
+    )?;
 
     // (4) Mode as a step plot, coloured by direction.
     {
