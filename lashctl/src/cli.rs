@@ -23,12 +23,18 @@ pub struct ScenarioArgs {
     /// Run configuration (TOML; unknown keys are rejected). Replaces the scenario's defaults; flags still override it.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Compensation: `none` (contact controller in every mode), `paper`, or `pi-p` (PI in contact, P in the gap).
+    /// Compensation: `none` (contact controller in every mode), `pi-p` (PI in contact, P in the gap), `paper` (the paper's strategy on the fixed nominal gap) or `adaptive` (the project's own: online gap estimate, soft landing).
     #[arg(long, value_name = "KIND")]
     pub compensation: Option<String>,
     /// True half gap of the plant, rad (the controllers keep assuming the nominal 0.1).
     #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
     pub backlash: Option<f64>,
+    /// The true half gap drifts linearly from --backlash to this value over the run, rad (wear, temperature).
+    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
+    pub backlash_drift_to: Option<f64>,
+    /// Encoder resolution of both encoders, counts per revolution (0 = ideal; 131072 is 17 bit).
+    #[arg(long, value_name = "N")]
+    pub encoder_counts: Option<u64>,
     /// Reference frequency, Hz.
     #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
     pub freq: Option<f64>,

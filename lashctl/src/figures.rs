@@ -168,11 +168,7 @@ struct TableRecord<'a> {
 }
 
 fn compensation_name(c: Compensation) -> &'static str {
-    match c {
-        Compensation::None => "none",
-        Compensation::Paper => "paper",
-        Compensation::PiP => "pi-p",
-    }
+    c.name()
 }
 
 /// Writes `DIR/figNN.png` for Figs. 4–11, `DIR/bode.png`, `DIR/metrics.json` and `DIR/metrics.md`,

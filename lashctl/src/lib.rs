@@ -249,6 +249,8 @@ fn plot_file(
         config,
         compensation: None,
         backlash,
+        backlash_drift_to: None,
+        encoder_counts: None,
         freq: None,
         amplitude: None,
         duration: None,
@@ -293,7 +295,8 @@ pub fn scenario_config(a: &ScenarioArgs) -> Result<Config, RunError> {
         .map(|c| {
             Compensation::parse(c).ok_or_else(|| {
                 RunError::BadInput(format!(
-                    "--compensation {c:?} is invalid: use none, paper or pi-p"
+                    "--compensation {c:?} is invalid: use {}",
+                    Compensation::NAMES
                 ))
             })
         })
@@ -305,6 +308,8 @@ pub fn scenario_config(a: &ScenarioArgs) -> Result<Config, RunError> {
         amplitude_rad: a.amplitude,
         duration_s: a.duration,
         period_s: None,
+        backlash_drift_to_rad: a.backlash_drift_to,
+        encoder_counts: a.encoder_counts,
     };
     if let Some(r) = a.rate {
         if !(r.is_finite() && r > 0.0) {

@@ -1182,6 +1182,8 @@ mod tests {
                     flags: 0,
                     contact_instance: [0; lashless::wire::NAME_LEN],
                     backlash_instance: [0; lashless::wire::NAME_LEN],
+                    a_estimate: 0.1,
+                    a_sigma: 1e-4,
                 }
             })
             .collect()

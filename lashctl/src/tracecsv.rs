@@ -102,6 +102,7 @@ pub fn parse(text: &str, file: &str) -> Result<Vec<TraceRow>, TraceCsvError> {
     let c_mode = need("mode")?;
     let (c_ts, c_dir, c_tick) = (col("shaft_torque"), col("direction"), col("tick"));
     let (c_ci, c_bi) = (col("contact_instance"), col("backlash_instance"));
+    let (c_est, c_sigma) = (col("a_estimate"), col("a_sigma"));
 
     let mut rows = Vec::new();
     for (i, line) in lines {
@@ -162,6 +163,8 @@ pub fn parse(text: &str, file: &str) -> Result<Vec<TraceRow>, TraceCsvError> {
             flags: 0,
             contact_instance: name(c_ci),
             backlash_instance: name(c_bi),
+            a_estimate: opt(c_est, "a_estimate")?.unwrap_or(f64::NAN),
+            a_sigma: opt(c_sigma, "a_sigma")?.unwrap_or(f64::NAN),
         });
     }
     if rows.is_empty() {
@@ -195,6 +198,8 @@ mod tests {
             flags: 0,
             contact_instance: encode_name("contact-a"),
             backlash_instance: encode_name("backlash-a"),
+            a_estimate: 0.1,
+            a_sigma: 1e-4,
         }
     }
 

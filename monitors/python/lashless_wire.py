@@ -44,6 +44,7 @@ EVENT_KINDS = {
     7: "failover",
     8: "watchdog",
     9: "rejoined",
+    10: "gap_estimate",
 }
 """`EventKind` wire values and the short names Rust uses in `events.csv`."""
 
@@ -152,9 +153,10 @@ class ReferenceSample(_Wire):
 
 
 class CycleSample(_Wire):
-    """`cycle`: everything a controller needs for tick k, from the supervisor (v2)."""
+    """`cycle`: everything a controller needs for tick k, from the supervisor (v3: with
+    the gap estimate â, its σ and the estimated flanks)."""
 
-    _TYPE_NAME = "lashless.CycleSample.v2"
+    _TYPE_NAME = "lashless.CycleSample.v3"
     _fields_ = [
         ("tick", _u64),
         ("t", _f64),
@@ -169,6 +171,10 @@ class CycleSample(_Wire):
         ("error", _f64),
         ("theta_d", _f64),
         ("a_nominal", _f64),
+        ("a_estimate", _f64),
+        ("a_sigma", _f64),
+        ("flank", _f64 * 2),
+        ("flank_sigma", _f64 * 2),
         ("entry_theta_m", _f64),
         ("entry_theta_m_prev", _f64),
         ("entry_gap", _f64),
@@ -270,7 +276,7 @@ class CommandReply(_Wire):
 for _t, _size in (
     (SensorSample, 80),
     (ReferenceSample, 48),
-    (CycleSample, 352),
+    (CycleSample, 400),
     (ControlSample, 128),
     (ActuatorSample, 88),
     (EventSample, 120),

@@ -112,6 +112,10 @@ pub struct PlantSection {
     pub substeps: u32,
     /// Encoder resolution, counts per revolution; 0 = ideal (no quantisation).
     pub encoder_counts_per_rev: u64,
+    /// Wear or temperature: the true half gap moves linearly from `backlash_rad` at the
+    /// start to this value at the end of the run, rad (absent = constant).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub backlash_drift_to_rad: Option<f64>,
 }
 
 impl Default for PlantSection {
@@ -127,6 +131,7 @@ impl Default for PlantSection {
             backlash_rad: p.a,
             substeps: IntegratorSettings::default().substeps,
             encoder_counts_per_rev: 0,
+            backlash_drift_to_rad: None,
         }
     }
 }
@@ -142,6 +147,15 @@ impl PlantSection {
             k: self.stiffness_nm_per_rad,
             c: self.damping_nms_per_rad,
             a: self.backlash_rad,
+        }
+    }
+
+    /// The true half gap at `fraction` ∈ [0, 1] of the run, rad: `backlash_rad`, moving
+    /// linearly to `backlash_drift_to_rad` when a drift is configured.
+    pub fn backlash_at(&self, fraction: f64) -> f64 {
+        match self.backlash_drift_to_rad {
+            Some(to) => self.backlash_rad + (to - self.backlash_rad) * fraction.clamp(0.0, 1.0),
+            None => self.backlash_rad,
         }
     }
 
@@ -426,6 +440,199 @@ impl Default for SupervisorSection {
     }
 }
 
+/// `[estimator]`: the online gap estimate (module `gap`), prior and noise.
+///
+/// * `prior_sigma_ratio` = 0.1: the nominal half gap is trusted to ±10 % (1σ) before the
+///   first contact; the paper's own variations (0.08, 0.12) are 2σ.
+/// * `offset_prior_sigma_rad` = 0.5 mrad: how well the two encoders' zeros agree. The
+///   simulator's agree exactly; on hardware set it to what the assembly guarantees. A
+///   small value lets a gap learnt on one flank predict the other.
+/// * `measurement_sigma_rad` = 0.1 mrad: one contact sample's error beyond encoder ring
+///   (model error of the twist term T̂s/k: 0.5 N·m of T̂s error is 0.1 mrad at k = 5000).
+/// * `wear_walk_rad_per_sqrt_s` = 50 µrad/√s: the random walk that lets â follow wear. At
+///   one sample a tick the filter's gain is then ≈ √(Q/R) ≈ 0.016, so a gap drifting at
+///   2.4 mrad/s (0.1 → 0.13 over 12.5 s) is followed with a lag of ≈ 0.15 mrad, while the
+///   estimate averages ≈ 60 samples.
+/// * `settle_s` = 50 ms after each landing is ring-down and not used (two periods of the
+///   41 Hz contact resonance, the contact loop's damping having taken most of it by then).
+/// * `min_press_nm` = 0.1 N·m: the motor must press the flank by a fifth of the load's
+///   friction torque at peak speed for the teeth to count as closed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorSection {
+    /// σ of the prior on a, as a fraction of the nominal `model.backlash_rad`.
+    pub prior_sigma_ratio: f64,
+    /// σ of the prior on the encoder offset δ0, rad.
+    pub offset_prior_sigma_rad: f64,
+    /// σ of one confirmed-contact sample, rad.
+    pub measurement_sigma_rad: f64,
+    /// Random walk of a, rad/√s: how fast wear may move the gap.
+    pub wear_walk_rad_per_sqrt_s: f64,
+    /// Random walk of δ0, rad/√s.
+    pub offset_walk_rad_per_sqrt_s: f64,
+    /// σ of the prior on the wear rate ȧ, rad/s.
+    pub wear_rate_prior_sigma_rad_per_s: f64,
+    /// Random walk of the wear rate, rad/s/√s.
+    pub wear_rate_walk_rad_per_s_per_sqrt_s: f64,
+    /// Ring-down time skipped after each landing, s.
+    pub settle_s: f64,
+    /// Least torque pressing the flank for a sample to count, N·m.
+    pub min_press_nm: f64,
+    /// σ of a landing's contact point, fused at once, rad.
+    pub impact_sigma_rad: f64,
+    /// Contact samples further than this many σ from the prediction are not fused.
+    pub gate_sigmas: f64,
+    /// Plausible range of â: [nominal/f, nominal·f]; outside it the estimate falls back
+    /// to the nominal prior with an event.
+    pub plausible_factor: f64,
+}
+
+impl Default for EstimatorSection {
+    fn default() -> Self {
+        Self {
+            prior_sigma_ratio: 0.1,
+            offset_prior_sigma_rad: 5e-4,
+            measurement_sigma_rad: 1e-4,
+            wear_walk_rad_per_sqrt_s: 5e-5,
+            offset_walk_rad_per_sqrt_s: 1e-6,
+            wear_rate_prior_sigma_rad_per_s: 5e-3,
+            wear_rate_walk_rad_per_s_per_sqrt_s: 1e-4,
+            settle_s: 0.05,
+            min_press_nm: 0.1,
+            impact_sigma_rad: 1e-3,
+            gate_sigmas: 1e9,
+            plausible_factor: 10.0,
+        }
+    }
+}
+
+impl EstimatorSection {
+    fn validate(&self) -> Result<(), ConfigError> {
+        for (k, v) in [
+            ("estimator.prior_sigma_ratio", self.prior_sigma_ratio),
+            ("estimator.offset_prior_sigma_rad", self.offset_prior_sigma_rad),
+            ("estimator.measurement_sigma_rad", self.measurement_sigma_rad),
+            ("estimator.impact_sigma_rad", self.impact_sigma_rad),
+            ("estimator.gate_sigmas", self.gate_sigmas),
+        ] {
+            positive(k, v)?;
+        }
+        for (k, v) in [
+            ("estimator.wear_walk_rad_per_sqrt_s", self.wear_walk_rad_per_sqrt_s),
+            ("estimator.offset_walk_rad_per_sqrt_s", self.offset_walk_rad_per_sqrt_s),
+            ("estimator.wear_rate_prior_sigma_rad_per_s", self.wear_rate_prior_sigma_rad_per_s),
+            (
+                "estimator.wear_rate_walk_rad_per_s_per_sqrt_s",
+                self.wear_rate_walk_rad_per_s_per_sqrt_s,
+            ),
+            ("estimator.settle_s", self.settle_s),
+            ("estimator.min_press_nm", self.min_press_nm),
+        ] {
+            non_negative(k, v)?;
+        }
+        if !(self.plausible_factor.is_finite() && self.plausible_factor > 1.0) {
+            return Err(ConfigError::value(
+                "estimator.plausible_factor",
+                self.plausible_factor,
+                "must be a finite number > 1",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// `[adaptive]`: the `adaptive` strategy's traversal (module `landing`) and its contact
+/// test.
+///
+/// * `budget_nm` = 50 N·m, half the limit: A = 357 rad/s², a full 0.2 rad gap in
+///   ≈ 2·√(0.2/A) = 47 ms bang-bang, with the other half of the limit left to the servo.
+/// * `landing_speed_rad_s` = 0.02 rad/s: the creep speed the motor meets the flank with,
+///   a fraction of the 0.05 rad/s target for mean impact speed.
+/// * `landing_margin_rad` = 0.5 mrad: the creep distance before the estimated flank when
+///   the estimate is certain, 25 ms at the creep speed (the servo settles in ≈ 15 ms).
+/// * `margin_sigmas` = 3, `max_margin_rad` = 5 mrad: the landing band is ±3σ of the
+///   flank's estimate, at most ±5 mrad (so a first traversal with the 10 % prior creeps
+///   0.25 s, not seconds).
+/// * `max_creep_s` = 50 ms: the longest creep through the band; a wide band (the 10 %
+///   prior before the first contact: ±5 mrad) is crossed at up to 0.22 rad/s instead.
+/// * `search_speed_rad_s` = 0.1 rad/s: past the band without contact the gap is larger
+///   than believed; the motor searches on at the 0.1 rad/s bound for the hardest landing,
+///   still 100× softer than the uncompensated loop's 11 rad/s.
+/// * `approach_rate_per_s` = 150 1/s: below ≈ A/λ = 2.4 rad/s the approach becomes
+///   exponential with a 6.7 ms time constant, shedding the last of the speed over several
+///   ticks instead of one (A·Ts = 0.36 rad/s a tick would overshoot the creep speed 18×).
+/// * `speed_gain_per_s` = 200 1/s: the relative-speed servo, 0.2 per tick, well inside
+///   the stability bound set by the 1.5-tick delay of encoder differencing, and faster
+///   than the approach it tracks.
+/// * `contact_torque_nm` = 0.5 N·m: the shaft torque estimate that signals contact,
+///   reached 5 ms after a 0.02 rad/s landing (k·v_c = 100 N·m/s).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AdaptiveSection {
+    /// Torque budget of the traversal, N·m.
+    pub budget_nm: f64,
+    /// Creep (landing) speed, rad/s.
+    pub landing_speed_rad_s: f64,
+    /// Creep distance before the estimated flank, rad.
+    pub landing_margin_rad: f64,
+    /// Half width of the landing band in σ of the flank estimate.
+    pub margin_sigmas: f64,
+    /// Largest half width of the landing band, rad.
+    pub max_margin_rad: f64,
+    /// Longest creep through the landing band, s: a wide band (an unlearnt gap) is
+    /// crossed faster than the creep speed.
+    pub max_creep_s: f64,
+    /// Speed past the band without contact, rad/s.
+    pub search_speed_rad_s: f64,
+    /// λ of the exponential final approach, 1/s.
+    pub approach_rate_per_s: f64,
+    /// Kv of the relative-speed servo, 1/s.
+    pub speed_gain_per_s: f64,
+    /// Shaft-torque estimate that signals contact, N·m.
+    pub contact_torque_nm: f64,
+}
+
+impl Default for AdaptiveSection {
+    fn default() -> Self {
+        Self {
+            budget_nm: 50.0,
+            landing_speed_rad_s: 0.02,
+            landing_margin_rad: 5e-4,
+            margin_sigmas: 3.0,
+            max_margin_rad: 5e-3,
+            max_creep_s: 0.05,
+            search_speed_rad_s: 0.1,
+            approach_rate_per_s: 150.0,
+            speed_gain_per_s: 200.0,
+            contact_torque_nm: 0.5,
+        }
+    }
+}
+
+impl AdaptiveSection {
+    fn validate(&self) -> Result<(), ConfigError> {
+        for (k, v) in [
+            ("adaptive.budget_nm", self.budget_nm),
+            ("adaptive.landing_speed_rad_s", self.landing_speed_rad_s),
+            ("adaptive.search_speed_rad_s", self.search_speed_rad_s),
+            ("adaptive.approach_rate_per_s", self.approach_rate_per_s),
+            ("adaptive.speed_gain_per_s", self.speed_gain_per_s),
+            ("adaptive.max_creep_s", self.max_creep_s),
+            ("adaptive.contact_torque_nm", self.contact_torque_nm),
+        ] {
+            positive(k, v)?;
+        }
+        for (k, v) in [
+            ("adaptive.landing_margin_rad", self.landing_margin_rad),
+            ("adaptive.margin_sigmas", self.margin_sigmas),
+            ("adaptive.max_margin_rad", self.max_margin_rad),
+        ] {
+            non_negative(k, v)?;
+        }
+        Ok(())
+    }
+}
+
 /// Control laws a controller-proc can run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -439,6 +646,9 @@ pub enum LawKind {
     PiP,
     /// Backlash slot: no compensation, the contact controller acts in every mode (Fig. 5).
     None,
+    /// Backlash slot: the project's own strategy — the paper's switching driven by the
+    /// online gap estimate, with a soft-landing traversal (`landing`).
+    Adaptive,
 }
 
 impl LawKind {
@@ -449,6 +659,7 @@ impl LawKind {
             LawKind::Paper => 2,
             LawKind::PiP => 3,
             LawKind::None => 4,
+            LawKind::Adaptive => 5,
         }
     }
 
@@ -459,6 +670,7 @@ impl LawKind {
             LawKind::Paper => "paper",
             LawKind::PiP => "pi-p",
             LawKind::None => "none",
+            LawKind::Adaptive => "adaptive",
         }
     }
 
@@ -469,6 +681,7 @@ impl LawKind {
             "paper" => LawKind::Paper,
             "pi-p" => LawKind::PiP,
             "none" => LawKind::None,
+            "adaptive" => LawKind::Adaptive,
             _ => return None,
         })
     }
@@ -480,7 +693,7 @@ impl LawKind {
 pub struct LawsSection {
     /// Contact slot law: `linear` or `pi-p`.
     pub contact: LawKind,
-    /// Backlash slot law: `paper`, `pi-p` or `none`.
+    /// Backlash slot law: `paper`, `adaptive`, `pi-p` or `none`.
     pub backlash: LawKind,
 }
 
@@ -510,6 +723,10 @@ pub struct Config {
     pub supervisor: SupervisorSection,
     /// `[laws]`.
     pub laws: LawsSection,
+    /// `[estimator]`.
+    pub estimator: EstimatorSection,
+    /// `[adaptive]`.
+    pub adaptive: AdaptiveSection,
 }
 
 fn finite(key: &str, v: f64) -> Result<(), ConfigError> {
@@ -587,7 +804,24 @@ impl Config {
                 "must be 0 (ideal) or at least 2",
             ));
         }
-        non_negative("model.backlash_rad", self.model.backlash_rad)?;
+        if p.backlash_rad <= 0.0 {
+            return Err(ConfigError::value(
+                "plant.backlash_rad",
+                p.backlash_rad,
+                "must be a finite number > 0 (the half gap)",
+            ));
+        }
+        if let Some(to) = p.backlash_drift_to_rad {
+            positive("plant.backlash_drift_to_rad", to)?;
+            if t.duration_s == 0.0 {
+                return Err(ConfigError::value(
+                    "plant.backlash_drift_to_rad",
+                    to,
+                    "a drift runs over the run's duration; give a finite timing.duration_s",
+                ));
+            }
+        }
+        positive("model.backlash_rad", self.model.backlash_rad)?;
         let r = &self.reference;
         for (k, v) in [
             ("reference.amplitude_rad", r.amplitude_rad),
@@ -653,13 +887,18 @@ impl Config {
                 "the contact slot runs `linear` or `pi-p`",
             ));
         }
-        if !matches!(self.laws.backlash, LawKind::Paper | LawKind::PiP | LawKind::None) {
+        if !matches!(
+            self.laws.backlash,
+            LawKind::Paper | LawKind::Adaptive | LawKind::PiP | LawKind::None
+        ) {
             return Err(ConfigError::value(
                 "laws.backlash",
                 self.laws.backlash.name(),
-                "the backlash slot runs `paper`, `pi-p` or `none`",
+                "the backlash slot runs `paper`, `adaptive`, `pi-p` or `none`",
             ));
         }
+        self.estimator.validate()?;
+        self.adaptive.validate()?;
         self.reference.signal()?;
         crate::design::design_contact_controller(&self.model_params(), &self.contact, t.period_s)
             .map_err(|e| ConfigError::value("contact", "(design)", &e.to_string()))?;
@@ -682,17 +921,38 @@ pub enum Compensation {
     Paper,
     /// PI in contact, P in the gap (reference [3]).
     PiP,
+    /// The project's own: the switching strategy on the online gap estimate, with a
+    /// soft-landing traversal.
+    Adaptive,
 }
 
 impl Compensation {
-    /// Parses `none|paper|pi-p`.
+    /// Every kind, in the order tables list them.
+    pub const ALL: [Compensation; 4] =
+        [Compensation::None, Compensation::PiP, Compensation::Paper, Compensation::Adaptive];
+
+    /// The names `parse` accepts, for messages.
+    pub const NAMES: &'static str = "none, pi-p, paper, adaptive";
+
+    /// Parses `none|pi-p|paper|adaptive`.
     pub fn parse(s: &str) -> Option<Self> {
         Some(match s {
             "none" => Compensation::None,
             "paper" => Compensation::Paper,
             "pi-p" => Compensation::PiP,
+            "adaptive" => Compensation::Adaptive,
             _ => return None,
         })
+    }
+
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Compensation::None => "none",
+            Compensation::Paper => "paper",
+            Compensation::PiP => "pi-p",
+            Compensation::Adaptive => "adaptive",
+        }
     }
 
     /// The laws in each slot for this variant.
@@ -703,6 +963,9 @@ impl Compensation {
                 LawsSection { contact: LawKind::Linear, backlash: LawKind::Paper }
             }
             Compensation::PiP => LawsSection { contact: LawKind::PiP, backlash: LawKind::PiP },
+            Compensation::Adaptive => {
+                LawsSection { contact: LawKind::Linear, backlash: LawKind::Adaptive }
+            }
         }
     }
 }
@@ -722,6 +985,10 @@ pub struct Overrides {
     pub duration_s: Option<f64>,
     /// `--rate` as a period, s.
     pub period_s: Option<f64>,
+    /// `--backlash-drift-to`: the true half gap at the end of the run, rad.
+    pub backlash_drift_to_rad: Option<f64>,
+    /// `--encoder-counts`: counts per revolution of both encoders (0 = ideal).
+    pub encoder_counts: Option<u64>,
 }
 
 impl Overrides {
@@ -744,6 +1011,12 @@ impl Overrides {
         }
         if let Some(v) = self.period_s {
             cfg.timing.period_s = v;
+        }
+        if let Some(v) = self.backlash_drift_to_rad {
+            cfg.plant.backlash_drift_to_rad = Some(v);
+        }
+        if let Some(v) = self.encoder_counts {
+            cfg.plant.encoder_counts_per_rev = v;
         }
     }
 }

@@ -7,6 +7,8 @@
 
 use crate::config::{CompensatorGains, Config, LawKind};
 use crate::design::{ContactDesign, LinearController, SNAPSHOT_LEN, design_contact_controller};
+use crate::gap::GapEstimate;
+use crate::landing::{Approach, LandingPlan};
 use crate::wire::{ControlSample, CycleSample, ModeCode, NAME_LEN, STATE_LEN, Slot, encode_name};
 
 const _: () = assert!(SNAPSHOT_LEN <= STATE_LEN);
@@ -118,6 +120,8 @@ pub enum Law {
     PiPContact(LinearController),
     /// Backlash slot, eqs. (9)–(16).
     Paper(Compensator),
+    /// Backlash slot of `adaptive`: the soft-landing traversal on the estimated flank.
+    Adaptive(LandingPlan),
     /// Backlash slot of the `pi-p` baseline: u = Kp·e with the linear controller's
     /// proportional gain.
     PiPGap {
@@ -131,7 +135,7 @@ pub enum Law {
 /// Why a law cannot run in a slot.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error(
-    "law `{law}` cannot run in slot `{slot}` (contact: linear, pi-p; backlash: paper, pi-p, none)"
+    "law `{law}` cannot run in slot `{slot}` (contact: linear, pi-p; backlash: paper, adaptive, pi-p, none)"
 )]
 pub struct LawSlotError {
     /// The law's name.
@@ -186,6 +190,12 @@ impl Controller {
             (Slot::Backlash, LawKind::Paper) => {
                 Law::Paper(Compensator::new(cfg.compensator, cfg.timing.period_s))
             }
+            (Slot::Backlash, LawKind::Adaptive) => Law::Adaptive(LandingPlan::new(
+                cfg.adaptive,
+                &cfg.model_params(),
+                cfg.supervisor.torque_limit_nm,
+                cfg.timing.period_s,
+            )),
             (Slot::Backlash, LawKind::PiP) => Law::PiPGap { kp: lin().proportional_gain() },
             (Slot::Backlash, LawKind::None) => Law::None,
             (slot, kind) => return Err(LawSlotError { law: kind.name(), slot: slot.name() }),
@@ -247,6 +257,18 @@ impl Controller {
                 LawOutput { u, contact_gain: 0.0 }
             }
             Law::Paper(c) => c.update(cycle),
+            Law::Adaptive(plan) => match ModeCode::from_u8(cycle.mode) {
+                Some(ModeCode::Accelerate | ModeCode::Decelerate) => {
+                    let est = GapEstimate::from_cycle(cycle);
+                    let omega_d = cycle.omega_m_hat - cycle.omega_l_hat;
+                    let ap = Approach::new(cycle.direction, cycle.theta_d, omega_d, &est);
+                    LawOutput {
+                        u: plan.torque(&ap, cycle.omega_m_hat, cycle.omega_l_hat),
+                        contact_gain: 0.0,
+                    }
+                }
+                _ => LawOutput::default(),
+            },
             Law::PiPGap { kp } => LawOutput { u: *kp * cycle.error, contact_gain: 0.0 },
             Law::None => LawOutput { u: 0.0, contact_gain: 1.0 },
         };
@@ -271,7 +293,7 @@ impl Controller {
                 out[..SNAPSHOT_LEN].copy_from_slice(&c.snapshot())
             }
             Law::Paper(c) => out[0] = c.previous_e_omega.unwrap_or(f64::NAN),
-            Law::PiPGap { .. } | Law::None => {}
+            Law::Adaptive(_) | Law::PiPGap { .. } | Law::None => {}
         }
         // The feedforward of the previous tick is part of the linear law's state (its
         // anti-windup and bumpless tests use it); the design's snapshot leaves slot 6 spare.
@@ -293,7 +315,7 @@ impl Controller {
                 c.restore(&s);
             }
             Law::Paper(c) => c.previous_e_omega = state[0].is_finite().then_some(state[0]),
-            Law::PiPGap { .. } | Law::None => {}
+            Law::Adaptive(_) | Law::PiPGap { .. } | Law::None => {}
         }
     }
 }

@@ -24,6 +24,8 @@ pub struct SimDriver {
     counts_per_rev: u64,
     period_s: f64,
     applied: f64,
+    /// (start, end, ticks) of a linear drift of the true half gap over the run.
+    drift: Option<(f64, f64, u64)>,
 }
 
 impl SimDriver {
@@ -35,6 +37,11 @@ impl SimDriver {
             counts_per_rev: cfg.plant.encoder_counts_per_rev,
             period_s: cfg.timing.period_s,
             applied: 0.0,
+            drift: cfg
+                .plant
+                .backlash_drift_to_rad
+                .zip(cfg.timing.ticks())
+                .map(|(to, ticks)| (cfg.plant.backlash_rad, to, ticks.max(1))),
         })
     }
 
@@ -46,6 +53,11 @@ impl SimDriver {
 
 impl Driver for SimDriver {
     fn sense(&mut self, tick: u64) -> SensorSample {
+        if let Some((from, to, ticks)) = self.drift {
+            // The same law as `PlantSection::backlash_at`, per tick.
+            let fraction = (tick as f64 / ticks as f64).min(1.0);
+            self.plant.set_backlash(from + (to - from) * fraction);
+        }
         let s = self.plant.state();
         SensorSample {
             tick,

@@ -37,6 +37,8 @@ pub struct TickRecord {
     pub omega_l: f64,
     /// Motor torque Tm applied over [t_k, t_{k+1}), N·m.
     pub torque: f64,
+    /// The supervisor's gap estimate â at this tick, rad (0 or non-finite: none).
+    pub backlash_estimate: f64,
 }
 
 /// The metrics object of DESIGN §5, as printed by `lashctl sim --json` and written to
@@ -59,6 +61,9 @@ pub struct Metrics {
     pub window_start_s: f64,
     /// Number of ticks in the window: how much the other numbers rest on.
     pub ticks_in_window: u64,
+    /// The gap estimate â at the end of the run, rad (absent when the trace has none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub backlash_estimate_rad: Option<f64>,
 }
 
 /// What the metrics need to know about the run besides the trace.
@@ -72,6 +77,9 @@ pub struct MetricsSpec {
     pub reference_frequency_hz: Option<f64>,
     /// Length of the run, s.
     pub duration_s: f64,
+    /// The true half gap at the end of the run when it drifts linearly from
+    /// `true_backlash_rad` over the run, rad.
+    pub backlash_drift_to_rad: Option<f64>,
 }
 
 /// Ticks whose time lies at most this far below the window start still belong to the
@@ -115,6 +123,10 @@ pub fn compute(records: &[TickRecord], spec: &MetricsSpec) -> Metrics {
 #[derive(Debug, Clone, PartialEq)]
 pub struct MetricsAccumulator {
     backlash: f64,
+    /// (end value, duration) of a linear drift of the true half gap.
+    drift: Option<(f64, f64)>,
+    /// The last gap estimate seen.
+    estimate: Option<f64>,
     window_start: f64,
     /// The previous tick pushed, in or out of the window: re-engagement and torque
     /// steps at the first window tick compare against it.
@@ -134,6 +146,8 @@ impl MetricsAccumulator {
     pub fn new(spec: &MetricsSpec) -> Self {
         MetricsAccumulator {
             backlash: spec.true_backlash_rad,
+            drift: spec.backlash_drift_to_rad.map(|to| (to, spec.duration_s)),
+            estimate: None,
             window_start: steady_window_start(spec),
             previous: None,
             ticks: 0,
@@ -153,6 +167,9 @@ impl MetricsAccumulator {
     /// metrics instead of being hidden.
     pub fn push(&mut self, r: &TickRecord) {
         let previous = self.previous.replace(*r);
+        if r.backlash_estimate.is_finite() && r.backlash_estimate > 0.0 {
+            self.estimate = Some(r.backlash_estimate);
+        }
         if r.t < self.window_start - WINDOW_TOLERANCE_S {
             return;
         }
@@ -166,7 +183,12 @@ impl MetricsAccumulator {
             // The first tick of the trace: nothing to compare against.
             return;
         };
-        let a = self.backlash;
+        let a = match self.drift {
+            Some((to, duration)) if duration > 0.0 => {
+                self.backlash + (to - self.backlash) * (r.t / duration).clamp(0.0, 1.0)
+            }
+            _ => self.backlash,
+        };
         let gap_closed_now = (r.theta_m - r.theta_l).abs() > a;
         let gap_open_before = (prev.theta_m - prev.theta_l).abs() <= a;
         if gap_closed_now && gap_open_before {
@@ -191,6 +213,7 @@ impl MetricsAccumulator {
             torque_variation: mean(self.sum_torque_step, self.torque_steps),
             window_start_s: self.window_start,
             ticks_in_window: self.ticks,
+            backlash_estimate_rad: self.estimate,
         }
     }
 }
@@ -232,7 +255,12 @@ mod tests {
     }
 
     fn spec(frequency_hz: Option<f64>, duration_s: f64) -> MetricsSpec {
-        MetricsSpec { true_backlash_rad: 0.1, reference_frequency_hz: frequency_hz, duration_s }
+        MetricsSpec {
+            true_backlash_rad: 0.1,
+            reference_frequency_hz: frequency_hz,
+            duration_s,
+            backlash_drift_to_rad: None,
+        }
     }
 
     #[test]
@@ -405,6 +433,7 @@ mod tests {
                 torque_variation: 0.0,
                 window_start_s: 6.25,
                 ticks_in_window: 0,
+                backlash_estimate_rad: None,
             }
         );
     }
@@ -445,6 +474,7 @@ mod tests {
             torque_variation,
             window_start_s,
             ticks_in_window,
+            backlash_estimate_rad: _,
         } = compute(&[], &spec(None, 3.0));
         assert_eq!(
             (rms_error, max_error, mean_impact_velocity, max_impact_velocity, torque_variation),
@@ -490,6 +520,7 @@ mod tests {
             torque_variation: mean(&steps),
             window_start_s: start,
             ticks_in_window: in_window.len() as u64,
+            backlash_estimate_rad: None,
         }
     }
 
@@ -512,6 +543,7 @@ mod tests {
                         omega_m,
                         omega_l,
                         torque,
+                        backlash_estimate: 0.0,
                     }
                 })
                 .collect()
@@ -529,6 +561,7 @@ mod tests {
                 true_backlash_rad: 0.1,
                 reference_frequency_hz: frequency,
                 duration_s: duration,
+                backlash_drift_to_rad: None,
             };
             let got = compute(&trace, &spec);
             let want = metrics_by_definition(&trace, &spec);
@@ -555,6 +588,7 @@ mod tests {
                 true_backlash_rad: 0.1,
                 reference_frequency_hz: Some(0.5),
                 duration_s: duration,
+                backlash_drift_to_rad: None,
             };
             let mut acc = MetricsAccumulator::new(&spec);
             for r in &trace {
@@ -569,6 +603,7 @@ mod tests {
             duration in 0.0..5.0f64,
         ) {
             let m = compute(&trace, &MetricsSpec {
+                backlash_drift_to_rad: None,
                 true_backlash_rad: 0.1,
                 reference_frequency_hz: None,
                 duration_s: duration,

@@ -203,11 +203,22 @@ impl Plant {
         let torque = if torque_nm.is_finite() { torque_nm } else { 0.0 };
         for _ in 0..self.settings.substeps {
             let start = self.x;
-            let end = self.substep_flow(self.mode).apply(&start, torque, self.mode.offset_sign());
+            let offset = self.mode.offset_sign() * self.params.a;
+            let end = self.substep_flow(self.mode).apply(&start, torque, offset);
             self.x = match self.mode.exit(end[0] - end[1], self.params.a) {
                 None => end,
                 Some(exit) => self.cross(start, end, exit, torque),
             };
+        }
+    }
+
+    /// Changes the true half gap (wear, temperature), rad. The contact offset of eqs. (4)
+    /// and (5) is linear in a, so the precomputed flows stay valid; the mode is kept and
+    /// the next substep's edge test sees the moved flanks. A value that is not finite and
+    /// ≥ 0 is ignored.
+    pub fn set_backlash(&mut self, a: f64) {
+        if a.is_finite() && a >= 0.0 {
+            self.params.a = a;
         }
     }
 
@@ -259,8 +270,8 @@ impl Plant {
             if remaining <= 0.0 {
                 return start;
             }
-            let sign = self.mode.offset_sign();
-            end = self.dynamics(self.mode).flow(remaining).apply(&start, torque, sign);
+            let offset = self.mode.offset_sign() * self.params.a;
+            end = self.dynamics(self.mode).flow(remaining).apply(&start, torque, offset);
             match self.mode.exit(end[0] - end[1], self.params.a) {
                 None => return end,
                 Some(next) => exit = next,
@@ -283,7 +294,7 @@ impl Plant {
         span: f64,
     ) -> (f64, Vector4<f64>) {
         let dynamics = self.dynamics(self.mode);
-        let sign = self.mode.offset_sign();
+        let offset = self.mode.offset_sign() * self.params.a;
         let g = |x: &Vector4<f64>| exit.dir * ((x[0] - x[1]) - exit.edge);
         let (mut lo, mut g_lo) = (0.0, g(start).min(0.0));
         let (mut hi, mut g_hi, mut x_hi) = (span, g(&end), end);
@@ -296,7 +307,7 @@ impl Plant {
             if !(t > lo && t < hi) {
                 t = 0.5 * (lo + hi);
             }
-            let x = dynamics.flow(t).apply(start, torque, sign);
+            let x = dynamics.flow(t).apply(start, torque, offset);
             let gt = g(&x);
             // Illinois: when the same end survives twice, halve its g so it moves next time.
             if gt > 0.0 {
@@ -388,7 +399,8 @@ impl Dynamics {
             -p.k * m, p.k * m, -(p.cm + p.c) * m, p.c * m,
             p.k * l, -p.k * l, p.c * l, -(p.cl + p.c) * l,
         );
-        let e = Vector4::new(0.0, 0.0, p.k * p.a * m, -p.k * p.a * l);
+        // Per radian of half gap: the offset term scales with a, which may drift.
+        let e = Vector4::new(0.0, 0.0, p.k * m, -p.k * l);
         (Dynamics { a: gap, b, e: Vector4::zeros() }, Dynamics { a: contact, b, e })
     }
 
@@ -416,8 +428,9 @@ struct Flow {
 }
 
 impl Flow {
-    fn apply(&self, x: &Vector4<f64>, torque: f64, offset_sign: f64) -> Vector4<f64> {
-        self.phi * x + self.gamma_t * torque + self.gamma_c * offset_sign
+    /// `offset` is the mode's offset sign times the half gap a, rad.
+    fn apply(&self, x: &Vector4<f64>, torque: f64, offset: f64) -> Vector4<f64> {
+        self.phi * x + self.gamma_t * torque + self.gamma_c * offset
     }
 }
 
@@ -481,7 +494,7 @@ mod tests {
         let mut out = Vec::with_capacity(profile.len());
         for &u in profile {
             for _ in 0..plant.settings.substeps {
-                x = plant.substep_flow(mode).apply(&x, u, mode.offset_sign());
+                x = plant.substep_flow(mode).apply(&x, u, mode.offset_sign() * plant.params.a);
                 mode = ContactMode::of(x[0] - x[1], plant.params.a);
             }
             out.push(PlantState { theta_m: x[0], theta_l: x[1], omega_m: x[2], omega_l: x[3] });

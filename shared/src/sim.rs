@@ -111,6 +111,7 @@ pub fn metrics_spec(cfg: &Config) -> MetricsSpec {
         true_backlash_rad: cfg.plant.backlash_rad,
         reference_frequency_hz: cfg.reference.periodic_frequency_hz(),
         duration_s: cfg.timing.ticks().unwrap_or(0) as f64 * cfg.timing.period_s,
+        backlash_drift_to_rad: cfg.plant.backlash_drift_to_rad,
     }
 }
 

@@ -19,6 +19,8 @@
 
 use crate::config::{Config, DirectionSignal, LawKind, SupervisorSection};
 use crate::estimate::SpeedEstimator;
+use crate::gap::{GapEstimate, GapEstimator, GapNews, Phase};
+use crate::landing::{Approach, LandingPlan};
 use crate::wire::{
     ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN,
     FLAG_FALLBACK, FLAG_SATURATED, ModeCode, NAME_LEN, ReferenceSample, STATE_LEN, SensorSample,
@@ -52,6 +54,8 @@ pub struct Episode {
     pub entry_theta_m: f64,
     /// θ′m, one sample before entry, rad (eq. 10).
     pub entry_theta_m_prev: f64,
+    /// Ticks of this episode spent creeping (adaptive landing), for the stall test.
+    pub creep_ticks: u32,
 }
 
 /// The estimated mode.
@@ -82,23 +86,62 @@ impl Mode {
     }
 }
 
-/// Mode estimation and switching, eqs. (17)–(27).
+/// Ticks over which the adaptive landing's stall test looks back.
+pub const STALL_WINDOW: usize = 16;
+
+/// What one tick shows the mode machine.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation {
+    /// The direction indicator (e, the demand or the load's need).
+    pub indicator: f64,
+    /// θd = θm − θl, rad.
+    pub theta_d: f64,
+    /// θm(k), rad.
+    pub theta_m: f64,
+    /// θm(k−1), rad.
+    pub theta_m_prev: f64,
+    /// Where the flanks are: fixed at ±a for the paper, the online estimate for adaptive.
+    pub gap: GapEstimate,
+    /// ω̂d = ω̂m − ω̂l, rad/s (adaptive).
+    pub omega_d: f64,
+    /// T̂s, the motor-side shaft-torque estimate, N·m (adaptive contact test).
+    pub shaft_torque: f64,
+    /// Shaft torque above which contact is taken as met, N·m (adaptive).
+    pub contact_torque: f64,
+    /// θd(k) − θd(k − STALL_WINDOW), rad, or NaN when the history is shorter (adaptive).
+    pub theta_d_moved: f64,
+}
+
+/// Mode estimation and switching, eqs. (17)–(27), for the paper's strategy (fixed flanks
+/// at ±a) and the adaptive one (estimated flanks, the landing profile's phases, contact
+/// evidence instead of θd ≥ a).
 #[derive(Debug, Clone)]
 pub struct ModeMachine {
     params: ModeParams,
     mode: Mode,
     direction: i8,
+    /// θd where the last adaptive episode met its flank, for the estimator.
+    contact_met: Option<(i8, f64)>,
+    /// The direction of the flank an adaptive landing last met: no new episode toward
+    /// it until the direction changes (there is no gap left to cross that way).
+    landed: Option<i8>,
 }
 
 impl ModeMachine {
     /// Starts in contact with positive direction (the paper's e ≥ 0 includes e = 0).
     pub fn new(params: ModeParams) -> Self {
-        Self { params, mode: Mode::Contact, direction: 1 }
+        Self { params, mode: Mode::Contact, direction: 1, contact_met: None, landed: None }
     }
 
     /// The current mode.
     pub fn mode(&self) -> Mode {
         self.mode
+    }
+
+    /// Where the adaptive episode that ended at the last observation met its flank
+    /// (direction, θd), once.
+    pub fn take_contact_met(&mut self) -> Option<(i8, f64)> {
+        self.contact_met.take()
     }
 
     /// The direction the indicator asks for, with hysteresis.
@@ -114,9 +157,9 @@ impl ModeMachine {
         self.direction
     }
 
-    /// Evaluates the measurement of a tick: `indicator` (e or the demand), θd, θm(k) and
-    /// θm(k−1). Returns the mode in force for the controllers of this tick.
-    /// Real-time path.
+    /// The paper's strategy: evaluates the measurement of a tick — `indicator` (e or the
+    /// demand), θd, θm(k) and θm(k−1) — against flanks fixed at ±a. Returns the mode in
+    /// force for the controllers of this tick. Real-time path.
     pub fn observe(
         &mut self,
         indicator: f64,
@@ -124,20 +167,43 @@ impl ModeMachine {
         theta_m: f64,
         theta_m_prev: f64,
     ) -> Mode {
+        let obs = Observation {
+            indicator,
+            theta_d,
+            theta_m,
+            theta_m_prev,
+            gap: GapEstimate::fixed(self.params.a),
+            omega_d: 0.0,
+            shaft_torque: 0.0,
+            contact_torque: f64::INFINITY,
+            theta_d_moved: f64::NAN,
+        };
+        self.observe_with(&obs, None)
+    }
+
+    /// One tick, with the landing profile for the adaptive strategy (`None`: the paper's
+    /// (24)/(25) on the flanks of `obs.gap`). Real-time path.
+    pub fn observe_with(&mut self, obs: &Observation, landing: Option<&LandingPlan>) -> Mode {
         let p = self.params;
-        let dir = self.direction_from(indicator);
+        let theta_d = obs.theta_d;
+        let dir = self.direction_from(obs.indicator);
         let d = f64::from(dir);
         // Remaining gap to the flank in the demanded direction: a − θd for positive
-        // movement, a + θd for negative (the left sides of (20)/(21) and (24)/(26)).
-        let gap = p.a - d * theta_d;
+        // movement, a + θd for negative (the left sides of (20)/(21) and (24)/(26)),
+        // with the flanks where the gap estimate puts them.
+        let gap = d * (obs.gap.flank(dir) - theta_d);
         // (17)/(18): not yet past that flank; (20)/(21): and the gap exceeds β.
-        let enters = gap >= 0.0 && gap > p.beta;
+        if self.landed.is_some_and(|l| l != dir) {
+            self.landed = None;
+        }
+        let enters = gap >= 0.0 && gap > p.beta && self.landed != Some(dir);
         let entry = Episode {
             direction: dir,
             phase: ModeCode::Accelerate,
             gap_at_entry: gap,
-            entry_theta_m: theta_m,
-            entry_theta_m_prev: theta_m_prev,
+            entry_theta_m: obs.theta_m,
+            entry_theta_m_prev: obs.theta_m_prev,
+            creep_ticks: 0,
         };
         self.mode = match self.mode {
             // (19), (22), (23): otherwise stay in contact.
@@ -150,20 +216,57 @@ impl ModeMachine {
                     Mode::Contact
                 }
             }
-            Mode::Backlash(mut ep) => {
-                // (24)/(26): decelerate when the remaining gap is below γ·s.
-                if ep.phase == ModeCode::Accelerate && gap < p.gamma * ep.gap_at_entry {
-                    ep.phase = ModeCode::Decelerate;
+            Mode::Backlash(ep) => match landing {
+                None => Self::paper_step(ep, gap, d * theta_d, p),
+                Some(plan) => {
+                    let (mode, met) = Self::adaptive_step(ep, obs, plan);
+                    if met {
+                        self.contact_met = Some((dir, theta_d));
+                        self.landed = Some(dir);
+                    }
+                    mode
                 }
-                // (25)/(27), first part: the flank is reached.
-                if ep.phase == ModeCode::Decelerate && d * theta_d >= p.a {
-                    Mode::Contact
-                } else {
-                    Mode::Backlash(ep)
-                }
-            }
+            },
         };
         self.mode
+    }
+
+    /// (24)–(27) inside an episode of the paper's strategy.
+    fn paper_step(mut ep: Episode, gap: f64, along: f64, p: ModeParams) -> Mode {
+        // (24)/(26): decelerate when the remaining gap is below γ·s.
+        if ep.phase == ModeCode::Accelerate && gap < p.gamma * ep.gap_at_entry {
+            ep.phase = ModeCode::Decelerate;
+        }
+        // (25)/(27), first part: the flank is reached.
+        if ep.phase == ModeCode::Decelerate && along >= p.a {
+            Mode::Contact
+        } else {
+            Mode::Backlash(ep)
+        }
+    }
+
+    /// The adaptive episode: decelerate once the approach reaches the landing profile
+    /// (the adaptive (24)); back to contact on evidence of contact rather than on a
+    /// flank position that is only estimated (the adaptive (25)): the shaft-torque
+    /// estimate pressing toward the flank, or, while creeping, θd no longer advancing.
+    /// Returns the mode and whether contact was met.
+    fn adaptive_step(mut ep: Episode, obs: &Observation, plan: &LandingPlan) -> (Mode, bool) {
+        let d = f64::from(ep.direction);
+        let ap = Approach::new(ep.direction, obs.theta_d, obs.omega_d, &obs.gap);
+        if ep.phase == ModeCode::Accelerate && plan.brakes(&ap) {
+            ep.phase = ModeCode::Decelerate;
+        }
+        if ep.phase == ModeCode::Decelerate && plan.creeping(&ap) {
+            ep.creep_ticks = ep.creep_ticks.saturating_add(1);
+        }
+        let pressed = d * obs.shaft_torque > obs.contact_torque;
+        // Creeping at v_c the motor covers v_c·N·Ts over the window; a third of that
+        // means the flank holds it.
+        let v_c = plan.settings().landing_speed_rad_s;
+        let window = STALL_WINDOW as f64;
+        let stalled = ep.creep_ticks as usize >= STALL_WINDOW
+            && d * obs.theta_d_moved < v_c * window * plan.period_s() / 3.0;
+        if pressed || stalled { (Mode::Contact, true) } else { (Mode::Backlash(ep), false) }
     }
 
     /// (25)/(27), second part: during deceleration, |U−| < μ ends the episode (the true
@@ -227,6 +330,14 @@ pub struct SupervisorCore {
     load_inertia: f64,
     load_friction: f64,
     active_prev: [Option<ControlSample>; 2],
+    estimator: GapEstimator,
+    landing: LandingPlan,
+    /// Whether the backlash slot runs `adaptive` before any output has been seen.
+    adaptive_configured: bool,
+    /// θd of the last STALL_WINDOW ticks (ring), and how many are valid.
+    theta_d_history: [f64; STALL_WINDOW],
+    history_len: usize,
+    gap_news: Option<GapNews>,
 }
 
 impl SupervisorCore {
@@ -257,7 +368,25 @@ impl SupervisorCore {
             load_inertia: cfg.plant.inertia_load_kgm2,
             load_friction: cfg.plant.friction_load_nms_per_rad,
             active_prev: [None; 2],
+            estimator: GapEstimator::new(cfg.estimator, &cfg.model_params(), dt),
+            landing: LandingPlan::new(cfg.adaptive, &cfg.model_params(), s.torque_limit_nm, dt),
+            adaptive_configured: cfg.laws.backlash == LawKind::Adaptive,
+            theta_d_history: [0.0; STALL_WINDOW],
+            history_len: 0,
+            gap_news: None,
         }
+    }
+
+    /// Whether the adaptive strategy is in charge: the active backlash instance runs
+    /// `adaptive` (or, before any output, the configuration says so), so a live swap
+    /// between `paper` and `adaptive` changes the mode machine with the law.
+    fn adaptive(&self) -> bool {
+        self.active_prev[1].map_or(self.adaptive_configured, |c| c.law == LawKind::Adaptive.code())
+    }
+
+    /// The gap estimate now.
+    pub fn gap_estimate(&self) -> GapEstimate {
+        self.estimator.estimate()
     }
 
     /// First half of a tick: estimate speeds and the mode from the encoder angles and
@@ -296,7 +425,55 @@ impl SupervisorCore {
                 jl * dd + cl * d + jl * (wb * wb * error + 2.0 * wb * (d - omega_l_hat))
             }
         };
-        let mode = self.machine.observe(indicator, theta_d, theta_m, theta_m_prev);
+        // The gap estimate learns from the torque applied over [k−1, k) and the mode
+        // that was in force for it.
+        let phase = match self.machine.mode() {
+            Mode::Contact => Phase::Contact,
+            Mode::Backlash(ep) if ep.phase == ModeCode::Accelerate => Phase::Flight,
+            Mode::Backlash(_) => Phase::Other,
+        };
+        let omega_d_hat = omega_m_hat - omega_l_hat;
+        if let Some(news) =
+            self.estimator.update(theta_d, omega_m_hat, omega_d_hat, self.applied_prev, phase)
+        {
+            self.gap_news = Some(news);
+        }
+        let slot = self.history_len % STALL_WINDOW;
+        let theta_d_moved = if self.history_len >= STALL_WINDOW {
+            theta_d - self.theta_d_history[slot]
+        } else {
+            f64::NAN
+        };
+        self.theta_d_history[slot] = theta_d;
+        self.history_len = self.history_len.saturating_add(1);
+        let estimate = self.estimator.estimate();
+        let mode = if self.adaptive() {
+            let shaft_torque = self.estimator.shaft_torque();
+            // T̂s must stand clear of its own noise to signal contact.
+            let contact_torque =
+                self.landing.settings().contact_torque_nm.max(6.0 * self.estimator.shaft_noise());
+            let obs = Observation {
+                indicator,
+                theta_d,
+                theta_m,
+                theta_m_prev,
+                gap: estimate,
+                omega_d: omega_d_hat,
+                shaft_torque,
+                contact_torque,
+                theta_d_moved,
+            };
+            let mode = self.machine.observe_with(&obs, Some(&self.landing));
+            if let Some((d, _)) = self.machine.take_contact_met()
+                && let Some(news) = self.estimator.contact_met(d)
+            {
+                self.gap_news = Some(news);
+            }
+            mode
+        } else {
+            self.machine.observe(indicator, theta_d, theta_m, theta_m_prev)
+        };
+        let estimate = if self.adaptive() { self.estimator.estimate() } else { estimate };
         let (entry_theta_m, entry_theta_m_prev, entry_gap) = match mode {
             Mode::Backlash(ep) => (ep.entry_theta_m, ep.entry_theta_m_prev, ep.gap_at_entry),
             Mode::Contact => (0.0, 0.0, 0.0),
@@ -315,6 +492,10 @@ impl SupervisorCore {
             error,
             theta_d,
             a_nominal: self.a_nominal,
+            a_estimate: estimate.a,
+            a_sigma: estimate.a_sigma,
+            flank: estimate.flanks,
+            flank_sigma: estimate.flank_sigma,
             entry_theta_m,
             entry_theta_m_prev,
             entry_gap,
@@ -345,6 +526,17 @@ impl SupervisorCore {
         if std::mem::take(&mut self.rejected_input) {
             let what = "non-finite sensor or reference sample; held the last good one";
             events.push(EventSample::new(cycle.tick, EventKind::RejectedValue, f64::NAN, what));
+        }
+        if let Some(news) = self.gap_news.take() {
+            let (value, detail) = match news {
+                GapNews::Settled(a) => (a, format!("settled at {a:.5} rad")),
+                GapNews::Moved(a) => (a, format!("moved to {a:.5} rad")),
+                GapNews::Diverged(a) => (
+                    a,
+                    format!("diverged ({a:.4e} rad); back to the nominal {} rad", self.a_nominal),
+                ),
+            };
+            events.push(EventSample::new(cycle.tick, EventKind::GapEstimate, value, &detail));
         }
         let u_c = contact.map(|c| c.u);
         // (25)'s |U−| < μ concerns the paper's deceleration law only; other backlash-slot

@@ -9,7 +9,7 @@ use crate::metrics::TickRecord;
 use crate::wire::{ActuatorSample, CycleSample, NAME_LEN, SensorSample, decode_name, encode_name};
 
 /// The CSV header.
-pub const HEADER: &str = "tick,t,theta_r,theta_m,theta_l,omega_m,omega_l,shaft_torque,torque,mode,direction,theta_d,error,omega_m_hat,omega_l_hat,flags,contact_instance,backlash_instance";
+pub const HEADER: &str = "tick,t,theta_r,theta_m,theta_l,omega_m,omega_l,shaft_torque,torque,mode,direction,theta_d,error,omega_m_hat,omega_l_hat,flags,contact_instance,backlash_instance,a_estimate,a_sigma";
 
 /// One tick of a run: truth from the sensor, the supervisor's view, the applied torque.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -46,6 +46,10 @@ pub struct TraceRow {
     pub contact_instance: [u8; NAME_LEN],
     /// Instance in charge of the backlash slot.
     pub backlash_instance: [u8; NAME_LEN],
+    /// The supervisor's gap estimate â, rad.
+    pub a_estimate: f64,
+    /// σ of â, rad.
+    pub a_sigma: f64,
 }
 
 impl TraceRow {
@@ -68,6 +72,8 @@ impl TraceRow {
             flags: a.flags,
             contact_instance: a.contact_instance,
             backlash_instance: a.backlash_instance,
+            a_estimate: c.a_estimate,
+            a_sigma: c.a_sigma,
         }
     }
 
@@ -81,6 +87,7 @@ impl TraceRow {
             omega_m: self.omega_m,
             omega_l: self.omega_l,
             torque: self.torque,
+            backlash_estimate: self.a_estimate,
         }
     }
 
@@ -88,7 +95,7 @@ impl TraceRow {
     pub fn write_csv(&self, out: &mut String) {
         let _ = writeln!(
             out,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             self.tick,
             self.t,
             self.theta_r,
@@ -106,7 +113,9 @@ impl TraceRow {
             self.omega_l_hat,
             self.flags,
             decode_name(&self.contact_instance).replace(',', ";"),
-            decode_name(&self.backlash_instance).replace(',', ";")
+            decode_name(&self.backlash_instance).replace(',', ";"),
+            self.a_estimate,
+            self.a_sigma
         );
     }
 }
@@ -152,6 +161,7 @@ pub fn parse_csv(text: &str) -> Result<Vec<TraceRow>, TraceError> {
     let col = |n: &str| names.iter().position(|c| *c == n);
     let (dir_col, wm_col, wl_col, flags_col) =
         (col("direction"), col("omega_m_hat"), col("omega_l_hat"), col("flags"));
+    let (est_col, sigma_col) = (col("a_estimate"), col("a_sigma"));
     const COLS: [&str; 10] = [
         "tick",
         "t",
@@ -221,6 +231,8 @@ pub fn parse_csv(text: &str) -> Result<Vec<TraceRow>, TraceError> {
             backlash_instance: encode_name(
                 col("backlash_instance").and_then(|j| cells.get(j)).copied().unwrap_or(""),
             ),
+            a_estimate: opt(est_col, "a_estimate")?.unwrap_or(0.0),
+            a_sigma: opt(sigma_col, "a_sigma")?.unwrap_or(0.0),
         });
     }
     Ok(rows)
@@ -249,6 +261,8 @@ mod tests {
             flags: 4,
             contact_instance: encode_name("contact-a"),
             backlash_instance: encode_name("backlash-b"),
+            a_estimate: 0.0999,
+            a_sigma: 1e-5,
         };
         let back = parse_csv(&to_csv(&[row])).unwrap();
         assert_eq!(back.len(), 1);

@@ -128,7 +128,7 @@ impl ModeCode {
 /// Built from encoder angles and the reference only (no simulation truth).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("lashless.CycleSample.v2")]
+#[type_name("lashless.CycleSample.v3")]
 pub struct CycleSample {
     /// Control tick k.
     pub tick: u64,
@@ -156,6 +156,15 @@ pub struct CycleSample {
     pub theta_d: f64,
     /// Nominal half gap a the controllers assume, rad.
     pub a_nominal: f64,
+    /// â: the online estimate of the half gap, rad (module `gap`).
+    pub a_estimate: f64,
+    /// σ of â, rad.
+    pub a_sigma: f64,
+    /// θd at the (negative, positive) flank as estimated, rad; their mean is the
+    /// encoder offset δ̂0.
+    pub flank: [f64; 2],
+    /// σ of each flank position, rad (negative, positive).
+    pub flank_sigma: [f64; 2],
     /// θm at the tick the current backlash episode began, rad (eq. 10).
     pub entry_theta_m: f64,
     /// θ′m, θm one sample before that tick, rad (eq. 10).
@@ -291,6 +300,9 @@ pub enum EventKind {
     Watchdog = 8,
     /// A restarted peer was taken into the running loop (detail names it).
     Rejoined = 9,
+    /// The gap estimate settled, moved by more than 1 %, or fell back to the nominal
+    /// (value: â, rad).
+    GapEstimate = 10,
 }
 
 impl EventKind {
@@ -306,6 +318,7 @@ impl EventKind {
             EventKind::Failover => "failover",
             EventKind::Watchdog => "watchdog",
             EventKind::Rejoined => "rejoined",
+            EventKind::GapEstimate => "gap_estimate",
         }
     }
 
@@ -321,6 +334,7 @@ impl EventKind {
             7 => EventKind::Failover,
             8 => EventKind::Watchdog,
             9 => EventKind::Rejoined,
+            10 => EventKind::GapEstimate,
             _ => return None,
         })
     }
@@ -352,7 +366,7 @@ impl EventSample {
 
 const _: () = assert!(std::mem::size_of::<SensorSample>() == 80);
 const _: () = assert!(std::mem::size_of::<ReferenceSample>() == 48);
-const _: () = assert!(std::mem::size_of::<CycleSample>() == 352);
+const _: () = assert!(std::mem::size_of::<CycleSample>() == 400);
 const _: () = assert!(std::mem::size_of::<ControlSample>() == 128);
 const _: () = assert!(std::mem::size_of::<ActuatorSample>() == 88);
 const _: () = assert!(std::mem::size_of::<EventSample>() == 120);
