@@ -2,13 +2,16 @@
 # Start the Lashless process set for one scenario, record every tick, tear it all down.
 #
 #   scripts/launch.sh [--clock realtime|lockstep] [--scenario NAME] [--duration S]
-#                     [--namespace NS] [--out DIR] [--compensation none|paper|pi-p]
-#                     [--backlash RAD] [--freq HZ] [--amplitude RAD] [--rate HZ]
+#                     [--namespace NS] [--out DIR]
+#                     [--compensation adaptive|paper|pi-p|none] [--backlash RAD]
+#                     [--backlash-drift-to RAD] [--encoder-counts N]
+#                     [--freq HZ] [--amplitude RAD] [--rate HZ]
 #                     [--standbys] [--cpus LIST] [--fifo PRIO|auto|off]
 #                     [--wait event|spin|spin-then-block] [--spin-us US]
 #
 # Default: the nominal scenario on the wall clock at 1 kHz, with controller instances
-# contact-a (linear) and backlash-a (paper); --standbys adds hot standbys contact-b and
+# contact-a (linear) and backlash-a (adaptive: the online gap estimate and soft landing;
+# `--compensation paper` runs the paper's literal strategy); --standbys adds hot standbys contact-b and
 # backlash-b for `lashctl swap`. --cpus pins every process (taskset -c LIST), --fifo
 # runs them SCHED_FIFO at PRIO (chrt); the default `auto` uses priority 50 where that is
 # permitted (root or CAP_SYS_NICE) and the wait strategy sleeps, `off` never (the README's
@@ -30,7 +33,7 @@ clock=realtime namespace=default out="$root/out/latest" standbys=0 cpus="" fifo=
 wait_args=()
 scenario_args=()
 
-usage() { sed -n '2,25p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,28p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 need() { [ $# -ge 2 ] || { echo "launch.sh: $1 needs a value" >&2; exit 2; }; }
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -41,7 +44,7 @@ while [ $# -gt 0 ]; do
     --cpus) need "$@"; cpus=$2; shift 2 ;;
     --fifo) need "$@"; fifo=$2; shift 2 ;;
     --wait|--spin-us) need "$@"; wait_args+=("$1" "$2"); shift 2 ;;
-    --scenario|--duration|--compensation|--backlash|--freq|--amplitude|--rate)
+    --scenario|--duration|--compensation|--backlash|--backlash-drift-to|--encoder-counts|--freq|--amplitude|--rate)
       need "$@"; scenario_args+=("$1" "$2"); shift 2 ;;
     -h|--help) usage; exit 0 ;;
     *) echo "launch.sh: unknown option $1 (see --help)" >&2; exit 2 ;;

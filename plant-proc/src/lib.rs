@@ -356,6 +356,12 @@ pub struct Args {
     /// True half gap of the simulated drive, rad.
     #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
     pub backlash: Option<f64>,
+    /// The true half gap drifts linearly from --backlash to this value over the run, rad (wear, temperature).
+    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
+    pub backlash_drift_to: Option<f64>,
+    /// Encoder resolution of both encoders, counts per revolution (0 = ideal; 131072 is 17 bit).
+    #[arg(long, value_name = "N")]
+    pub encoder_counts: Option<u64>,
     /// Run length, s (0 = until stopped).
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration: Option<f64>,
@@ -377,6 +383,12 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<PlantSummary, RunError
     }
     if let Some(a) = args.backlash {
         cfg.plant.backlash_rad = a;
+    }
+    if let Some(to) = args.backlash_drift_to {
+        cfg.plant.backlash_drift_to_rad = Some(to);
+    }
+    if let Some(n) = args.encoder_counts {
+        cfg.plant.encoder_counts_per_rev = n;
     }
     if let Some(d) = args.duration {
         cfg.timing.duration_s = d;

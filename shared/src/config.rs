@@ -12,6 +12,8 @@
 //! [compensator] gains of eqs. (9)–(16)
 //! [supervisor]  β, γ, μ of eqs. (20)–(27), torque limit, velocity estimation
 //! [laws]        which law runs in each slot
+//! [estimator]   the online gap estimate: prior, noise, wear
+//! [adaptive]    the adaptive strategy's traversal and landing
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -480,8 +482,6 @@ pub struct EstimatorSection {
     pub min_press_nm: f64,
     /// σ of a landing's contact point, fused at once, rad.
     pub impact_sigma_rad: f64,
-    /// Contact samples further than this many σ from the prediction are not fused.
-    pub gate_sigmas: f64,
     /// Plausible range of â: [nominal/f, nominal·f]; outside it the estimate falls back
     /// to the nominal prior with an event.
     pub plausible_factor: f64,
@@ -500,7 +500,6 @@ impl Default for EstimatorSection {
             settle_s: 0.05,
             min_press_nm: 0.1,
             impact_sigma_rad: 1e-3,
-            gate_sigmas: 1e9,
             plausible_factor: 10.0,
         }
     }
@@ -513,7 +512,6 @@ impl EstimatorSection {
             ("estimator.offset_prior_sigma_rad", self.offset_prior_sigma_rad),
             ("estimator.measurement_sigma_rad", self.measurement_sigma_rad),
             ("estimator.impact_sigma_rad", self.impact_sigma_rad),
-            ("estimator.gate_sigmas", self.gate_sigmas),
         ] {
             positive(k, v)?;
         }
@@ -698,8 +696,10 @@ pub struct LawsSection {
 }
 
 impl Default for LawsSection {
+    /// The project's own strategy, `adaptive`: it lands softly on every gap the paper's
+    /// fixed-gap strategy misses (README, "Unknown backlash"); `paper` stays one flag away.
     fn default() -> Self {
-        Self { contact: LawKind::Linear, backlash: LawKind::Paper }
+        Self { contact: LawKind::Linear, backlash: LawKind::Adaptive }
     }
 }
 
@@ -1025,7 +1025,8 @@ impl Overrides {
 pub const SCENARIOS: [&str; 1] = ["nominal"];
 
 /// The configuration of a standard scenario: `nominal` is the paper's Fig. 4/6 run —
-/// sine 1 rad at 0.16 Hz for 12.5 s, true backlash 0.1 rad, paper compensation, 1 ms.
+/// sine 1 rad at 0.16 Hz for 12.5 s, true backlash 0.1 rad, 1 ms — with the default
+/// `adaptive` compensation (the figures set `paper` explicitly).
 pub fn scenario(name: &str) -> Result<Config, ConfigError> {
     match name {
         "nominal" => Ok(Config::default()),

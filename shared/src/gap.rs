@@ -30,8 +30,9 @@
 //! A sample counts as confirmed contact when the supervisor is in contact mode, the
 //! ring-down after the landing has had `settle_s` to decay, the motor presses the flank
 //! (s·(Tm − cm·ω̂m) > `min_press_nm`, which skips the torque reversals where the teeth may
-//! part), the shaft carries torque that way (s·T̂s > `min_press_nm`/2: teeth that are
-//! still closing carry none), and z lies within `gate_sigmas` of the prediction. Any remaining ring inflates the sample's variance by (ω̂d/ωr)², ωr the
+//! part), and the shaft carries torque that way (s·T̂s > `min_press_nm`/2: teeth that are
+//! still closing carry none, which the supervisor's contact mode, kept within β of a
+//! flank, cannot tell). Any remaining ring inflates the sample's variance by (ω̂d/ωr)², ωr the
 //! contact resonance, instead of being trusted. The point where an adaptive landing
 //! meets its flank ([`GapEstimator::contact_met`]) is fused at once with a wider
 //! variance: the fast correction that teaches a smaller gap in its first traversal
@@ -285,15 +286,7 @@ impl GapEstimator {
             let r = self.settings.measurement_sigma_rad.powi(2)
                 + ring * ring
                 + self.shaft_noise_ms / (self.k * self.k);
-            // Gate: a sample far outside what the estimate predicts is a tooth not quite
-            // closed (the supervisor keeps contact mode within β of a flank), not wear;
-            // large corrections come from `contact_met`, which is not gated.
-            let predicted = self.x[0] + side * self.x[1];
-            let innovation_var = self.flank_variance(side) + r;
-            let gate = self.settings.gate_sigmas;
-            if (z - predicted).powi(2) <= gate * gate * innovation_var {
-                news = self.fuse(side, z, r);
-            }
+            news = self.fuse(side, z, r);
         }
         self.torque_prev = [self.torque_prev[1], applied];
         if inputs_finite {

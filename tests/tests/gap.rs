@@ -1,0 +1,134 @@
+//! The unknown gap: the adaptive strategy as a process set against the in-process
+//! simulator, and the bad values of the gap's scenario options.
+
+#![allow(clippy::unwrap_used)]
+
+use std::process::Command;
+use std::time::Duration;
+
+use lashless_tests::{bin, bin_dir, code, iceoryx_files, namespace, root, run, scratch};
+
+const LONG: Duration = Duration::from_secs(120);
+
+fn sim_json(args: &[&str]) -> serde_json::Value {
+    let out =
+        run("lashctl sim", Command::new(bin("lashctl")).args(["sim", "--json"]).args(args), LONG);
+    assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// A gap 20 % smaller than the controllers assume, drifting wider over the run, on
+/// 17-bit encoders: every option of the gap reaches plant-proc and the supervisor through
+/// launch.sh's run.toml, and the lockstep process set is still bit for bit the
+/// simulator, estimate column included.
+#[test]
+fn adaptive_lockstep_run_on_a_smaller_gap_matches_in_process_simulation_bit_for_bit() {
+    let ns = namespace("gap-lockstep");
+    let dir = scratch("gap-lockstep");
+    let scenario = [
+        "--compensation",
+        "adaptive",
+        "--backlash",
+        "0.08",
+        "--backlash-drift-to",
+        "0.09",
+        "--encoder-counts",
+        "131072",
+        "--duration",
+        "6",
+    ];
+    let out = run(
+        "launch.sh",
+        Command::new(root().join("scripts/launch.sh"))
+            .args(["--clock", "lockstep", "--namespace", &ns, "--out"])
+            .arg(&dir)
+            .args(scenario)
+            .env("LASHLESS_BIN_DIR", bin_dir()),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 0, "launch.sh failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    assert_eq!(trace.lines().count(), 6001);
+    assert!(trace.lines().next().unwrap().ends_with(",a_estimate,a_sigma"));
+
+    let sim_path = dir.join("sim.csv");
+    let sim = run(
+        "lashctl sim",
+        Command::new(bin("lashctl")).arg("sim").args(scenario).arg("--out").arg(&sim_path),
+        LONG,
+    );
+    assert_eq!(code(&sim.status), 0, "{}", String::from_utf8_lossy(&sim.stderr));
+    let sim_trace = std::fs::read_to_string(&sim_path).unwrap();
+    if let Some((i, (a, b))) =
+        trace.lines().zip(sim_trace.lines()).enumerate().find(|(_, (a, b))| a != b)
+    {
+        panic!("traces differ at line {}:\n process set: {a}\n in process:  {b}", i + 1);
+    }
+    assert_eq!(trace, sim_trace);
+
+    // The run learnt the gap: the end of the drift is 0.09, the estimate must be near it.
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
+    let estimate = metrics["backlash_estimate_rad"].as_f64().unwrap();
+    assert!((estimate - 0.09).abs() < 0.02 * 0.09, "estimate {estimate} at the end of 0.08 → 0.09");
+    let events = std::fs::read_to_string(dir.join("events.csv")).unwrap();
+    assert!(events.contains("gap_estimate"), "no gap_estimate event:\n{events}");
+    assert!(iceoryx_files(&ns).is_empty(), "iceoryx2 files left: {:?}", iceoryx_files(&ns));
+}
+
+/// The targets pinned on the two gaps the paper shows (Figs. 7–8): the adaptive
+/// strategy lands at the creep speed and learns the gap; `paper` on the fixed nominal
+/// hits the flank at about 1 rad/s on both.
+#[test]
+fn adaptive_lands_softly_on_the_gaps_of_figs_7_and_8_where_paper_does_not() {
+    for gap in ["0.08", "0.12"] {
+        let adaptive = sim_json(&["--compensation", "adaptive", "--backlash", gap]);
+        let paper = sim_json(&["--compensation", "paper", "--backlash", gap]);
+        let g: f64 = gap.parse().unwrap();
+        let mean = adaptive["mean_impact_velocity"].as_f64().unwrap();
+        let max = adaptive["max_impact_velocity"].as_f64().unwrap();
+        let rms = adaptive["rms_error"].as_f64().unwrap();
+        let estimate = adaptive["backlash_estimate_rad"].as_f64().unwrap();
+        assert!(mean <= 0.05 && max <= 0.1, "G = {gap}: impacts mean {mean}, max {max} rad/s");
+        assert!(rms <= 0.006, "G = {gap}: rms {rms}");
+        assert!((estimate - g).abs() <= 0.02 * g, "G = {gap}: estimate {estimate}");
+        let paper_mean = paper["mean_impact_velocity"].as_f64().unwrap();
+        assert!(paper_mean > 10.0 * mean, "G = {gap}: paper {paper_mean} vs adaptive {mean}");
+    }
+}
+
+#[test]
+fn a_gap_drift_target_or_encoder_resolution_that_makes_no_sense_exits_2_naming_it() {
+    for (args, named) in [
+        (&["--backlash", "-0.1"][..], "-0.1"),
+        (&["--backlash", "0"][..], "backlash_rad"),
+        (&["--backlash", "NaN"][..], "NaN"),
+        (&["--backlash-drift-to", "0"][..], "backlash_drift_to_rad"),
+        (&["--backlash-drift-to", "-0.2"][..], "-0.2"),
+        (&["--backlash-drift-to", "inf"][..], "inf"),
+        (&["--backlash-drift-to", "0.13", "--duration", "0"][..], "duration"),
+        (&["--encoder-counts", "-5"][..], "-5"),
+        (&["--encoder-counts", "1"][..], "encoder_counts_per_rev"),
+        (&["--encoder-counts", "2.5"][..], "2.5"),
+        (&["--compensation", "adaptiv"][..], "adaptive"),
+    ] {
+        let out = run("lashctl sim", Command::new(bin("lashctl")).arg("sim").args(args), LONG);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(code(&out.status), 2, "{args:?}: {stderr}");
+        assert!(stderr.contains(named), "{args:?}: the message does not name {named}: {stderr}");
+    }
+    // The plant process checks the same values itself.
+    let out = run(
+        "plant-proc",
+        Command::new(bin("plant-proc")).args([
+            "--namespace",
+            &namespace("gap-bad"),
+            "--backlash-drift-to",
+            "-1",
+        ]),
+        LONG,
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(code(&out.status), 2, "{stderr}");
+    assert!(stderr.contains("-1"), "{stderr}");
+}
