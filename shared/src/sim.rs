@@ -176,6 +176,48 @@ mod tests {
         assert_eq!(episodes, 2);
     }
 
+    fn run_gap(c: Compensation, gap: f64) -> (Vec<TraceRow>, Metrics) {
+        let mut cfg = scenario("nominal").unwrap();
+        Overrides { compensation: Some(c), backlash_rad: Some(gap), ..Overrides::default() }
+            .apply(&mut cfg);
+        let out = simulate(&cfg).unwrap();
+        let m = metrics(&cfg, &out.rows);
+        (out.rows, m)
+    }
+
+    /// The adaptive strategy, like the paper's on its nominal gap, crosses once per
+    /// reversal in the steady window — on a gap it was not told about.
+    #[test]
+    fn adaptive_crosses_a_wider_gap_once_per_reversal() {
+        let (rows, _) = run_gap(Compensation::Adaptive, 0.15);
+        let episodes = rows
+            .windows(2)
+            .filter(|w| {
+                w[0].t >= 6.25
+                    && w[0].mode == ModeCode::Contact as u8
+                    && w[1].mode == ModeCode::Accelerate as u8
+            })
+            .count();
+        assert_eq!(episodes, 2);
+    }
+
+    /// Far outside the prior (a fifth and three times the nominal gap) the loop stays
+    /// safe: the torque within its limit, no worse than no compensation.
+    #[test]
+    fn adaptive_stays_safe_and_beats_none_on_gaps_far_outside_its_prior() {
+        let limit = Config::default().supervisor.torque_limit_nm;
+        for gap in [0.02, 0.3] {
+            let (rows, adaptive) = run_gap(Compensation::Adaptive, gap);
+            let (_, none) = run_gap(Compensation::None, gap);
+            assert!(rows.iter().all(|r| r.torque.abs() <= limit), "G = {gap}");
+            assert!(adaptive.rms_error <= none.rms_error, "G = {gap}: {adaptive:?} vs {none:?}");
+            assert!(
+                adaptive.mean_impact_velocity <= none.mean_impact_velocity,
+                "G = {gap}: {adaptive:?} vs {none:?}"
+            );
+        }
+    }
+
     #[test]
     fn simulation_is_deterministic() {
         let (a, _) = run(Compensation::Paper);

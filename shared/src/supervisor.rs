@@ -723,6 +723,65 @@ mod tests {
         assert_eq!(ep.entry_theta_m, 0.2);
     }
 
+    fn adaptive_observation(theta_d: f64, omega_d: f64, shaft_torque: f64) -> Observation {
+        Observation {
+            indicator: 1.0,
+            theta_d,
+            theta_m: theta_d,
+            theta_m_prev: theta_d,
+            gap: GapEstimate::fixed(A),
+            omega_d,
+            shaft_torque,
+            contact_torque: 0.5,
+            theta_d_moved: f64::NAN,
+        }
+    }
+
+    fn landing_plan() -> LandingPlan {
+        let cfg = Config::default();
+        LandingPlan::new(cfg.adaptive, &cfg.model_params(), 100.0, 1e-3)
+    }
+
+    #[test]
+    fn an_adaptive_episode_ends_on_shaft_torque_not_on_the_estimated_flank() {
+        let mut m = machine();
+        let plan = landing_plan();
+        m.observe_with(&adaptive_observation(-A, 0.0, 0.0), Some(&plan));
+        assert_eq!(in_backlash(&m).direction, 1);
+        // Past the estimated flank without contact: the gap is larger, keep going.
+        m.observe_with(&adaptive_observation(A + 0.01, 0.02, 0.0), Some(&plan));
+        assert!(matches!(m.mode(), Mode::Backlash(_)), "{:?}", m.mode());
+        // The shaft torque estimate presses the positive flank: contact, reported once.
+        assert_eq!(
+            m.observe_with(&adaptive_observation(A + 0.02, 0.0, 1.0), Some(&plan)),
+            Mode::Contact
+        );
+        assert_eq!(m.take_contact_met(), Some((1, A + 0.02)));
+        assert_eq!(m.take_contact_met(), None);
+    }
+
+    /// Regression: a gap 20 % smaller than the estimate put the landed motor β inside the
+    /// flank the estimate still predicted, so the machine started a new episode toward it
+    /// every tick and the estimator, which learns in contact mode, never saw contact. The
+    /// flank a landing met is not crossed toward again until the direction changes.
+    #[test]
+    fn after_an_adaptive_landing_no_episode_starts_toward_the_flank_just_met() {
+        let mut m = machine();
+        let plan = landing_plan();
+        m.observe_with(&adaptive_observation(-A, 0.0, 0.0), Some(&plan));
+        m.observe_with(&adaptive_observation(0.08, 0.0, 1.0), Some(&plan));
+        assert_eq!(m.mode(), Mode::Contact);
+        // Still believed at 0.1: 0.02 > β of "gap" left, but it was just met.
+        assert_eq!(
+            m.observe_with(&adaptive_observation(0.08, 0.0, 0.3), Some(&plan)),
+            Mode::Contact
+        );
+        // The load asks for the other flank: a new episode, negative.
+        let back = Observation { indicator: -1.0, ..adaptive_observation(0.08, 0.0, 0.3) };
+        m.observe_with(&back, Some(&plan));
+        assert_eq!(in_backlash(&m).direction, -1);
+    }
+
     #[test]
     fn hysteresis_keeps_the_direction_until_the_indicator_clearly_crosses_zero() {
         let mut m = ModeMachine::new(ModeParams {
