@@ -17,7 +17,7 @@ pub struct Cli {
 /// A standard scenario and its overrides (DESIGN §5).
 #[derive(Debug, Clone, Args)]
 pub struct ScenarioArgs {
-    /// Standard scenario: `nominal` (sine 1 rad, 0.16 Hz, 12.5 s, true backlash 0.1 rad, paper compensation).
+    /// Standard scenario: `nominal` (sine 1 rad, 0.16 Hz, 12.5 s, true backlash 0.1 rad, adaptive compensation).
     #[arg(long, value_name = "NAME")]
     pub scenario: Option<String>,
     /// Run configuration (TOML; unknown keys are rejected). Replaces the scenario's defaults; flags still override it.
@@ -66,7 +66,7 @@ pub enum Command {
         #[arg(long, value_name = "FILE.png")]
         plot: Option<PathBuf>,
     },
-    /// Reproduce the paper's Figs. 4–11 as PNGs, with DIR/metrics.json and a comparison table DIR/metrics.md.
+    /// Reproduce the paper's Figs. 4–11 as PNGs, with DIR/metrics.json and a comparison table DIR/metrics.md, and the gap-robustness sweep DIR/robustness.png and DIR/robustness.md.
     Figures {
         /// Output directory.
         #[arg(long, value_name = "DIR")]
@@ -74,6 +74,32 @@ pub enum Command {
         /// Base configuration instead of the nominal scenario.
         #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
+    },
+    /// Run a grid of in-process simulations in parallel: DIR/sweep.json, DIR/sweep.md and one plot per metric, DIR/<metric>.png.
+    ///
+    /// The grid is the cartesian product of every --param and the compensations; the
+    /// other scenario options set the base of every cell. The first --param is the plots'
+    /// horizontal axis. Example:
+    ///
+    /// `lashctl sweep --param backlash=0.05,0.08,0.1,0.12,0.15,0.2 --compensation none,pi-p,paper,adaptive --out DIR`
+    #[command(mut_arg("compensation", |a| a
+        .value_name("KIND,...")
+        .help("Compensations to run every parameter combination with, comma-separated: none, pi-p, paper, adaptive [default: all]")))]
+    Sweep {
+        /// A scenario option and its values, `NAME=V1,V2,...`; NAME is backlash, backlash-drift-to, encoder-counts, freq, amplitude, duration or rate. Repeat for more dimensions.
+        #[arg(long = "param", value_name = "NAME=V1,V2,...", required = true)]
+        params: Vec<String>,
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// Output directory (created if needed).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Also print sweep.json on stdout.
+        #[arg(long)]
+        json: bool,
+        /// Simulations run at once (default: the available parallelism).
+        #[arg(long, value_name = "N")]
+        jobs: Option<usize>,
     },
     /// Drive the plant open loop with a torque table and write its states.
     ReplayPlant {

@@ -13,12 +13,13 @@ use lashless::wire::{
 
 const TIMEOUT: Duration = Duration::from_secs(3);
 
+/// Every law, for decoding wire codes.
+const LAWS: [LawKind; 5] =
+    [LawKind::Linear, LawKind::Paper, LawKind::PiP, LawKind::None, LawKind::Adaptive];
+
 /// The name of a law code (`?` for a code this build does not know).
 pub(crate) fn law_name(code: u8) -> &'static str {
-    [LawKind::Linear, LawKind::Paper, LawKind::PiP, LawKind::None]
-        .into_iter()
-        .find(|l| l.code() == code)
-        .map_or("?", |l| l.name())
+    LAWS.into_iter().find(|l| l.code() == code).map_or("?", |l| l.name())
 }
 
 /// Asks for a swap; exit 1 (a runtime outcome) when refused.
@@ -85,6 +86,27 @@ fn instances(r: &CommandReply) -> Vec<serde_json::Value> {
         .collect()
 }
 
+/// A float for JSON: `null` when not finite (a supervisor that reports no estimate).
+fn json_f64(v: f64) -> serde_json::Value {
+    if v.is_finite() { v.into() } else { serde_json::Value::Null }
+}
+
+/// The gap-estimate line of the text status: `â = 0.07998 ± 0.00004 rad (nominal 0.1)`.
+pub(crate) fn gap_text(a_estimate: f64, a_sigma: f64, a_nominal: f64) -> String {
+    let estimate = if a_estimate.is_finite() {
+        // σ falls to micro-radians on a clean encoder: keep its digits rather than 0.00000.
+        let sigma = match a_sigma {
+            s if !s.is_finite() => String::new(),
+            s if s != 0.0 && s < 1e-5 => format!(" ± {s:.1e}"),
+            s => format!(" ± {s:.5}"),
+        };
+        format!("â = {a_estimate:.5}{sigma} rad")
+    } else {
+        "â unknown".into()
+    };
+    if a_nominal.is_finite() { format!("{estimate} (nominal {a_nominal})") } else { estimate }
+}
+
 /// Prints the loop's status.
 pub fn status(namespace: &str, json: bool) -> Result<(), RunError> {
     validate_namespace(namespace).map_err(RunError::BadInput)?;
@@ -103,6 +125,9 @@ pub fn status(namespace: &str, json: bool) -> Result<(), RunError> {
             "deadline_misses": r.deadline_misses,
             "failovers": r.failovers,
             "swaps": r.swaps,
+            "a_estimate": json_f64(r.a_estimate),
+            "a_sigma": json_f64(r.a_sigma),
+            "a_nominal": json_f64(r.a_nominal),
             "active": { "contact": decode_name(&r.active[0]), "backlash": decode_name(&r.active[1]) },
             "instances": list,
         });
@@ -113,12 +138,13 @@ pub fn status(namespace: &str, json: bool) -> Result<(), RunError> {
         "namespace {namespace}: tick {}, {:.1} Hz, up {:.1} s, {} deadline misses, {} failovers, {} swaps",
         r.tick, r.rate_hz, r.uptime_s, r.deadline_misses, r.failovers, r.swaps
     );
+    println!("  gap estimate: {}", gap_text(r.a_estimate, r.a_sigma, r.a_nominal));
     for (i, slot) in Slot::ALL.iter().enumerate() {
         println!("  {:<8} active {}", slot.name(), decode_name(&r.active[i]));
     }
     for v in list {
         println!(
-            "    {:<8} {:<16} {:<7} {}{}",
+            "    {:<8} {:<16} {:<8} {}{}",
             v["slot"].as_str().unwrap_or(""),
             v["name"].as_str().unwrap_or(""),
             v["law"].as_str().unwrap_or(""),
@@ -127,4 +153,27 @@ pub fn status(namespace: &str, json: bool) -> Result<(), RunError> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_law_code_is_named_and_an_unknown_one_is_a_question_mark() {
+        for law in LAWS {
+            assert_eq!(law_name(law.code()), law.name());
+        }
+        assert_eq!(law_name(5), "adaptive");
+        assert_eq!(law_name(0), "?");
+        assert_eq!(law_name(99), "?");
+    }
+
+    #[test]
+    fn the_gap_line_shows_the_estimate_its_sigma_and_the_nominal() {
+        assert_eq!(gap_text(0.079_98, 4.2e-5, 0.1), "â = 0.07998 ± 0.00004 rad (nominal 0.1)");
+        assert_eq!(gap_text(f64::NAN, f64::NAN, 0.1), "â unknown (nominal 0.1)");
+        assert_eq!(gap_text(0.1, 3.4e-7, 0.1), "â = 0.10000 ± 3.4e-7 rad (nominal 0.1)");
+        assert_eq!(gap_text(0.1, f64::INFINITY, f64::NAN), "â = 0.10000 rad");
+    }
 }

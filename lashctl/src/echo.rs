@@ -433,6 +433,7 @@ mod tests {
     #![allow(clippy::unwrap_used)]
 
     use super::*;
+    use lashless::config::LawKind;
     use lashless::wire::encode_name;
 
     #[test]
@@ -465,8 +466,9 @@ mod tests {
         let cycle =
             CycleSample { tick: 7, handover_state: [[1.0; 8], [2.0; 8]], ..Default::default() };
         let f = cycle.fields();
-        // 24 wire fields; the four per-slot pairs are split into one name per slot.
-        assert_eq!(f.len(), 28);
+        // 28 wire fields; the four per-slot pairs are split into one name per slot and
+        // the two per-flank pairs into one name per flank.
+        assert_eq!(f.len(), 34);
         let v: serde_json::Value = serde_json::from_str(&to_json(&f)).unwrap();
         assert_eq!(v["handover_state_backlash"].as_array().unwrap().len(), 8);
         assert_eq!(v["active_law_contact"], "none-yet");
@@ -485,6 +487,18 @@ mod tests {
             let v: serde_json::Value = serde_json::from_str(&to_json(&fields)).unwrap();
             assert_eq!(v.as_object().unwrap().len(), n);
         }
+    }
+
+    #[test]
+    fn a_gap_estimate_event_and_the_adaptive_law_print_by_name() {
+        let e = EventSample::new(3100, EventKind::GapEstimate, 0.08, "settled at 0.08000 rad");
+        assert_eq!(
+            to_text(&e.fields()),
+            "tick=3100 value=0.08 kind=gap_estimate detail=\"settled at 0.08000 rad\""
+        );
+        let c = ControlSample { law: LawKind::Adaptive.code(), ..Default::default() };
+        let v: serde_json::Value = serde_json::from_str(&to_json(&c.fields())).unwrap();
+        assert_eq!(v["law"], "adaptive");
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! `lashctl figures`: the paper's figure set (DESIGN §5: Figs. 4–11) as PNGs, with the
 //! metrics of every figure and a table that compares `none`, `pi-p` and `paper` on
-//! every scenario.
+//! every scenario, and the gap-robustness sweep (`robustness.png`, `robustness.md`).
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -12,7 +12,8 @@ use lashless::sim;
 use lashless::trace::TraceRow;
 use serde::Serialize;
 
-use crate::plot::{TracePlot, plot_trace};
+use crate::plot::{TracePlot, plot_lines, plot_trace};
+use crate::sweep::{self, Axis, Grid, Param, Value};
 
 /// One figure of the paper and how we reproduce it.
 #[derive(Debug, Clone, Copy)]
@@ -135,6 +136,40 @@ const TABLE: [TableScenario; 6] = [
     ("10 Hz, 3 s", None, Some(10.0), Some(3.0)),
 ];
 
+/// The true half gaps G of the robustness sweep, rad: the paper's 0.08 and 0.12 (Figs. 7
+/// and 8) and beyond, on both sides of the nominal 0.1 the controllers keep assuming.
+pub const ROBUSTNESS_GAPS_RAD: [f64; 6] = [0.05, 0.08, 0.1, 0.12, 0.15, 0.2];
+
+/// The compensations of the robustness sweep.
+pub const ROBUSTNESS_COMPENSATIONS: [Compensation; 4] =
+    [Compensation::None, Compensation::PiP, Compensation::Paper, Compensation::Adaptive];
+
+/// Runs the robustness sweep (true half gap G × compensation on `base`) and writes
+/// `DIR/robustness.png` (mean impact speed and rms error against G) and `DIR/robustness.md`.
+fn robustness(base: &Config, dir: &Path) -> Result<(), RunError> {
+    let grid = Grid {
+        axes: vec![Axis {
+            param: Param::Backlash,
+            values: ROBUSTNESS_GAPS_RAD.iter().map(|&g| Value::Real(g)).collect(),
+        }],
+        compensations: ROBUSTNESS_COMPENSATIONS.to_vec(),
+    };
+    let sweep = sweep::run(&grid, &grid.configs(base)?, None)?;
+    let a = base.model.backlash_rad;
+    let title = format!("Robustness to the true half gap G (controllers assume a = {a} rad)");
+    let mut plot =
+        sweep::line_plot(&sweep, title.clone(), &[sweep::MEAN_IMPACT_VELOCITY, sweep::RMS_ERROR]);
+    plot.x_desc = "true half gap G (rad)".into();
+    plot.x_marker = Some((a, format!("assumed a = {a} rad")));
+    plot_lines(&plot, &dir.join("robustness.png")).map_err(|e| RunError::Runtime(e.to_string()))?;
+    let note = format!(
+        "`lashctl figures`: the figures' base scenario with the plant's true half gap G swept \
+         while every controller keeps the nominal a = {a} rad; metrics over the steady window \
+         (DESIGN §5). Rows: G (`backlash`); columns: compensation."
+    );
+    write(&dir.join("robustness.md"), &sweep::markdown(&sweep, &title, &note))
+}
+
 fn config(base: &Config, o: &Overrides) -> Result<Config, RunError> {
     let mut cfg = base.clone();
     o.apply(&mut cfg);
@@ -177,7 +212,7 @@ fn compensation_name(c: Compensation) -> &'static str {
 pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
     std::fs::create_dir_all(dir)
         .map_err(|e| RunError::Runtime(format!("cannot create {}: {e}", dir.display())))?;
-    let total = FIGURES.len() + TABLE.len() * 3 + 1;
+    let total = FIGURES.len() + TABLE.len() * 3 + 2;
     let mut done = 0;
     let mut progress = |what: &str| {
         done += 1;
@@ -246,7 +281,12 @@ pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
     );
     crate::plot::plot_bode(&points, &margins, &title, &dir.join("bode.png"))
         .map_err(|e| RunError::Runtime(e.to_string()))?;
-    eprintln!("[{total:>2}/{total}] bode.png  contact loop");
+    progress("bode.png  contact loop");
+    robustness(base, dir)?;
+    eprintln!(
+        "[{total:>2}/{total}] robustness.png, robustness.md  true half gap G × {} compensations",
+        ROBUSTNESS_COMPENSATIONS.len()
+    );
     let json = serde_json::json!({ "figures": figures, "comparison": table, "design": { "crossover_rad_s": margins.crossover_rad_s, "phase_margin_deg": margins.phase_margin_deg, "gain_margin_db": margins.gain_margin_db, "resonance_loop_gain_db": margins.resonance_loop_gain_db } });
     let text = serde_json::to_string_pretty(&json).map_err(|e| RunError::Runtime(e.to_string()))?;
     write(&dir.join("metrics.json"), &(text + "\n"))?;
@@ -319,6 +359,21 @@ mod tests {
         assert!(json["figures"][0]["metrics"]["mean_impact_velocity"].is_number());
         let md = std::fs::read_to_string(dir.join("metrics.md")).unwrap();
         assert_eq!(md.lines().count(), 2 + TABLE.len() * 3);
+        let robustness = png::Decoder::new(std::io::BufReader::new(
+            std::fs::File::open(dir.join("robustness.png")).unwrap(),
+        ))
+        .read_info()
+        .unwrap();
+        let info = robustness.info();
+        assert_eq!((info.width, info.height), crate::plot::line_plot_size(2));
+        let md = std::fs::read_to_string(dir.join("robustness.md")).unwrap();
+        for g in ROBUSTNESS_GAPS_RAD {
+            assert!(md.contains(&format!("\n| {g} | ")), "G = {g} missing:\n{md}");
+        }
+        for heading in ["mean impact speed", "max impact speed", "rms error", "torque variation"] {
+            assert!(md.contains(heading), "{heading} missing:\n{md}");
+        }
+        assert!(md.contains("| backlash (rad) | `none` | `pi-p` | `paper` | `adaptive` |"), "{md}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

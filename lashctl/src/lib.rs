@@ -8,6 +8,7 @@ pub mod figures;
 pub mod monitor;
 pub mod plot;
 pub mod record;
+pub mod sweep;
 pub mod tracecsv;
 
 use std::path::Path;
@@ -35,7 +36,10 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
                 None => figures::nominal()?,
             };
             figures::write_all(&base, &out)?;
-            eprintln!("figures, metrics.json and metrics.md written to {}", out.display());
+            eprintln!(
+                "figures, metrics.json, metrics.md and robustness.png/.md written to {}",
+                out.display()
+            );
             Ok(())
         }
         Command::Sim { scenario, out, json, plot } => {
@@ -79,6 +83,9 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
                 );
             }
             Ok(())
+        }
+        Command::Sweep { params, scenario, out, json, jobs } => {
+            sweep::command(&params, &scenario, &out, json, jobs)
         }
         Command::ReplayPlant { torque, out, backlash, substeps, config } => {
             let mut cfg = match config {

@@ -247,10 +247,11 @@ class CommandRequest(_Wire):
 
 
 class CommandReply(_Wire):
-    """`command` (response): the supervisor's answer. `from` is a Python keyword, so the
-    field is `from_` here (and `from` in `to_dict`)."""
+    """`command` (response): the supervisor's answer (v2: with the gap estimate â, its σ
+    and the nominal a, rad). `from` is a Python keyword, so the field is `from_` here
+    (and `from` in `to_dict`)."""
 
-    _TYPE_NAME = "lashless.CommandReply.v1"
+    _TYPE_NAME = "lashless.CommandReply.v2"
     _fields_ = [
         ("tick", _u64),
         ("du", _f64),
@@ -259,6 +260,9 @@ class CommandReply(_Wire):
         ("deadline_misses", _u64),
         ("failovers", _u64),
         ("swaps", _u64),
+        ("a_estimate", _f64),
+        ("a_sigma", _f64),
+        ("a_nominal", _f64),
         ("accepted", _u32),
         ("slot", _u32),
         ("from_", _Name),
@@ -271,8 +275,7 @@ class CommandReply(_Wire):
     ]
 
 
-# The Rust compile-time layout guards, mirrored (CommandReply: Rust asserts a multiple of
-# 8; 832 is what its fields add up to).
+# The Rust compile-time layout guards, mirrored.
 for _t, _size in (
     (SensorSample, 80),
     (ReferenceSample, 48),
@@ -281,7 +284,7 @@ for _t, _size in (
     (ActuatorSample, 88),
     (EventSample, 120),
     (CommandRequest, 40),
-    (CommandReply, 832),
+    (CommandReply, 856),
 ):
     assert ctypes.sizeof(_t) == _size, f"{_t.__name__}: {ctypes.sizeof(_t)} bytes, Rust has {_size}"
     _align = 4 if _t is CommandRequest else 8

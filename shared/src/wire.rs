@@ -420,9 +420,12 @@ pub struct CommandRequest {
 }
 
 /// `command` (response): the supervisor's answer.
+///
+/// v2 added the gap estimate (`a_estimate`, `a_sigma`, `a_nominal`) after `swaps`, with
+/// the other 8-byte fields, so the layout has no implicit padding.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("lashless.CommandReply.v1")]
+#[type_name("lashless.CommandReply.v2")]
 pub struct CommandReply {
     /// Swap: the first tick under the new instance; status: the last completed tick.
     pub tick: u64,
@@ -438,6 +441,12 @@ pub struct CommandReply {
     pub failovers: u64,
     /// Swaps so far.
     pub swaps: u64,
+    /// â: the supervisor's online estimate of the half gap at `tick`, rad (module `gap`).
+    pub a_estimate: f64,
+    /// σ of â, rad.
+    pub a_sigma: f64,
+    /// The nominal half gap a the controllers assume (`model.backlash_rad`), rad.
+    pub a_nominal: f64,
     /// 1 if the swap was done (or the status is valid), 0 if refused.
     pub accepted: u32,
     /// The slot (swap).
@@ -468,6 +477,9 @@ impl Default for CommandReply {
             deadline_misses: 0,
             failovers: 0,
             swaps: 0,
+            a_estimate: f64::NAN,
+            a_sigma: f64::NAN,
+            a_nominal: f64::NAN,
             accepted: 0,
             slot: 0,
             from: [0; NAME_LEN],
@@ -482,4 +494,5 @@ impl Default for CommandReply {
 }
 
 const _: () = assert!(std::mem::size_of::<CommandRequest>() == 40);
-const _: () = assert!(std::mem::size_of::<CommandReply>().is_multiple_of(8));
+const _: () = assert!(std::mem::size_of::<CommandReply>() == 856);
+const _: () = assert!(std::mem::align_of::<CommandReply>() == 8);

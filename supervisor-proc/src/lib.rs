@@ -102,6 +102,9 @@ struct Supervisor<'a> {
     rate: (Duration, u64, f64),
     started: Duration,
     max_step: f64,
+    /// The nominal half gap the controllers assume (`model.backlash_rad`), rad, for the
+    /// status reply.
+    a_nominal: f64,
 }
 
 impl Supervisor<'_> {
@@ -161,6 +164,7 @@ impl Supervisor<'_> {
     }
 
     fn status(&self, now: Duration) -> CommandReply {
+        let gap = self.core.gap_estimate();
         let mut r = CommandReply {
             tick: self.last_tick.unwrap_or(0),
             uptime_s: (now - self.started).as_secs_f64(),
@@ -168,6 +172,9 @@ impl Supervisor<'_> {
             deadline_misses: self.deadline_misses,
             failovers: self.summary.failovers,
             swaps: self.summary.swaps,
+            a_estimate: gap.a,
+            a_sigma: gap.a_sigma,
+            a_nominal: self.a_nominal,
             accepted: 1,
             ..CommandReply::default()
         };
@@ -245,6 +252,7 @@ pub fn run(
         rate: (started, 0, 0.0),
         started,
         max_step: opts.max_swap_step_nm,
+        a_nominal: cfg.model.backlash_rad,
     };
     let mut refs: [Option<ReferenceSample>; REF_RING] = [None; REF_RING];
     let mut next_sensor: Option<SensorSample> = None;

@@ -165,3 +165,86 @@ fn replay_plant_at_default_settings_matches_a_much_finer_solution_within_1e_4_ra
     // Rows are the state at the end of each input period.
     assert!((coarse[0][0] - 0.001).abs() < 1e-15);
 }
+
+#[test]
+fn a_sweep_runs_its_grid_in_order_and_every_cell_matches_lashctl_sim_bit_for_bit() {
+    let dir = scratch("sweep");
+    let out = dir.join("out");
+    let (rc, stdout, err) = lashctl(&[
+        "sweep",
+        "--param",
+        "backlash=0.08,0.12",
+        "--compensation",
+        "paper,adaptive",
+        "--duration",
+        "3",
+        "--jobs",
+        "2",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(rc, 0, "{err}");
+    let text = std::fs::read_to_string(out.join("sweep.json")).unwrap();
+    let sweep: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let printed: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(printed, sweep, "--json prints sweep.json");
+    assert_eq!(sweep["params"], serde_json::json!(["backlash"]));
+    assert_eq!(sweep["compensations"], serde_json::json!(["paper", "adaptive"]));
+    let cells = sweep["cells"].as_array().unwrap();
+    let grid = [("0.08", "paper"), ("0.08", "adaptive"), ("0.12", "paper"), ("0.12", "adaptive")];
+    assert_eq!(cells.len(), grid.len());
+    for (cell, (backlash, compensation)) in cells.iter().zip(grid) {
+        assert_eq!(cell["params"]["backlash"].as_f64(), backlash.parse().ok(), "{cell}");
+        assert_eq!(cell["compensation"], compensation, "{cell}");
+        let (rc, sim, err) = lashctl(&[
+            "sim",
+            "--json",
+            "--backlash",
+            backlash,
+            "--compensation",
+            compensation,
+            "--duration",
+            "3",
+        ]);
+        assert_eq!(rc, 0, "{err}");
+        let sim: serde_json::Value = serde_json::from_str(&sim).unwrap();
+        let (swept, alone) = (cell["metrics"].as_object().unwrap(), sim.as_object().unwrap());
+        assert_eq!(swept.keys().collect::<Vec<_>>(), alone.keys().collect::<Vec<_>>());
+        for (key, v) in alone {
+            // Both print the shortest text that reads back as the same f64, so equal
+            // numbers are equal bits.
+            let bits = |v: &serde_json::Value| v.as_f64().map(f64::to_bits);
+            assert_eq!(bits(&swept[key]), bits(v), "{backlash} {compensation} {key}");
+        }
+    }
+    let md = std::fs::read_to_string(out.join("sweep.md")).unwrap();
+    assert!(md.contains("| backlash (rad) | `paper` | `adaptive` |"), "{md}");
+    for metric in ["rms_error", "mean_impact_velocity", "max_impact_velocity", "torque_variation"] {
+        let png = std::fs::read(out.join(format!("{metric}.png"))).unwrap();
+        assert!(png.len() > 1000 && png.starts_with(b"\x89PNG\r\n\x1a\n"), "{metric}.png");
+    }
+}
+
+#[test]
+fn a_sweep_with_a_bad_param_value_or_compensation_exits_2_naming_it_before_running() {
+    let dir = scratch("badsweep");
+    let out = dir.join("out");
+    let cases: [(&[&str], &[&str]); 5] = [
+        (&["--param", "nonsense=1"], &["\"nonsense\"", "backlash, backlash-drift-to"]),
+        (&["--param", "backlash=abc"], &["backlash", "\"abc\""]),
+        (&["--param", "backlash=0.1,-1"], &["backlash=-1", "backlash_rad"]),
+        (&["--param", "backlash=0.1", "--compensation", "foo"], &["\"foo\"", "pi-p"]),
+        (&["--param", "freq=1", "--jobs", "0"], &["--jobs"]),
+    ];
+    for (args, needles) in cases {
+        let mut all = vec!["sweep", "--out", out.to_str().unwrap()];
+        all.extend_from_slice(args);
+        let (rc, _, err) = lashctl(&all);
+        assert_eq!(rc, 2, "{args:?}: {err}");
+        for n in needles {
+            assert!(err.contains(n), "{args:?} should mention {n}: {err}");
+        }
+        assert!(!out.exists(), "{args:?}: nothing is written on bad input");
+    }
+}

@@ -118,6 +118,17 @@ impl Drop for Live {
     }
 }
 
+/// `lashctl status --json` carries the gap estimate: â, its σ and the nominal a, rad. In
+/// the nominal scenario the true half gap is the nominal 0.1 rad, so â stays within 10 %
+/// of it.
+fn assert_gap_estimate(status: &Value) {
+    let num = |k: &str| status[k].as_f64().filter(|v| v.is_finite());
+    assert_eq!(num("a_nominal"), Some(0.1), "{status}");
+    let a = num("a_estimate");
+    assert!(a.is_some_and(|a| (a - 0.1).abs() <= 0.01), "â within 10 % of 0.1: {status}");
+    assert!(num("a_sigma").is_some_and(|s| (0.0..0.01).contains(&s)), "σ of â: {status}");
+}
+
 fn tick(row: &[String]) -> u64 {
     row[0].parse().unwrap()
 }
@@ -137,7 +148,9 @@ fn swap_during_a_realtime_run_is_bumpless_and_the_new_instance_is_in_charge_from
     assert!(du.abs() <= 0.5, "|Δu| = {du}");
     let at = reply["tick"].as_u64().unwrap();
     std::thread::sleep(Duration::from_millis(500));
-    assert_eq!(live.status()["swaps"], 1);
+    let status = live.status();
+    assert_eq!(status["swaps"], 1);
+    assert_gap_estimate(&status);
     let (trace, events) = live.stop();
     // contact_instance is column 17 (index 16); flags column 16 (index 15). A tick that
     // a standby or the fallback bridged (FLAG_FALLBACK = 2) is not the active's own.
@@ -350,6 +363,8 @@ fn a_restarted_plant_is_taken_into_the_running_loop_as_a_new_run() {
         (Some("contact-a"), Some("backlash-a")),
         "{s}"
     );
+    // The new run's estimator started again from the nominal prior.
+    assert_gap_estimate(&s);
     plant.signal(libc::SIGINT);
     let plant_out = plant.wait(Duration::from_secs(10));
     assert_eq!(code(&plant_out.status), 0, "{}", String::from_utf8_lossy(&plant_out.stderr));

@@ -229,6 +229,10 @@ fn echo_waits_for_a_loop_then_prints_every_topic_with_all_fields_named() {
                 "theta_r",
                 "theta_d",
                 "a_nominal",
+                "a_estimate",
+                "a_sigma",
+                "flank_negative",
+                "flank_positive",
                 "mode",
                 "direction",
                 "active_contact",
@@ -284,6 +288,18 @@ fn echo_waits_for_a_loop_then_prints_every_topic_with_all_fields_named() {
         }
         if topic == "cycle" {
             assert_eq!(samples[0]["a_nominal"], 0.1);
+            // The nominal scenario's true gap is the nominal one: the estimate stays
+            // near 0.1 rad, its σ small, the flanks ±â around an offset near 0.
+            for s in &samples {
+                let a = s["a_estimate"].as_f64().filter(|a| a.is_finite());
+                assert!(a.is_some_and(|a| (a - 0.1).abs() <= 0.01), "â near 0.1: {s}");
+                let sigma = s["a_sigma"].as_f64().filter(|v| v.is_finite());
+                assert!(sigma.is_some_and(|v| (0.0..0.01).contains(&v)), "σ of â: {s}");
+                let (neg, pos) =
+                    (s["flank_negative"].as_f64().unwrap(), s["flank_positive"].as_f64().unwrap());
+                assert!((0.5 * (pos - neg) - a.unwrap()).abs() < 1e-12, "flanks ±â: {s}");
+                assert!((0.5 * (pos + neg)).abs() < 0.01, "offset near 0: {s}");
+            }
             assert!(
                 ["contact", "accelerate", "decelerate"]
                     .contains(&samples[0]["mode"].as_str().unwrap())
@@ -384,6 +400,12 @@ fn sensor_rate(screen: &str) -> Option<f64> {
     rest.split('/').next()?.trim().parse().ok()
 }
 
+/// â from the θd panel's title (`â 0.09998±3e-5`), rad.
+fn gap_estimate(screen: &str) -> Option<f64> {
+    let rest = screen.split("â ").nth(1)?;
+    rest.split('±').next()?.trim().parse().ok()
+}
+
 #[test]
 fn monitor_in_an_80x24_terminal_shows_the_live_loop_pauses_and_quits_cleanly() {
     assert!(
@@ -392,6 +414,14 @@ fn monitor_in_an_80x24_terminal_shows_the_live_loop_pauses_and_quits_cleanly() {
     );
     let lp = Loop::start("monitor", "0", &["--standbys"]);
     lp.wait_up(4);
+    // The backlash slot's law as the supervisor names it (the scenario's default).
+    let status = lp.status();
+    let law = status["instances"]
+        .as_array()
+        .and_then(|v| v.iter().find(|i| i["name"] == "backlash-a"))
+        .and_then(|i| i["law"].as_str())
+        .map(str::to_string)
+        .unwrap_or_else(|| panic!("no law for backlash-a: {status}"));
     let rc = lp.dir.join("monitor.rc");
     let tmux = Tmux { socket: format!("lashless-{}", lp.ns) };
     let shell = format!(
@@ -406,7 +436,7 @@ fn monitor_in_an_80x24_terminal_shows_the_live_loop_pauses_and_quits_cleanly() {
 
     let modes = ["contact", "accelerate", "decelerate"];
     let s = tmux.wait_screen("instances, rates and a mode", Duration::from_secs(20), |s| {
-        ["▶ contact-a", "contact-b", "▶ backlash-a", "backlash-b", "warm", "linear", "paper"]
+        ["▶ contact-a", "contact-b", "▶ backlash-a", "backlash-b", "warm", "linear", law.as_str()]
             .iter()
             .all(|n| s.contains(n))
             && header_tick(s).is_some()
@@ -414,6 +444,13 @@ fn monitor_in_an_80x24_terminal_shows_the_live_loop_pauses_and_quits_cleanly() {
             && sensor_rate(s).is_some_and(|hz| hz > 500.0)
     });
     let t1 = header_tick(&s).unwrap();
+    // The θd panel names the nominal band and the live gap estimate (nominal scenario:
+    // the true gap is the nominal 0.1 rad).
+    let s = tmux.wait_screen("the gap estimate", Duration::from_secs(10), |s| {
+        s.contains("±a 0.1") && gap_estimate(s).is_some()
+    });
+    let a = gap_estimate(&s).unwrap();
+    assert!((a - 0.1).abs() <= 0.01, "â = {a} on\n{s}");
     // The tick count grows, and mode changes of the sine reach the event log.
     tmux.wait_screen(
         &format!("a tick after {t1} and a mode-change event"),

@@ -55,6 +55,47 @@ fn echo(args: &[&str]) -> Command {
     cmd
 }
 
+/// A Python status client on the mirrors: sends `COMMAND_STATUS` over the `command`
+/// request-response channel of namespace `argv[1]` and prints the `CommandReply` as one
+/// JSON object. iceoryx2 checks the mirror's type name and size against the
+/// supervisor's, so a stale `CommandReply` mirror fails here with `IncompatibleTypes`.
+const STATUS_PY: &str = r#"
+import gc, json, sys, time
+import iceoryx2 as iox2
+import lashless_wire as wire
+
+def main(ns):
+    iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
+    cfg = iox2.config.default()
+    cfg.global_cfg.prefix = iox2.FileName.new(wire.prefix(ns))
+    node = (iox2.NodeBuilder.new().name(iox2.NodeName.new("status-py")).config(cfg)
+            .signal_handling_mode(iox2.SignalHandlingMode.Disabled).create(iox2.ServiceType.Ipc))
+    name = iox2.ServiceName.new(wire.service_name(ns, wire.COMMAND))
+    service = node.service_builder(name).request_response(
+        wire.CommandRequest, wire.CommandReply).open()
+    client = service.client_builder().create()
+    pending = client.send_copy(wire.CommandRequest(kind=wire.COMMAND_STATUS))
+    deadline = time.monotonic() + 10
+    try:
+        while time.monotonic() < deadline:
+            reply = pending.receive()
+            if reply is not None:
+                fields = reply.payload().contents.to_dict()
+                reply.delete()
+                print(json.dumps({k: wire.json_safe(v) for k, v in fields.items()}))
+                return 0
+            time.sleep(0.002)
+        print("no reply within 10 s", file=sys.stderr)
+        return 1
+    finally:
+        for port in (pending, client):
+            port.delete()
+
+code = main(sys.argv[1])
+gc.collect()
+sys.exit(code)
+"#;
+
 /// Runs echo.py to completion.
 fn run_echo(args: &[&str]) -> (i32, String, String) {
     let out: Output = run("echo.py", &mut echo(args), LONG);
@@ -288,6 +329,23 @@ fn echo_reads_live_samples_that_match_the_recorded_trace_and_stops_cleanly_on_ct
     ] {
         assert!(line.contains(key), "{key:?} missing in {line:?}");
     }
+
+    // The CommandReply mirror: a Python status request gets the supervisor's answer,
+    // gap estimate included.
+    let mut cmd = Command::new(python());
+    cmd.args(["-c", STATUS_PY, &ns]).env("PYTHONPATH", root().join("monitors/python"));
+    let out = run("status.py", &mut cmd, LONG);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(code(&out.status), 0, "{err}");
+    let reply: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(reply["accepted"], 1, "{reply}");
+    assert!(reply["tick"].as_u64().is_some_and(|t| t > 200), "{reply}");
+    assert_eq!(reply["active"], serde_json::json!(["contact-a", "backlash-a"]), "{reply}");
+    assert_eq!(reply["a_nominal"], 0.1, "{reply}");
+    let a = reply["a_estimate"].as_f64();
+    assert!(a.is_some_and(|a| (a - 0.1).abs() <= 0.01), "â within 10 % of 0.1: {reply}");
+    assert!(reply["a_sigma"].as_f64().is_some_and(|s| (0.0..0.01).contains(&s)), "{reply}");
+    assert_eq!(nodes(&ns), nodes_of_the_loop, "the status client dropped its iceoryx2 node");
 
     // Ctrl-C (SIGINT) ends an endless echo with success and without a traceback. The
     // events topic is quiet, so its output cannot fill the pipe while we wait.

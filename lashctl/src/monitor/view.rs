@@ -5,7 +5,8 @@
 //!
 //! ```text
 //! header:   namespace, tick, loop time, mode, LIVE/PAUSED
-//! left:     θr & θl | θd with the ±a band | torque Tm | mode timeline
+//! left:     θr & θl | θd with the nominal ±a band, the estimated flanks and â ± σ |
+//!           torque Tm | mode timeline
 //! right:    instances (active ▶, standby, warm/cold) | loop rates & counters | events
 //! footer:   keys
 //! ```
@@ -27,6 +28,9 @@ use crate::echo::mode_name;
 
 /// Events kept for the log panel.
 const EVENT_LOG: usize = 64;
+
+/// Colour of the estimated flanks and of â in the θd panel's title.
+const ESTIMATE: Color = Color::LightGreen;
 
 /// Colours of the three modes, used by the timeline and the header.
 fn mode_colour(mode: u8) -> Color {
@@ -112,6 +116,8 @@ struct AnglePoint {
     theta_r: f64,
     theta_l: f64,
     theta_d: f64,
+    /// θd at the estimated (negative, positive) flank at this tick, rad.
+    flank: [f64; 2],
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -145,6 +151,8 @@ pub struct Model {
     drive: VecDeque<DrivePoint>,
     /// Nominal half gap a from the cycle, rad.
     a_nominal: f64,
+    /// The newest gap estimate from the cycle: â and its σ, rad.
+    a_estimate: (f64, f64),
     /// Control period learnt from the cycle (t/tick), s.
     period_s: f64,
     /// Newest tick seen on any topic.
@@ -172,6 +180,7 @@ impl Model {
             angles: VecDeque::new(),
             drive: VecDeque::new(),
             a_nominal: f64::NAN,
+            a_estimate: (f64::NAN, f64::NAN),
             period_s: 1e-3,
             tick: None,
             t: 0.0,
@@ -198,7 +207,7 @@ impl Model {
         self.saw_tick(s.tick);
     }
 
-    /// A `cycle` sample: θr, θl, θd and a.
+    /// A `cycle` sample: θr, θl, θd, a, and the gap estimate (â, σ, the flanks).
     pub fn push_cycle(&mut self, c: &CycleSample) {
         self.counts[Counted::Cycle as usize] += 1;
         self.saw_tick(c.tick);
@@ -222,7 +231,10 @@ impl Model {
             theta_r: c.theta_r,
             theta_l: c.theta_l,
             theta_d: c.theta_d,
+            flank: c.flank,
         });
+        // Frozen with the charts, so the title always describes the lines drawn.
+        self.a_estimate = (c.a_estimate, c.a_sigma);
         let horizon = c.t - self.window_s;
         while self.angles.front().is_some_and(|p| p.t < horizon) {
             self.angles.pop_front();
@@ -376,12 +388,41 @@ fn chart<'a>(title: Line<'a>, datasets: Vec<Dataset<'a>>, x: [f64; 2], y: [f64; 
         .legend_position(None)
 }
 
+/// Width in cells of the plotting area of a [`chart`] drawn in `area` with y bounds `y`
+/// (ratatui's layout: the border, the y labels, at most a third of the width, and the
+/// axis line; the x axis has no labels).
+fn graph_cells(area: Rect, y: [f64; 2]) -> usize {
+    let inner = area.width.saturating_sub(2) as usize;
+    let labels = fmt_axis(y[0]).chars().count().max(fmt_axis(y[1]).chars().count());
+    inner.saturating_sub(labels.min(inner / 3) + 1)
+}
+
+/// A horizontal dashed line at `level` over a plot `cells` wide: both Braille dot
+/// columns of every other cell (ratatui rounds x to the nearest dot of the 2·cells).
+fn dashes(level: f64, x: [f64; 2], cells: usize) -> Vec<(f64, f64)> {
+    let last_dot = (2 * cells).saturating_sub(1).max(1) as f64;
+    (0..cells)
+        .step_by(2)
+        .flat_map(|c| [2 * c, 2 * c + 1])
+        .map(|dot| (x[0] + dot as f64 / last_dot * (x[1] - x[0]), level))
+        .collect()
+}
+
 fn series<'a>(data: &'a [(f64, f64)], colour: Color) -> Dataset<'a> {
     Dataset::default()
         .marker(Marker::Braille)
         .graph_type(GraphType::Line)
         .style(Style::default().fg(colour))
         .data(data)
+}
+
+/// `â 0.07998±4e-5`: the gap estimate for the θd panel's title (14–16 columns), or
+/// `None` when the loop sends none.
+fn estimate_label((a, sigma): (f64, f64)) -> Option<String> {
+    if !a.is_finite() {
+        return None;
+    }
+    Some(if sigma.is_finite() { format!("â {a:.5}±{sigma:.0e}") } else { format!("â {a:.5}") })
 }
 
 fn swatch(text: &str, colour: Color) -> Span<'static> {
@@ -466,16 +507,29 @@ fn draw_charts(frame: &mut Frame, area: Rect, m: &Model) {
     );
 
     let theta_d = decimate(m.angles.iter().map(|p| (p.t, p.theta_d)), x, columns);
+    // The estimated flanks as they moved over the window (δ̂0 ∓ â), against the fixed
+    // nominal band: where the estimate settles, and how far from ±a.
+    let flanks = [0, 1].map(|i| decimate(m.angles.iter().map(|p| (p.t, p.flank[i])), x, columns));
     let a = m.a_nominal;
-    let band_hi = [(x[0], a), (x[1], a)];
-    let band_lo = [(x[0], -a), (x[1], -a)];
-    let y = bounds([theta_d.as_slice()], &[a, -a]);
+    let y = bounds([theta_d.as_slice(), flanks[0].as_slice(), flanks[1].as_slice()], &[a, -a]);
+    // Dashed, and drawn after the flanks: at 80×24 this panel is four rows high, so a
+    // flank within a few hundredths of ±a shares the band's cells and would hide it (or
+    // be hidden); dashed, each keeps every other cell.
+    let cells = graph_cells(a_gap, y);
+    let band_hi = dashes(a, x, cells);
+    let band_lo = dashes(-a, x, cells);
     let mut title = vec![Span::raw("θd = θm − θl"), swatch("θd", Color::Yellow)];
     let mut sets = vec![];
     if a.is_finite() {
         title.push(swatch(&format!("±a {a}"), Color::Red));
-        sets.push(series(&band_hi, Color::Red));
-        sets.push(series(&band_lo, Color::Red));
+    }
+    if let Some(text) = estimate_label(m.a_estimate) {
+        title.push(swatch(&text, ESTIMATE));
+    }
+    sets.extend(flanks.iter().map(|f| series(f, ESTIMATE)));
+    if a.is_finite() {
+        sets.push(series(&band_hi, Color::Red).graph_type(GraphType::Scatter));
+        sets.push(series(&band_lo, Color::Red).graph_type(GraphType::Scatter));
     }
     sets.push(series(&theta_d, Color::Yellow));
     frame.render_widget(chart(Line::from(title), sets, x, y), a_gap);
@@ -547,13 +601,15 @@ fn draw_side(frame: &mut Frame, area: Rect, m: &Model) {
                         Style::default()
                     };
                     let warm = if i.warm { "warm" } else { "cold" };
-                    let name: String = i.name.chars().take(13).collect();
+                    // 2 + 12 + 1 + 8 + 1 + 4 = the 28 columns inside the border, with
+                    // room for the longest law name (`adaptive`).
+                    let name: String = i.name.chars().take(12).collect();
                     lines.push(Line::from(vec![
                         Span::styled(
-                            format!("{}{name:<13} ", if i.active { "▶ " } else { "  " }),
+                            format!("{}{name:<12} ", if i.active { "▶ " } else { "  " }),
                             style,
                         ),
-                        Span::raw(format!("{:<6} ", i.law)),
+                        Span::raw(format!("{:<8} ", i.law)),
                         Span::styled(
                             warm,
                             Style::default().fg(if i.warm { Color::Green } else { Color::Red }),
@@ -627,13 +683,52 @@ mod tests {
     use ratatui::Terminal;
     use ratatui::backend::TestBackend;
 
-    fn screen(m: &Model) -> Vec<String> {
+    fn buffer(m: &Model) -> ratatui::buffer::Buffer {
         let mut term = Terminal::new(TestBackend::new(80, 24)).unwrap();
         term.draw(|f| draw(f, m)).unwrap();
-        let buf = term.backend().buffer();
+        term.backend().buffer().clone()
+    }
+
+    fn screen(m: &Model) -> Vec<String> {
+        let buf = buffer(m);
         (0..buf.area.height)
             .map(|y| (0..buf.area.width).map(|x| buf[(x, y)].symbol().to_string()).collect())
             .collect()
+    }
+
+    /// The cells of the left half holding Braille dots drawn in `colour`: (column, row).
+    fn dots_in(buf: &ratatui::buffer::Buffer, colour: Color) -> Vec<(u16, u16)> {
+        let braille = |s: &str| s.chars().any(|c| ('\u{2801}'..='\u{28ff}').contains(&c));
+        (0..buf.area.height)
+            .flat_map(|y| (0..50).map(move |x| (x, y)))
+            .filter(|&p| buf[p].fg == colour && braille(buf[p].symbol()))
+            .collect()
+    }
+
+    fn rows(cells: &[(u16, u16)]) -> Vec<u16> {
+        let mut rows: Vec<u16> = cells.iter().map(|c| c.1).collect();
+        rows.dedup();
+        rows
+    }
+
+    /// A dashboard fed 2 s of cycles whose estimate puts the flanks at `offset` ± `a`
+    /// (nominal a = 0.1).
+    fn model_with_estimate(a: f64, offset: f64) -> Model {
+        let mut m = Model::new("lab-1", 2.0);
+        for k in 0..2000u64 {
+            let t = k as f64 * 1e-3;
+            m.push_cycle(&CycleSample {
+                tick: k,
+                t,
+                theta_d: 0.03 * (t * 7.0).sin(),
+                a_nominal: 0.1,
+                a_estimate: a,
+                a_sigma: 1e-3,
+                flank: [offset - a, offset + a],
+                ..Default::default()
+            });
+        }
+        m
     }
 
     fn running_model() -> Model {
@@ -648,6 +743,10 @@ mod tests {
                 theta_l: theta_r - 0.01,
                 theta_d: 0.05 * (t * 7.0).sin(),
                 a_nominal: 0.1,
+                // An estimate learnt over the run: a smaller gap, offset by 0.002 rad.
+                a_estimate: 0.08,
+                a_sigma: 4.2e-5,
+                flank: [0.002 - 0.08, 0.002 + 0.08],
                 ..Default::default()
             });
             m.push_actuator(&ActuatorSample {
@@ -680,7 +779,11 @@ mod tests {
         {
             reply.instances[i] = encode_name(name);
             reply.instance_flags[i] = flags;
-            let law = if flags & INSTANCE_BACKLASH != 0 { LawKind::Paper } else { LawKind::Linear };
+            let law = match name {
+                "backlash-a" => LawKind::Paper,
+                "backlash-b" => LawKind::Adaptive,
+                _ => LawKind::Linear,
+            };
             reply.instance_law[i] = law.code();
         }
         m.set_status(Ok(Status::from_reply(&reply)));
@@ -700,6 +803,7 @@ mod tests {
             "θl",
             "θd",
             "±a 0.1",
+            "â 0.08000±4e-5",
             "torque",
             "Tm",
             "mode, last 2 s",
@@ -709,7 +813,7 @@ mod tests {
             "▶ contact-b",
             "contact-a",
             "▶ backlash-a",
-            "cold",
+            "backlash-b   adaptive cold",
             "sen/cyc/act 1000/1000/1000",
             "deadline misses 3",
             "swaps 1",
@@ -727,6 +831,47 @@ mod tests {
         assert!(
             rows[1..18].iter().any(|r| r.chars().any(|c| ('\u{2801}'..='\u{28ff}').contains(&c)))
         );
+    }
+
+    #[test]
+    fn the_gap_panel_draws_the_estimated_flanks_and_the_nominal_band_both_visible() {
+        // Flanks well inside the band (â = 0.05): rows of their own, between the band's.
+        let buf = buffer(&model_with_estimate(0.05, 0.0));
+        let (red, green) = (dots_in(&buf, Color::Red), dots_in(&buf, ESTIMATE));
+        let (band, flanks) = (rows(&red), rows(&green));
+        assert_eq!(band.len(), 2, "band rows {band:?}");
+        assert_eq!(flanks.len(), 2, "flank rows {flanks:?}");
+        assert!(band[0] < flanks[0] && flanks[1] < band[1], "band {band:?}, flanks {flanks:?}");
+        // The band is dashed: about every other cell of its rows.
+        let per_row = red.iter().filter(|c| c.1 == band[0]).count();
+        assert!((15..=25).contains(&per_row), "{per_row} dashes");
+
+        // Flanks near ±a (0.002 ± 0.098) share the band's cells at four rows of height:
+        // the dashes leave the flank line every other cell, so both stay visible.
+        let buf = buffer(&model_with_estimate(0.098, 0.002));
+        let (red, green) = (dots_in(&buf, Color::Red), dots_in(&buf, ESTIMATE));
+        assert_eq!(rows(&red).len(), 2, "{red:?}");
+        for row in rows(&red) {
+            let flank_cells = green.iter().filter(|c| c.1 == row).count();
+            assert!(flank_cells >= 15, "row {row}: {flank_cells} flank cells between the dashes");
+        }
+
+        // A loop that sends no estimate (NaN) gets neither the lines nor the label.
+        let mut m = Model::new("lab-1", 2.0);
+        for k in 0..100u64 {
+            m.push_cycle(&CycleSample {
+                tick: k,
+                t: k as f64 * 1e-3,
+                a_nominal: 0.1,
+                a_estimate: f64::NAN,
+                a_sigma: f64::NAN,
+                flank: [f64::NAN; 2],
+                ..Default::default()
+            });
+        }
+        let buf = buffer(&m);
+        assert!(dots_in(&buf, ESTIMATE).is_empty());
+        assert!(!screen(&m).join("\n").contains('â'));
     }
 
     #[test]
