@@ -1,5 +1,5 @@
 //! `lashctl figures`: the paper's figure set (DESIGN §5: Figs. 4–11) as PNGs, with the
-//! metrics of every figure and a table that compares `none`, `pi-p` and `paper` on
+//! metrics of every figure and a table that compares `none`, `pi-p`, `paper` and `adaptive` on
 //! every scenario, and the gap-robustness sweep (`robustness.png`, `robustness.md`).
 
 use std::fmt::Write as _;
@@ -34,9 +34,10 @@ pub struct Figure {
     pub window_s: Option<(f64, f64)>,
 }
 
-/// The paper's set, in order. Fig. 6 is the run of Fig. 4 zoomed on one reversal in the
+/// The paper's set, in order, with the project's `adaptive` strategy on the gaps of
+/// Figs. 7–8 beside them. Fig. 6 is the run of Fig. 4 zoomed on one reversal in the
 /// steady window, where the paper compares it with Fig. 5.
-pub const FIGURES: [Figure; 8] = [
+pub const FIGURES: [Figure; 10] = [
     fig(
         "fig04",
         "Fig. 4: sine 0.16 Hz, paper compensation",
@@ -77,6 +78,24 @@ pub const FIGURES: [Figure; 8] = [
         "fig08",
         "Fig. 8: true backlash 0.12 rad (controllers assume 0.1)",
         Compensation::Paper,
+        Some(0.12),
+        None,
+        None,
+        None,
+    ),
+    fig(
+        "adaptive08",
+        "adaptive compensation, true backlash 0.08 rad (controllers told 0.1)",
+        Compensation::Adaptive,
+        Some(0.08),
+        None,
+        None,
+        None,
+    ),
+    fig(
+        "adaptive12",
+        "adaptive compensation, true backlash 0.12 rad (controllers told 0.1)",
+        Compensation::Adaptive,
         Some(0.12),
         None,
         None,
@@ -212,7 +231,7 @@ fn compensation_name(c: Compensation) -> &'static str {
 pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
     std::fs::create_dir_all(dir)
         .map_err(|e| RunError::Runtime(format!("cannot create {}: {e}", dir.display())))?;
-    let total = FIGURES.len() + TABLE.len() * 3 + 2;
+    let total = FIGURES.len() + TABLE.len() * Compensation::ALL.len() + 2;
     let mut done = 0;
     let mut progress = |what: &str| {
         done += 1;
@@ -255,7 +274,7 @@ pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
     }
     let mut table = Vec::new();
     for (name, backlash_rad, frequency_hz, duration_s) in TABLE {
-        for c in [Compensation::None, Compensation::PiP, Compensation::Paper] {
+        for c in Compensation::ALL {
             let o = Overrides {
                 compensation: Some(c),
                 backlash_rad,
@@ -355,10 +374,13 @@ mod tests {
             serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap())
                 .unwrap();
         assert_eq!(json["figures"].as_array().unwrap().len(), FIGURES.len());
-        assert_eq!(json["comparison"].as_array().unwrap().len(), TABLE.len() * 3);
+        assert_eq!(
+            json["comparison"].as_array().unwrap().len(),
+            TABLE.len() * Compensation::ALL.len()
+        );
         assert!(json["figures"][0]["metrics"]["mean_impact_velocity"].is_number());
         let md = std::fs::read_to_string(dir.join("metrics.md")).unwrap();
-        assert_eq!(md.lines().count(), 2 + TABLE.len() * 3);
+        assert_eq!(md.lines().count(), 2 + TABLE.len() * Compensation::ALL.len());
         let robustness = png::Decoder::new(std::io::BufReader::new(
             std::fs::File::open(dir.join("robustness.png")).unwrap(),
         ))

@@ -563,7 +563,17 @@ impl EstimatorSection {
 ///   the stability bound set by the 1.5-tick delay of encoder differencing, and faster
 ///   than the approach it tracks.
 /// * `contact_torque_nm` = 0.5 N·m: the shaft torque estimate that signals contact,
-///   reached 5 ms after a 0.02 rad/s landing (k·v_c = 100 N·m/s).
+///   reached 5 ms after a 0.02 rad/s landing (k·v_c = 100 N·m/s); never below 6× the
+///   estimate's own noise, measured in flight (quantised encoders).
+/// * `landing_hold_s` = 0.2 s, `landing_hysteresis_nm` = 0.3 N·m: a traversal under way
+///   or just landed turns back only on a need of 0.3 N·m (the load's friction torque at
+///   0.6 rad/s). A landing kicks the load's speed by a few 0.01 rad/s, which the
+///   direction signal's speed term (Jl·2ωb = 3.2 N·m·s/rad) reads as 0.1–0.2 N·m, and
+///   the contact loop's recovery after a long traversal overshoots by a few mrad (16 N·m
+///   per rad in the error term); at the default 0.05 N·m either sent the motor back across
+///   the gap two or three times per reversal. 0.15 s is the shortest hold that crosses
+///   once per reversal on every gap from 0.05 to 0.2 rad; 0.2 s leaves a margin, and at
+///   1 Hz the reference's own need passes 0.3 N·m within 8 ms of changing sign.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AdaptiveSection {
@@ -588,6 +598,11 @@ pub struct AdaptiveSection {
     pub speed_gain_per_s: f64,
     /// Shaft-torque estimate that signals contact, N·m.
     pub contact_torque_nm: f64,
+    /// Time after a landing during which the direction signal must exceed
+    /// `landing_hysteresis_nm` to send the motor back across the gap, s.
+    pub landing_hold_s: f64,
+    /// The direction hysteresis during `landing_hold_s`, N·m.
+    pub landing_hysteresis_nm: f64,
 }
 
 impl Default for AdaptiveSection {
@@ -603,6 +618,8 @@ impl Default for AdaptiveSection {
             approach_rate_per_s: 150.0,
             speed_gain_per_s: 200.0,
             contact_torque_nm: 0.5,
+            landing_hold_s: 0.2,
+            landing_hysteresis_nm: 0.3,
         }
     }
 }
@@ -622,6 +639,8 @@ impl AdaptiveSection {
         }
         for (k, v) in [
             ("adaptive.landing_margin_rad", self.landing_margin_rad),
+            ("adaptive.landing_hold_s", self.landing_hold_s),
+            ("adaptive.landing_hysteresis_nm", self.landing_hysteresis_nm),
             ("adaptive.margin_sigmas", self.margin_sigmas),
             ("adaptive.max_margin_rad", self.max_margin_rad),
         ] {

@@ -9,7 +9,9 @@ use crate::config::{CompensatorGains, Config, LawKind};
 use crate::design::{ContactDesign, LinearController, SNAPSHOT_LEN, design_contact_controller};
 use crate::gap::GapEstimate;
 use crate::landing::{Approach, LandingPlan};
-use crate::wire::{ControlSample, CycleSample, ModeCode, NAME_LEN, STATE_LEN, Slot, encode_name};
+use crate::wire::{
+    ControlSample, CycleSample, FLAG_CREEP, ModeCode, NAME_LEN, STATE_LEN, Slot, encode_name,
+};
 
 const _: () = assert!(SNAPSHOT_LEN <= STATE_LEN);
 
@@ -229,8 +231,13 @@ impl Controller {
                 // Bumpless return: while the compensator decelerates the motor (eq. 13) the
                 // contact controller follows the torque actually applied, so that when the
                 // supervisor hands back to it (eq. 25) it continues from U− instead of
-                // slamming the motor into the flank with the error it saw in the gap.
+                // slamming the motor into the flank with the error it saw in the gap. Under
+                // `adaptive` only the creep onto the flank counts: its braking at the
+                // budget is no torque to continue from when a smaller gap ends it early.
+                let landing = cycle.active_law[Slot::Backlash as usize] != LawKind::Adaptive.code()
+                    || cycle.flags & FLAG_CREEP != 0;
                 if *bumpless
+                    && landing
                     && cycle.mode == ModeCode::Decelerate as u8
                     && (cycle.applied_prev - (c.last_output() + self.last_ff)).abs() > 1e-12
                 {

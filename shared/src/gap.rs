@@ -58,6 +58,8 @@ pub enum Phase {
 const FLIGHT_SKIP: u64 = 5;
 /// Weight of one flight sample in the running mean square of T̂s.
 const NOISE_WEIGHT: f64 = 0.01;
+/// Flight samples before the noise of T̂s is known (and T̂s may signal contact).
+const NOISE_MIN_SAMPLES: u64 = 20;
 
 /// The estimate as the loop publishes it.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -145,6 +147,8 @@ pub struct GapEstimator {
     /// torque is 0: the noise of T̂s (encoder quantisation through a second difference).
     shaft_noise_ms: f64,
     flight_ticks: u64,
+    /// Flight samples behind `shaft_noise_ms` (its average starts as a plain mean).
+    noise_samples: u64,
     settled: bool,
     reported: f64,
 }
@@ -185,6 +189,7 @@ impl GapEstimator {
             shaft_torque: 0.0,
             shaft_noise_ms: 0.0,
             flight_ticks: 0,
+            noise_samples: 0,
             settled: false,
             reported: model.a,
         };
@@ -232,9 +237,10 @@ impl GapEstimator {
     }
 
     /// RMS noise of T̂s, N·m, as measured in flight through the gap (0 with ideal
-    /// encoders; ≈ 9 N·m with 17-bit encoders at 1 kHz).
-    pub fn shaft_noise(&self) -> f64 {
-        self.shaft_noise_ms.sqrt()
+    /// encoders; ≈ 9 N·m with 17-bit encoders at 1 kHz); `None` until enough flight has
+    /// been seen to tell.
+    pub fn shaft_noise(&self) -> Option<f64> {
+        (self.noise_samples >= NOISE_MIN_SAMPLES).then(|| self.shaft_noise_ms.sqrt())
     }
 
     /// Feeds tick k: θd(k), the encoder speeds ω̄m(k) and ω̄d(k) = ω̄m − ω̄l, the torque
@@ -267,7 +273,9 @@ impl GapEstimator {
         // The first ticks after leaving a flank may still carry shaft torque.
         if self.flight_ticks > FLIGHT_SKIP && inputs_finite {
             let t2 = self.shaft_torque * self.shaft_torque;
-            self.shaft_noise_ms += NOISE_WEIGHT * (t2 - self.shaft_noise_ms);
+            self.noise_samples = self.noise_samples.saturating_add(1);
+            let weight = (1.0 / self.noise_samples as f64).max(NOISE_WEIGHT);
+            self.shaft_noise_ms += weight * (t2 - self.shaft_noise_ms);
         }
         let settle_ticks = (self.settings.settle_s / self.period_s).ceil() as u64;
         // The sample of tick k−1, which T̂s belongs to.

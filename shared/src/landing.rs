@@ -101,6 +101,12 @@ impl LandingPlan {
         self.period_s
     }
 
+    /// Ticks after a landing during which the direction needs `landing_hysteresis_nm`
+    /// to change.
+    pub fn hold_ticks(&self) -> u32 {
+        (self.settings.landing_hold_s / self.period_s).round().min(f64::from(u32::MAX)) as u32
+    }
+
     /// The settings.
     pub fn settings(&self) -> &AdaptiveSection {
         &self.settings

@@ -186,19 +186,24 @@ mod tests {
     }
 
     /// The adaptive strategy, like the paper's on its nominal gap, crosses once per
-    /// reversal in the steady window — on a gap it was not told about.
+    /// reversal in the steady window — on every gap of the issue, none of which it was
+    /// told. Regression: a landing's kick to the load's speed used to flip the direction
+    /// signal and send the motor back across the gap two or three times per reversal
+    /// (`adaptive.landing_hysteresis_nm`).
     #[test]
-    fn adaptive_crosses_a_wider_gap_once_per_reversal() {
-        let (rows, _) = run_gap(Compensation::Adaptive, 0.15);
-        let episodes = rows
-            .windows(2)
-            .filter(|w| {
-                w[0].t >= 6.25
-                    && w[0].mode == ModeCode::Contact as u8
-                    && w[1].mode == ModeCode::Accelerate as u8
-            })
-            .count();
-        assert_eq!(episodes, 2);
+    fn adaptive_crosses_every_gap_once_per_reversal() {
+        for gap in [0.05, 0.08, 0.1, 0.12, 0.15, 0.2] {
+            let (rows, _) = run_gap(Compensation::Adaptive, gap);
+            let episodes = rows
+                .windows(2)
+                .filter(|w| {
+                    w[0].t >= 6.25
+                        && w[0].mode != ModeCode::Accelerate as u8
+                        && w[1].mode == ModeCode::Accelerate as u8
+                })
+                .count();
+            assert_eq!(episodes, 2, "G = {gap}");
+        }
     }
 
     /// Far outside the prior (a fifth and three times the nominal gap) the loop stays

@@ -22,8 +22,9 @@ use crate::estimate::SpeedEstimator;
 use crate::gap::{GapEstimate, GapEstimator, GapNews, Phase};
 use crate::landing::{Approach, LandingPlan};
 use crate::wire::{
-    ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN,
-    FLAG_FALLBACK, FLAG_SATURATED, ModeCode, NAME_LEN, ReferenceSample, STATE_LEN, SensorSample,
+    ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_CREEP,
+    FLAG_END_OF_RUN, FLAG_FALLBACK, FLAG_SATURATED, ModeCode, NAME_LEN, ReferenceSample, STATE_LEN,
+    SensorSample,
 };
 
 /// Thresholds of the mode machine.
@@ -125,12 +126,21 @@ pub struct ModeMachine {
     /// The direction of the flank an adaptive landing last met: no new episode toward
     /// it until the direction changes (there is no gap left to cross that way).
     landed: Option<i8>,
+    /// Ticks left in which the direction is held more firmly after an adaptive landing.
+    hold_ticks: u32,
 }
 
 impl ModeMachine {
     /// Starts in contact with positive direction (the paper's e ≥ 0 includes e = 0).
     pub fn new(params: ModeParams) -> Self {
-        Self { params, mode: Mode::Contact, direction: 1, contact_met: None, landed: None }
+        Self {
+            params,
+            mode: Mode::Contact,
+            direction: 1,
+            contact_met: None,
+            landed: None,
+            hold_ticks: 0,
+        }
     }
 
     /// The current mode.
@@ -145,8 +155,18 @@ impl ModeMachine {
     }
 
     /// The direction the indicator asks for, with hysteresis.
-    fn direction_from(&mut self, indicator: f64) -> i8 {
-        let h = self.params.hysteresis;
+    fn direction_from(&mut self, indicator: f64, landing: Option<&LandingPlan>) -> i8 {
+        let mut h = self.params.hysteresis;
+        let held = self.hold_ticks > 0;
+        self.hold_ticks = self.hold_ticks.saturating_sub(1);
+        // An adaptive traversal under way, or just landed, turns back only on a clear
+        // need: crossing the gap again costs the load a traversal without torque, which a
+        // few mrad of error or a landing's kick to the load's speed do not justify.
+        if let Some(plan) = landing
+            && (held || matches!(self.mode, Mode::Backlash(_)))
+        {
+            h = h.max(plan.settings().landing_hysteresis_nm);
+        }
         if h == 0.0 {
             self.direction = if indicator >= 0.0 { 1 } else { -1 };
         } else if indicator > h {
@@ -186,7 +206,7 @@ impl ModeMachine {
     pub fn observe_with(&mut self, obs: &Observation, landing: Option<&LandingPlan>) -> Mode {
         let p = self.params;
         let theta_d = obs.theta_d;
-        let dir = self.direction_from(obs.indicator);
+        let dir = self.direction_from(obs.indicator, landing);
         let d = f64::from(dir);
         // Remaining gap to the flank in the demanded direction: a − θd for positive
         // movement, a + θd for negative (the left sides of (20)/(21) and (24)/(26)),
@@ -223,6 +243,7 @@ impl ModeMachine {
                     if met {
                         self.contact_met = Some((dir, theta_d));
                         self.landed = Some(dir);
+                        self.hold_ticks = plan.hold_ticks();
                     }
                     mode
                 }
@@ -449,9 +470,11 @@ impl SupervisorCore {
         let estimate = self.estimator.estimate();
         let mode = if self.adaptive() {
             let shaft_torque = self.estimator.shaft_torque();
-            // T̂s must stand clear of its own noise to signal contact.
-            let contact_torque =
-                self.landing.settings().contact_torque_nm.max(6.0 * self.estimator.shaft_noise());
+            // T̂s must stand clear of its own noise to signal contact, and cannot before
+            // that noise has been seen in flight (the stall test still can).
+            let contact_torque = self.estimator.shaft_noise().map_or(f64::INFINITY, |noise| {
+                self.landing.settings().contact_torque_nm.max(6.0 * noise)
+            });
             let obs = Observation {
                 indicator,
                 theta_d,
@@ -473,7 +496,14 @@ impl SupervisorCore {
         } else {
             self.machine.observe(indicator, theta_d, theta_m, theta_m_prev)
         };
-        let estimate = if self.adaptive() { self.estimator.estimate() } else { estimate };
+        let adaptive = self.adaptive();
+        let estimate = if adaptive { self.estimator.estimate() } else { estimate };
+        let creeping = match mode {
+            Mode::Backlash(ep) if adaptive && ep.phase == ModeCode::Decelerate => {
+                self.landing.creeping(&Approach::new(ep.direction, theta_d, omega_d_hat, &estimate))
+            }
+            _ => false,
+        };
         let (entry_theta_m, entry_theta_m_prev, entry_gap) = match mode {
             Mode::Backlash(ep) => (ep.entry_theta_m, ep.entry_theta_m_prev, ep.gap_at_entry),
             Mode::Contact => (0.0, 0.0, 0.0),
@@ -507,7 +537,7 @@ impl SupervisorCore {
             mode: mode.code() as u8,
             direction: mode.direction(),
             active_law: [0, 1].map(|i| self.active_prev[i].map_or(0, |c| c.law)),
-            flags: sensor.flags & FLAG_END_OF_RUN,
+            flags: (sensor.flags & FLAG_END_OF_RUN) | if creeping { FLAG_CREEP } else { 0 },
         }
     }
 

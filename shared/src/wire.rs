@@ -25,6 +25,10 @@ pub const FLAG_FALLBACK: u32 = 1 << 1;
 pub const FLAG_SATURATED: u32 = 1 << 2;
 /// Sensor: the truth fields are filled (simulation). A hardware driver leaves it clear.
 pub const FLAG_TRUTH: u32 = 1 << 3;
+/// Cycle: the adaptive landing is creeping onto the flank (its last, low-torque part),
+/// the stretch in which the contact controller follows the applied torque so that it
+/// takes over without a step.
+pub const FLAG_CREEP: u32 = 1 << 4;
 
 /// Encodes `name` into a fixed, zero-padded byte field, truncated at [`NAME_LEN`] bytes
 /// on a character boundary.
