@@ -26,13 +26,25 @@ impl SpeedEstimator {
     /// Feeds the angle of the next tick and returns the speed estimate, rad/s. The first
     /// sample has no predecessor and yields 0. Real-time path: no allocation.
     pub fn update(&mut self, theta: f64) -> f64 {
+        self.update_over(theta, 1)
+    }
+
+    /// Feeds the angle `ticks` ticks after the previous one (a realtime loop that lost
+    /// CPU skips the ticks in between; 0 = a new run: start over) and returns the speed
+    /// estimate, rad/s: the difference is over the time that really passed. Real-time
+    /// path: no allocation.
+    pub fn update_over(&mut self, theta: f64, ticks: u64) -> f64 {
         // A non-finite angle (a glitching encoder or peer) is skipped: one bad sample
         // must not poison the estimate for the rest of the run.
         if !theta.is_finite() {
             return self.estimate;
         }
+        if ticks == 0 {
+            self.previous = None;
+            self.estimate = 0.0;
+        }
         if let Some(prev) = self.previous {
-            let raw = (theta - prev) / self.period_s;
+            let raw = (theta - prev) / (ticks as f64 * self.period_s);
             self.estimate = self.lambda * self.estimate + (1.0 - self.lambda) * raw;
         }
         self.previous = Some(theta);
@@ -85,6 +97,15 @@ mod tests {
         est.update(0.001);
         assert_eq!(est.update(f64::NAN), 1.0);
         assert!((est.update(0.002) - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_skipped_stretch_of_ticks_is_differenced_over_the_time_that_passed() {
+        let mut est = SpeedEstimator::new(0.001, 0.0);
+        est.update(0.0);
+        assert!((est.update_over(0.025, 25) - 1.0).abs() < 1e-9, "25 ticks at 1 rad/s");
+        assert_eq!(est.update_over(5.0, 0), 0.0, "a new run starts over");
+        assert!((est.update(5.002) - 2.0).abs() < 1e-9);
     }
 
     #[test]

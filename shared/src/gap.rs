@@ -312,11 +312,25 @@ impl GapEstimator {
     /// its first traversal; when the estimate is already good it barely moves it.
     /// Real-time path.
     pub fn contact_met(&mut self, d: i8) -> Option<GapNews> {
-        // Before two samples there is no T̂s to take the twist from.
+        // Before two consecutive samples there is no T̂s to take the twist from.
         self.omega_m_prev?;
+        if !self.shaft_torque.is_finite() {
+            return None;
+        }
         let z = self.theta_d_prev - (self.shaft_torque - self.c * self.omega_d_prev) / self.k;
         let s = f64::from(d.signum());
         self.fuse(s, z, self.settings.impact_sigma_rad.powi(2))
+    }
+
+    /// The samples stop being consecutive (ticks lost to a stall, or a new run): the
+    /// differences T̂s is built from are not valid across the gap, so they start over,
+    /// the ring-down wait restarts, and until two fresh samples T̂s is NaN — no contact
+    /// test can fire on it. The filter's own state is kept. Real-time path.
+    pub fn interrupt(&mut self) {
+        self.omega_m_prev = None;
+        self.shaft_torque = f64::NAN;
+        self.contact_ticks = 0;
+        self.flight_ticks = 0;
     }
 
     /// Kalman update with z = δ0 + s·a + noise of variance r.
@@ -457,6 +471,24 @@ mod tests {
         let e = est.estimate();
         assert_eq!(e.a, 0.1);
         assert!(e.a.is_finite() && e.a_sigma.is_finite());
+    }
+
+    /// Regression: a realtime loop that lost the CPU for 25 ticks saw the motor speed
+    /// jump by the distance of 25 ticks in one; T̂s read that as 50 N·m of shaft torque,
+    /// a landing was "detected" mid-gap and its contact point fused as a flank (â fell
+    /// from 0.100 to 0.095). Across a gap T̂s is unknown and nothing is fused.
+    #[test]
+    fn after_lost_ticks_nothing_is_fused_until_two_consecutive_samples() {
+        let mut est = estimator(0.1);
+        press(&mut est, 1.0, 0.1, 0.5, 200);
+        let before = est.estimate();
+        est.interrupt();
+        assert!(est.shaft_torque().is_nan());
+        assert_eq!(est.contact_met(1), None);
+        est.update(0.0, 25.0, 25.0, 50.0, Phase::Contact);
+        assert!(est.shaft_torque().is_nan(), "one sample after the gap is not enough");
+        assert_eq!(est.contact_met(1), None);
+        assert_eq!(est.estimate().a, before.a);
     }
 
     #[test]

@@ -359,6 +359,8 @@ pub struct SupervisorCore {
     theta_d_history: [f64; STALL_WINDOW],
     history_len: usize,
     gap_news: Option<GapNews>,
+    /// The tick of the previous sensor sample, if any.
+    last_tick: Option<u64>,
 }
 
 impl SupervisorCore {
@@ -395,6 +397,7 @@ impl SupervisorCore {
             theta_d_history: [0.0; STALL_WINDOW],
             history_len: 0,
             gap_news: None,
+            last_tick: None,
         }
     }
 
@@ -426,8 +429,18 @@ impl SupervisorCore {
             self.rejected_input = true;
             (theta_m, theta_l, theta_r) = self.last_good;
         }
-        let omega_m_hat = self.speed_m.update(theta_m);
-        let omega_l_hat = self.speed_l.update(theta_l);
+        // Ticks since the previous sample this core saw: 1 in lockstep and on time, more
+        // after the machine took the CPU for a while (realtime), 0 when the plant
+        // restarted its run. Differences are taken over the time that really passed, and
+        // the gap estimate and the landing's contact tests skip a tick they cannot read.
+        let elapsed = match self.last_tick {
+            Some(last) if sensor.tick > last => sensor.tick - last,
+            _ => 0,
+        };
+        let contiguous = elapsed == 1;
+        self.last_tick = Some(sensor.tick);
+        let omega_m_hat = self.speed_m.update_over(theta_m, elapsed);
+        let omega_l_hat = self.speed_l.update_over(theta_l, elapsed);
         let delta_theta_r = self.previous_theta_r.map_or(0.0, |p| theta_r - p);
         self.previous_theta_r = Some(theta_r);
         let theta_m_prev = self.previous_theta_m.unwrap_or(theta_m);
@@ -454,7 +467,10 @@ impl SupervisorCore {
             Mode::Backlash(_) => Phase::Other,
         };
         let omega_d_hat = omega_m_hat - omega_l_hat;
-        if let Some(news) =
+        if !contiguous {
+            self.estimator.interrupt();
+            self.history_len = 0;
+        } else if let Some(news) =
             self.estimator.update(theta_d, omega_m_hat, omega_d_hat, self.applied_prev, phase)
         {
             self.gap_news = Some(news);
