@@ -451,10 +451,16 @@ impl Default for SupervisorSection {
 ///   small value lets a gap learnt on one flank predict the other.
 /// * `measurement_sigma_rad` = 0.1 mrad: one contact sample's error beyond encoder ring
 ///   (model error of the twist term T̂s/k: 0.5 N·m of T̂s error is 0.1 mrad at k = 5000).
-/// * `wear_walk_rad_per_sqrt_s` = 50 µrad/√s: the random walk that lets â follow wear. At
-///   one sample a tick the filter's gain is then ≈ √(Q/R) ≈ 0.016, so a gap drifting at
-///   2.4 mrad/s (0.1 → 0.13 over 12.5 s) is followed with a lag of ≈ 0.15 mrad, while the
-///   estimate averages ≈ 60 samples.
+/// * `wear_walk_rad_per_sqrt_s` = 50 µrad/√s: the random walk that lets â move at all.
+///   At one sample a tick the filter's gain on a is then ≈ √(Q/R) ≈ 0.016: it averages
+///   ≈ 60 samples, and alone it would follow a gap drifting at 2.4 mrad/s (0.1 → 0.13 over
+///   12.5 s) with a lag of ≈ 0.15 mrad — and freeze it through every reversal, where no
+///   flank is pressed (measured: 1.7 mrad behind at the next landing, which met the flank
+///   past its band at the search speed).
+/// * `wear_rate_prior_sigma_rad_per_s` = 5 mrad/s, `wear_rate_walk_rad_per_s_per_sqrt_s` =
+///   0.1 mrad/s/√s: the wear rate ȧ is a state of its own, so a steady drift is followed
+///   without lag and carried across the reversals (measured: â = 0.12999 at the end of
+///   0.1 → 0.13); the prior admits twice the drift rate.
 /// * `settle_s` = 50 ms after each landing is ring-down and not used (two periods of the
 ///   41 Hz contact resonance, the contact loop's damping having taken most of it by then).
 /// * `min_press_nm` = 0.1 N·m: the motor must press the flank by a fifth of the load's
