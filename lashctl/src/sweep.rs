@@ -540,7 +540,7 @@ pub const MEAN_IMPACT_VELOCITY: Metric = Metric {
 };
 
 /// Every metric of `sweep.md` and of the sweep's plots, in table order.
-pub const METRICS: [Metric; 7] = [
+pub const METRICS: [Metric; 8] = [
     RMS_ERROR,
     Metric {
         key: "max_error",
@@ -577,6 +577,13 @@ pub const METRICS: [Metric; 7] = [
         log: false,
         count: false,
         value: |m| m.backlash_estimate_rad,
+    },
+    Metric {
+        key: "mean_traversal_s",
+        label: "mean traversal time (s)",
+        log: false,
+        count: false,
+        value: |m| m.mean_traversal_s,
     },
 ];
 
@@ -837,6 +844,8 @@ mod tests {
             window_start_s: 0.0,
             ticks_in_window: 0,
             backlash_estimate_rad: None,
+            mean_traversal_s: None,
+            max_traversal_s: None,
         };
         let cells = grid
             .cells()

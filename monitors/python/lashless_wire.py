@@ -45,6 +45,7 @@ EVENT_KINDS = {
     8: "watchdog",
     9: "rejoined",
     10: "gap_estimate",
+    11: "traversal",
 }
 """`EventKind` wire values and the short names Rust uses in `events.csv`."""
 

@@ -190,6 +190,19 @@ impl LandingPlan {
         tm.clamp(-self.limit, self.limit)
     }
 
+    /// About how long this profile takes to cross `distance` from rest, s: bang-bang at
+    /// the budget to the creep margin, the exponential tail from A/λ down to the creep
+    /// speed, and the creep.
+    pub fn expected_time(&self, distance: f64, sigma: f64) -> f64 {
+        let s = &self.settings;
+        let v_c = self.landing_speed(sigma);
+        let margin = self.creep_margin(sigma);
+        let v_tail = (self.accel / s.approach_rate_per_s).max(v_c);
+        self.minimum_time((distance - margin).max(0.0))
+            + (v_tail / v_c).ln() / s.approach_rate_per_s
+            + margin / v_c
+    }
+
     /// The least time any traversal of `distance` from rest to rest can take at the
     /// budget: bang-bang, T = 2·√(distance/A). A planned traversal is never shorter.
     pub fn minimum_time(&self, distance: f64) -> f64 {

@@ -39,6 +39,8 @@ pub struct TickRecord {
     pub torque: f64,
     /// The supervisor's gap estimate â at this tick, rad (0 or non-finite: none).
     pub backlash_estimate: f64,
+    /// The supervisor's mode code (0 contact, 1 accelerate, 2 decelerate).
+    pub mode: u8,
 }
 
 /// The metrics object of DESIGN §5, as printed by `lashctl sim --json` and written to
@@ -64,6 +66,13 @@ pub struct Metrics {
     /// The gap estimate â at the end of the run, rad (absent when the trace has none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub backlash_estimate_rad: Option<f64>,
+    /// Mean time from leaving contact to landing, over the traversals that began in the
+    /// window, s (absent when there were none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean_traversal_s: Option<f64>,
+    /// The longest such traversal, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_traversal_s: Option<f64>,
 }
 
 /// What the metrics need to know about the run besides the trace.
@@ -127,6 +136,11 @@ pub struct MetricsAccumulator {
     drift: Option<(f64, f64)>,
     /// The last gap estimate seen.
     estimate: Option<f64>,
+    /// Start time of the traversal under way, s.
+    traversal_start: Option<f64>,
+    traversals: u64,
+    sum_traversal: f64,
+    max_traversal: f64,
     window_start: f64,
     /// The previous tick pushed, in or out of the window: re-engagement and torque
     /// steps at the first window tick compare against it.
@@ -148,6 +162,10 @@ impl MetricsAccumulator {
             backlash: spec.true_backlash_rad,
             drift: spec.backlash_drift_to_rad.map(|to| (to, spec.duration_s)),
             estimate: None,
+            traversal_start: None,
+            traversals: 0,
+            sum_traversal: 0.0,
+            max_traversal: 0.0,
             window_start: steady_window_start(spec),
             previous: None,
             ticks: 0,
@@ -169,6 +187,19 @@ impl MetricsAccumulator {
         let previous = self.previous.replace(*r);
         if r.backlash_estimate.is_finite() && r.backlash_estimate > 0.0 {
             self.estimate = Some(r.backlash_estimate);
+        }
+        let was_contact = previous.is_none_or(|p| p.mode == 0);
+        if was_contact && r.mode != 0 {
+            self.traversal_start = Some(r.t);
+        } else if !was_contact
+            && r.mode == 0
+            && let Some(start) = self.traversal_start.take()
+            && start >= self.window_start - WINDOW_TOLERANCE_S
+        {
+            let d = r.t - start;
+            self.traversals += 1;
+            self.sum_traversal += d;
+            self.max_traversal = self.max_traversal.max(d);
         }
         if r.t < self.window_start - WINDOW_TOLERANCE_S {
             return;
@@ -214,6 +245,9 @@ impl MetricsAccumulator {
             window_start_s: self.window_start,
             ticks_in_window: self.ticks,
             backlash_estimate_rad: self.estimate,
+            mean_traversal_s: (self.traversals > 0)
+                .then(|| self.sum_traversal / self.traversals as f64),
+            max_traversal_s: (self.traversals > 0).then_some(self.max_traversal),
         }
     }
 }
@@ -420,6 +454,22 @@ mod tests {
     }
 
     #[test]
+    fn traversals_that_begin_in_the_window_are_timed_from_leaving_contact_to_landing() {
+        let mut trace = quiet_trace(10_000);
+        // One before the window (t = 2 s, 50 ms), two inside: 40 ms and 120 ms.
+        for (from, to) in [(2000, 2050), (7000, 7040), (9000, 9120)] {
+            for r in &mut trace[from..to] {
+                r.mode = 1;
+            }
+        }
+        let m = compute(&trace, &spec(Some(0.2), 10.0));
+        assert_eq!(m.window_start_s, 5.0);
+        assert_relative_eq!(m.mean_traversal_s.unwrap(), 0.08, epsilon = 1e-9);
+        assert_relative_eq!(m.max_traversal_s.unwrap(), 0.12, epsilon = 1e-9);
+        assert_eq!(compute(&quiet_trace(100), &spec(None, 0.1)).mean_traversal_s, None);
+    }
+
+    #[test]
     fn empty_trace_gives_zeros() {
         let m = compute(&[], &spec(Some(0.16), 12.5));
         assert_eq!(
@@ -434,6 +484,8 @@ mod tests {
                 window_start_s: 6.25,
                 ticks_in_window: 0,
                 backlash_estimate_rad: None,
+                mean_traversal_s: None,
+                max_traversal_s: None,
             }
         );
     }
@@ -475,6 +527,8 @@ mod tests {
             window_start_s,
             ticks_in_window,
             backlash_estimate_rad: _,
+            mean_traversal_s: _,
+            max_traversal_s: _,
         } = compute(&[], &spec(None, 3.0));
         assert_eq!(
             (rms_error, max_error, mean_impact_velocity, max_impact_velocity, torque_variation),
@@ -521,6 +575,8 @@ mod tests {
             window_start_s: start,
             ticks_in_window: in_window.len() as u64,
             backlash_estimate_rad: None,
+            mean_traversal_s: None,
+            max_traversal_s: None,
         }
     }
 
@@ -544,6 +600,7 @@ mod tests {
                         omega_l,
                         torque,
                         backlash_estimate: 0.0,
+                        mode: 0,
                     }
                 })
                 .collect()

@@ -304,10 +304,10 @@ impl ModeMachine {
     }
 }
 
-/// Up to four events produced in one tick, without allocation.
+/// Up to six events produced in one tick, without allocation.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct TickEvents {
-    buf: [Option<EventSample>; 4],
+    buf: [Option<EventSample>; 6],
 }
 
 impl TickEvents {
@@ -357,10 +357,22 @@ pub struct SupervisorCore {
     adaptive_configured: bool,
     /// θd of the last STALL_WINDOW ticks (ring), and how many are valid.
     theta_d_history: [f64; STALL_WINDOW],
+    /// |ω̂d| of the same ticks: the landing speed a traversal reports is their largest,
+    /// since contact is confirmed a few ticks after the flank is met.
+    speed_history: [f64; STALL_WINDOW],
     history_len: usize,
     gap_news: Option<GapNews>,
     /// The tick of the previous sensor sample, if any.
     last_tick: Option<u64>,
+    /// The load's need Jl·θ̈r + cl·θ̇r of the previous sample, N·m.
+    previous_need: Option<f64>,
+    /// The traversal under way: the tick it left contact and its direction.
+    traversal: Option<(u64, i8)>,
+    /// Ts, s.
+    period_s: f64,
+    /// Half the expected traversal time, s: how far ahead the adaptive strategy reads
+    /// the load's need.
+    traversal_lead_s: f64,
 }
 
 impl SupervisorCore {
@@ -395,9 +407,14 @@ impl SupervisorCore {
             landing: LandingPlan::new(cfg.adaptive, &cfg.model_params(), s.torque_limit_nm, dt),
             adaptive_configured: cfg.laws.backlash == LawKind::Adaptive,
             theta_d_history: [0.0; STALL_WINDOW],
+            speed_history: [0.0; STALL_WINDOW],
             history_len: 0,
             gap_news: None,
             last_tick: None,
+            previous_need: None,
+            traversal: None,
+            period_s: dt,
+            traversal_lead_s: 0.0,
         }
     }
 
@@ -456,7 +473,19 @@ impl SupervisorCore {
                 let (d, dd) = (reference.d_theta, reference.dd_theta);
                 let (d, dd) =
                     (if d.is_finite() { d } else { 0.0 }, if dd.is_finite() { dd } else { 0.0 });
-                jl * dd + cl * d + jl * (wb * wb * error + 2.0 * wb * (d - omega_l_hat))
+                let need = jl * dd + cl * d;
+                // Under `adaptive` the flank change is centred on the instant the load's
+                // need changes sign: the need is read half a traversal ahead, from its
+                // rate of change (the reference's own derivatives, differenced).
+                let rate = match self.previous_need {
+                    Some(prev) if elapsed > 0 => {
+                        (need - prev) / (elapsed as f64 * self.landing.period_s())
+                    }
+                    _ => 0.0,
+                };
+                self.previous_need = Some(need);
+                let lead = if self.adaptive() { self.traversal_lead_s } else { 0.0 };
+                need + lead * rate + jl * (wb * wb * error + 2.0 * wb * (d - omega_l_hat))
             }
         };
         // The gap estimate learns from the torque applied over [k−1, k) and the mode
@@ -482,6 +511,7 @@ impl SupervisorCore {
             f64::NAN
         };
         self.theta_d_history[slot] = theta_d;
+        self.speed_history[slot] = omega_d_hat.abs();
         self.history_len = self.history_len.saturating_add(1);
         let estimate = self.estimator.estimate();
         let mode = if self.adaptive() {
@@ -514,6 +544,8 @@ impl SupervisorCore {
         };
         let adaptive = self.adaptive();
         let estimate = if adaptive { self.estimator.estimate() } else { estimate };
+        let sigma = estimate.flank_sigma[0].max(estimate.flank_sigma[1]);
+        self.traversal_lead_s = 0.5 * self.landing.expected_time(2.0 * estimate.a, sigma);
         let creeping = match mode {
             Mode::Backlash(ep) if adaptive && ep.phase == ModeCode::Decelerate => {
                 self.landing.creeping(&Approach::new(ep.direction, theta_d, omega_d_hat, &estimate))
@@ -632,6 +664,29 @@ impl SupervisorCore {
         self.applied_prev = torque;
         let code = mode.code();
         if code != self.reported_mode {
+            // A traversal: from leaving contact to being back, with the relative speed
+            // the encoders saw at the landing.
+            match (self.reported_mode, code) {
+                (ModeCode::Contact, _) => {
+                    self.traversal = Some((cycle.tick, mode.direction()));
+                }
+                (_, ModeCode::Contact) => {
+                    if let Some((start, direction)) = self.traversal.take() {
+                        let duration = cycle.tick.saturating_sub(start) as f64 * self.period_s;
+                        let landing = self.speed_history.iter().fold(0.0, |m: f64, &v| m.max(v));
+                        let detail = format!(
+                            "{direction:+} in {duration:.4} s; landing at <= {landing:.4} rad/s"
+                        );
+                        events.push(EventSample::new(
+                            cycle.tick,
+                            EventKind::Traversal,
+                            duration,
+                            &detail,
+                        ));
+                    }
+                }
+                _ => {}
+            }
             let detail = format!("{} -> {}", mode_name(self.reported_mode), mode_name(code));
             events.push(EventSample::new(
                 cycle.tick,

@@ -88,6 +88,7 @@ impl TraceRow {
             omega_l: self.omega_l,
             torque: self.torque,
             backlash_estimate: self.a_estimate,
+            mode: self.mode,
         }
     }
 

@@ -307,6 +307,9 @@ pub enum EventKind {
     /// The gap estimate settled, moved by more than 1 %, or fell back to the nominal
     /// (value: â, rad).
     GapEstimate = 10,
+    /// A traversal of the gap ended with a landing (value: its duration, s; detail: the
+    /// direction and the relative speed at the landing).
+    Traversal = 11,
 }
 
 impl EventKind {
@@ -323,6 +326,7 @@ impl EventKind {
             EventKind::Watchdog => "watchdog",
             EventKind::Rejoined => "rejoined",
             EventKind::GapEstimate => "gap_estimate",
+            EventKind::Traversal => "traversal",
         }
     }
 
@@ -339,6 +343,7 @@ impl EventKind {
             8 => EventKind::Watchdog,
             9 => EventKind::Rejoined,
             10 => EventKind::GapEstimate,
+            11 => EventKind::Traversal,
             _ => return None,
         })
     }

@@ -76,6 +76,54 @@ fn adaptive_lockstep_run_on_a_smaller_gap_matches_in_process_simulation_bit_for_
     assert!(iceoryx_files(&ns).is_empty(), "iceoryx2 files left: {:?}", iceoryx_files(&ns));
 }
 
+/// At 1 Hz the adaptive strategy reads the load's need half a traversal ahead and lands
+/// every traversal: the process set still equals the simulator bit for bit, every
+/// traversal is reported as an event, and the metrics time them.
+#[test]
+fn adaptive_lockstep_run_at_1_hz_matches_in_process_simulation_and_reports_traversals() {
+    let ns = namespace("gap-1hz");
+    let dir = scratch("gap-1hz");
+    let scenario = ["--freq", "1", "--duration", "3"];
+    let out = run(
+        "launch.sh",
+        Command::new(root().join("scripts/launch.sh"))
+            .args(["--clock", "lockstep", "--namespace", &ns, "--out"])
+            .arg(&dir)
+            .args(scenario)
+            .env("LASHLESS_BIN_DIR", bin_dir()),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 0, "launch.sh failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    let sim_path = dir.join("sim.csv");
+    let sim = run(
+        "lashctl sim",
+        Command::new(bin("lashctl")).arg("sim").args(scenario).arg("--out").arg(&sim_path),
+        LONG,
+    );
+    assert_eq!(code(&sim.status), 0, "{}", String::from_utf8_lossy(&sim.stderr));
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    assert_eq!(trace, std::fs::read_to_string(&sim_path).unwrap());
+    let events = std::fs::read_to_string(dir.join("events.csv")).unwrap();
+    let traversals: Vec<&str> = events.lines().filter(|l| l.contains(",traversal,")).collect();
+    // 1 Hz for 3 s: two reversals a period, one traversal each (and the first from the
+    // middle of the gap at start).
+    assert!((6..=9).contains(&traversals.len()), "{} traversals:\n{events}", traversals.len());
+    // Landings at the creep speed (the first, from the middle of the gap on an unlearnt
+    // flank, may be harder).
+    let landing = |l: &&str| -> f64 {
+        l.rsplit("<= ").next().unwrap().trim_end_matches(" rad/s").parse().unwrap()
+    };
+    assert!(traversals.iter().skip(2).all(|l| landing(l) < 0.1), "{traversals:?}");
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
+    let (mean, max) = (
+        metrics["mean_traversal_s"].as_f64().unwrap(),
+        metrics["max_traversal_s"].as_f64().unwrap(),
+    );
+    assert!(0.0 < mean && mean <= max && max < 0.25, "traversals: mean {mean}, max {max}");
+    assert!(iceoryx_files(&ns).is_empty(), "iceoryx2 files left: {:?}", iceoryx_files(&ns));
+}
+
 /// The targets pinned on the two gaps the paper shows (Figs. 7–8): the adaptive
 /// strategy lands at the creep speed and learns the gap; `paper` on the fixed nominal
 /// hits the flank at about 1 rad/s on both.
