@@ -17,26 +17,11 @@ fn sim_json(args: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
-/// A gap 20 % smaller than the controllers assume, drifting wider over the run, on
-/// 17-bit encoders: every option of the gap reaches plant-proc and the supervisor through
-/// launch.sh's run.toml, and the lockstep process set is still bit for bit the
-/// simulator, estimate column included.
-#[test]
-fn adaptive_lockstep_run_on_a_smaller_gap_matches_in_process_simulation_bit_for_bit() {
-    let ns = namespace("gap-lockstep");
-    let dir = scratch("gap-lockstep");
-    let scenario = [
-        "--compensation",
-        "adaptive",
-        "--backlash",
-        "0.08",
-        "--backlash-drift-to",
-        "0.09",
-        "--encoder-counts",
-        "131072",
-        "--duration",
-        "6",
-    ];
+/// Runs `scenario` as a lockstep process set through launch.sh and in process, asserts
+/// the two traces are the same bit for bit, and returns the process set's output folder.
+fn lockstep_matches_sim(test: &str, scenario: &[&str]) -> std::path::PathBuf {
+    let ns = namespace(test);
+    let dir = scratch(test);
     let out = run(
         "launch.sh",
         Command::new(root().join("scripts/launch.sh"))
@@ -47,10 +32,6 @@ fn adaptive_lockstep_run_on_a_smaller_gap_matches_in_process_simulation_bit_for_
         LONG,
     );
     assert_eq!(code(&out.status), 0, "launch.sh failed:\n{}", String::from_utf8_lossy(&out.stderr));
-    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
-    assert_eq!(trace.lines().count(), 6001);
-    assert!(trace.lines().next().unwrap().ends_with(",a_estimate,a_sigma"));
-
     let sim_path = dir.join("sim.csv");
     let sim = run(
         "lashctl sim",
@@ -58,6 +39,7 @@ fn adaptive_lockstep_run_on_a_smaller_gap_matches_in_process_simulation_bit_for_
         LONG,
     );
     assert_eq!(code(&sim.status), 0, "{}", String::from_utf8_lossy(&sim.stderr));
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
     let sim_trace = std::fs::read_to_string(&sim_path).unwrap();
     if let Some((i, (a, b))) =
         trace.lines().zip(sim_trace.lines()).enumerate().find(|(_, (a, b))| a != b)
@@ -65,6 +47,34 @@ fn adaptive_lockstep_run_on_a_smaller_gap_matches_in_process_simulation_bit_for_
         panic!("traces differ at line {}:\n process set: {a}\n in process:  {b}", i + 1);
     }
     assert_eq!(trace, sim_trace);
+    assert!(iceoryx_files(&ns).is_empty(), "iceoryx2 files left: {:?}", iceoryx_files(&ns));
+    dir
+}
+
+/// A gap 20 % smaller than the controllers assume, drifting wider over the run, on
+/// 17-bit encoders: every option of the gap reaches plant-proc and the supervisor through
+/// launch.sh's run.toml, and the lockstep process set is still bit for bit the
+/// simulator, estimate column included.
+#[test]
+fn adaptive_lockstep_run_on_a_smaller_gap_matches_in_process_simulation_bit_for_bit() {
+    let dir = lockstep_matches_sim(
+        "gap-lockstep",
+        &[
+            "--compensation",
+            "adaptive",
+            "--backlash",
+            "0.08",
+            "--backlash-drift-to",
+            "0.09",
+            "--encoder-counts",
+            "131072",
+            "--duration",
+            "6",
+        ],
+    );
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    assert_eq!(trace.lines().count(), 6001);
+    assert!(trace.lines().next().unwrap().ends_with(",a_estimate,a_sigma"));
 
     // The run learnt the gap: the end of the drift is 0.09, the estimate must be near it.
     let metrics: serde_json::Value =
@@ -73,7 +83,6 @@ fn adaptive_lockstep_run_on_a_smaller_gap_matches_in_process_simulation_bit_for_
     assert!((estimate - 0.09).abs() < 0.02 * 0.09, "estimate {estimate} at the end of 0.08 → 0.09");
     let events = std::fs::read_to_string(dir.join("events.csv")).unwrap();
     assert!(events.contains("gap_estimate"), "no gap_estimate event:\n{events}");
-    assert!(iceoryx_files(&ns).is_empty(), "iceoryx2 files left: {:?}", iceoryx_files(&ns));
 }
 
 /// At 1 Hz the adaptive strategy reads the load's need half a traversal ahead and lands
@@ -81,28 +90,7 @@ fn adaptive_lockstep_run_on_a_smaller_gap_matches_in_process_simulation_bit_for_
 /// traversal is reported as an event, and the metrics time them.
 #[test]
 fn adaptive_lockstep_run_at_1_hz_matches_in_process_simulation_and_reports_traversals() {
-    let ns = namespace("gap-1hz");
-    let dir = scratch("gap-1hz");
-    let scenario = ["--freq", "1", "--duration", "3"];
-    let out = run(
-        "launch.sh",
-        Command::new(root().join("scripts/launch.sh"))
-            .args(["--clock", "lockstep", "--namespace", &ns, "--out"])
-            .arg(&dir)
-            .args(scenario)
-            .env("LASHLESS_BIN_DIR", bin_dir()),
-        LONG,
-    );
-    assert_eq!(code(&out.status), 0, "launch.sh failed:\n{}", String::from_utf8_lossy(&out.stderr));
-    let sim_path = dir.join("sim.csv");
-    let sim = run(
-        "lashctl sim",
-        Command::new(bin("lashctl")).arg("sim").args(scenario).arg("--out").arg(&sim_path),
-        LONG,
-    );
-    assert_eq!(code(&sim.status), 0, "{}", String::from_utf8_lossy(&sim.stderr));
-    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
-    assert_eq!(trace, std::fs::read_to_string(&sim_path).unwrap());
+    let dir = lockstep_matches_sim("gap-1hz", &["--freq", "1", "--duration", "3"]);
     let events = std::fs::read_to_string(dir.join("events.csv")).unwrap();
     let traversals: Vec<&str> = events.lines().filter(|l| l.contains(",traversal,")).collect();
     // 1 Hz for 3 s: two reversals a period, one traversal each (and the first from the
@@ -121,7 +109,6 @@ fn adaptive_lockstep_run_at_1_hz_matches_in_process_simulation_and_reports_trave
         metrics["max_traversal_s"].as_f64().unwrap(),
     );
     assert!(0.0 < mean && mean <= max && max < 0.25, "traversals: mean {mean}, max {max}");
-    assert!(iceoryx_files(&ns).is_empty(), "iceoryx2 files left: {:?}", iceoryx_files(&ns));
 }
 
 /// The targets pinned on the two gaps the paper shows (Figs. 7–8): the adaptive
