@@ -66,7 +66,7 @@ pub enum Command {
         #[arg(long, value_name = "FILE.png")]
         plot: Option<PathBuf>,
     },
-    /// Reproduce the paper's Figs. 4–11 as PNGs, with DIR/metrics.json and a comparison table DIR/metrics.md, and the gap-robustness sweep DIR/robustness.png and DIR/robustness.md.
+    /// Reproduce the paper's Figs. 4–11 as PNGs, with DIR/metrics.json and a comparison table DIR/metrics.md, the adaptive strategy on the gaps of Figs. 7–8, the gap-robustness sweep DIR/robustness.png/.md and the frequency sweep DIR/frequency.png/.md.
     Figures {
         /// Output directory.
         #[arg(long, value_name = "DIR")]

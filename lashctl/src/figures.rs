@@ -189,6 +189,57 @@ fn robustness(base: &Config, dir: &Path) -> Result<(), RunError> {
     write(&dir.join("robustness.md"), &sweep::markdown(&sweep, &title, &note))
 }
 
+/// The frequency sweep: (frequency Hz, amplitude rad, duration s). Above 1 Hz the
+/// amplitude falls so that a 100 N·m drive can follow the sine at all (1 rad at 5 Hz needs
+/// (Jm+Jl)·ω²·A ≈ 300 N·m); runs of 5 s leave a 4 s steady window from 1 Hz on.
+pub const FREQUENCY_POINTS: [(f64, f64, f64); 6] = [
+    (0.16, 1.0, 12.5),
+    (0.5, 1.0, 5.0),
+    (1.0, 1.0, 5.0),
+    (2.0, 0.5, 5.0),
+    (5.0, 0.1, 5.0),
+    (10.0, 0.03, 5.0),
+];
+
+/// Runs the frequency sweep on `base` for every compensation and writes
+/// `DIR/frequency.png` (rms error and mean impact speed against frequency) and
+/// `DIR/frequency.md`.
+fn frequency(base: &Config, dir: &Path) -> Result<(), RunError> {
+    let grid = Grid {
+        axes: vec![Axis {
+            param: Param::Freq,
+            values: FREQUENCY_POINTS.iter().map(|&(f, _, _)| Value::Real(f)).collect(),
+        }],
+        compensations: ROBUSTNESS_COMPENSATIONS.to_vec(),
+    };
+    // The grid has one axis; each frequency brings its own amplitude and duration.
+    let mut configs = grid.configs(base)?;
+    for (cfg, key) in configs.iter_mut().zip(grid.cells()) {
+        let (_, amplitude, duration) = FREQUENCY_POINTS[key.indices[0]];
+        cfg.reference.amplitude_rad = amplitude;
+        cfg.timing.duration_s = duration;
+        cfg.validate()?;
+    }
+    let sweep = sweep::run(&grid, &configs, None)?;
+    let title = "Tracking and landing against the reference frequency".to_string();
+    let mut plot =
+        sweep::line_plot(&sweep, title.clone(), &[sweep::RMS_ERROR, sweep::MEAN_IMPACT_VELOCITY]);
+    plot.x_desc =
+        "reference frequency (Hz); amplitude 1 rad to 1 Hz, 0.5 at 2, 0.1 at 5, 0.03 at 10".into();
+    plot.x_log = true;
+    plot_lines(&plot, &dir.join("frequency.png")).map_err(|e| RunError::Runtime(e.to_string()))?;
+    let points: Vec<String> =
+        FREQUENCY_POINTS.iter().map(|(f, a, d)| format!("{f} Hz: {a} rad, {d} s")).collect();
+    let note = format!(
+        "`lashctl figures`: the figures' base scenario at each reference frequency with its \
+         amplitude and run length ({}); metrics over the steady window (DESIGN §5). At 10 Hz \
+         the gap takes most of each half period and the load barely moves under any \
+         compensation (rms ≈ the amplitude/√2). Rows: frequency; columns: compensation.",
+        points.join("; ")
+    );
+    write(&dir.join("frequency.md"), &sweep::markdown(&sweep, &title, &note))
+}
+
 fn config(base: &Config, o: &Overrides) -> Result<Config, RunError> {
     let mut cfg = base.clone();
     o.apply(&mut cfg);
@@ -302,8 +353,9 @@ pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
         .map_err(|e| RunError::Runtime(e.to_string()))?;
     progress("bode.png  contact loop");
     robustness(base, dir)?;
+    frequency(base, dir)?;
     eprintln!(
-        "[{total:>2}/{total}] robustness.png, robustness.md  true half gap G × {} compensations",
+        "[{total:>2}/{total}] robustness.png/.md, frequency.png/.md  true half gap G and reference frequency × {} compensations",
         ROBUSTNESS_COMPENSATIONS.len()
     );
     let json = serde_json::json!({ "figures": figures, "comparison": table, "design": { "crossover_rad_s": margins.crossover_rad_s, "phase_margin_deg": margins.phase_margin_deg, "gain_margin_db": margins.gain_margin_db, "resonance_loop_gain_db": margins.resonance_loop_gain_db } });
@@ -396,6 +448,16 @@ mod tests {
             assert!(md.contains(heading), "{heading} missing:\n{md}");
         }
         assert!(md.contains("| backlash (rad) | `none` | `pi-p` | `paper` | `adaptive` |"), "{md}");
+        let frequency = png::Decoder::new(std::io::BufReader::new(
+            std::fs::File::open(dir.join("frequency.png")).unwrap(),
+        ))
+        .read_info()
+        .unwrap();
+        assert_eq!(frequency.info().width, crate::plot::line_plot_size(2).0);
+        let md = std::fs::read_to_string(dir.join("frequency.md")).unwrap();
+        for (f, _, _) in FREQUENCY_POINTS {
+            assert!(md.contains(&format!("\n| {f} | ")), "{f} Hz missing:\n{md}");
+        }
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

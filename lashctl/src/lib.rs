@@ -37,7 +37,7 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             };
             figures::write_all(&base, &out)?;
             eprintln!(
-                "figures, metrics.json, metrics.md and robustness.png/.md written to {}",
+                "figures, metrics.json, metrics.md, robustness.png/.md and frequency.png/.md written to {}",
                 out.display()
             );
             Ok(())

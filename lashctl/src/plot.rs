@@ -862,6 +862,8 @@ pub struct LinePlot {
     /// A vertical dashed line at this x on every panel, named in the legend (e.g. the
     /// half gap the controllers assume).
     pub x_marker: Option<(f64, String)>,
+    /// Logarithmic horizontal axis (frequencies from 0.16 to 10 Hz); x ≤ 0 is left out.
+    pub x_log: bool,
     /// The panels, top to bottom.
     pub panels: Vec<LinePanel>,
 }
@@ -903,14 +905,37 @@ pub fn line_plot_size(panels: usize) -> (u32, u32) {
 /// Points with a non-finite x are left out; a plot without any other point is a
 /// [`PlotError::EmptyLines`].
 pub fn plot_lines(plot: &LinePlot, path: &Path) -> Result<(), PlotError> {
+    // A log axis is drawn as a linear axis over log10(x), labelled with x itself.
+    if plot.x_log {
+        let to_x = |v: f64| if v > 0.0 { v.log10() } else { f64::NAN };
+        let mut linear = plot.clone();
+        linear.x_log = false;
+        linear.x_marker = plot.x_marker.clone().map(|(at, label)| (to_x(at), label));
+        for s in linear.panels.iter_mut().flat_map(|p| &mut p.series) {
+            s.points = s.points.iter().map(|&(x, y)| (to_x(x), y)).collect();
+        }
+        let xs = linear.panels.iter().flat_map(|p| &p.series).flat_map(|s| &s.points);
+        let Some(x_extent) = extent(xs.map(|p| p.0)) else {
+            return Err(PlotError::EmptyLines { path: path.to_path_buf() });
+        };
+        return render(line_plot_size(plot.panels.len()), path, |root| {
+            draw_lines(root, &linear, x_extent, true)
+        });
+    }
     let xs = plot.panels.iter().flat_map(|p| &p.series).flat_map(|s| &s.points).map(|p| p.0);
     let Some(x_extent) = extent(xs) else {
         return Err(PlotError::EmptyLines { path: path.to_path_buf() });
     };
-    render(line_plot_size(plot.panels.len()), path, |root| draw_lines(root, plot, x_extent))
+    render(line_plot_size(plot.panels.len()), path, |root| draw_lines(root, plot, x_extent, false))
 }
 
-fn draw_lines(root: &Area<'_>, plot: &LinePlot, x_extent: (f64, f64)) -> DrawResult {
+/// `log_labels`: the x values are log10 of what the tick labels show.
+fn draw_lines(
+    root: &Area<'_>,
+    plot: &LinePlot,
+    x_extent: (f64, f64),
+    log_labels: bool,
+) -> DrawResult {
     let body = titled(root, &plot.title)?;
     let x = axis_range(Some(x_extent), 0.04);
     let mut xs: Vec<f64> = plot
@@ -930,7 +955,7 @@ fn draw_lines(root: &Area<'_>, plot: &LinePlot, x_extent: (f64, f64)) -> DrawRes
     let areas = body.split_evenly((n, 1));
     for (i, (area, panel)) in areas.iter().zip(&plot.panels).enumerate() {
         let x_desc = (i + 1 == n).then_some(plot.x_desc.as_str());
-        draw_line_panel(area, panel, &x, &x_ticks, x_desc, plot.x_marker.as_ref())?;
+        draw_line_panel(area, panel, &x, &x_ticks, x_desc, plot.x_marker.as_ref(), log_labels)?;
     }
     Ok(())
 }
@@ -943,6 +968,7 @@ fn draw_line_panel(
     x_ticks: &(Vec<f64>, Vec<f64>),
     x_desc: Option<&str>,
     marker: Option<&(f64, String)>,
+    log_labels: bool,
 ) -> DrawResult {
     let (area, legend) = with_legend(panel, LINES_LEGEND_W);
     // A log axis is drawn as a linear axis over log10(y) with ticks at the decades.
@@ -969,7 +995,7 @@ fn draw_line_panel(
     let span = y.end - y.start;
     let linear_fmt = tick_formatter(span);
     let y_fmt = |v: &f64| if spec.log_y { fmt_frequency(10f64.powf(*v)) } else { linear_fmt(v) };
-    let x_fmt = |v: &f64| fmt_value(*v);
+    let x_fmt = |v: &f64| if log_labels { fmt_value(10f64.powf(*v)) } else { fmt_value(*v) };
     let x_axis =
         TickedAxis { inner: x.clone().into(), bold: x_ticks.0.clone(), light: x_ticks.1.clone() };
     let y_axis = TickedAxis { inner: y.clone().into(), bold, light };
@@ -1564,6 +1590,7 @@ mod tests {
             title: "lines".into(),
             x_desc: "x (rad)".into(),
             x_marker: Some((0.1, "marker".into())),
+            x_log: false,
             panels: vec![
                 LinePanel { y_desc: "log".into(), log_y, series: series.clone() },
                 LinePanel { y_desc: "linear".into(), log_y: false, series },

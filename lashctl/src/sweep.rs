@@ -637,7 +637,13 @@ pub fn markdown(sweep: &Sweep, title: &str, note: &str) -> String {
 pub fn line_plot(sweep: &Sweep, title: String, metrics: &[Metric]) -> LinePlot {
     let grid = &sweep.grid;
     let Some(x_axis) = grid.axes.first() else {
-        return LinePlot { title, x_desc: String::new(), x_marker: None, panels: Vec::new() };
+        return LinePlot {
+            title,
+            x_desc: String::new(),
+            x_marker: None,
+            x_log: false,
+            panels: Vec::new(),
+        };
     };
     // The combinations of the other axes' values, in grid order.
     let mut others: Vec<&[usize]> = Vec::new();
@@ -689,7 +695,7 @@ pub fn line_plot(sweep: &Sweep, title: String, metrics: &[Metric]) -> LinePlot {
             LinePanel { y_desc: metric.label.to_string(), log_y: metric.log, series }
         })
         .collect();
-    LinePlot { title, x_desc: x_axis.param.label(), x_marker: None, panels }
+    LinePlot { title, x_desc: x_axis.param.label(), x_marker: None, x_log: false, panels }
 }
 
 /// Writes `dir/sweep.json`, `dir/sweep.md` and `dir/<metric>.png` for every metric of
