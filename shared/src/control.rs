@@ -232,16 +232,30 @@ impl Controller {
                 // contact controller follows the torque actually applied, so that when the
                 // supervisor hands back to it (eq. 25) it continues from U− instead of
                 // slamming the motor into the flank with the error it saw in the gap. Under
-                // `adaptive` only the creep onto the flank counts: its braking at the
-                // budget is no torque to continue from when a smaller gap ends it early.
-                let landing = cycle.active_law[Slot::Backlash as usize] != LawKind::Adaptive.code()
-                    || cycle.flags & FLAG_CREEP != 0;
-                if *bumpless
-                    && landing
-                    && cycle.mode == ModeCode::Decelerate as u8
-                    && (cycle.applied_prev - (c.last_output() + self.last_ff)).abs() > 1e-12
-                {
-                    c.start_at(cycle.applied_prev - ff, cycle.error);
+                // `adaptive` only the creep onto the flank counts (its braking at the budget
+                // is no torque to continue from when a smaller gap ends it early), and the
+                // controller starts fresh — an empty integrator, the proportional demand —
+                // whenever that presses the flank at least as hard as the creep: continuing
+                // from the creep torque left the integrator at −ff, which unwound with the
+                // 0.33 s PI corner (at 2 Hz, rms 0.115 against 0.039 rad fresh). A fresh
+                // start that would pull the motor off the flank continues from the creep.
+                let adaptive =
+                    cycle.active_law[Slot::Backlash as usize] == LawKind::Adaptive.code();
+                if *bumpless && cycle.mode == ModeCode::Decelerate as u8 {
+                    if adaptive {
+                        if cycle.flags & FLAG_CREEP != 0 {
+                            let d = f64::from(cycle.direction.signum());
+                            let fresh = c.fresh_output(cycle.error) + ff;
+                            if d * fresh >= d * cycle.applied_prev {
+                                c.start_fresh(cycle.error);
+                            } else {
+                                c.start_at(cycle.applied_prev - ff, cycle.error);
+                            }
+                        }
+                    } else if (cycle.applied_prev - (c.last_output() + self.last_ff)).abs() > 1e-12
+                    {
+                        c.start_at(cycle.applied_prev - ff, cycle.error);
+                    }
                 }
                 // Anti-windup: in contact, a previous output that did not reach the motor
                 // as computed was clipped at the torque limit; integrating on would wind up.

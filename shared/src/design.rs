@@ -1165,6 +1165,20 @@ impl LinearController {
         self.last = torque_nm;
     }
 
+    /// The output of a fresh start at `error_rad` (see [`Self::start_fresh`]), N·m.
+    pub fn fresh_output(&self, error_rad: f64) -> f64 {
+        self.sections.k * error_rad * (1.0 + self.sections.g_int)
+    }
+
+    /// Fresh start at the current error: the steady state with an empty integrator, so
+    /// the output is the proportional demand k·(1 + g)·e and the integral action builds
+    /// from there.
+    pub fn start_fresh(&mut self, error_rad: f64) {
+        if error_rad.is_finite() {
+            self.start_at(self.fresh_output(error_rad), error_rad);
+        }
+    }
+
     /// The last output, N·m.
     pub fn last_output(&self) -> f64 {
         self.last
