@@ -416,6 +416,33 @@ mod tests {
         assert_eq!(comp.update(&cycle(ModeCode::Contact, 0, 0.12)), LawOutput::default());
     }
 
+    /// Regression pin for the adaptive hand-over: continuing from the creep torque left
+    /// the PI integrator at −ff and cost 2 Hz tracking 3×; a fresh start that would pull the
+    /// motor off the flank it lands on must not be taken either.
+    #[test]
+    fn an_adaptive_landing_hands_over_fresh_unless_that_pulls_off_the_flank() {
+        let cfg = Config::default();
+        let creep = |error: f64| CycleSample {
+            mode: ModeCode::Decelerate as u8,
+            direction: 1,
+            flags: crate::wire::FLAG_CREEP,
+            active_law: [LawKind::Linear.code(), LawKind::Adaptive.code()],
+            applied_prev: 0.1,
+            error,
+            ..CycleSample::default()
+        };
+        // Load behind the reference: the fresh demand presses the positive flank harder
+        // than the 0.1 N·m creep, and the output is that demand, not the creep torque.
+        let mut pressing = Controller::new(&cfg, Slot::Contact, LawKind::Linear, "a").unwrap();
+        let u = pressing.update(&creep(0.01)).u;
+        assert!(u > 0.5, "fresh proportional demand expected, got {u}");
+        // Load ahead of the reference: fresh would pull the motor back off the flank;
+        // the hand-over continues from the creep torque instead.
+        let mut pulling = Controller::new(&cfg, Slot::Contact, LawKind::Linear, "b").unwrap();
+        let u = pulling.update(&creep(-0.01)).u;
+        assert!((u - 0.1).abs() < 1e-6, "the creep torque expected, got {u}");
+    }
+
     #[test]
     fn laws_refuse_the_wrong_slot() {
         let cfg = Config::default();
