@@ -159,10 +159,6 @@ const TABLE: [TableScenario; 6] = [
 /// and 8) and beyond, on both sides of the nominal 0.1 the controllers keep assuming.
 pub const ROBUSTNESS_GAPS_RAD: [f64; 6] = [0.05, 0.08, 0.1, 0.12, 0.15, 0.2];
 
-/// The compensations of the robustness sweep.
-pub const ROBUSTNESS_COMPENSATIONS: [Compensation; 4] =
-    [Compensation::None, Compensation::PiP, Compensation::Paper, Compensation::Adaptive];
-
 /// Runs the robustness sweep (true half gap G × compensation on `base`) and writes
 /// `DIR/robustness.png` (mean impact speed and rms error against G) and `DIR/robustness.md`.
 fn robustness(base: &Config, dir: &Path) -> Result<(), RunError> {
@@ -171,7 +167,7 @@ fn robustness(base: &Config, dir: &Path) -> Result<(), RunError> {
             param: Param::Backlash,
             values: ROBUSTNESS_GAPS_RAD.iter().map(|&g| Value::Real(g)).collect(),
         }],
-        compensations: ROBUSTNESS_COMPENSATIONS.to_vec(),
+        compensations: Compensation::ALL.to_vec(),
     };
     let sweep = sweep::run(&grid, &grid.configs(base)?, None)?;
     let a = base.model.backlash_rad;
@@ -210,7 +206,7 @@ fn frequency(base: &Config, dir: &Path) -> Result<(), RunError> {
             param: Param::Freq,
             values: FREQUENCY_POINTS.iter().map(|&(f, _, _)| Value::Real(f)).collect(),
         }],
-        compensations: ROBUSTNESS_COMPENSATIONS.to_vec(),
+        compensations: Compensation::ALL.to_vec(),
     };
     // The grid has one axis; each frequency brings its own amplitude and duration.
     let mut configs = grid.configs(base)?;
@@ -272,10 +268,6 @@ struct TableRecord<'a> {
     metrics: Metrics,
 }
 
-fn compensation_name(c: Compensation) -> &'static str {
-    c.name()
-}
-
 /// Writes `DIR/figNN.png` for Figs. 4–11, `DIR/bode.png`, `DIR/metrics.json` and `DIR/metrics.md`,
 /// starting from `base` (the nominal scenario unless `--config` says otherwise).
 /// Progress goes to stderr.
@@ -316,7 +308,7 @@ pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
             id: f.id,
             caption: f.caption,
             file,
-            compensation: compensation_name(f.compensation),
+            compensation: f.compensation.name(),
             true_backlash_rad: cfg.plant.backlash_rad,
             frequency_hz: cfg.reference.frequency_hz,
             duration_s: cfg.timing.duration_s,
@@ -334,8 +326,8 @@ pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
                 ..Overrides::default()
             };
             let (_, metrics) = run(&config(base, &o)?)?;
-            progress(&format!("table: {name}, {}", compensation_name(c)));
-            table.push(TableRecord { scenario: name, compensation: compensation_name(c), metrics });
+            progress(&format!("table: {name}, {}", c.name()));
+            table.push(TableRecord { scenario: name, compensation: c.name(), metrics });
         }
     }
     let plant = base.model_params();
@@ -356,7 +348,7 @@ pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
     frequency(base, dir)?;
     eprintln!(
         "[{total:>2}/{total}] robustness.png/.md, frequency.png/.md  true half gap G and reference frequency × {} compensations",
-        ROBUSTNESS_COMPENSATIONS.len()
+        Compensation::ALL.len()
     );
     let json = serde_json::json!({ "figures": figures, "comparison": table, "design": { "crossover_rad_s": margins.crossover_rad_s, "phase_margin_deg": margins.phase_margin_deg, "gain_margin_db": margins.gain_margin_db, "resonance_loop_gain_db": margins.resonance_loop_gain_db } });
     let text = serde_json::to_string_pretty(&json).map_err(|e| RunError::Runtime(e.to_string()))?;

@@ -68,8 +68,6 @@ pub struct GapEstimate {
     pub a: f64,
     /// σ of â, rad.
     pub a_sigma: f64,
-    /// δ̂0, θd halfway between the flanks, rad.
-    pub offset: f64,
     /// θd at the negative and positive flank, rad.
     pub flanks: [f64; 2],
     /// σ of each flank position, rad (negative, positive).
@@ -79,18 +77,17 @@ pub struct GapEstimate {
 impl GapEstimate {
     /// The estimate of a fixed, exactly known gap (the `paper` strategy's view).
     pub fn fixed(a: f64) -> Self {
-        Self { a, a_sigma: 0.0, offset: 0.0, flanks: [-a, a], flank_sigma: [0.0; 2] }
+        Self { a, a_sigma: 0.0, flanks: [-a, a], flank_sigma: [0.0; 2] }
     }
 
     /// The estimate a cycle sample carries.
     pub fn from_cycle(c: &crate::wire::CycleSample) -> Self {
-        Self {
-            a: c.a_estimate,
-            a_sigma: c.a_sigma,
-            offset: 0.5 * (c.flank[0] + c.flank[1]),
-            flanks: c.flank,
-            flank_sigma: c.flank_sigma,
-        }
+        Self { a: c.a_estimate, a_sigma: c.a_sigma, flanks: c.flank, flank_sigma: c.flank_sigma }
+    }
+
+    /// δ̂0: θd halfway between the flanks (the encoders' offset), rad.
+    pub fn offset(&self) -> f64 {
+        0.5 * (self.flanks[0] + self.flanks[1])
     }
 
     /// θd at the flank of direction `d` (+1 positive, −1 negative).
@@ -220,15 +217,9 @@ impl GapEstimator {
         GapEstimate {
             a,
             a_sigma: self.p[(1, 1)].max(0.0).sqrt(),
-            offset: d0,
             flanks: [d0 - a, d0 + a],
             flank_sigma: [self.flank_variance(-1.0).sqrt(), self.flank_variance(1.0).sqrt()],
         }
-    }
-
-    /// ȧ: the estimated wear rate of the half gap, rad/s.
-    pub fn wear_rate(&self) -> f64 {
-        self.x[2]
     }
 
     /// T̂s at the previous tick, N·m (see the module doc): the motor-side shaft torque.
@@ -402,7 +393,7 @@ mod tests {
         press(&mut est, -1.0, 0.12, 0.5, 500);
         let e = est.estimate();
         assert!((e.a - 0.12).abs() < 1e-4, "â = {}", e.a);
-        assert!(e.offset.abs() < 1e-4, "δ̂0 = {}", e.offset);
+        assert!(e.offset().abs() < 1e-4, "δ̂0 = {}", e.offset());
         assert!(e.a_sigma < 1e-3, "σ = {}", e.a_sigma);
     }
 
@@ -499,7 +490,7 @@ mod tests {
             est.update(f64::NAN, 0.0, 0.0, f64::INFINITY, Phase::Contact);
         }
         let e = est.estimate();
-        assert!(e.a.is_finite() && e.offset.is_finite() && e.a_sigma.is_finite());
+        assert!(e.a.is_finite() && e.offset().is_finite() && e.a_sigma.is_finite());
     }
 
     #[test]

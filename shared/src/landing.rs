@@ -133,40 +133,37 @@ impl LandingPlan {
 
     /// v*: the speed toward the flank the profile asks for at this approach, rad/s.
     pub fn target_speed(&self, ap: &Approach) -> f64 {
+        self.profile(ap).0
+    }
+
+    /// v* and its rate of change along the profile, dv*/dt = dv*/dg·(−v): −A·v/v* on the
+    /// braking branch, −λ·v on the linear one, 0 while creeping or searching.
+    fn profile(&self, ap: &Approach) -> (f64, f64) {
         let s = &self.settings;
         let v_c = self.landing_speed(ap.sigma);
         let excess = ap.remaining - self.creep_margin(ap.sigma);
         if excess > 0.0 {
             let braking = (v_c * v_c + 2.0 * self.accel * excess).sqrt();
-            braking.min(v_c + s.approach_rate_per_s * excess)
+            let linear = v_c + s.approach_rate_per_s * excess;
+            let rate = match (ap.speed > 0.0, braking <= linear) {
+                (false, _) => 0.0,
+                (true, true) => -self.accel * ap.speed / braking,
+                (true, false) => -s.approach_rate_per_s * ap.speed,
+            };
+            (braking.min(linear), rate)
         } else if ap.remaining >= -self.band(ap.sigma) {
-            v_c
+            (v_c, 0.0)
         } else {
-            s.search_speed_rad_s.max(v_c)
+            (s.search_speed_rad_s.max(v_c), 0.0)
         }
     }
 
     /// The relative acceleration toward the flank the law asks for, rad/s²: the servo on
     /// v* with the profile's own deceleration fed forward, bounded by the budget.
     pub fn acceleration(&self, ap: &Approach) -> f64 {
-        let s = &self.settings;
-        let target = self.target_speed(ap);
-        let v_c = self.landing_speed(ap.sigma);
-        let excess = ap.remaining - self.creep_margin(ap.sigma);
-        // Along the profile v*(g(t)) changes at dv*/dg·(−v): −A on the braking branch,
-        // −λ·v on the linear one.
-        let feedforward = if excess > 0.0 && ap.speed > 0.0 {
-            let braking = (v_c * v_c + 2.0 * self.accel * excess).sqrt();
-            let linear = v_c + s.approach_rate_per_s * excess;
-            if braking <= linear {
-                -self.accel * ap.speed / braking
-            } else {
-                -s.approach_rate_per_s * ap.speed
-            }
-        } else {
-            0.0
-        };
-        (feedforward + s.speed_gain_per_s * (target - ap.speed)).clamp(-self.accel, self.accel)
+        let (target, feedforward) = self.profile(ap);
+        (feedforward + self.settings.speed_gain_per_s * (target - ap.speed))
+            .clamp(-self.accel, self.accel)
     }
 
     /// Whether the law brakes: the deceleration phase of the traversal.

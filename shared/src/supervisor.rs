@@ -57,6 +57,8 @@ pub struct Episode {
     pub entry_theta_m_prev: f64,
     /// Ticks of this episode spent creeping (adaptive landing), for the stall test.
     pub creep_ticks: u32,
+    /// The adaptive landing is creeping onto the flank at this tick (`FLAG_CREEP`).
+    pub creeping: bool,
 }
 
 /// The estimated mode.
@@ -224,6 +226,7 @@ impl ModeMachine {
             entry_theta_m: obs.theta_m,
             entry_theta_m_prev: obs.theta_m_prev,
             creep_ticks: 0,
+            creeping: false,
         };
         self.mode = match self.mode {
             // (19), (22), (23): otherwise stay in contact.
@@ -277,7 +280,8 @@ impl ModeMachine {
         if ep.phase == ModeCode::Accelerate && plan.brakes(&ap) {
             ep.phase = ModeCode::Decelerate;
         }
-        if ep.phase == ModeCode::Decelerate && plan.creeping(&ap) {
+        ep.creeping = ep.phase == ModeCode::Decelerate && plan.creeping(&ap);
+        if ep.creeping {
             ep.creep_ticks = ep.creep_ticks.saturating_add(1);
         }
         let pressed = d * obs.shaft_torque > obs.contact_torque;
@@ -368,8 +372,6 @@ pub struct SupervisorCore {
     previous_need: Option<f64>,
     /// The traversal under way: the tick it left contact and its direction.
     traversal: Option<(u64, i8)>,
-    /// Ts, s.
-    period_s: f64,
     /// Half the expected traversal time, s: how far ahead the adaptive strategy reads
     /// the load's need.
     traversal_lead_s: f64,
@@ -413,7 +415,6 @@ impl SupervisorCore {
             last_tick: None,
             previous_need: None,
             traversal: None,
-            period_s: dt,
             traversal_lead_s: 0.0,
         }
     }
@@ -456,6 +457,7 @@ impl SupervisorCore {
         };
         let contiguous = elapsed == 1;
         self.last_tick = Some(sensor.tick);
+        let adaptive = self.adaptive();
         let omega_m_hat = self.speed_m.update_over(theta_m, elapsed);
         let omega_l_hat = self.speed_l.update_over(theta_l, elapsed);
         let delta_theta_r = self.previous_theta_r.map_or(0.0, |p| theta_r - p);
@@ -484,7 +486,7 @@ impl SupervisorCore {
                     _ => 0.0,
                 };
                 self.previous_need = Some(need);
-                let lead = if self.adaptive() { self.traversal_lead_s } else { 0.0 };
+                let lead = if adaptive { self.traversal_lead_s } else { 0.0 };
                 need + lead * rate + jl * (wb * wb * error + 2.0 * wb * (d - omega_l_hat))
             }
         };
@@ -513,8 +515,8 @@ impl SupervisorCore {
         self.theta_d_history[slot] = theta_d;
         self.speed_history[slot] = omega_d_hat.abs();
         self.history_len = self.history_len.saturating_add(1);
-        let estimate = self.estimator.estimate();
-        let mode = if self.adaptive() {
+        let mut estimate = self.estimator.estimate();
+        let mode = if adaptive {
             let shaft_torque = self.estimator.shaft_torque();
             // T̂s must stand clear of its own noise to signal contact, and cannot before
             // that noise has been seen in flight (the stall test still can).
@@ -533,25 +535,20 @@ impl SupervisorCore {
                 theta_d_moved,
             };
             let mode = self.machine.observe_with(&obs, Some(&self.landing));
-            if let Some((d, _)) = self.machine.take_contact_met()
-                && let Some(news) = self.estimator.contact_met(d)
-            {
-                self.gap_news = Some(news);
+            if let Some((d, _)) = self.machine.take_contact_met() {
+                if let Some(news) = self.estimator.contact_met(d) {
+                    self.gap_news = Some(news);
+                }
+                // The landing's contact point has moved the estimate.
+                estimate = self.estimator.estimate();
             }
             mode
         } else {
             self.machine.observe(indicator, theta_d, theta_m, theta_m_prev)
         };
-        let adaptive = self.adaptive();
-        let estimate = if adaptive { self.estimator.estimate() } else { estimate };
         let sigma = estimate.flank_sigma[0].max(estimate.flank_sigma[1]);
         self.traversal_lead_s = 0.5 * self.landing.expected_time(2.0 * estimate.a, sigma);
-        let creeping = match mode {
-            Mode::Backlash(ep) if adaptive && ep.phase == ModeCode::Decelerate => {
-                self.landing.creeping(&Approach::new(ep.direction, theta_d, omega_d_hat, &estimate))
-            }
-            _ => false,
-        };
+        let creeping = adaptive && matches!(mode, Mode::Backlash(ep) if ep.creeping);
         let (entry_theta_m, entry_theta_m_prev, entry_gap) = match mode {
             Mode::Backlash(ep) => (ep.entry_theta_m, ep.entry_theta_m_prev, ep.gap_at_entry),
             Mode::Contact => (0.0, 0.0, 0.0),
@@ -672,7 +669,8 @@ impl SupervisorCore {
                 }
                 (_, ModeCode::Contact) => {
                     if let Some((start, direction)) = self.traversal.take() {
-                        let duration = cycle.tick.saturating_sub(start) as f64 * self.period_s;
+                        let duration =
+                            cycle.tick.saturating_sub(start) as f64 * self.landing.period_s();
                         let landing = self.speed_history.iter().fold(0.0, |m: f64, &v| m.max(v));
                         let detail = format!(
                             "{direction:+} in {duration:.4} s; landing at <= {landing:.4} rad/s"
