@@ -102,11 +102,18 @@ fn ctrl_c_on_launch_stops_everything_and_leaves_no_process_and_no_file() {
     let running = eventually(Duration::from_secs(90), || {
         std::fs::read_to_string(&trace).is_ok_and(|t| t.lines().count() > 500)
     });
-    assert!(running, "the loop did not start");
     // launch.sh forks short-lived subshells (its watch loop), which share its command
     // line for a moment; the steady count is what is asserted.
-    let seven = eventually(Duration::from_secs(5), || processes_mentioning(&ns).len() == 7);
-    assert!(seven, "launch.sh, recorder and five loop processes: {:?}", processes_mentioning(&ns));
+    let seven =
+        running && eventually(Duration::from_secs(5), || processes_mentioning(&ns).len() == 7);
+    if !seven {
+        // Dropping the Proc kills launch.sh alone; its endless loop must not outlive us.
+        let left = processes_mentioning(&ns);
+        p.signal_group(libc::SIGKILL);
+        remove_iceoryx_files(&ns);
+        assert!(running, "the loop did not start");
+        panic!("launch.sh, recorder and five loop processes expected: {left:?}");
+    }
     p.signal_group(libc::SIGINT);
     let out = p.wait(Duration::from_secs(20));
     assert_eq!(code(&out.status), 130, "stderr:\n{}", String::from_utf8_lossy(&out.stderr));
