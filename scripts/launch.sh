@@ -3,7 +3,7 @@
 #
 #   scripts/launch.sh [--clock realtime|lockstep] [--scenario NAME] [--duration S]
 #                     [--namespace NS] [--out DIR]
-#                     [--compensation adaptive|paper|pi-p|none] [--backlash RAD]
+#                     [--compensation adaptive|paper|inverse|pi-p|none] [--backlash RAD]
 #                     [--backlash-drift-to RAD] [--encoder-counts N]
 #                     [--freq HZ] [--amplitude RAD] [--rate HZ]
 #                     [--standbys] [--cpus LIST] [--fifo PRIO|auto|off]

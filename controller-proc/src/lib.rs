@@ -129,8 +129,8 @@ pub struct Args {
     /// Slot served: `contact` or `backlash`.
     #[arg(long, value_name = "SLOT", value_parser = ["contact", "backlash"])]
     pub slot: String,
-    /// Law: contact slot `linear` or `pi-p`; backlash slot `paper`, `adaptive`, `pi-p` or `none` (default: the config's `[laws]`).
-    #[arg(long, value_name = "LAW", value_parser = ["linear", "paper", "adaptive", "pi-p", "none"])]
+    /// Law: contact slot `linear`, `pi-p` or `inverse`; backlash slot `paper`, `adaptive`, `pi-p` or `none` (default: the config's `[laws]`).
+    #[arg(long, value_name = "LAW", value_parser = ["linear", "paper", "adaptive", "pi-p", "none", "inverse"])]
     pub law: Option<String>,
     /// Instance name, unique per slot (default `<slot>-a`).
     #[arg(long, value_name = "NAME")]

@@ -23,7 +23,7 @@ pub struct ScenarioArgs {
     /// Run configuration (TOML; unknown keys are rejected). Replaces the scenario's defaults; flags still override it.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Compensation: `none` (contact controller in every mode), `pi-p` (PI in contact, P in the gap), `paper` (the paper's strategy on the fixed nominal gap) or `adaptive` (the project's own: online gap estimate, soft landing).
+    /// Compensation: `none` (contact controller in every mode), `pi-p` (PI in contact, P in the gap), `inverse` (the machine-tool baseline: the set-point shifted by ±a at each reversal of the command), `paper` (the paper's strategy on the fixed nominal gap) or `adaptive` (the project's own: online gap estimate, soft landing).
     #[arg(long, value_name = "KIND")]
     pub compensation: Option<String>,
     /// True half gap of the plant, rad (the controllers keep assuming the nominal 0.1).
@@ -84,7 +84,7 @@ pub enum Command {
     /// `lashctl sweep --param backlash=0.05,0.08,0.1,0.12,0.15,0.2 --compensation none,pi-p,paper,adaptive --out DIR`
     #[command(mut_arg("compensation", |a| a
         .value_name("KIND,...")
-        .help("Compensations to run every parameter combination with, comma-separated: none, pi-p, paper, adaptive [default: all]")))]
+        .help("Compensations to run every parameter combination with, comma-separated: none, pi-p, inverse, paper, adaptive [default: all]")))]
     Sweep {
         /// A scenario option and its values, `NAME=V1,V2,...`; NAME is backlash, backlash-drift-to, encoder-counts, freq, amplitude, duration or rate. Repeat for more dimensions.
         #[arg(long = "param", value_name = "NAME=V1,V2,...", required = true)]

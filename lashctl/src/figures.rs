@@ -439,7 +439,10 @@ mod tests {
         for heading in ["mean impact speed", "max impact speed", "rms error", "torque variation"] {
             assert!(md.contains(heading), "{heading} missing:\n{md}");
         }
-        assert!(md.contains("| backlash (rad) | `none` | `pi-p` | `paper` | `adaptive` |"), "{md}");
+        assert!(
+            md.contains("| backlash (rad) | `none` | `pi-p` | `inverse` | `paper` | `adaptive` |"),
+            "{md}"
+        );
         let frequency = png::Decoder::new(std::io::BufReader::new(
             std::fs::File::open(dir.join("frequency.png")).unwrap(),
         ))

@@ -837,8 +837,8 @@ const LINES_LEGEND_W: u32 = 340;
 const LINES_MAX_X_TICKS: usize = 12;
 
 /// The colours of solid series ("tab10"), chosen by [`LineSeries::colour`]: the sweep
-/// plots give the compensations `none`, `pi-p`, `paper`, `adaptive` the first four (blue,
-/// orange, green, red).
+/// plots give the compensations `none`, `pi-p`, `inverse`, `paper`, `adaptive` the first
+/// five (blue, orange, green, red, purple).
 const LINE_COLOURS: [RGBColor; 10] = [
     C_BLUE,
     C_ORANGE,

@@ -327,7 +327,7 @@ impl Grid {
     }
 }
 
-/// Parses a comma-separated list of compensations (`none,pi-p,paper,adaptive`).
+/// Parses a comma-separated list of compensations (`none,pi-p,inverse,paper,adaptive`).
 pub fn parse_compensations(list: &str) -> Result<Vec<Compensation>, SweepError> {
     let mut out: Vec<Compensation> = Vec::new();
     for name in list.split(',').map(str::trim) {

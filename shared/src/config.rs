@@ -548,12 +548,21 @@ impl EstimatorSection {
 /// `[adaptive]`: the `adaptive` strategy's traversal (module `landing`) and its contact
 /// test.
 ///
-/// * `budget_nm` = 50 N·m, half the limit: A = 357 rad/s², a full 0.2 rad gap in
-///   ≈ 2·√(0.2/A) = 47 ms bang-bang, with the other half of the limit left to the servo.
+/// * `budget_nm` = 95 N·m of the 100 N·m limit: A = 679 rad/s², the whole 0.2 rad gap
+///   in ≥ 2·√(0.2/A) = 34 ms (the bang-bang bound); the last 5 N·m are the motor's own
+///   friction (cm·ωm at the 11 rad/s peak is 3.3 N·m) and the load-decay term, so the
+///   clamp at the limit never cuts the planned acceleration.
+/// * `braking_share` = 0.85: the braking curve plans with 85 % of the budget, the rest is
+///   authority to correct what the model misses; at 1.0 nothing is left and a braking
+///   that falls short cannot be caught. Costs 4 % on the bound (√((1 + 1/0.85)/2)).
 /// * `landing_speed_rad_s` = 0.02 rad/s: the creep speed the motor meets the flank with,
-///   a fraction of the 0.05 rad/s target for mean impact speed.
-/// * `landing_margin_rad` = 0.5 mrad: the creep distance before the estimated flank when
-///   the estimate is certain, 25 ms at the creep speed (the servo settles in ≈ 15 ms).
+///   a fraction of the 0.05 rad/s target for mean impact speed. 0.03–0.04 rad/s cut 2 ms
+///   off a traversal but bounced the motor off the flank at the nominal 0.16 Hz (max
+///   impacts 0.36 rad/s after the landing, when the load's need is near zero).
+/// * `landing_margin_rad` = 0.1 mrad: the creep distance before the estimated flank when
+///   the estimate is certain, 5 ms at the creep speed: the deadbeat law puts the motor
+///   on the creep speed at the margin to within a tick, so the margin only has to cover
+///   the model's error over a few ticks (0.5 mrad cost 20 ms a traversal).
 /// * `margin_sigmas` = 3, `max_margin_rad` = 5 mrad: the landing band is ±3σ of the
 ///   flank's estimate, at most ±5 mrad (so a first traversal with the 10 % prior creeps
 ///   0.25 s, not seconds).
@@ -562,15 +571,13 @@ impl EstimatorSection {
 /// * `search_speed_rad_s` = 0.1 rad/s: past the band without contact the gap is larger
 ///   than believed; the motor searches on at the 0.1 rad/s bound for the hardest landing,
 ///   still 100× softer than the uncompensated loop's 11 rad/s.
-/// * `approach_rate_per_s` = 150 1/s: below ≈ A/λ = 2.4 rad/s the approach becomes
-///   exponential with a 6.7 ms time constant, shedding the last of the speed over several
-///   ticks instead of one (A·Ts = 0.36 rad/s a tick would overshoot the creep speed 18×).
 /// * `speed_gain_per_s` = 200 1/s: the relative-speed servo, 0.2 per tick, well inside
 ///   the stability bound set by the 1.5-tick delay of encoder differencing, and faster
 ///   than the approach it tracks.
-/// * `contact_torque_nm` = 0.5 N·m: the shaft torque estimate that signals contact,
-///   reached 5 ms after a 0.02 rad/s landing (k·v_c = 100 N·m/s); never below 6× the
-///   estimate's own noise, measured in flight (quantised encoders).
+/// * `contact_torque_nm` = 0.3 N·m: the shaft torque estimate that signals contact,
+///   reached 3 ms after a 0.02 rad/s landing (k·v_c = 100 N·m/s); never below 6× the
+///   estimate's own noise, measured in flight (quantised encoders), and before that noise
+///   is known only a hit above half the budget counts. 0.5 N·m cost 5 ms a traversal.
 /// * `landing_hold_s` = 0.2 s, `landing_hysteresis_nm` = 0.3 N·m: a traversal under way
 ///   or just landed turns back only on a need of 0.3 N·m (the load's friction torque at
 ///   0.6 rad/s). A landing kicks the load's speed by a few 0.01 rad/s, which the
@@ -598,8 +605,9 @@ pub struct AdaptiveSection {
     pub max_creep_s: f64,
     /// Speed past the band without contact, rad/s.
     pub search_speed_rad_s: f64,
-    /// λ of the exponential final approach, 1/s.
-    pub approach_rate_per_s: f64,
+    /// Share of the budget the braking curve plans with; the rest corrects what the
+    /// model misses.
+    pub braking_share: f64,
     /// Kv of the relative-speed servo, 1/s.
     pub speed_gain_per_s: f64,
     /// Shaft-torque estimate that signals contact, N·m.
@@ -614,16 +622,16 @@ pub struct AdaptiveSection {
 impl Default for AdaptiveSection {
     fn default() -> Self {
         Self {
-            budget_nm: 50.0,
+            budget_nm: 95.0,
             landing_speed_rad_s: 0.02,
-            landing_margin_rad: 5e-4,
+            landing_margin_rad: 1e-4,
             margin_sigmas: 3.0,
             max_margin_rad: 5e-3,
             max_creep_s: 0.05,
             search_speed_rad_s: 0.1,
-            approach_rate_per_s: 150.0,
+            braking_share: 0.85,
             speed_gain_per_s: 200.0,
-            contact_torque_nm: 0.5,
+            contact_torque_nm: 0.3,
             landing_hold_s: 0.2,
             landing_hysteresis_nm: 0.3,
         }
@@ -636,7 +644,6 @@ impl AdaptiveSection {
             ("adaptive.budget_nm", self.budget_nm),
             ("adaptive.landing_speed_rad_s", self.landing_speed_rad_s),
             ("adaptive.search_speed_rad_s", self.search_speed_rad_s),
-            ("adaptive.approach_rate_per_s", self.approach_rate_per_s),
             ("adaptive.speed_gain_per_s", self.speed_gain_per_s),
             ("adaptive.max_creep_s", self.max_creep_s),
             ("adaptive.contact_torque_nm", self.contact_torque_nm),
@@ -652,7 +659,37 @@ impl AdaptiveSection {
         ] {
             non_negative(k, v)?;
         }
+        let share = self.braking_share;
+        if !(share.is_finite() && share > 0.0 && share <= 1.0) {
+            return Err(ConfigError::value(
+                "adaptive.braking_share",
+                share,
+                "must be in (0, 1]: the braking curve plans with that share of the budget",
+            ));
+        }
         Ok(())
+    }
+}
+
+/// `[inverse]`: the industrial baseline's reversal offset.
+///
+/// `ramp_s` is the time over which the set-point shift goes from −a to +a when the
+/// commanded direction reverses. The shift drives the motor across the gap at about
+/// 2a/ramp_s (4 rad/s at the default 0.05 s and a = 0.1 rad) with the contact
+/// controller alone, which does not brake before the flank: a shorter ramp crosses
+/// faster and lands harder, a longer one lands softer and leaves the load behind the
+/// reference longer. 50 ms is the order machine-tool controllers use for their
+/// reversal compensation ramps and about the time the gap takes at the torque budget.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InverseSection {
+    /// Time of the −a → +a ramp of the set-point shift, s.
+    pub ramp_s: f64,
+}
+
+impl Default for InverseSection {
+    fn default() -> Self {
+        Self { ramp_s: 0.05 }
     }
 }
 
@@ -672,6 +709,10 @@ pub enum LawKind {
     /// Backlash slot: the project's own strategy — the paper's switching driven by the
     /// online gap estimate, with a soft-landing traversal (`landing`).
     Adaptive,
+    /// Contact slot: the industrial baseline — the linear controller on the motor-side
+    /// load position θm − σ·a, σ ramped to the commanded direction at every reversal
+    /// (`control::ReversalOffset`).
+    Inverse,
 }
 
 impl LawKind {
@@ -683,6 +724,7 @@ impl LawKind {
             LawKind::PiP => 3,
             LawKind::None => 4,
             LawKind::Adaptive => 5,
+            LawKind::Inverse => 6,
         }
     }
 
@@ -694,6 +736,7 @@ impl LawKind {
             LawKind::PiP => "pi-p",
             LawKind::None => "none",
             LawKind::Adaptive => "adaptive",
+            LawKind::Inverse => "inverse",
         }
     }
 
@@ -705,6 +748,7 @@ impl LawKind {
             "pi-p" => LawKind::PiP,
             "none" => LawKind::None,
             "adaptive" => LawKind::Adaptive,
+            "inverse" => LawKind::Inverse,
             _ => return None,
         })
     }
@@ -714,7 +758,7 @@ impl LawKind {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LawsSection {
-    /// Contact slot law: `linear` or `pi-p`.
+    /// Contact slot law: `linear`, `pi-p` or `inverse`.
     pub contact: LawKind,
     /// Backlash slot law: `paper`, `adaptive`, `pi-p` or `none`.
     pub backlash: LawKind,
@@ -752,6 +796,8 @@ pub struct Config {
     pub estimator: EstimatorSection,
     /// `[adaptive]`.
     pub adaptive: AdaptiveSection,
+    /// `[inverse]`.
+    pub inverse: InverseSection,
 }
 
 fn finite(key: &str, v: f64) -> Result<(), ConfigError> {
@@ -905,11 +951,11 @@ impl Config {
         positive("supervisor.torque_limit_nm", s.torque_limit_nm)?;
         non_negative("supervisor.direction_hysteresis", s.direction_hysteresis)?;
         non_negative("supervisor.velocity_filter_hz", s.velocity_filter_hz)?;
-        if !matches!(self.laws.contact, LawKind::Linear | LawKind::PiP) {
+        if !matches!(self.laws.contact, LawKind::Linear | LawKind::PiP | LawKind::Inverse) {
             return Err(ConfigError::value(
                 "laws.contact",
                 self.laws.contact.name(),
-                "the contact slot runs `linear` or `pi-p`",
+                "the contact slot runs `linear`, `pi-p` or `inverse`",
             ));
         }
         if !matches!(
@@ -924,6 +970,7 @@ impl Config {
         }
         self.estimator.validate()?;
         self.adaptive.validate()?;
+        positive("inverse.ramp_s", self.inverse.ramp_s)?;
         self.reference.signal()?;
         crate::design::design_contact_controller(&self.model_params(), &self.contact, t.period_s)
             .map_err(|e| ConfigError::value("contact", "(design)", &e.to_string()))?;
@@ -949,23 +996,32 @@ pub enum Compensation {
     /// The project's own: the switching strategy on the online gap estimate, with a
     /// soft-landing traversal.
     Adaptive,
+    /// The industrial baseline: the reversal offset of a machine tool's axis, the
+    /// contact controller in every mode.
+    Inverse,
 }
 
 impl Compensation {
     /// Every kind, in the order tables list them.
-    pub const ALL: [Compensation; 4] =
-        [Compensation::None, Compensation::PiP, Compensation::Paper, Compensation::Adaptive];
+    pub const ALL: [Compensation; 5] = [
+        Compensation::None,
+        Compensation::PiP,
+        Compensation::Inverse,
+        Compensation::Paper,
+        Compensation::Adaptive,
+    ];
 
     /// The names `parse` accepts, for messages.
-    pub const NAMES: &'static str = "none, pi-p, paper, adaptive";
+    pub const NAMES: &'static str = "none, pi-p, inverse, paper, adaptive";
 
-    /// Parses `none|pi-p|paper|adaptive`.
+    /// Parses `none|pi-p|inverse|paper|adaptive`.
     pub fn parse(s: &str) -> Option<Self> {
         Some(match s {
             "none" => Compensation::None,
             "paper" => Compensation::Paper,
             "pi-p" => Compensation::PiP,
             "adaptive" => Compensation::Adaptive,
+            "inverse" => Compensation::Inverse,
             _ => return None,
         })
     }
@@ -977,6 +1033,7 @@ impl Compensation {
             Compensation::Paper => "paper",
             Compensation::PiP => "pi-p",
             Compensation::Adaptive => "adaptive",
+            Compensation::Inverse => "inverse",
         }
     }
 
@@ -990,6 +1047,9 @@ impl Compensation {
             Compensation::PiP => LawsSection { contact: LawKind::PiP, backlash: LawKind::PiP },
             Compensation::Adaptive => {
                 LawsSection { contact: LawKind::Linear, backlash: LawKind::Adaptive }
+            }
+            Compensation::Inverse => {
+                LawsSection { contact: LawKind::Inverse, backlash: LawKind::None }
             }
         }
     }

@@ -103,6 +103,65 @@ impl Feedforward {
     }
 }
 
+/// The industrial baseline `inverse`: the reversal offset of a machine-tool axis.
+///
+/// A semi-closed-loop axis knows the load only through the motor, θ̂l = θm − σ·a with σ
+/// the side of the gap the teeth are on. When the commanded direction (the sign of θ̇r)
+/// reverses, the controller shifts σ to the new side over a smoothing ramp, so the
+/// motor is driven across the gap by the contact controller itself: its error becomes
+///
+/// ```text
+/// e′ = θr − (θm − σ·a) = e − θd + σ·a
+/// ```
+///
+/// which in contact (θd = ±a plus the shaft's twist) is the load error less the twist.
+/// Nothing brakes the motor before the flank but the controller's own damping: the
+/// landing speed is about the ramp's 2a/ramp_s. `a` is the configured nominal gap, as on
+/// a machine whose backlash was measured once at commissioning. Real-time path.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReversalOffset {
+    a: f64,
+    /// Change of σ per tick.
+    step: f64,
+    /// σ ∈ [−1, 1].
+    sigma: f64,
+    /// The commanded direction ±1, 0 before the reference first moved.
+    direction: f64,
+    /// Reversals of the commanded direction seen (each one starts one ramp).
+    shifts: u64,
+}
+
+impl ReversalOffset {
+    /// For nominal half gap `a`, a −a → +a ramp over `ramp_s`, control period `period_s`.
+    pub fn new(a: f64, ramp_s: f64, period_s: f64) -> Self {
+        Self { a, step: (2.0 * period_s / ramp_s).min(2.0), sigma: 0.0, direction: 0.0, shifts: 0 }
+    }
+
+    /// Follows the commanded direction of `cycle` one tick and returns the shifted
+    /// error e′ for the contact controller.
+    pub fn error(&mut self, cycle: &CycleSample) -> f64 {
+        let commanded = if cycle.d_theta_r != 0.0 { cycle.d_theta_r } else { cycle.delta_theta_r };
+        if commanded != 0.0 && commanded.is_finite() && commanded.signum() != self.direction {
+            if self.direction != 0.0 {
+                self.shifts += 1;
+            }
+            self.direction = commanded.signum();
+        }
+        self.sigma += (self.direction - self.sigma).clamp(-self.step, self.step);
+        cycle.error - cycle.theta_d + self.sigma * self.a
+    }
+
+    /// σ: the shift in units of a.
+    pub fn sigma(&self) -> f64 {
+        self.sigma
+    }
+
+    /// How many times the set-point was shifted (reversals of the commanded direction).
+    pub fn shifts(&self) -> u64 {
+        self.shifts
+    }
+}
+
 /// A law in a slot.
 #[derive(Debug, Clone)]
 pub enum Law {
@@ -116,6 +175,8 @@ pub enum Law {
         feedforward: Option<Feedforward>,
         /// Follow the applied torque during deceleration.
         bumpless: bool,
+        /// The `inverse` baseline's shifted error in place of e, if this is that law.
+        reversal: Option<ReversalOffset>,
     },
     /// Contact slot of the `pi-p` baseline: the same controller, integrator frozen
     /// outside contact.
@@ -137,7 +198,7 @@ pub enum Law {
 /// Why a law cannot run in a slot.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error(
-    "law `{law}` cannot run in slot `{slot}` (contact: linear, pi-p; backlash: paper, adaptive, pi-p, none)"
+    "law `{law}` cannot run in slot `{slot}` (contact: linear, pi-p, inverse; backlash: paper, adaptive, pi-p, none)"
 )]
 pub struct LawSlotError {
     /// The law's name.
@@ -187,17 +248,26 @@ impl Controller {
                     .feedforward
                     .then(|| Feedforward::new(&cfg.model_params(), cfg.supervisor.torque_limit_nm)),
                 bumpless: cfg.contact.bumpless_return,
+                reversal: None,
+            },
+            (Slot::Contact, LawKind::Inverse) => Law::Linear {
+                c: lin(),
+                feedforward: cfg
+                    .contact
+                    .feedforward
+                    .then(|| Feedforward::new(&cfg.model_params(), cfg.supervisor.torque_limit_nm)),
+                bumpless: false,
+                reversal: Some(ReversalOffset::new(
+                    cfg.model.backlash_rad,
+                    cfg.inverse.ramp_s,
+                    cfg.timing.period_s,
+                )),
             },
             (Slot::Contact, LawKind::PiP) => Law::PiPContact(lin()),
             (Slot::Backlash, LawKind::Paper) => {
                 Law::Paper(Compensator::new(cfg.compensator, cfg.timing.period_s))
             }
-            (Slot::Backlash, LawKind::Adaptive) => Law::Adaptive(LandingPlan::new(
-                cfg.adaptive,
-                &cfg.model_params(),
-                cfg.supervisor.torque_limit_nm,
-                cfg.timing.period_s,
-            )),
+            (Slot::Backlash, LawKind::Adaptive) => Law::Adaptive(LandingPlan::from_config(cfg)),
             (Slot::Backlash, LawKind::PiP) => Law::PiPGap { kp: lin().proportional_gain() },
             (Slot::Backlash, LawKind::None) => Law::None,
             (slot, kind) => return Err(LawSlotError { law: kind.name(), slot: slot.name() }),
@@ -226,8 +296,9 @@ impl Controller {
         }
         let in_contact = cycle.mode == ModeCode::Contact as u8;
         let out = match &mut self.law {
-            Law::Linear { c, feedforward, bumpless } => {
+            Law::Linear { c, feedforward, bumpless, reversal } => {
                 let ff = feedforward.map_or(0.0, |f| f.torque(cycle));
+                let error = reversal.as_mut().map_or(cycle.error, |r| r.error(cycle));
                 // Bumpless return: while the compensator decelerates the motor (eq. 13) the
                 // contact controller follows the torque actually applied, so that when the
                 // supervisor hands back to it (eq. 25) it continues from U− instead of
@@ -262,11 +333,7 @@ impl Controller {
                 let clipped = in_contact
                     && (cycle.applied_prev - (c.last_output() + self.last_ff)).abs() > 1e-9;
                 self.last_ff = ff;
-                let u = if clipped {
-                    c.update_integrator_frozen(cycle.error)
-                } else {
-                    c.update(cycle.error)
-                };
+                let u = if clipped { c.update_integrator_frozen(error) } else { c.update(error) };
                 LawOutput { u: u + ff, contact_gain: 0.0 }
             }
             Law::PiPContact(c) => {
@@ -281,7 +348,11 @@ impl Controller {
             Law::Adaptive(plan) => match ModeCode::from_u8(cycle.mode) {
                 Some(ModeCode::Accelerate | ModeCode::Decelerate) => {
                     let est = GapEstimate::from_cycle(cycle);
-                    let omega_d = cycle.omega_m_hat - cycle.omega_l_hat;
+                    let omega_d = plan.relative_speed(
+                        cycle.omega_m_hat,
+                        cycle.omega_l_hat,
+                        cycle.applied_prev,
+                    );
                     let ap = Approach::new(cycle.direction, cycle.theta_d, omega_d, &est);
                     LawOutput {
                         u: plan.torque(&ap, cycle.omega_m_hat, cycle.omega_l_hat),
@@ -318,16 +389,26 @@ impl Controller {
         }
         // The feedforward of the previous tick is part of the linear law's state (its
         // anti-windup and bumpless tests use it); the design's snapshot leaves slot 6 spare.
-        if matches!(self.law, Law::Linear { .. }) {
+        // The `inverse` shift σ goes in slot 7; the direction it ramps to each standby
+        // reads from the same cycle.
+        if let Law::Linear { reversal, .. } = &self.law {
             out[6] = self.last_ff;
+            out[7] = reversal.map_or(0.0, |r| r.sigma);
         }
         out
     }
 
     /// Takes over another instance's state (same law) for a bumpless switch.
     pub fn restore(&mut self, state: &[f64; STATE_LEN]) {
-        if matches!(self.law, Law::Linear { .. }) && state[6].is_finite() {
-            self.last_ff = state[6];
+        if let Law::Linear { reversal, .. } = &mut self.law {
+            if state[6].is_finite() {
+                self.last_ff = state[6];
+            }
+            if let Some(r) = reversal
+                && state[7].is_finite()
+            {
+                r.sigma = state[7].clamp(-1.0, 1.0);
+            }
         }
         match &mut self.law {
             Law::Linear { c, .. } | Law::PiPContact(c) => {
@@ -441,6 +522,85 @@ mod tests {
         let mut pulling = Controller::new(&cfg, Slot::Contact, LawKind::Linear, "b").unwrap();
         let u = pulling.update(&creep(-0.01)).u;
         assert!((u - 0.1).abs() < 1e-6, "the creep torque expected, got {u}");
+    }
+
+    /// The reference of a sine with amplitude 1 rad at `hz`, one cycle per tick.
+    fn sine_cycles(hz: f64, seconds: f64) -> impl Iterator<Item = CycleSample> {
+        let w = 2.0 * std::f64::consts::PI * hz;
+        (0..(seconds * 1000.0) as u64).map(move |k| {
+            let t = k as f64 * 1e-3;
+            CycleSample {
+                tick: k,
+                theta_r: (w * t).sin(),
+                d_theta_r: w * (w * t).cos(),
+                delta_theta_r: (w * t).sin() - (w * (t - 1e-3)).sin(),
+                ..CycleSample::default()
+            }
+        })
+    }
+
+    #[test]
+    fn inverse_shifts_the_set_point_exactly_once_per_reversal() {
+        // 3.2 periods of a 1 Hz sine reverse at 0.25, 0.75, …, 2.75 s: six reversals.
+        let mut r = ReversalOffset::new(0.1, 0.05, 1e-3);
+        let mut ramps = 0;
+        let mut previous_sigma = 0.0;
+        let mut was_ramping = false;
+        for c in sine_cycles(1.0, 3.2) {
+            r.error(&c);
+            let ramping = r.sigma() != previous_sigma && c.tick > 0;
+            // A ramp that starts (not one that continues) is one shift of the set-point.
+            if ramping && !was_ramping && previous_sigma.abs() == 1.0 {
+                ramps += 1;
+            }
+            was_ramping = ramping;
+            previous_sigma = r.sigma();
+        }
+        assert_eq!(r.shifts(), 6);
+        assert_eq!(ramps, 6);
+        // A step reference (no derivative, one increment, then still) shifts once.
+        let mut step = ReversalOffset::new(0.1, 0.05, 1e-3);
+        for k in 0..200 {
+            let delta = if k == 10 { 0.5 } else { 0.0 };
+            step.error(&CycleSample { delta_theta_r: delta, ..CycleSample::default() });
+            if k == 20 {
+                step.error(&CycleSample { delta_theta_r: -0.5, ..CycleSample::default() });
+            }
+        }
+        assert_eq!(step.shifts(), 1);
+        assert_eq!(step.sigma(), -1.0);
+    }
+
+    #[test]
+    fn inverse_ramps_the_shift_over_its_time_and_shifts_the_error_by_it() {
+        let mut r = ReversalOffset::new(0.1, 0.05, 1e-3);
+        let up = CycleSample { d_theta_r: 1.0, error: 0.01, theta_d: -0.1, ..Default::default() };
+        let mut e = 0.0;
+        for _ in 0..25 {
+            e = r.error(&up);
+        }
+        // 25 ticks of a 50-tick −1 → +1 ramp from σ = 0: at the top already.
+        assert_eq!(r.sigma(), 1.0);
+        // e′ = e − θd + σ·a: the motor still on the far flank sees the whole gap.
+        assert!((e - (0.01 + 0.1 + 0.1)).abs() < 1e-12, "{e}");
+        let down = CycleSample { d_theta_r: -1.0, ..up };
+        r.error(&down);
+        assert!((r.sigma() - 0.96).abs() < 1e-12, "one tick of the ramp: {}", r.sigma());
+    }
+
+    #[test]
+    fn an_inverse_standby_takes_over_the_shift_bumplessly() {
+        let cfg = Config { laws: crate::config::Compensation::Inverse.laws(), ..Config::default() };
+        let mut a = Controller::new(&cfg, Slot::Contact, LawKind::Inverse, "a").unwrap();
+        let mut b = Controller::new(&cfg, Slot::Contact, LawKind::Inverse, "b").unwrap();
+        let cycles: Vec<_> = sine_cycles(1.0, 0.6).collect();
+        for c in &cycles[..300] {
+            a.update(c);
+        }
+        b.restore(&a.snapshot());
+        for c in &cycles[300..] {
+            assert_eq!(a.update(c).u.to_bits(), b.update(c).u.to_bits(), "tick {}", c.tick);
+        }
     }
 
     #[test]

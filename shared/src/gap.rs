@@ -146,6 +146,10 @@ pub struct GapEstimator {
     flight_ticks: u64,
     /// Flight samples behind `shaft_noise_ms` (its average starts as a plain mean).
     noise_samples: u64,
+    /// Shaft torque that signals contact once the noise is known, at least, N·m.
+    contact_floor_nm: f64,
+    /// Shaft torque that signals contact before the noise is known, N·m.
+    contact_ceiling_nm: f64,
     settled: bool,
     reported: f64,
 }
@@ -187,6 +191,8 @@ impl GapEstimator {
             shaft_noise_ms: 0.0,
             flight_ticks: 0,
             noise_samples: 0,
+            contact_floor_nm: 0.0,
+            contact_ceiling_nm: f64::INFINITY,
             settled: false,
             reported: model.a,
         };
@@ -227,6 +233,23 @@ impl GapEstimator {
         self.shaft_torque
     }
 
+    /// Sets the contact test of [`GapEstimator::contact_threshold`]: `floor_nm` at least,
+    /// `ceiling_nm` while the noise of T̂s is unknown.
+    pub fn with_contact_threshold(mut self, floor_nm: f64, ceiling_nm: f64) -> Self {
+        self.contact_floor_nm = floor_nm;
+        self.contact_ceiling_nm = ceiling_nm;
+        self
+    }
+
+    /// The shaft torque T̂s above which the teeth are taken to have met, N·m: clear of
+    /// T̂s's own noise (6× its rms, at least the floor) once that is known, the ceiling
+    /// before — only a hard hit counts then, which is what meets a gap much smaller than
+    /// the prior (17-bit encoders give T̂s noise peaks of ≈ 25 N·m).
+    pub fn contact_threshold(&self) -> f64 {
+        self.shaft_noise()
+            .map_or(self.contact_ceiling_nm, |noise| self.contact_floor_nm.max(6.0 * noise))
+    }
+
     /// RMS noise of T̂s, N·m, as measured in flight through the gap (0 with ideal
     /// encoders; ≈ 9 N·m with 17-bit encoders at 1 kHz); `None` until enough flight has
     /// been seen to tell.
@@ -261,8 +284,12 @@ impl GapEstimator {
         self.contact_ticks = if in_contact { self.contact_ticks.saturating_add(1) } else { 0 };
         self.flight_ticks =
             if phase == Phase::Flight { self.flight_ticks.saturating_add(1) } else { 0 };
-        // The first ticks after leaving a flank may still carry shaft torque.
-        if self.flight_ticks > FLIGHT_SKIP && inputs_finite {
+        // The first ticks after leaving a flank may still carry shaft torque, and a flight
+        // that meets a flank sooner than believed (a smaller gap) shows contact, not noise.
+        if self.flight_ticks > FLIGHT_SKIP
+            && inputs_finite
+            && self.shaft_torque.abs() <= self.contact_threshold()
+        {
             let t2 = self.shaft_torque * self.shaft_torque;
             self.noise_samples = self.noise_samples.saturating_add(1);
             let weight = (1.0 / self.noise_samples as f64).max(NOISE_WEIGHT);

@@ -1,5 +1,5 @@
-//! The `adaptive` strategy's traversal of the gap: a speed profile in the relative
-//! coordinate, re-planned every tick from the measured state.
+//! The `adaptive` strategy's traversal of the gap: a minimum-time profile in the
+//! relative coordinate, re-planned every tick from the measured state.
 //!
 //! Inside the gap the load coasts (eq. 3) and the relative coordinate θd = θm − θl obeys
 //!
@@ -9,29 +9,36 @@
 //!
 //! so the motor torque sets the relative acceleration directly and the traversal is a
 //! double integrator with the torque budget as its bound. With g the remaining distance
-//! to the estimated flank and v the relative speed toward it, the law asks for the speed
+//! to the estimated flank and v the relative speed toward it, the profile is
 //!
 //! ```text
-//! v*(g) = min( √(v_c² + 2·A·(g − m)),  v_c + λ·(g − m) )   for g > m
-//!       = v_c                                                 within the landing band
-//!       = v_s                                                 past it without contact
+//! v*(g) = √(v_c² + 2·B·(g − m))   for g > m      (braking at B = share·A)
+//!       = v_c                       within the landing band
+//!       = v_s                       past it without contact
 //! ```
 //!
-//! A = budget/Jm: braking at the budget (the minimum-time profile); the linear branch, an
-//! exponential approach with time constant 1/λ, takes over at low speed so that the last
-//! metres per second are shed smoothly over many ticks instead of in one. m, the creep
-//! margin, is a minimum distance plus a few σ of the flank's estimate: the motor reaches
+//! A = budget/Jm. The law is deadbeat in discrete time: each tick it picks the constant
+//! acceleration over the coming period that puts the next sample exactly on v*(g) — the
+//! curve of constant deceleration B is invariant under the exact step of a held torque,
+//! so once on it the motor brakes at B and meets the creep margin m at v_c. Below the
+//! curve the choice saturates at +A (accelerate at the budget), above it at −A; the
+//! share A − B is the authority left to correct what the model misses. m, the creep
+//! margin, is a minimum distance plus a few σ of the flank's estimate: the motor is at
 //! the creep speed v_c before the earliest place the flank plausibly is, and meets it at
-//! that speed wherever it really is inside the band. Past the band without contact the
-//! gap is larger than believed, and the motor searches on at v_s, still slow enough to
-//! land softly. A relative-speed servo with gain Kv and the profile's own deceleration as
-//! feedforward tracks v*; accelerating is the servo saturating at the budget.
+//! that speed wherever it really is inside the band, with a speed servo of gain Kv.
+//! Past the band without contact the gap is larger than believed, and the motor searches
+//! on at v_s, still slow enough to land softly.
 //!
-//! The supervisor uses the same profile for the phase (decelerate once v ≥ v*, the
-//! adaptive form of eq. (24)) and leaves the episode on contact evidence instead of on
-//! θd ≥ a (the adaptive form of eq. (25)).
+//! The relative speed is the encoders' backward difference, which lags the sampling
+//! instant by half a period; at A·Ts ≈ 0.7 rad/s per tick that lag is many times the
+//! landing speed, so the law adds the half period of the acceleration the applied torque
+//! gave over the last period ([`LandingPlan::relative_speed`]).
+//!
+//! The supervisor uses the same profile for the phase (decelerate once the law brakes,
+//! the adaptive form of eq. (24)) and leaves the episode on contact evidence instead of
+//! on θd ≥ a (the adaptive form of eq. (25)).
 
-use crate::config::AdaptiveSection;
+use crate::config::{AdaptiveSection, Config};
 use crate::gap::GapEstimate;
 use crate::params::PlantParams;
 
@@ -45,8 +52,13 @@ pub struct LandingPlan {
     load_decay: f64,
     /// A = budget/Jm, rad/s².
     accel: f64,
+    /// B = braking_share·A, rad/s².
+    braking: f64,
     limit: f64,
     period_s: f64,
+    /// The speeds are raw backward differences (no low-pass): their half-period lag is
+    /// known and corrected.
+    raw_speeds: bool,
 }
 
 /// Where a traversal stands, from the measured state.
@@ -63,7 +75,8 @@ pub struct Approach {
 }
 
 impl Approach {
-    /// The approach to the flank of direction `d` for θd, ω̂d and the gap estimate.
+    /// The approach to the flank of direction `d` for θd, the relative speed ωd (at the
+    /// sampling instant, [`LandingPlan::relative_speed`]) and the gap estimate.
     pub fn new(d: i8, theta_d: f64, omega_d: f64, est: &GapEstimate) -> Self {
         let s = f64::from(d.signum());
         Self {
@@ -77,7 +90,7 @@ impl Approach {
 
 impl LandingPlan {
     /// The profile for the drive the controllers know, the torque limit and the control
-    /// period.
+    /// period, on raw encoder differences.
     pub fn new(
         settings: AdaptiveSection,
         model: &PlantParams,
@@ -85,14 +98,31 @@ impl LandingPlan {
         period_s: f64,
     ) -> Self {
         let budget = settings.budget_nm.min(torque_limit_nm);
+        let accel = budget / model.jm;
         Self {
             settings,
             jm: model.jm,
             cm: model.cm,
             load_decay: model.cl / model.jl,
-            accel: budget / model.jm,
+            accel,
+            braking: settings.braking_share * accel,
             limit: torque_limit_nm,
             period_s,
+            raw_speeds: true,
+        }
+    }
+
+    /// The profile of a run configuration: its `[adaptive]` settings, the model the
+    /// controllers know, the supervisor's torque limit and speed filter, the period.
+    pub fn from_config(cfg: &Config) -> Self {
+        Self {
+            raw_speeds: cfg.supervisor.velocity_filter_hz == 0.0,
+            ..Self::new(
+                cfg.adaptive,
+                &cfg.model_params(),
+                cfg.supervisor.torque_limit_nm,
+                cfg.timing.period_s,
+            )
         }
     }
 
@@ -110,6 +140,21 @@ impl LandingPlan {
     /// The settings.
     pub fn settings(&self) -> &AdaptiveSection {
         &self.settings
+    }
+
+    /// ωd at the sampling instant, rad/s, from the speed estimates ω̂m, ω̂l and the torque
+    /// applied over the last period. A raw backward difference is the mean speed of that
+    /// period, ωd(k) − ½·θ̈d·Ts; in the gap θ̈d follows from the torque (the module's
+    /// equation), so the lag is added back. In contact (the first ticks of a traversal)
+    /// the correction is wrong by the shaft's share, while the law accelerates at the
+    /// budget whatever the speed. Filtered estimates are passed through.
+    pub fn relative_speed(&self, omega_m: f64, omega_l: f64, applied_prev: f64) -> f64 {
+        let omega_d = omega_m - omega_l;
+        if !self.raw_speeds || !applied_prev.is_finite() {
+            return omega_d;
+        }
+        let accel = (applied_prev - self.cm * omega_m) / self.jm + self.load_decay * omega_l;
+        omega_d + 0.5 * accel * self.period_s
     }
 
     /// Half width of the band around the estimated flank where the flank plausibly is.
@@ -131,39 +176,39 @@ impl LandingPlan {
         s.landing_speed_rad_s.max(width / s.max_creep_s)
     }
 
-    /// v*: the speed toward the flank the profile asks for at this approach, rad/s.
+    /// v*: the speed toward the flank the profile asks for at distance `remaining`, rad/s.
     pub fn target_speed(&self, ap: &Approach) -> f64 {
-        self.profile(ap).0
-    }
-
-    /// v* and its rate of change along the profile, dv*/dt = dv*/dg·(−v): −A·v/v* on the
-    /// braking branch, −λ·v on the linear one, 0 while creeping or searching.
-    fn profile(&self, ap: &Approach) -> (f64, f64) {
-        let s = &self.settings;
         let v_c = self.landing_speed(ap.sigma);
         let excess = ap.remaining - self.creep_margin(ap.sigma);
         if excess > 0.0 {
-            let braking = (v_c * v_c + 2.0 * self.accel * excess).sqrt();
-            let linear = v_c + s.approach_rate_per_s * excess;
-            let rate = match (ap.speed > 0.0, braking <= linear) {
-                (false, _) => 0.0,
-                (true, true) => -self.accel * ap.speed / braking,
-                (true, false) => -s.approach_rate_per_s * ap.speed,
-            };
-            (braking.min(linear), rate)
+            (v_c * v_c + 2.0 * self.braking * excess).sqrt()
         } else if ap.remaining >= -self.band(ap.sigma) {
-            (v_c, 0.0)
+            v_c
         } else {
-            (s.search_speed_rad_s.max(v_c), 0.0)
+            self.settings.search_speed_rad_s.max(v_c)
         }
     }
 
-    /// The relative acceleration toward the flank the law asks for, rad/s²: the servo on
-    /// v* with the profile's own deceleration fed forward, bounded by the budget.
+    /// The relative acceleration toward the flank the law asks for over the coming
+    /// period, rad/s², bounded by the budget: deadbeat onto the braking curve outside the
+    /// band, the speed servo inside it.
     pub fn acceleration(&self, ap: &Approach) -> f64 {
-        let (target, feedforward) = self.profile(ap);
-        (feedforward + self.settings.speed_gain_per_s * (target - ap.speed))
-            .clamp(-self.accel, self.accel)
+        let t = self.period_s;
+        let v_c = self.landing_speed(ap.sigma);
+        let m = self.creep_margin(ap.sigma);
+        let (g, v) = (ap.remaining, ap.speed);
+        let wanted = if g > m {
+            // The next sample on the curve: v′² = v_c² + 2B·(g′ − m) with g′ = g − ½(v + v′)T
+            // for a held torque, so v′ = (√(B²T² + 4(v_c² + 2B(g − m) − BTv)) − BT)/2. No
+            // root at or above v_c: the band is reached within this period, at v_c.
+            let b = self.braking;
+            let disc = b * b * t * t + 4.0 * (v_c * v_c + 2.0 * b * (g - m) - b * t * v);
+            let next = if disc > 0.0 { 0.5 * (disc.sqrt() - b * t) } else { v_c };
+            (next.max(v_c) - v) / t
+        } else {
+            self.settings.speed_gain_per_s * (self.target_speed(ap) - v)
+        };
+        wanted.clamp(-self.accel, self.accel)
     }
 
     /// Whether the law brakes: the deceleration phase of the traversal.
@@ -187,17 +232,15 @@ impl LandingPlan {
         tm.clamp(-self.limit, self.limit)
     }
 
-    /// About how long this profile takes to cross `distance` from rest, s: bang-bang at
-    /// the budget to the creep margin, the exponential tail from A/λ down to the creep
-    /// speed, and the creep.
+    /// About how long this profile takes to cross `distance` from rest, s: accelerating
+    /// at A and braking at B to the creep margin, then the creep.
     pub fn expected_time(&self, distance: f64, sigma: f64) -> f64 {
-        let s = &self.settings;
         let v_c = self.landing_speed(sigma);
         let margin = self.creep_margin(sigma);
-        let v_tail = (self.accel / s.approach_rate_per_s).max(v_c);
-        self.minimum_time((distance - margin).max(0.0))
-            + (v_tail / v_c).ln() / s.approach_rate_per_s
-            + margin / v_c
+        let d = (distance - margin).max(0.0);
+        // Peak speed of the two-slope profile: d = v²/2A + v²/2B.
+        let peak = (2.0 * d * self.accel * self.braking / (self.accel + self.braking)).sqrt();
+        peak / self.accel + peak / self.braking + margin / v_c
     }
 
     /// The least time any traversal of `distance` from rest to rest can take at the
@@ -220,20 +263,24 @@ mod tests {
     }
 
     /// Integrates the motor through the gap with the load at rest, the law fed what the
-    /// loop feeds it (the backward difference of the sampled angle as the speed), until
-    /// the true flank at `flank` is met; the law believes it at `estimated` with σ `sigma`.
-    /// Returns (time, landing speed).
+    /// loop feeds it (the backward difference of the sampled angle, corrected by
+    /// [`LandingPlan::relative_speed`]), until the true flank at `flank` is met; the law
+    /// believes it at `estimated` with σ `sigma`. Returns (time, landing speed).
     fn traverse(p: &LandingPlan, flank: f64, estimated: f64, sigma: f64) -> (f64, f64) {
         let PlantParams { jm, cm, .. } = PlantParams::default();
         let dt = 1e-3;
-        let (mut x, mut v, mut x_prev, mut t) = (0.0, 0.0, 0.0, 0.0);
+        let (mut x, mut v, mut x_prev, mut t, mut applied) = (0.0, 0.0, 0.0, 0.0, 0.0);
         while t < 10.0 {
             let measured = (x - x_prev) / dt;
-            let ap = Approach { direction: 1, remaining: estimated - x, speed: measured, sigma };
-            let a = (p.torque(&ap, measured, 0.0) - cm * measured) / jm;
-            // Fine steps inside the period (torque held) to find the contact instant.
+            let speed = p.relative_speed(measured, 0.0, applied);
+            let ap = Approach { direction: 1, remaining: estimated - x, speed, sigma };
+            applied = p.torque(&ap, measured, 0.0);
+            x_prev = x;
+            // Fine steps inside the period (torque held, friction on the true speed) to
+            // find the contact instant.
             for _ in 0..100 {
                 let h = dt / 100.0;
+                let a = (applied - cm * v) / jm;
                 x += v * h + 0.5 * a * h * h;
                 v += a * h;
                 t += h;
@@ -241,7 +288,6 @@ mod tests {
                     return (t, v);
                 }
             }
-            x_prev = x - v * dt + 0.5 * a * dt * dt;
         }
         (t, v)
     }
@@ -257,6 +303,19 @@ mod tests {
             let v_c = AdaptiveSection::default().landing_speed_rad_s;
             assert!((v - v_c).abs() <= 0.5 * v_c, "{distance} rad: lands at {v} rad/s");
         }
+    }
+
+    #[test]
+    fn the_whole_nominal_gap_is_crossed_within_a_fifth_above_the_minimum_time_bound() {
+        // Accelerating at A and braking at 0.85·A takes √((1 + 1/0.85)/2) = 1.04× the
+        // bang-bang bound; the creep through the last 0.1 mrad at 0.02 rad/s adds 5 ms.
+        let p = plan();
+        let (t, v) = traverse(&p, 0.2, 0.2, 0.0);
+        let bound = p.minimum_time(0.2);
+        assert!(t <= 1.2 * bound, "0.2 rad in {t} s, bound {bound} s");
+        assert!(v <= 0.025, "lands at {v} rad/s");
+        let expected = p.expected_time(0.2, 0.0);
+        assert!((expected - t).abs() < 3e-3, "{t} s, expected {expected} s");
     }
 
     #[test]

@@ -364,6 +364,9 @@ pub struct SupervisorCore {
     /// |ω̂d| of the same ticks: the landing speed a traversal reports is their largest,
     /// since contact is confirmed a few ticks after the flank is met.
     speed_history: [f64; STALL_WINDOW],
+    /// The largest |ω̂d| while the traversal under way crept onto its flank (`None`
+    /// before it creeps): the landing speed it reports.
+    creep_speed: Option<f64>,
     history_len: usize,
     gap_news: Option<GapNews>,
     /// The tick of the previous sensor sample, if any.
@@ -405,11 +408,16 @@ impl SupervisorCore {
             load_inertia: cfg.plant.inertia_load_kgm2,
             load_friction: cfg.plant.friction_load_nms_per_rad,
             active_prev: [None; 2],
-            estimator: GapEstimator::new(cfg.estimator, &cfg.model_params(), dt),
-            landing: LandingPlan::new(cfg.adaptive, &cfg.model_params(), s.torque_limit_nm, dt),
+            estimator: GapEstimator::new(cfg.estimator, &cfg.model_params(), dt)
+                .with_contact_threshold(
+                    cfg.adaptive.contact_torque_nm,
+                    0.5 * cfg.adaptive.budget_nm.min(s.torque_limit_nm),
+                ),
+            landing: LandingPlan::from_config(cfg),
             adaptive_configured: cfg.laws.backlash == LawKind::Adaptive,
             theta_d_history: [0.0; STALL_WINDOW],
             speed_history: [0.0; STALL_WINDOW],
+            creep_speed: None,
             history_len: 0,
             gap_news: None,
             last_tick: None,
@@ -516,20 +524,21 @@ impl SupervisorCore {
         self.speed_history[slot] = omega_d_hat.abs();
         self.history_len = self.history_len.saturating_add(1);
         let mut estimate = self.estimator.estimate();
+        // ω̂d at the sampling instant (the landing profile's own correction of the lag).
+        let relative_speed =
+            self.landing.relative_speed(omega_m_hat, omega_l_hat, self.applied_prev);
         let mode = if adaptive {
             let shaft_torque = self.estimator.shaft_torque();
-            // T̂s must stand clear of its own noise to signal contact, and cannot before
-            // that noise has been seen in flight (the stall test still can).
-            let contact_torque = self.estimator.shaft_noise().map_or(f64::INFINITY, |noise| {
-                self.landing.settings().contact_torque_nm.max(6.0 * noise)
-            });
+            // T̂s must stand clear of its own noise to signal contact; before that noise
+            // has been seen in flight only a hard hit does (the stall test still can).
+            let contact_torque = self.estimator.contact_threshold();
             let obs = Observation {
                 indicator,
                 theta_d,
                 theta_m,
                 theta_m_prev,
                 gap: estimate,
-                omega_d: omega_d_hat,
+                omega_d: relative_speed,
                 shaft_torque,
                 contact_torque,
                 theta_d_moved,
@@ -549,6 +558,9 @@ impl SupervisorCore {
         let sigma = estimate.flank_sigma[0].max(estimate.flank_sigma[1]);
         self.traversal_lead_s = 0.5 * self.landing.expected_time(2.0 * estimate.a, sigma);
         let creeping = adaptive && matches!(mode, Mode::Backlash(ep) if ep.creeping);
+        if creeping {
+            self.creep_speed = Some(self.creep_speed.unwrap_or(0.0).max(relative_speed.abs()));
+        }
         let (entry_theta_m, entry_theta_m_prev, entry_gap) = match mode {
             Mode::Backlash(ep) => (ep.entry_theta_m, ep.entry_theta_m_prev, ep.gap_at_entry),
             Mode::Contact => (0.0, 0.0, 0.0),
@@ -666,12 +678,17 @@ impl SupervisorCore {
             match (self.reported_mode, code) {
                 (ModeCode::Contact, _) => {
                     self.traversal = Some((cycle.tick, mode.direction()));
+                    self.creep_speed = None;
                 }
                 (_, ModeCode::Contact) => {
                     if let Some((start, direction)) = self.traversal.take() {
                         let duration =
                             cycle.tick.saturating_sub(start) as f64 * self.landing.period_s();
-                        let landing = self.speed_history.iter().fold(0.0, |m: f64, &v| m.max(v));
+                        // The creep's speed if it crept; a flank met before the band
+                        // (a smaller gap) by the largest speed of the last ticks.
+                        let landing = self.creep_speed.take().unwrap_or_else(|| {
+                            self.speed_history.iter().fold(0.0, |m: f64, &v| m.max(v))
+                        });
                         let detail = format!(
                             "{direction:+} in {duration:.4} s; landing at <= {landing:.4} rad/s"
                         );

@@ -101,14 +101,14 @@ fn adaptive_lockstep_run_at_1_hz_matches_in_process_simulation_and_reports_trave
     let landing = |l: &&str| -> f64 {
         l.rsplit("<= ").next().unwrap().trim_end_matches(" rad/s").parse().unwrap()
     };
-    assert!(traversals.iter().skip(2).all(|l| landing(l) < 0.1), "{traversals:?}");
+    assert!(traversals.iter().skip(2).all(|l| landing(l) < 0.05), "{traversals:?}");
     let metrics: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
     let (mean, max) = (
         metrics["mean_traversal_s"].as_f64().unwrap(),
         metrics["max_traversal_s"].as_f64().unwrap(),
     );
-    assert!(0.0 < mean && mean <= max && max < 0.25, "traversals: mean {mean}, max {max}");
+    assert!(0.0 < mean && mean <= max && max < 0.1, "traversals: mean {mean}, max {max}");
 }
 
 /// The targets pinned on the two gaps the paper shows (Figs. 7–8): the adaptive
