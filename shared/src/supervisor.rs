@@ -465,6 +465,15 @@ impl SupervisorCore {
         };
         let contiguous = elapsed == 1;
         self.last_tick = Some(sensor.tick);
+        // The torque that really reached the motor over [k−1, k), as the plant reports
+        // it: in lockstep the command of the previous tick, in realtime after a missed
+        // deadline the command the plant held instead (or its watchdog's). The shaft-torque
+        // estimate and the lag correction of the relative speed read physics, not intent:
+        // with the command that never arrived, a held −95 N·m reads as the motor pressing
+        // a flank, and a landing was once "met" one tick into a traversal.
+        if sensor.applied_torque.is_finite() {
+            self.applied_prev = sensor.applied_torque;
+        }
         let adaptive = self.adaptive();
         let omega_m_hat = self.speed_m.update_over(theta_m, elapsed);
         let omega_l_hat = self.speed_l.update_over(theta_l, elapsed);

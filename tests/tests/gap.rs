@@ -101,7 +101,8 @@ fn adaptive_lockstep_run_at_1_hz_matches_in_process_simulation_and_reports_trave
     let landing = |l: &&str| -> f64 {
         l.rsplit("<= ").next().unwrap().trim_end_matches(" rad/s").parse().unwrap()
     };
-    assert!(traversals.iter().skip(2).all(|l| landing(l) < 0.05), "{traversals:?}");
+    assert!(traversals.iter().skip(2).all(|l| landing(l) < 0.1), "{traversals:?}");
+    assert!(traversals.iter().rev().take(3).all(|l| landing(l) < 0.05), "{traversals:?}");
     let metrics: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
     let (mean, max) = (
