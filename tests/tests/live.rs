@@ -137,6 +137,12 @@ fn tick(row: &[String]) -> u64 {
 fn swap_during_a_realtime_run_is_bumpless_and_the_new_instance_is_in_charge_from_the_reported_tick()
 {
     let live = Live::start("swap");
+    // Past the start-up (the first traversal from the middle of the gap, the first
+    // events and page faults): the claim is about the swap, not the loop's first 0.1 s.
+    let settled = eventually(Duration::from_secs(30), || {
+        live.status()["tick"].as_u64().is_some_and(|k| k >= 500)
+    });
+    assert!(settled, "the loop did not reach tick 500: {}", live.status());
     let (rc, reply) = live.swap("contact", "contact-b");
     assert_eq!(rc, 0, "{reply}");
     assert_eq!(reply["accepted"], true);
