@@ -65,6 +65,11 @@ pub enum Command {
         /// Also plot the run (θr/θl, θd with the ±a band, Tm/Ts, mode) to this PNG.
         #[arg(long, value_name = "FILE.png")]
         plot: Option<PathBuf>,
+        /// Write the run's events (`tick,kind,detail`, as launch.sh's events.csv) here.
+        #[arg(long, value_name = "FILE")]
+        events: Option<PathBuf>,
+        #[command(flatten)]
+        misses: MissArgs,
     },
     /// Reproduce the paper's Figs. 4–11 as PNGs, with DIR/metrics.json and a comparison table DIR/metrics.md, the adaptive strategy on the gaps of Figs. 7–8, the gap-robustness sweep DIR/robustness.png/.md and the frequency sweep DIR/frequency.png/.md.
     Figures {
@@ -239,4 +244,21 @@ pub enum Command {
         #[command(flatten)]
         scenario: ScenarioArgs,
     },
+}
+
+/// Deadline misses injected into an in-process run, with the plant's realtime semantics.
+#[derive(Debug, Clone, Args)]
+pub struct MissArgs {
+    /// Replay the deadline misses of a run: its events.csv (rows of kind `deadline_miss`) or any CSV with a `tick` column.
+    #[arg(long, value_name = "FILE", conflicts_with = "miss_rate")]
+    pub misses: Option<PathBuf>,
+    /// Miss this fraction of the ticks, in bursts (0 <= P < 1).
+    #[arg(long, value_name = "P", allow_negative_numbers = true)]
+    pub miss_rate: Option<f64>,
+    /// Mean length of a burst of misses, ticks (>= 1; geometric).
+    #[arg(long, value_name = "N", default_value_t = 1.0, allow_negative_numbers = true)]
+    pub miss_burst: f64,
+    /// Seed of the generated miss pattern.
+    #[arg(long, value_name = "S", default_value_t = 0)]
+    pub seed: u64,
 }

@@ -20,9 +20,9 @@ use lashless::ipc::{self, Endpoint, RECORDER_BUFFER};
 use lashless::runtime::{RunError, stopped};
 use lashless::topics;
 use lashless::wire::{
-    ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN,
-    FLAG_FALLBACK, FLAG_SATURATED, FLAG_TRUTH, ModeCode, ReferenceSample, SensorSample, Slot,
-    decode_name,
+    ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_CREEP,
+    FLAG_END_OF_RUN, FLAG_FALLBACK, FLAG_MISSED, FLAG_SATURATED, FLAG_TRUTH, ModeCode,
+    ReferenceSample, SensorSample, Slot, decode_name,
 };
 
 /// One field value of a sample.
@@ -189,6 +189,8 @@ impl Named for ActuatorSample {
             ("mode", mode(self.mode)),
             ("direction", Value::I(self.direction.into())),
             ("flags", Value::Flags(self.flags)),
+            // The planned entries only: the rest of the fixed array is unused.
+            ("horizon", Value::List(self.plan().to_vec())),
         ]
     }
 }
@@ -210,11 +212,13 @@ impl Named for EventSample {
 
 /// `FLAG_*` bits as names joined by `|` (`0` when none; unknown bits in hex).
 pub fn flag_names(flags: u32) -> String {
-    const NAMES: [(u32, &str); 4] = [
+    const NAMES: [(u32, &str); 6] = [
         (FLAG_END_OF_RUN, "end_of_run"),
         (FLAG_FALLBACK, "fallback"),
         (FLAG_SATURATED, "saturated"),
         (FLAG_TRUTH, "truth"),
+        (FLAG_CREEP, "creep"),
+        (FLAG_MISSED, "missed"),
     ];
     if flags == 0 {
         return "0".into();
@@ -445,13 +449,16 @@ mod tests {
             backlash_instance: encode_name("backlash-b"),
             mode: 2,
             direction: -1,
-            reserved: [0; 2],
             flags: FLAG_FALLBACK | FLAG_SATURATED,
+            horizon_len: 2,
+            ..ActuatorSample::default()
         };
+        let mut a = a;
+        a.horizon[..3].copy_from_slice(&[-80.0, 0.5, 7.0]);
         assert_eq!(
             to_text(&a.fields()),
             "tick=42 torque=-1.5 contact_instance=contact-a backlash_instance=backlash-b \
-             mode=decelerate direction=-1 flags=fallback|saturated"
+             mode=decelerate direction=-1 flags=fallback|saturated horizon=[-80,0.5]"
         );
         let v: serde_json::Value = serde_json::from_str(&to_json(&a.fields())).unwrap();
         assert_eq!(v["tick"], 42);

@@ -16,10 +16,12 @@ use std::sync::atomic::AtomicBool;
 
 use lashless::config::{Compensation, Config, ConfigError, Overrides, resolve};
 use lashless::design::{design_contact_controller, margins};
+use lashless::misses::MissPattern;
 use lashless::plant::Plant;
 use lashless::runtime::RunError;
 use lashless::sim;
 use lashless::trace;
+use lashless::wire::{EventKind, decode_name};
 
 use crate::cli::{Cli, Command, ScenarioArgs};
 
@@ -42,11 +44,22 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             );
             Ok(())
         }
-        Command::Sim { scenario, out, json, plot } => {
+        Command::Sim { scenario, out, json, plot, events, misses } => {
             let cfg = scenario_config(&scenario)?;
-            let result = sim::simulate(&cfg).map_err(|e| RunError::BadInput(e.to_string()))?;
+            let pattern = miss_pattern(&misses, cfg.timing.ticks().unwrap_or(0))?;
+            let result = sim::simulate_with_misses(&cfg, &pattern)
+                .map_err(|e| RunError::BadInput(e.to_string()))?;
             if let Some(path) = out {
                 write(&path, &trace::to_csv(&result.rows))?;
+            }
+            if let Some(path) = events {
+                let mut text = String::from("tick,kind,detail\n");
+                for e in &result.events {
+                    let kind = EventKind::from_u32(e.kind).map_or("unknown", |k| k.name());
+                    let detail = decode_name(&e.detail).replace([',', '\n'], ";");
+                    text.push_str(&format!("{},{kind},{detail}\n", e.tick));
+                }
+                write(&path, &text)?;
             }
             if let Some(path) = plot {
                 let title = format!(
@@ -457,4 +470,22 @@ pub fn replay(cfg: &Config, table: &TorqueTable) -> Result<String, RunError> {
         ));
     }
     Ok(out)
+}
+
+/// The miss pattern `lashctl sim` injects: replayed from a file, generated, or none.
+fn miss_pattern(args: &cli::MissArgs, ticks: u64) -> Result<MissPattern, RunError> {
+    if let Some(path) = &args.misses {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| RunError::BadInput(format!("--misses {}: {e}", path.display())))?;
+        return MissPattern::from_events_csv(&text, &path.display().to_string())
+            .map_err(|e| RunError::BadInput(e.to_string()));
+    }
+    match args.miss_rate {
+        Some(rate) => MissPattern::generate(rate, args.miss_burst, args.seed, ticks)
+            .map_err(|e| RunError::BadInput(e.to_string())),
+        None if args.miss_burst != 1.0 => {
+            Err(RunError::BadInput(format!("--miss-burst {} needs --miss-rate", args.miss_burst)))
+        }
+        None => Ok(MissPattern::default()),
+    }
 }

@@ -852,6 +852,7 @@ mod tests {
             backlash_estimate_rad: None,
             mean_traversal_s: None,
             max_traversal_s: None,
+            deadline_misses: 0,
         };
         let cells = grid
             .cells()

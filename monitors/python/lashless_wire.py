@@ -17,6 +17,8 @@ NAME_LEN = 32
 """Length of a fixed instance-name field in bytes (UTF-8, zero padded)."""
 STATE_LEN = 8
 """Floats a controller publishes as its internal state, for bumpless handover."""
+HORIZON = 64
+"""Ticks of torque an `ActuatorSample` plans ahead for the plant's watchdog."""
 DETAIL_LEN = 96
 """Length of the free-text field of an event, bytes."""
 REPLY_INSTANCES = 16
@@ -210,7 +212,7 @@ class ControlSample(_Wire):
 class ActuatorSample(_Wire):
     """`actuator`: the motor torque Tm (N·m) the supervisor commands for [t_k, t_{k+1})."""
 
-    _TYPE_NAME = "lashless.ActuatorSample.v1"
+    _TYPE_NAME = "lashless.ActuatorSample.v2"
     _fields_ = [
         ("tick", _u64),
         ("torque", _f64),
@@ -220,6 +222,9 @@ class ActuatorSample(_Wire):
         ("direction", _i8),
         ("reserved", _u8 * 2),
         ("flags", _u32),
+        ("horizon_len", _u32),
+        ("reserved2", _u32),
+        ("horizon", _f64 * HORIZON),
     ]
 
 
@@ -282,7 +287,7 @@ for _t, _size in (
     (ReferenceSample, 48),
     (CycleSample, 400),
     (ControlSample, 128),
-    (ActuatorSample, 88),
+    (ActuatorSample, 96 + 8 * HORIZON),
     (EventSample, 120),
     (CommandRequest, 40),
     (CommandReply, 856),

@@ -16,6 +16,7 @@ use lashless::driver::{Driver, SimDriver};
 use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch};
 use lashless::runtime::{Clock, RETRANSMIT, RunError, stopped};
 use lashless::topics;
+use lashless::watchdog::{Stage, Watchdog};
 use lashless::wire::{ActuatorSample, EventKind, EventSample, FLAG_END_OF_RUN, SensorSample};
 
 /// How the plant's ticks are paced.
@@ -34,9 +35,9 @@ pub struct PlantOptions {
     pub namespace: String,
     /// Pacing.
     pub clock: ClockMode,
-    /// Realtime: consecutive misses during which the last command is held before the
-    /// plant falls back to zero torque.
-    pub hold_ticks: u32,
+    /// Realtime: `--hold-ticks`, consecutive misses during which the last command is held
+    /// whatever mode it was given in (overrides `[watchdog]`'s holds).
+    pub hold_ticks: Option<u32>,
     /// How to wait for `actuator` samples.
     pub wait: ipc::WaitStrategy,
 }
@@ -111,8 +112,10 @@ pub fn run_driver(
     let period = Duration::from_secs_f64(cfg.timing.period_s);
     let mut summary = PlantSummary::default();
     let mut watch = PeerWatch::new();
-    let mut held = 0.0;
-    let mut misses_in_row = 0u32;
+    let mut watchdog = Watchdog::from_settings(&cfg.watchdog, cfg.timing.period_s);
+    if let Some(h) = opts.hold_ticks {
+        watchdog = Watchdog::new(h, watchdog_ramp_ticks(cfg), h);
+    }
     let mut supervisor_lost = false;
     let mut latencies: Vec<u32> =
         Vec::with_capacity(ticks.map_or(1 << 20, |n| n.min(MAX_LATENCY_SAMPLES as u64) as usize));
@@ -154,15 +157,14 @@ pub fn run_driver(
                 let Some(a) = answer else { break }; // stopped
                 if opts.clock == ClockMode::Realtime {
                     t0 = clock.now();
-                    held = a;
                 }
-                a
+                watchdog.command_sample(&a)
             }
             _ => {
                 let deadline = t0 + period.mul_f64((k + 1) as f64);
                 match await_realtime(k, &mut watch, &actuator_rx, &waiter, clock, deadline)? {
                     Some(a) => {
-                        if misses_in_row > opts.hold_ticks {
+                        if watchdog.misses_in_row() > watchdog.hold_ticks() {
                             notable(
                                 &events_tx,
                                 k,
@@ -172,38 +174,47 @@ pub fn run_driver(
                             );
                         }
                         supervisor_lost = false;
-                        misses_in_row = 0;
-                        held = a.torque;
-                        a.torque
+                        watchdog.command_sample(&a)
                     }
                     None => {
                         if !supervisor_lost && watch.gone(&ep, &actuator, clock.now()) {
-                            // Realtime keeps ticking safely (zero torque after the hold) so
-                            // a restarted supervisor can take over; say so once.
+                            // Realtime keeps ticking safely (hold, then let the load down)
+                            // so a restarted supervisor can take over; say so once.
                             supervisor_lost = true;
-                            let what = "the supervisor is gone; holding, then zero torque";
+                            let what = "the supervisor is gone; holding, then ramping to zero";
                             notable(&events_tx, k, EventKind::PeerLost, 0.0, what);
                         }
                         summary.deadline_misses += 1;
-                        misses_in_row = misses_in_row.saturating_add(1);
-                        // Watchdog: hold the last command for `hold_ticks` misses, then zero.
-                        let detail = if misses_in_row > opts.hold_ticks {
-                            if held != 0.0 || misses_in_row == opts.hold_ticks + 1 {
-                                let what = "no fresh command; zero torque";
-                                notable(&events_tx, k, EventKind::Watchdog, 0.0, what);
+                        // Watchdog (module `watchdog`): hold, then ramp a contact command
+                        // to zero; a traversal command drops to zero after its short hold.
+                        let (torque, stage) = watchdog.miss();
+                        let detail = match stage {
+                            Stage::Plan => {
+                                "no actuator command by the deadline; following the planned traversal"
                             }
-                            held = 0.0;
-                            "no actuator command by the deadline; zero torque (watchdog)"
-                        } else {
-                            "no actuator command by the deadline; holding the last one"
+                            Stage::Hold => {
+                                "no actuator command by the deadline; holding the last one"
+                            }
+                            Stage::Ramp => {
+                                "no actuator command by the deadline; ramping to zero (watchdog)"
+                            }
+                            Stage::Zero => {
+                                "no actuator command by the deadline; zero torque (watchdog)"
+                            }
                         };
+                        if !matches!(stage, Stage::Hold | Stage::Plan)
+                            && watchdog.misses_in_row() == watchdog.hold_ticks() + 1
+                        {
+                            let what = "no fresh command; letting the load down";
+                            notable(&events_tx, k, EventKind::Watchdog, torque, what);
+                        }
                         let _ = events_tx.send(EventSample::new(
                             k,
                             EventKind::DeadlineMiss,
-                            held,
+                            torque,
                             detail,
                         ));
-                        held
+                        torque
                     }
                 }
             }
@@ -231,6 +242,11 @@ pub fn run_driver(
 }
 
 /// Logs a rare happening and reports it on `events` (a monitor's view of the plant).
+/// The ramp of `[watchdog]` in ticks.
+fn watchdog_ramp_ticks(cfg: &Config) -> u32 {
+    (cfg.watchdog.ramp_s / cfg.timing.period_s).round().clamp(0.0, f64::from(u32::MAX)) as u32
+}
+
 fn notable(
     events: &ipc::Sender<EventSample>,
     tick: u64,
@@ -281,13 +297,13 @@ fn await_lockstep(
     clock: &dyn Clock,
     stop: &AtomicBool,
     summary: &mut PlantSummary,
-) -> Result<Option<f64>, RunError> {
+) -> Result<Option<ActuatorSample>, RunError> {
     let mut last_send = clock.now();
     loop {
         while let Some(a) = rx.try_recv()? {
             watch.saw_data();
             if a.tick == k {
-                return Ok(Some(a.torque));
+                return Ok(Some(a));
             }
         }
         if stopped(stop) {
@@ -365,9 +381,9 @@ pub struct Args {
     /// Run length, s (0 = until stopped).
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration: Option<f64>,
-    /// Realtime: consecutive deadline misses during which the last command is held before the torque drops to zero.
-    #[arg(long, default_value_t = 3, value_name = "N")]
-    pub hold_ticks: u32,
+    /// Realtime: consecutive deadline misses during which the last command is held, in contact or in a traversal (default: the config's `[watchdog]`, 50 ms for a contact command, 3 ms for a traversal one); then a contact command ramps to zero over `watchdog.ramp_s`.
+    #[arg(long, value_name = "N")]
+    pub hold_ticks: Option<u32>,
 }
 
 /// Resolves the command line and runs on the wall clock.

@@ -671,6 +671,39 @@ impl AdaptiveSection {
     }
 }
 
+/// `[watchdog]`: what the plant applies when a command misses its deadline (module
+/// `watchdog`; the same in the simulator's miss injection).
+///
+/// * `hold_s` = 50 ms: a command given in contact is held this long. The load's need
+///   changes slowly (the nominal sine's by 0.06 N·m in 50 ms, the 1 Hz one's by 5 N·m),
+///   so the held torque keeps the load carried through the bursts this VM produces (up
+///   to 72 ticks measured); stepping to zero after 3 ticks, as before, dropped the load
+///   into the gap on every burst. Long enough for a stall, short enough that a lost
+///   supervisor's last torque does not drive the load far (5 N·m for 50 ms moves the
+///   drive 21 mrad).
+/// * `ramp_s` = 50 ms: then the contact torque ramps to zero over two periods of the
+///   41 Hz contact resonance, so the shaft unloads without ringing.
+/// * `traversal_hold_s` = 3 ms: a command given in a traversal is a step of the budget
+///   plan: 95 N·m held for 3 ms adds A·t = 2 rad/s of relative speed nobody planned,
+///   about what the plan's 15 % braking reserve sheds over the rest of a traversal; then
+///   zero at once (ramping a budget torque would keep accelerating the motor).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WatchdogSection {
+    /// How long a command given in contact is held, s.
+    pub hold_s: f64,
+    /// How long a contact command then takes to ramp to zero, s (0: step to zero).
+    pub ramp_s: f64,
+    /// How long a command given in a traversal is held before zero, s.
+    pub traversal_hold_s: f64,
+}
+
+impl Default for WatchdogSection {
+    fn default() -> Self {
+        Self { hold_s: 0.05, ramp_s: 0.05, traversal_hold_s: 0.003 }
+    }
+}
+
 /// `[inverse]`: the industrial baseline's reversal offset.
 ///
 /// `ramp_s` is the time over which the set-point shift goes from −a to +a when the
@@ -798,6 +831,8 @@ pub struct Config {
     pub adaptive: AdaptiveSection,
     /// `[inverse]`.
     pub inverse: InverseSection,
+    /// `[watchdog]`.
+    pub watchdog: WatchdogSection,
 }
 
 fn finite(key: &str, v: f64) -> Result<(), ConfigError> {
@@ -971,6 +1006,9 @@ impl Config {
         self.estimator.validate()?;
         self.adaptive.validate()?;
         positive("inverse.ramp_s", self.inverse.ramp_s)?;
+        non_negative("watchdog.hold_s", self.watchdog.hold_s)?;
+        non_negative("watchdog.ramp_s", self.watchdog.ramp_s)?;
+        non_negative("watchdog.traversal_hold_s", self.watchdog.traversal_hold_s)?;
         self.reference.signal()?;
         crate::design::design_contact_controller(&self.model_params(), &self.contact, t.period_s)
             .map_err(|e| ConfigError::value("contact", "(design)", &e.to_string()))?;

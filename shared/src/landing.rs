@@ -232,6 +232,40 @@ impl LandingPlan {
         tm.clamp(-self.limit, self.limit)
     }
 
+    /// The torques this plan would command over the next ticks if no sample arrived,
+    /// written to `out`; returns how many (it stops where the flank is predicted met). The
+    /// approach is predicted forward with the gap dynamics from `ap`, the speeds ω̂m, ω̂l
+    /// and `torque`, the command already given for the coming period; the load coasts
+    /// (eq. 3). What the plant's watchdog applies, tick by tick, should the commands of a
+    /// traversal stop arriving (module `watchdog`). Real-time path: no allocation.
+    pub fn horizon(
+        &self,
+        ap: &Approach,
+        omega_m: f64,
+        omega_l: f64,
+        torque: f64,
+        out: &mut [f64],
+    ) -> usize {
+        let (t, d) = (self.period_s, f64::from(ap.direction));
+        let (mut ap, mut omega_l, mut omega_m, mut tm) = (*ap, omega_l, omega_m, torque);
+        let mut n = 0;
+        while n < out.len() {
+            // One period of the held torque: the relative acceleration toward the flank.
+            let accel = d * ((tm - self.cm * omega_m) / self.jm + self.load_decay * omega_l);
+            ap.remaining -= ap.speed * t + 0.5 * accel * t * t;
+            ap.speed += accel * t;
+            if !(ap.remaining > 0.0 && ap.speed.is_finite()) {
+                break;
+            }
+            omega_l -= self.load_decay * omega_l * t;
+            omega_m = omega_l + d * ap.speed;
+            tm = self.torque(&ap, omega_m, omega_l);
+            out[n] = tm;
+            n += 1;
+        }
+        n
+    }
+
     /// About how long this profile takes to cross `distance` from rest, s: accelerating
     /// at A and braking at B to the creep margin, then the creep.
     pub fn expected_time(&self, distance: f64, sigma: f64) -> f64 {
@@ -316,6 +350,34 @@ mod tests {
         assert!(v <= 0.025, "lands at {v} rad/s");
         let expected = p.expected_time(0.2, 0.0);
         assert!((expected - t).abs() < 3e-3, "{t} s, expected {expected} s");
+    }
+
+    /// The horizon continues the traversal open loop: applied from the middle of the
+    /// acceleration instead of the commands, it still brakes and meets the flank softly.
+    #[test]
+    fn the_planned_horizon_alone_finishes_a_traversal_softly() {
+        let p = plan();
+        let PlantParams { jm, cm, .. } = PlantParams::default();
+        let dt = 1e-3;
+        // 10 ticks into a traversal of 0.2 rad from rest: at A for 10 ms.
+        let accel = p.accel;
+        let (mut x, mut v) = (0.5 * accel * 1e-4, accel * 1e-2);
+        let ap = Approach { direction: 1, remaining: 0.2 - x, speed: v, sigma: 0.0 };
+        let first = p.torque(&ap, v, 0.0);
+        let mut out = [0.0; 64];
+        let n = p.horizon(&ap, v, 0.0, first, &mut out);
+        assert!(n > 20 && n < 64, "{n} ticks planned");
+        for &tm in std::iter::once(&first).chain(&out[..n]) {
+            for _ in 0..100 {
+                let h = dt / 100.0;
+                let a = (tm - cm * v) / jm;
+                x += v * h + 0.5 * a * h * h;
+                v += a * h;
+            }
+        }
+        // At the end of the plan the motor creeps within a few 0.1 mrad of the flank.
+        assert!((0.2 - x).abs() < 5e-4, "{} rad short", 0.2 - x);
+        assert!(v.abs() < 0.1, "moving at {v} rad/s at the flank");
     }
 
     #[test]

@@ -41,6 +41,8 @@ pub struct TickRecord {
     pub backlash_estimate: f64,
     /// The supervisor's mode code (0 contact, 1 accelerate, 2 decelerate).
     pub mode: u8,
+    /// The tick's command missed its deadline (the plant's watchdog torque was applied).
+    pub missed: bool,
 }
 
 /// The metrics object of DESIGN §5, as printed by `lashctl sim --json` and written to
@@ -73,6 +75,9 @@ pub struct Metrics {
     /// The longest such traversal, s.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_traversal_s: Option<f64>,
+    /// Ticks of the whole run whose command missed its deadline.
+    #[serde(default)]
+    pub deadline_misses: u64,
 }
 
 /// What the metrics need to know about the run besides the trace.
@@ -139,6 +144,8 @@ pub struct MetricsAccumulator {
     /// Start time of the traversal under way, s.
     traversal_start: Option<f64>,
     traversals: u64,
+    /// Missed ticks of the whole run.
+    misses: u64,
     sum_traversal: f64,
     max_traversal: f64,
     window_start: f64,
@@ -164,6 +171,7 @@ impl MetricsAccumulator {
             estimate: None,
             traversal_start: None,
             traversals: 0,
+            misses: 0,
             sum_traversal: 0.0,
             max_traversal: 0.0,
             window_start: steady_window_start(spec),
@@ -185,6 +193,7 @@ impl MetricsAccumulator {
     /// metrics instead of being hidden.
     pub fn push(&mut self, r: &TickRecord) {
         let previous = self.previous.replace(*r);
+        self.misses += u64::from(r.missed);
         if r.backlash_estimate.is_finite() && r.backlash_estimate > 0.0 {
             self.estimate = Some(r.backlash_estimate);
         }
@@ -248,6 +257,7 @@ impl MetricsAccumulator {
             mean_traversal_s: (self.traversals > 0)
                 .then(|| self.sum_traversal / self.traversals as f64),
             max_traversal_s: (self.traversals > 0).then_some(self.max_traversal),
+            deadline_misses: self.misses,
         }
     }
 }
@@ -486,6 +496,7 @@ mod tests {
                 backlash_estimate_rad: None,
                 mean_traversal_s: None,
                 max_traversal_s: None,
+                deadline_misses: 0,
             }
         );
     }
@@ -529,6 +540,7 @@ mod tests {
             backlash_estimate_rad: _,
             mean_traversal_s: _,
             max_traversal_s: _,
+            deadline_misses: _,
         } = compute(&[], &spec(None, 3.0));
         assert_eq!(
             (rms_error, max_error, mean_impact_velocity, max_impact_velocity, torque_variation),
@@ -577,6 +589,7 @@ mod tests {
             backlash_estimate_rad: None,
             mean_traversal_s: None,
             max_traversal_s: None,
+            deadline_misses: 0,
         }
     }
 
@@ -601,6 +614,7 @@ mod tests {
                         torque,
                         backlash_estimate: 0.0,
                         mode: 0,
+                        missed: false,
                     }
                 })
                 .collect()

@@ -9,11 +9,13 @@ use crate::config::Config;
 use crate::control::{ConfigureError, Controller};
 use crate::driver::{Driver, SimDriver};
 use crate::metrics::{Metrics, MetricsSpec, compute};
+use crate::misses::MissPattern;
 use crate::plant::PlantError;
 use crate::reference::Signal;
 use crate::supervisor::SupervisorCore;
 use crate::trace::TraceRow;
-use crate::wire::{EventSample, FLAG_END_OF_RUN, ReferenceSample, Slot};
+use crate::watchdog::{Stage, Watchdog};
+use crate::wire::{EventKind, EventSample, FLAG_END_OF_RUN, FLAG_MISSED, ReferenceSample, Slot};
 
 /// Default instance names, as launch.sh starts them.
 pub const DEFAULT_CONTACT_INSTANCE: &str = "contact-a";
@@ -77,6 +79,17 @@ pub struct SimOutput {
 
 /// Runs the configuration in one process.
 pub fn simulate(cfg: &Config) -> Result<SimOutput, SimError> {
+    simulate_with_misses(cfg, &MissPattern::default())
+}
+
+/// Runs the configuration in one process with the plant's realtime semantics at the
+/// ticks of `misses`: the command of a missed tick does not arrive in time and the plant
+/// applies its watchdog's torque ([`Watchdog`], `[watchdog]`). The first tick of a burst
+/// is one the loop computed too late (its command is dropped); the loop sees none of the
+/// burst's other ticks and resumes on the sample after it, over the ticks that passed —
+/// the view a stalled supervisor has when it catches up on the newest sample. Every tick
+/// has a trace row; a missed one carries [`FLAG_MISSED`] and the torque that was applied.
+pub fn simulate_with_misses(cfg: &Config, misses: &MissPattern) -> Result<SimOutput, SimError> {
     cfg.validate()?;
     let ticks = cfg.timing.ticks().ok_or(SimError::Endless)?;
     let mut driver = SimDriver::new(cfg)?;
@@ -86,23 +99,61 @@ pub fn simulate(cfg: &Config) -> Result<SimOutput, SimError> {
         Controller::new(cfg, Slot::Contact, cfg.laws.contact, DEFAULT_CONTACT_INSTANCE)?;
     let mut backlash =
         Controller::new(cfg, Slot::Backlash, cfg.laws.backlash, DEFAULT_BACKLASH_INSTANCE)?;
-    let mut rows = Vec::with_capacity(ticks.min(1 << 20) as usize);
+    let mut watchdog = Watchdog::from_settings(&cfg.watchdog, cfg.timing.period_s);
+    let mut rows: Vec<TraceRow> = Vec::with_capacity(ticks.min(1 << 20) as usize);
     let mut events = Vec::new();
+    let mut missed_so_far = 0u64;
     for k in 0..ticks {
         let mut sensor = driver.sense(k);
+        sensor.deadline_misses = missed_so_far;
         if k + 1 == ticks {
             sensor.flags |= FLAG_END_OF_RUN;
         }
         let r = reference.sample(k);
-        let cycle = supervisor.begin_tick(&sensor, &r);
-        let c = contact.update(&cycle);
-        let b = backlash.update(&cycle);
-        let (act, ev) = supervisor.finish_tick(&cycle, Some(&c), Some(&b));
-        events.extend(ev.iter().copied());
-        rows.push(TraceRow::from_parts(&sensor, &cycle, &act));
-        driver.actuate(act.torque);
+        let missed = misses.is_missed(k);
+        // Inside a burst (never its first tick, so there is a row before it).
+        let stalled = rows.last().copied().filter(|_| missed && misses.is_missed(k - 1));
+        let torque = if let Some(previous) = stalled {
+            // The loop is stalled: it never sees this tick.
+            let (torque, stage) = watchdog.miss();
+            rows.push(TraceRow::missed(&sensor, r.theta, &previous, torque));
+            events.push(miss_event(k, torque, stage));
+            torque
+        } else {
+            let cycle = supervisor.begin_tick(&sensor, &r);
+            let c = contact.update(&cycle);
+            let b = backlash.update(&cycle);
+            let (act, ev) = supervisor.finish_tick(&cycle, Some(&c), Some(&b));
+            events.extend(ev.iter().copied());
+            let mut row = TraceRow::from_parts(&sensor, &cycle, &act);
+            if missed {
+                // Computed, but too late: the plant never applied it.
+                let (torque, stage) = watchdog.miss();
+                row.torque = torque;
+                row.flags |= FLAG_MISSED;
+                events.push(miss_event(k, torque, stage));
+            } else {
+                watchdog.command_sample(&act);
+            }
+            let torque = row.torque;
+            rows.push(row);
+            torque
+        };
+        missed_so_far += u64::from(missed);
+        driver.actuate(torque);
     }
     Ok(SimOutput { rows, events })
+}
+
+/// The plant's `deadline_miss` event for a missed tick.
+fn miss_event(tick: u64, torque: f64, stage: Stage) -> EventSample {
+    let detail = match stage {
+        Stage::Plan => "no actuator command by the deadline; following the planned traversal",
+        Stage::Hold => "no actuator command by the deadline; holding the last one",
+        Stage::Ramp => "no actuator command by the deadline; ramping to zero (watchdog)",
+        Stage::Zero => "no actuator command by the deadline; zero torque (watchdog)",
+    };
+    EventSample::new(tick, EventKind::DeadlineMiss, torque, detail)
 }
 
 /// The metrics specification of a run configuration (true backlash, reference period).
@@ -219,6 +270,78 @@ mod tests {
             assert!(
                 adaptive.mean_impact_velocity <= none.mean_impact_velocity,
                 "G = {gap}: {adaptive:?} vs {none:?}"
+            );
+        }
+    }
+
+    /// A nominal run of `c` with the ticks `burst` missed: its rows, metrics and the
+    /// ticks at which the mode changed.
+    fn run_missing(
+        c: Compensation,
+        burst: std::ops::Range<u64>,
+    ) -> (Vec<TraceRow>, Metrics, Vec<u64>) {
+        let mut cfg = scenario("nominal").unwrap();
+        Overrides { compensation: Some(c), ..Overrides::default() }.apply(&mut cfg);
+        let text: String = std::iter::once("tick".to_string())
+            .chain(burst.map(|k| k.to_string()))
+            .collect::<Vec<_>>()
+            .join("\n");
+        let misses = MissPattern::from_events_csv(&text, "burst").unwrap();
+        let out = simulate_with_misses(&cfg, &misses).unwrap();
+        let m = metrics(&cfg, &out.rows);
+        let changes = out
+            .events
+            .iter()
+            .filter(|e| e.kind == EventKind::ModeChange as u32)
+            .map(|e| e.tick)
+            .collect();
+        (out.rows, m, changes)
+    }
+
+    /// The ticks at which a traversal of the miss-free run begins in the steady window.
+    fn traversal_starts(rows: &[TraceRow]) -> Vec<u64> {
+        rows.windows(2)
+            .filter(|w| w[0].mode == 0 && w[1].mode != 0 && w[1].t >= 6.25)
+            .map(|w| w[1].tick)
+            .collect()
+    }
+
+    /// A 20-tick stall 12 ticks into an adaptive traversal (the motor at full budget
+    /// torque): the plant follows the plan the last command carried, and the traversal
+    /// lands as softly as without the stall, with no extra mode change. (Before the plan,
+    /// the watchdog held the budget torque 3 ticks and then coasted: 9.7 rad/s.)
+    #[test]
+    fn a_burst_of_misses_during_a_traversal_is_bridged_by_the_planned_horizon() {
+        let (rows, clean, _) = run_missing(Compensation::Adaptive, 0..0);
+        let start = traversal_starts(&rows)[0];
+        let (rows, stalled, changes) = run_missing(Compensation::Adaptive, start + 12..start + 32);
+        assert_eq!(stalled.deadline_misses, 20);
+        assert_eq!(rows.len(), 12_500, "every tick has a row");
+        assert_eq!(rows.iter().filter(|r| r.flags & FLAG_MISSED != 0).count(), 20);
+        assert!(
+            stalled.max_impact_velocity <= clean.max_impact_velocity.max(0.05),
+            "landing {} rad/s against {} without the stall",
+            stalled.max_impact_velocity,
+            clean.max_impact_velocity
+        );
+        assert_eq!(stalled.impacts, clean.impacts);
+        let (_, _, clean_changes) = run_missing(Compensation::Adaptive, 0..0);
+        assert_eq!(changes.len(), clean_changes.len(), "{changes:?} against {clean_changes:?}");
+    }
+
+    /// A 20-tick stall in contact: the watchdog holds the contact command, the loop
+    /// resumes on the newest sample without a mode change, and tracking is as good.
+    #[test]
+    fn a_burst_of_misses_in_contact_changes_no_mode_and_costs_next_to_nothing() {
+        for c in [Compensation::Adaptive, Compensation::Paper] {
+            let (_, clean, clean_changes) = run_missing(c, 0..0);
+            let (rows, stalled, changes) = run_missing(c, 9000..9020);
+            assert!(rows[9000..9020].iter().all(|r| r.mode == 0), "{c:?}: in contact");
+            assert_eq!(changes, clean_changes, "{c:?}");
+            assert!(stalled.rms_error <= 1.5 * clean.rms_error, "{c:?}: {stalled:?} vs {clean:?}");
+            assert!(
+                stalled.mean_impact_velocity <= 2.0 * clean.mean_impact_velocity,
+                "{c:?}: {stalled:?} vs {clean:?}"
             );
         }
     }

@@ -364,6 +364,8 @@ pub struct SupervisorCore {
     /// |ω̂d| of the same ticks: the landing speed a traversal reports is their largest,
     /// since contact is confirmed a few ticks after the flank is met.
     speed_history: [f64; STALL_WINDOW],
+    /// The tick being read after a gap in the input, if this one is (see `begin_tick`).
+    resync_tick: Option<u64>,
     /// The largest |ω̂d| while the traversal under way crept onto its flank (`None`
     /// before it creeps): the landing speed it reports.
     creep_speed: Option<f64>,
@@ -418,6 +420,7 @@ impl SupervisorCore {
             theta_d_history: [0.0; STALL_WINDOW],
             speed_history: [0.0; STALL_WINDOW],
             creep_speed: None,
+            resync_tick: None,
             history_len: 0,
             gap_news: None,
             last_tick: None,
@@ -536,7 +539,14 @@ impl SupervisorCore {
         // ω̂d at the sampling instant (the landing profile's own correction of the lag).
         let relative_speed =
             self.landing.relative_speed(omega_m_hat, omega_l_hat, self.applied_prev);
-        let mode = if adaptive {
+        // After a gap in the input (missed or overtaken ticks) the newest sample is read,
+        // but no mode changes on it: its speed is an average over the gap, and the shaft
+        // torque is not known across it. The mode waits for a contiguous sample, and this
+        // tick only continues what the plant is applying (`finish_tick`).
+        self.resync_tick = (elapsed > 1).then_some(sensor.tick);
+        let mode = if self.resync_tick.is_some() {
+            self.machine.mode()
+        } else if adaptive {
             let shaft_torque = self.estimator.shaft_torque();
             // T̂s must stand clear of its own noise to signal contact; before that noise
             // has been seen in flight only a hard hit does (the stall test still can).
@@ -664,6 +674,10 @@ impl SupervisorCore {
                 0.0
             }
         };
+        // The first tick after a gap continues the torque the plant reported applying
+        // (its watchdog's, or the plan it followed) instead of acting on the jump.
+        let resync = self.resync_tick == Some(cycle.tick) && cycle.applied_prev.is_finite();
+        let torque = if resync { cycle.applied_prev } else { torque };
         let limit = self.settings.torque_limit_nm;
         let torque = if torque.abs() > limit {
             flags |= FLAG_SATURATED;
@@ -720,16 +734,39 @@ impl SupervisorCore {
             ));
             self.reported_mode = code;
         }
-        let actuator = ActuatorSample {
+        let mut actuator = ActuatorSample {
             tick: cycle.tick,
             torque,
             contact_instance: contact.map(|c| c.instance).unwrap_or_default(),
             backlash_instance: backlash.map(|c| c.instance).unwrap_or_default(),
             mode: code as u8,
             direction: mode.direction(),
-            reserved: [0; 2],
             flags: flags | (cycle.flags & FLAG_END_OF_RUN),
+            ..ActuatorSample::default()
         };
+        // A traversal of the adaptive strategy carries its plan ahead, for the plant to
+        // follow should the next commands miss their deadlines (module `watchdog`).
+        if self.adaptive()
+            && matches!(mode, Mode::Backlash(_))
+            && !resync
+            && flags & FLAG_FALLBACK == 0
+        {
+            let est = GapEstimate::from_cycle(cycle);
+            let speed = self.landing.relative_speed(
+                cycle.omega_m_hat,
+                cycle.omega_l_hat,
+                cycle.applied_prev,
+            );
+            let ap = Approach::new(mode.direction(), cycle.theta_d, speed, &est);
+            let n = self.landing.horizon(
+                &ap,
+                cycle.omega_m_hat,
+                cycle.omega_l_hat,
+                torque,
+                &mut actuator.horizon,
+            );
+            actuator.horizon_len = n as u32;
+        }
         (actuator, events)
     }
 }

@@ -77,6 +77,25 @@ impl TraceRow {
         }
     }
 
+    /// The row of a tick the loop never saw (a deadline-miss burst): the plant's sample
+    /// and the torque it applied, θr as the reference published it, the loop's state as
+    /// it last was; flagged [`crate::wire::FLAG_MISSED`].
+    pub fn missed(s: &SensorSample, theta_r: f64, previous: &TraceRow, torque: f64) -> Self {
+        Self {
+            tick: s.tick,
+            t: s.t,
+            theta_r,
+            theta_m: s.theta_m,
+            theta_l: s.theta_l,
+            omega_m: s.truth_omega_m,
+            omega_l: s.truth_omega_l,
+            shaft_torque: s.truth_shaft_torque,
+            torque,
+            flags: crate::wire::FLAG_MISSED,
+            ..*previous
+        }
+    }
+
     /// The row as the metrics see it.
     pub fn record(&self) -> TickRecord {
         TickRecord {
@@ -89,6 +108,7 @@ impl TraceRow {
             torque: self.torque,
             backlash_estimate: self.a_estimate,
             mode: self.mode,
+            missed: self.flags & crate::wire::FLAG_MISSED != 0,
         }
     }
 

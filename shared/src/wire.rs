@@ -29,6 +29,9 @@ pub const FLAG_TRUTH: u32 = 1 << 3;
 /// the stretch in which the contact controller follows the applied torque so that it
 /// takes over without a step.
 pub const FLAG_CREEP: u32 = 1 << 4;
+/// Trace: the command of this tick missed its deadline and the plant applied its
+/// watchdog's torque instead (module `watchdog`).
+pub const FLAG_MISSED: u32 = 1 << 5;
 
 /// Encodes `name` into a fixed, zero-padded byte field, truncated at [`NAME_LEN`] bytes
 /// on a character boundary.
@@ -260,9 +263,9 @@ pub struct ControlSample {
 }
 
 /// `actuator`: the torque the supervisor commands for [t_k, t_{k+1}).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("lashless.ActuatorSample.v1")]
+#[type_name("lashless.ActuatorSample.v2")]
 pub struct ActuatorSample {
     /// Control tick k.
     pub tick: u64,
@@ -280,7 +283,43 @@ pub struct ActuatorSample {
     pub reserved: [u8; 2],
     /// `FLAG_*` bits (fallback, saturated, end of run).
     pub flags: u32,
+    /// How many entries of `horizon` are planned (0: none; the plant's watchdog rules).
+    pub horizon_len: u32,
+    /// Padding, always zero.
+    pub reserved2: u32,
+    /// The torques planned for ticks k+1, k+2, … should their commands miss the deadline,
+    /// N·m: a traversal continued open loop through a stall (module `watchdog`).
+    pub horizon: [f64; HORIZON],
 }
+
+impl Default for ActuatorSample {
+    fn default() -> Self {
+        Self {
+            tick: 0,
+            torque: 0.0,
+            contact_instance: [0; NAME_LEN],
+            backlash_instance: [0; NAME_LEN],
+            mode: 0,
+            direction: 0,
+            reserved: [0; 2],
+            flags: 0,
+            horizon_len: 0,
+            reserved2: 0,
+            horizon: [0.0; HORIZON],
+        }
+    }
+}
+
+impl ActuatorSample {
+    /// The planned torques, `horizon[..horizon_len]` (a bad length reads as none).
+    pub fn plan(&self) -> &[f64] {
+        self.horizon.get(..self.horizon_len as usize).unwrap_or(&[])
+    }
+}
+
+/// Ticks of torque an [`ActuatorSample`] can plan ahead: 64 ms at 1 kHz, a whole
+/// traversal of the nominal gap.
+pub const HORIZON: usize = 64;
 
 /// Kinds of [`EventSample`].
 #[repr(u32)]
@@ -377,7 +416,7 @@ const _: () = assert!(std::mem::size_of::<SensorSample>() == 80);
 const _: () = assert!(std::mem::size_of::<ReferenceSample>() == 48);
 const _: () = assert!(std::mem::size_of::<CycleSample>() == 400);
 const _: () = assert!(std::mem::size_of::<ControlSample>() == 128);
-const _: () = assert!(std::mem::size_of::<ActuatorSample>() == 88);
+const _: () = assert!(std::mem::size_of::<ActuatorSample>() == 96 + 8 * HORIZON);
 const _: () = assert!(std::mem::size_of::<EventSample>() == 120);
 const _: () = assert!(std::mem::align_of::<CycleSample>() == 8);
 
