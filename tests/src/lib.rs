@@ -152,6 +152,23 @@ pub fn run(name: &str, cmd: &mut Command, timeout: Duration) -> Output {
     Proc::spawn(name, cmd).wait(timeout)
 }
 
+/// `lashctl sim --json ARGS`: the run's metrics; panics (with its stderr) unless it
+/// exits 0.
+pub fn sim_json(args: &[&str]) -> serde_json::Value {
+    let out = run(
+        "lashctl sim",
+        Command::new(bin("lashctl")).args(["sim", "--json"]).args(args),
+        Duration::from_secs(120),
+    );
+    assert_eq!(code(&out.status), 0, "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("lashctl sim --json prints JSON")
+}
+
+/// A numeric metric of a metrics object; panics naming it when absent.
+pub fn number(metrics: &serde_json::Value, key: &str) -> f64 {
+    metrics[key].as_f64().unwrap_or_else(|| panic!("{key} missing in {metrics}"))
+}
+
 /// Exit code of a finished process (-1 if killed by a signal).
 pub fn code(status: &ExitStatus) -> i32 {
     status.code().unwrap_or(-1)

@@ -6,20 +6,9 @@
 use std::process::Command;
 use std::time::Duration;
 
-use lashless_tests::{bin, code, run, scratch};
+use lashless_tests::{bin, code, number, run, scratch, sim_json};
 
 const LONG: Duration = Duration::from_secs(120);
-
-fn sim_json(args: &[&str]) -> serde_json::Value {
-    let out =
-        run("lashctl sim", Command::new(bin("lashctl")).args(["sim", "--json"]).args(args), LONG);
-    assert_eq!(code(&out.status), 0, "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).unwrap()
-}
-
-fn number(m: &serde_json::Value, key: &str) -> f64 {
-    m[key].as_f64().unwrap_or_else(|| panic!("{key} missing in {m}"))
-}
 
 /// The targets at 1 Hz/1 rad, 2 Hz/0.5 rad and 5 Hz/0.1 rad: tracking at least as
 /// good as no compensation, landings at most 0.1 rad/s and 20× below `none`'s, the whole

@@ -6,16 +6,9 @@
 use std::process::Command;
 use std::time::Duration;
 
-use lashless_tests::{bin, bin_dir, code, iceoryx_files, namespace, root, run, scratch};
+use lashless_tests::{bin, bin_dir, code, iceoryx_files, namespace, root, run, scratch, sim_json};
 
 const LONG: Duration = Duration::from_secs(120);
-
-fn sim_json(args: &[&str]) -> serde_json::Value {
-    let out =
-        run("lashctl sim", Command::new(bin("lashctl")).args(["sim", "--json"]).args(args), LONG);
-    assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).unwrap()
-}
 
 /// Runs `scenario` as a lockstep process set through launch.sh and in process, asserts
 /// the two traces are the same bit for bit, and returns the process set's output folder.

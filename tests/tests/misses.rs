@@ -6,20 +6,9 @@
 use std::process::Command;
 use std::time::Duration;
 
-use lashless_tests::{bin, code, root, run, scratch};
+use lashless_tests::{bin, code, number, root, run, scratch, sim_json};
 
 const LONG: Duration = Duration::from_secs(120);
-
-fn sim_json(args: &[&str]) -> serde_json::Value {
-    let out =
-        run("lashctl sim", Command::new(bin("lashctl")).args(["sim", "--json"]).args(args), LONG);
-    assert_eq!(code(&out.status), 0, "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).unwrap()
-}
-
-fn number(m: &serde_json::Value, key: &str) -> f64 {
-    m[key].as_f64().unwrap_or_else(|| panic!("{key} missing in {m}"))
-}
 
 /// The mode changes of a run's events file, with their ticks.
 fn mode_changes(path: &std::path::Path) -> Vec<(u64, String)> {
@@ -45,12 +34,8 @@ fn a_recorded_miss_pattern_costs_little_and_changes_no_mode() {
     for compensation in ["paper", "adaptive"] {
         let clean_events = dir.join(format!("{compensation}-clean.csv"));
         let missed_events = dir.join(format!("{compensation}-missed.csv"));
-        let clean = sim_json(&[
-            "--compensation",
-            compensation,
-            "--events",
-            clean_events.to_str().unwrap(),
-        ]);
+        let clean =
+            sim_json(&["--compensation", compensation, "--events", clean_events.to_str().unwrap()]);
         let missed = sim_json(&[
             "--compensation",
             compensation,
