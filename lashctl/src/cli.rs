@@ -166,9 +166,12 @@ pub enum Command {
         /// Stop after this many seconds even if the run has not ended (0 = until the end of the run).
         #[arg(long, value_name = "S", default_value_t = 0.0)]
         max_seconds: f64,
-        /// Accept ticks that cannot be joined (a realtime run's deadline misses) instead of failing.
+        /// Accept ticks whose loop samples the recorder itself lost (its queue overflowed) instead of failing; their rows are filled from the plant's samples. Ticks that missed their deadline never fail the recording: they are in the trace, flagged `missed`.
         #[arg(long)]
         allow_gaps: bool,
+        /// Exit 1 when any tick missed its deadline too (the recording is still complete).
+        #[arg(long)]
+        strict: bool,
     },
     /// Remove what crashed processes of a namespace left behind (and, when none of its processes runs, iceoryx2's node counter).
     Cleanup {

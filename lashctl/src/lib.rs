@@ -207,6 +207,7 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             ready_file,
             max_seconds,
             allow_gaps,
+            strict,
         } => {
             let duration_s = scenario.duration.filter(|&d| d != 0.0);
             let cfg = scenario_config(&scenario)?;
@@ -219,6 +220,7 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
                 max_seconds,
                 duration_s,
                 allow_gaps,
+                strict,
             };
             let result = record::run(&cfg, &opts, stop);
             // A recorder that waited for a loop that never came leaves no node counter.

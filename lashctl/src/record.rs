@@ -19,7 +19,34 @@ use lashless::sim::metrics_spec;
 use lashless::topics;
 use lashless::trace::{HEADER, TraceRow};
 use lashless::wire::{
-    ActuatorSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN, SensorSample, decode_name,
+    ActuatorSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN, FLAG_MISSED,
+    ReferenceSample, SensorSample, decode_name,
+};
+
+/// Plant samples queued beyond a tick the loop never completed before the recorder
+/// stops waiting for it (the loop is gone or stalled for good): 1 s at 1 kHz.
+const GIVE_UP_TICKS: usize = 1000;
+
+/// The state a missed first row inherits: contact, no instance, no estimate.
+const EMPTY_ROW: TraceRow = TraceRow {
+    tick: 0,
+    t: 0.0,
+    theta_r: 0.0,
+    theta_m: 0.0,
+    theta_l: 0.0,
+    omega_m: 0.0,
+    omega_l: 0.0,
+    shaft_torque: 0.0,
+    torque: 0.0,
+    mode: 0,
+    direction: 0,
+    omega_m_hat: 0.0,
+    omega_l_hat: 0.0,
+    flags: 0,
+    contact_instance: [0; lashless::wire::NAME_LEN],
+    backlash_instance: [0; lashless::wire::NAME_LEN],
+    a_estimate: f64::NAN,
+    a_sigma: f64::NAN,
 };
 
 /// Where and how long to record.
@@ -40,9 +67,11 @@ pub struct RecordOptions {
     /// Loop time to record, s: round(S/Ts) ticks from the first tick joined, then stop
     /// (None = until the run ends).
     pub duration_s: Option<f64>,
-    /// Realtime runs: ticks whose command missed its deadline have no actuator sample;
-    /// report them instead of failing.
+    /// Ticks whose samples the recorder itself lost (its queue overflowed): report them
+    /// instead of failing.
     pub allow_gaps: bool,
+    /// Fail (exit 1) when any tick missed its deadline, too.
+    pub strict: bool,
 }
 
 fn io(path: &std::path::Path, e: std::io::Error) -> RunError {
@@ -86,6 +115,7 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
     let actuator = ep.topic::<ActuatorSample>(topics::ACTUATOR)?;
     let actuator_rx = actuator.receiver(RECORDER_BUFFER)?;
     let events_rx = ep.topic::<EventSample>(topics::EVENTS)?.receiver(RECORDER_BUFFER)?;
+    let reference_rx = ep.topic::<ReferenceSample>(topics::REFERENCE)?.receiver(RECORDER_BUFFER)?;
     let waitset = ipc::waitset()?;
     let attach = |l| {
         waitset
@@ -125,6 +155,9 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
     let mut line = String::with_capacity(256);
     let mut watch = PeerWatch::new();
     let mut deadline_misses = 0u64;
+    let mut missed_rows = 0u64;
+    let mut previous_row = TraceRow::missed(&SensorSample::default(), 0.0, &EMPTY_ROW, 0.0);
+    let mut refs = std::collections::BTreeMap::new();
     let mut counts = [0u64; 2]; // failovers, swaps
     let started = Instant::now();
     let mut why = "stopped";
@@ -140,6 +173,9 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
         while let Some(a) = actuator_rx.try_recv()? {
             push_new(&mut qa, &mut la, a.tick, a);
         }
+        while let Some(r) = reference_rx.try_recv()? {
+            refs.insert(r.tick, r.theta);
+        }
         while let Some(e) = events_rx.try_recv()? {
             match EventKind::from_u32(e.kind) {
                 Some(EventKind::Failover) => counts[0] += 1,
@@ -152,39 +188,83 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
                 writeln!(w, "{},{kind},{detail}", e.tick).map_err(|err| io(p, err))?;
             }
         }
-        // Join the three queues by tick; a tick missing from any queue is lost.
-        while let (Some(s), Some(c), Some(a)) = (qs.front(), qc.front(), qa.front()) {
-            let tick = s.tick.max(c.tick).max(a.tick);
-            if s.tick < tick {
+        // One row per tick the plant ran, in tick order, once the plant's next sample
+        // told what reached the motor over [k, k+1) (its `applied_torque`) and whether the
+        // command of tick k made its deadline (its miss counter). The loop's own samples
+        // of the tick fill the row when they came; a tick the loop never completed (a
+        // deadline-miss burst) is filled from the plant and flagged missed. The loop
+        // completes ticks in order: once it answered a later tick, tick k will not come.
+        while let Some(s) = qs.front().copied() {
+            let k = s.tick;
+            while qc.front().is_some_and(|c: &CycleSample| c.tick < k) {
+                qc.pop_front();
+            }
+            while qa.front().is_some_and(|a: &ActuatorSample| a.tick < k) {
+                qa.pop_front();
+            }
+            let c = qc.front().copied().filter(|c| c.tick == k);
+            let a = qa.front().copied().filter(|a| a.tick == k);
+            let next = qs.get(1).copied();
+            let ready = match next {
+                Some(_) => {
+                    (c.is_some() && a.is_some())
+                        || la.is_some_and(|t| t > k)
+                        || qs.len() > GIVE_UP_TICKS
+                }
+                None => a.is_some_and(|a| a.flags & FLAG_END_OF_RUN != 0) && c.is_some(),
+            };
+            if !ready {
+                break;
+            }
+            if first_tick.is_none() && (c.is_none() || a.is_none()) {
+                // Subscribed mid-run: the recording starts at the first whole tick.
                 qs.pop_front();
                 continue;
             }
-            if c.tick < tick {
-                qc.pop_front();
-                continue;
-            }
-            if a.tick < tick {
-                qa.pop_front();
-                continue;
-            }
-            let row = TraceRow::from_parts(s, c, a);
             if let Some(n) = next_tick
-                && tick > n
+                && k > n
             {
-                lost += tick - n;
+                lost += k - n; // the recorder's own queue overflowed
             }
-            next_tick = tick.checked_add(1);
-            let first = *first_tick.get_or_insert(tick);
+            let missed = next.is_some_and(|n| n.deadline_misses > s.deadline_misses);
+            let applied = next.map(|n| n.applied_torque).filter(|t| t.is_finite());
+            let row = match (c, a) {
+                (Some(c), Some(a)) => {
+                    let mut row = TraceRow::from_parts(&s, &c, &a);
+                    if let Some(t) = applied {
+                        row.torque = t;
+                    }
+                    if missed {
+                        row.flags |= FLAG_MISSED;
+                    }
+                    row
+                }
+                _ => {
+                    if !missed {
+                        lost += 1; // no miss counted: the recorder lost the loop's samples
+                    }
+                    let theta_r = refs.get(&k).copied().unwrap_or(previous_row.theta_r);
+                    let torque = applied.unwrap_or(previous_row.torque);
+                    let mut row = TraceRow::missed(&s, theta_r, &previous_row, torque);
+                    if !missed {
+                        row.flags &= !FLAG_MISSED;
+                    }
+                    row
+                }
+            };
+            missed_rows += u64::from(row.flags & FLAG_MISSED != 0);
+            previous_row = row;
+            next_tick = k.checked_add(1);
+            let first = *first_tick.get_or_insert(k);
             line.clear();
             row.write_csv(&mut line);
             trace.write_all(line.as_bytes()).map_err(|e| io(&opts.out, e))?;
             acc.push(&row.record());
             rows += 1;
-            ended |= a.flags & FLAG_END_OF_RUN != 0;
+            ended |= a.is_some_and(|a| a.flags & FLAG_END_OF_RUN != 0);
             qs.pop_front();
-            qc.pop_front();
-            qa.pop_front();
-            if wanted_ticks.is_some_and(|n| tick.saturating_sub(first) + 1 >= n) {
+            refs.retain(|&t, _| t > k);
+            if wanted_ticks.is_some_and(|n| k.saturating_sub(first) + 1 >= n) {
                 duration_done = true;
                 break;
             }
@@ -227,14 +307,22 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
             serde_json::to_string_pretty(&v).map_err(|e| RunError::Runtime(e.to_string()))?;
         std::fs::write(p, json + "\n").map_err(|e| io(p, e))?;
     }
-    tracing::info!(rows, lost, why, "recorder finished");
-    if lost > 0 && opts.allow_gaps {
+    tracing::info!(rows, lost, missed_rows, why, "recorder finished");
+    if missed_rows > 0 {
         eprintln!(
-            "lashctl record: {lost} ticks had no complete sample set (realtime deadline misses); trace has {rows} rows"
+            "lashctl record: {missed_rows} of {rows} ticks missed their deadline; their rows hold the torque the plant's watchdog applied (flag `missed`)"
         );
-    } else if lost > 0 {
+    }
+    if lost > 0 && !opts.allow_gaps {
         return Err(RunError::Runtime(format!(
-            "recorder: {lost} ticks could not be joined from sensor, cycle and actuator (trace has {rows} rows)"
+            "recorder: {lost} ticks of the loop's samples were lost by the recorder (trace has {rows} rows, filled from the plant's samples)"
+        )));
+    } else if lost > 0 {
+        eprintln!("lashctl record: {lost} ticks of the loop's samples lost by the recorder");
+    }
+    if opts.strict && missed_rows > 0 {
+        return Err(RunError::Runtime(format!(
+            "recorder: --strict and {missed_rows} ticks missed their deadline"
         )));
     }
     Ok(())

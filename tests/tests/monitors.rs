@@ -130,44 +130,54 @@ fn record_of_a_realtime_1khz_loop_has_every_tick_of_its_window_and_plots() {
     assert!(eventually(Duration::from_secs(30), || lp.status()["tick"].as_u64() > Some(500)));
     let rec = lp.dir.join("rec.csv");
     let metrics = lp.dir.join("rec.json");
+    // No --allow-gaps: a tick whose command missed its deadline is a row like any other
+    // (flagged), and only samples the recorder itself lost would fail it.
     let out = run(
         "lashctl record",
-        lp.lashctl(&["record", "--duration", "2", "--allow-gaps", "--out"])
+        lp.lashctl(&["record", "--duration", "2", "--out"])
             .arg(&rec)
             .arg("--metrics")
             .arg(&metrics),
         LONG,
     );
-    assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
-    let recorded = ticks_of(&std::fs::read_to_string(&rec).unwrap());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(code(&out.status), 0, "{stderr}");
+    let text = std::fs::read_to_string(&rec).unwrap();
+    let recorded = ticks_of(&text);
     let (first, last) = (recorded[0], *recorded.last().unwrap());
     assert!(first > 0, "the recording started mid-run");
-    assert_eq!(last - first + 1, 2000, "--duration 2 at 1 kHz spans 2000 ticks");
-    let plant_misses = {
-        let dir = lp.dir.clone();
-        lp.finish();
-        let m: Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap())
-                .unwrap();
-        // launch.sh's own recorder, an independent subscriber, saw the whole run.
-        let full = ticks_of(&std::fs::read_to_string(dir.join("trace.csv")).unwrap());
-        let window: Vec<u64> =
-            full.iter().copied().filter(|t| (first..=last).contains(t)).collect();
-        assert_eq!(recorded, window, "both recorders hold the same ticks of the window");
-        m["deadline_misses"].as_u64().unwrap()
-    };
-    // A tick is missing from both only when the loop itself produced no command for it:
-    // a realtime deadline miss of the plant. Without misses the window is contiguous.
-    let missing = 2000 - recorded.len() as u64;
-    eprintln!(
-        "recorded ticks {first}..={last}: {missing} missing, {plant_misses} deadline misses in the run"
-    );
-    assert!(missing <= plant_misses, "{missing} ticks missing, {plant_misses} deadline misses");
-    if plant_misses == 0 {
-        assert_eq!(recorded, (first..=last).collect::<Vec<_>>(), "no tick may be missing");
-    }
+    assert_eq!(recorded, (first..first + 2000).collect::<Vec<_>>(), "every tick of 2 s at 1 kHz");
+    // flags is column 16 (index 15); FLAG_MISSED = 32.
+    let flagged = text
+        .lines()
+        .skip(1)
+        .filter(|l| l.split(',').nth(15).unwrap().parse::<u32>().unwrap() & 32 != 0)
+        .count() as u64;
     let m: Value = serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
-    assert_eq!(m["lost_ticks"], missing);
+    assert_eq!(m["lost_ticks"], 0, "{m}");
+    if flagged > 0 {
+        assert!(stderr.contains(&format!("{flagged} of 2000 ticks missed")), "{stderr}");
+    }
+    let dir = lp.dir.clone();
+    lp.finish();
+    // launch.sh's own recorder, an independent subscriber, has every tick of the run and
+    // flags the same ticks as missed.
+    let full_text = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    let full = ticks_of(&full_text);
+    assert_eq!(full, (0..full.len() as u64).collect::<Vec<_>>(), "launch.sh's trace is whole");
+    let run_metrics: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
+    let plant_misses = run_metrics["deadline_misses"].as_u64().unwrap();
+    let flagged_full = full_text
+        .lines()
+        .skip(1)
+        .filter(|l| l.split(',').nth(15).unwrap().parse::<u32>().unwrap() & 32 != 0)
+        .count() as u64;
+    eprintln!(
+        "window {first}..={last}: {flagged} missed; run: {flagged_full} flagged, {plant_misses} counted by the plant"
+    );
+    assert_eq!(flagged_full, plant_misses, "every miss the plant counted is a flagged row");
+    assert!(flagged <= flagged_full);
 
     // The recording plots like any trace.
     let png = scratch("record-plot").join("rec.png");
