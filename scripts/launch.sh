@@ -8,6 +8,7 @@
 #                     [--freq HZ] [--amplitude RAD] [--rate HZ]
 #                     [--standbys] [--cpus LIST] [--fifo PRIO|auto|off]
 #                     [--wait event|spin|spin-then-block] [--spin-us US]
+#                     [--misses EVENTS.csv]
 #
 # Default: the nominal scenario on the wall clock at 1 kHz, with controller instances
 # contact-a (linear) and backlash-a (adaptive: the online gap estimate and soft landing;
@@ -19,6 +20,8 @@
 # and bit-identical to `lashctl sim`. --wait sets how the processes on the critical path
 # (plant, supervisor, controllers) wait for samples (default event; the README's latency
 # table compares them); the reference and the recorder always sleep until notified.
+# --misses injects the deadline misses of a recorded run's events.csv into the plant
+# (lockstep replays it bit for bit like `lashctl sim --misses`).
 #
 # Writes DIR/trace.csv (one row per tick), DIR/metrics.json (DESIGN §5), DIR/events.csv,
 # DIR/run.toml (the resolved configuration every process ran) and DIR/logs/*.log.
@@ -29,7 +32,8 @@
 set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-clock=realtime namespace=default out="$root/out/latest" standbys=0 cpus="" fifo=auto
+clock=realtime namespace=default out="$root/out/latest" standbys=0 cpus="" fifo=auto misses=""
+
 wait_args=()
 scenario_args=()
 
@@ -42,6 +46,7 @@ while [ $# -gt 0 ]; do
     --out) need "$@"; out=$2; shift 2 ;;
     --standbys) standbys=1; shift ;;
     --cpus) need "$@"; cpus=$2; shift 2 ;;
+    --misses) need "$@"; misses=$2; shift 2 ;;
     --fifo) need "$@"; fifo=$2; shift 2 ;;
     --wait|--spin-us) need "$@"; wait_args+=("$1" "$2"); shift 2 ;;
     --scenario|--duration|--compensation|--backlash|--backlash-drift-to|--encoder-counts|--freq|--amplitude|--rate)
@@ -54,6 +59,11 @@ case "$clock" in lockstep|realtime) ;; *) echo "launch.sh: --clock $clock is inv
 if ! [[ "$namespace" =~ ^[A-Za-z0-9_-]{1,64}$ ]]; then
   echo "launch.sh: --namespace \"$namespace\" is invalid: use 1-64 characters from A-Z, a-z, 0-9, '-' and '_'" >&2
   exit 2
+fi
+
+if [ -n "$misses" ]; then
+  [ -f "$misses" ] && [ -r "$misses" ] || { echo "launch.sh: --misses $misses: no such readable file" >&2; exit 2; }
+  misses="$(cd "$(dirname "$misses")" && pwd)/$(basename "$misses")"
 fi
 
 spinning=0
@@ -134,7 +144,9 @@ if [ "$standbys" = 1 ]; then
 fi
 start reference "$bin/reference-proc" "${cfg[@]}" "${ref[@]}"
 start supervisor "$bin/supervisor-proc" "${cfg[@]}" "${clk[@]}"
-start plant "$bin/plant-proc" "${cfg[@]}" "${clk[@]}"
+plant_args=()
+[ -n "$misses" ] && plant_args=(--misses "$misses")
+start plant "$bin/plant-proc" "${cfg[@]}" "${clk[@]}" ${plant_args[@]+"${plant_args[@]}"}
 
 began=$(date +%s.%N)
 # Watch every process: the run ends when the recorder has the last tick. A failing

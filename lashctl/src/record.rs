@@ -15,7 +15,7 @@ use lashless::config::Config;
 use lashless::ipc::{self, Endpoint, PeerWatch, RECORDER_BUFFER};
 use lashless::metrics::MetricsAccumulator;
 use lashless::runtime::{RunError, stopped};
-use lashless::sim::metrics_spec;
+use lashless::sim::{ReferenceSource, metrics_spec};
 use lashless::topics;
 use lashless::trace::{HEADER, TraceRow};
 use lashless::wire::{
@@ -158,6 +158,10 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
     let mut missed_rows = 0u64;
     let mut previous_row = TraceRow::missed(&SensorSample::default(), 0.0, &EMPTY_ROW, 0.0);
     let mut refs = std::collections::BTreeMap::new();
+    let source = ReferenceSource::new(
+        cfg.reference.signal().map_err(|e| RunError::BadInput(e.to_string()))?,
+        cfg.timing.period_s,
+    );
     let mut counts = [0u64; 2]; // failovers, swaps
     let started = Instant::now();
     let mut why = "stopped";
@@ -243,7 +247,9 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
                     if !missed {
                         lost += 1; // no miss counted: the recorder lost the loop's samples
                     }
-                    let theta_r = refs.get(&k).copied().unwrap_or(previous_row.theta_r);
+                    // θr as the reference published it, or as the configured signal
+                    // gives it when its sample was dropped from a full queue.
+                    let theta_r = refs.get(&k).copied().unwrap_or_else(|| source.sample(k).theta);
                     let torque = applied.unwrap_or(previous_row.torque);
                     let mut row = TraceRow::missed(&s, theta_r, &previous_row, torque);
                     if !missed {

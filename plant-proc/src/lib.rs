@@ -14,10 +14,13 @@ use std::time::Duration;
 use lashless::config::Config;
 use lashless::driver::{Driver, SimDriver};
 use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch};
+use lashless::misses::MissPattern;
 use lashless::runtime::{Clock, RETRANSMIT, RunError, stopped};
 use lashless::topics;
 use lashless::watchdog::{Stage, Watchdog};
-use lashless::wire::{ActuatorSample, EventKind, EventSample, FLAG_END_OF_RUN, SensorSample};
+use lashless::wire::{
+    ActuatorSample, EventKind, EventSample, FLAG_END_OF_RUN, FLAG_STALLED, SensorSample,
+};
 
 /// How the plant's ticks are paced.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -40,6 +43,9 @@ pub struct PlantOptions {
     pub hold_ticks: Option<u32>,
     /// How to wait for `actuator` samples.
     pub wait: ipc::WaitStrategy,
+    /// Deadline misses to inject (`--misses`): the simulator's semantics, so a lockstep
+    /// run replays a miss pattern bit for bit like `lashctl sim --misses`.
+    pub misses: MissPattern,
 }
 
 /// What a finished run reports.
@@ -130,8 +136,26 @@ pub fn run_driver(
         }
         let mut sensor = driver.sense(k);
         sensor.deadline_misses = summary.deadline_misses;
-        if ticks == Some(k + 1) {
+        let last = ticks == Some(k + 1);
+        if last {
             sensor.flags |= FLAG_END_OF_RUN;
+        }
+        // An injected miss (never the last tick, which ends the run): the first tick of a
+        // burst goes round the loop and its command is dropped; the loop is deemed stalled
+        // for the others, which the supervisor does not read.
+        let injected = !last && opts.misses.is_missed(k);
+        let stalled = injected && opts.misses.is_missed(k - 1);
+        if stalled {
+            sensor.flags |= FLAG_STALLED;
+            sensor_tx.send(sensor)?;
+            let torque = injected_miss(&mut watchdog, &events_tx, k, &mut summary);
+            driver.actuate(torque);
+            summary.ticks += 1;
+            if opts.clock == ClockMode::Realtime {
+                clock.sleep_until(t0 + period.mul_f64((k + 1) as f64));
+            }
+            k += 1;
+            continue;
         }
         sensor_tx.send(sensor)?;
         let sent_at = clock.now();
@@ -158,11 +182,13 @@ pub fn run_driver(
                 if opts.clock == ClockMode::Realtime {
                     t0 = clock.now();
                 }
-                watchdog.command_sample(&a)
+                // An injected miss's command is deemed late: never taken (below).
+                if injected { a.torque } else { watchdog.command_sample(&a) }
             }
             _ => {
                 let deadline = t0 + period.mul_f64((k + 1) as f64);
                 match await_realtime(k, &mut watch, &actuator_rx, &waiter, clock, deadline)? {
+                    Some(a) if injected => a.torque,
                     Some(a) => {
                         if watchdog.misses_in_row() > watchdog.hold_ticks() {
                             notable(
@@ -188,20 +214,7 @@ pub fn run_driver(
                         // Watchdog (module `watchdog`): hold, then ramp a contact command
                         // to zero; a traversal command drops to zero after its short hold.
                         let (torque, stage) = watchdog.miss();
-                        let detail = match stage {
-                            Stage::Plan => {
-                                "no actuator command by the deadline; following the planned traversal"
-                            }
-                            Stage::Hold => {
-                                "no actuator command by the deadline; holding the last one"
-                            }
-                            Stage::Ramp => {
-                                "no actuator command by the deadline; ramping to zero (watchdog)"
-                            }
-                            Stage::Zero => {
-                                "no actuator command by the deadline; zero torque (watchdog)"
-                            }
-                        };
+                        let detail = stage.detail();
                         if !matches!(stage, Stage::Hold | Stage::Plan)
                             && watchdog.misses_in_row() == watchdog.hold_ticks() + 1
                         {
@@ -225,6 +238,12 @@ pub fn run_driver(
         {
             latencies.push((clock.now() - sent_at).as_nanos().min(u32::MAX as u128) as u32);
         }
+        let command = if injected && summary.deadline_misses == misses_before {
+            // Computed, but deemed too late: the watchdog's torque instead.
+            injected_miss(&mut watchdog, &events_tx, k, &mut summary)
+        } else {
+            command
+        };
         driver.actuate(command);
         summary.ticks += 1;
         if k == 0 {
@@ -242,6 +261,19 @@ pub fn run_driver(
 }
 
 /// Logs a rare happening and reports it on `events` (a monitor's view of the plant).
+/// An injected miss at tick k: counted, reported on `events`, the watchdog's torque.
+fn injected_miss(
+    watchdog: &mut Watchdog,
+    events: &ipc::Sender<EventSample>,
+    k: u64,
+    summary: &mut PlantSummary,
+) -> f64 {
+    summary.deadline_misses += 1;
+    let (torque, stage) = watchdog.miss();
+    let _ = events.send(EventSample::new(k, EventKind::DeadlineMiss, torque, stage.detail()));
+    torque
+}
+
 /// The ramp of `[watchdog]` in ticks.
 fn watchdog_ramp_ticks(cfg: &Config) -> u32 {
     (cfg.watchdog.ramp_s / cfg.timing.period_s).round().clamp(0.0, f64::from(u32::MAX)) as u32
@@ -381,6 +413,9 @@ pub struct Args {
     /// Run length, s (0 = until stopped).
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration: Option<f64>,
+    /// Inject the deadline misses of a run: its events.csv (rows of kind `deadline_miss`) or any CSV with a `tick` column, with `lashctl sim --misses`'s semantics (a lockstep run replays it bit for bit).
+    #[arg(long, value_name = "FILE")]
+    pub misses: Option<std::path::PathBuf>,
     /// Realtime: consecutive deadline misses during which the last command is held, in contact or in a traversal (default: the config's `[watchdog]`, 50 ms for a contact command, 3 ms for a traversal one); then a contact command ramps to zero over `watchdog.ramp_s`.
     #[arg(long, value_name = "N")]
     pub hold_ticks: Option<u32>,
@@ -411,11 +446,21 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<PlantSummary, RunError
     }
     cfg.validate()?;
     let clock = if args.clock == "realtime" { ClockMode::Realtime } else { ClockMode::Lockstep };
+    let misses = match &args.misses {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| RunError::BadInput(format!("--misses {}: {e}", path.display())))?;
+            MissPattern::from_events_csv(&text, &path.display().to_string())
+                .map_err(|e| RunError::BadInput(e.to_string()))?
+        }
+        None => MissPattern::default(),
+    };
     let opts = PlantOptions {
         wait: args.common.wait_strategy()?,
         namespace: args.common.namespace,
         clock,
         hold_ticks: args.hold_ticks,
+        misses,
     };
     run(&cfg, &opts, &lashless::runtime::SystemClock::default(), stop)
 }

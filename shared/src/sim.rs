@@ -110,7 +110,8 @@ pub fn simulate_with_misses(cfg: &Config, misses: &MissPattern) -> Result<SimOut
             sensor.flags |= FLAG_END_OF_RUN;
         }
         let r = reference.sample(k);
-        let missed = misses.is_missed(k);
+        // Never the last tick, which ends the run (as in plant-proc).
+        let missed = k + 1 < ticks && misses.is_missed(k);
         // Inside a burst (never its first tick, so there is a row before it).
         let stalled = rows.last().copied().filter(|_| missed && misses.is_missed(k - 1));
         let torque = if let Some(previous) = stalled {
@@ -147,13 +148,7 @@ pub fn simulate_with_misses(cfg: &Config, misses: &MissPattern) -> Result<SimOut
 
 /// The plant's `deadline_miss` event for a missed tick.
 fn miss_event(tick: u64, torque: f64, stage: Stage) -> EventSample {
-    let detail = match stage {
-        Stage::Plan => "no actuator command by the deadline; following the planned traversal",
-        Stage::Hold => "no actuator command by the deadline; holding the last one",
-        Stage::Ramp => "no actuator command by the deadline; ramping to zero (watchdog)",
-        Stage::Zero => "no actuator command by the deadline; zero torque (watchdog)",
-    };
-    EventSample::new(tick, EventKind::DeadlineMiss, torque, detail)
+    EventSample::new(tick, EventKind::DeadlineMiss, torque, stage.detail())
 }
 
 /// The metrics specification of a run configuration (true backlash, reference period).

@@ -26,6 +26,18 @@ pub enum Stage {
     Zero,
 }
 
+impl Stage {
+    /// The detail of the plant's `deadline_miss` event for this stage.
+    pub fn detail(self) -> &'static str {
+        match self {
+            Stage::Plan => "no actuator command by the deadline; following the planned traversal",
+            Stage::Hold => "no actuator command by the deadline; holding the last one",
+            Stage::Ramp => "no actuator command by the deadline; ramping to zero (watchdog)",
+            Stage::Zero => "no actuator command by the deadline; zero torque (watchdog)",
+        }
+    }
+}
+
 /// Hold-then-ramp watchdog. Pure; real-time path.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Watchdog {

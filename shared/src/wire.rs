@@ -32,6 +32,10 @@ pub const FLAG_CREEP: u32 = 1 << 4;
 /// Trace: the command of this tick missed its deadline and the plant applied its
 /// watchdog's torque instead (module `watchdog`).
 pub const FLAG_MISSED: u32 = 1 << 5;
+/// Sensor: an injected deadline-miss burst (`plant-proc --misses`) deems the loop stalled
+/// at this tick; the plant does not wait for its command and the supervisor does not read
+/// it, as a stalled supervisor never does (monitors and recorders do).
+pub const FLAG_STALLED: u32 = 1 << 6;
 
 /// Encodes `name` into a fixed, zero-padded byte field, truncated at [`NAME_LEN`] bytes
 /// on a character boundary.

@@ -28,9 +28,9 @@ use lashless::supervisor::SupervisorCore;
 use lashless::topics;
 use lashless::wire::{
     ActuatorSample, COMMAND_STATUS, COMMAND_SWAP, CommandReply, CommandRequest, ControlSample,
-    CycleSample, EventKind, EventSample, FLAG_END_OF_RUN, FLAG_FALLBACK, INSTANCE_ACTIVE,
-    INSTANCE_BACKLASH, INSTANCE_WARM, REPLY_INSTANCES, ReferenceSample, SensorSample, Slot,
-    decode_name, encode_name,
+    CycleSample, EventKind, EventSample, FLAG_END_OF_RUN, FLAG_FALLBACK, FLAG_STALLED,
+    INSTANCE_ACTIVE, INSTANCE_BACKLASH, INSTANCE_WARM, REPLY_INSTANCES, ReferenceSample,
+    SensorSample, Slot, decode_name, encode_name,
 };
 
 /// How long lockstep waits for an active output before failing the slot over: long
@@ -280,6 +280,11 @@ pub fn run(
                 )));
             }
             sup.deadline_misses = sup.deadline_misses.max(s.deadline_misses);
+            if s.flags & FLAG_STALLED != 0 {
+                // An injected miss burst deems this supervisor stalled at this tick: it
+                // never read it (`plant-proc --misses`).
+                continue;
+            }
             // A restarted plant counts from tick 0 again: start a new run — fresh mode
             // machine and estimators, no tick history — with the instances in charge.
             if s.tick == 0 && sup.last_tick.is_some_and(|t| t > 0) {

@@ -6,7 +6,9 @@
 use std::process::Command;
 use std::time::Duration;
 
-use lashless_tests::{bin, code, number, root, run, scratch, sim_json};
+use lashless_tests::{
+    bin, bin_dir, code, iceoryx_files, namespace, number, root, run, scratch, sim_json,
+};
 
 const LONG: Duration = Duration::from_secs(120);
 
@@ -110,4 +112,70 @@ fn a_miss_file_or_rate_that_makes_no_sense_exits_2_naming_it() {
             assert!(stderr.contains(n), "{args:?}: {n} not named: {stderr}");
         }
     }
+    // The plant and launch.sh read the same files and refuse the same way, before
+    // anything runs.
+    let ns = namespace("misses-bad");
+    let out = run(
+        "plant-proc",
+        Command::new(bin("plant-proc")).args(["--namespace", &ns, "--misses", bad_tick]),
+        LONG,
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(code(&out.status), 2, "{stderr}");
+    assert!(stderr.contains("line 3") && stderr.contains("\"five\""), "{stderr}");
+    let out = run(
+        "launch.sh",
+        Command::new(root().join("scripts/launch.sh"))
+            .args(["--namespace", &ns, "--misses", "/nonexistent/events.csv"])
+            .env("LASHLESS_BIN_DIR", bin_dir()),
+        LONG,
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(code(&out.status), 2, "{stderr}");
+    assert!(stderr.contains("/nonexistent/events.csv"), "{stderr}");
+    assert!(iceoryx_files(&ns).is_empty());
+}
+
+/// The plant replays the same pattern (`launch.sh --misses`, lockstep): the process set's
+/// trace equals the simulator's bit for bit, a row for every tick, the missed ones flagged.
+#[test]
+fn a_lockstep_process_set_replays_a_miss_pattern_bit_for_bit_like_the_simulator() {
+    let misses = root().join("tests/data/misses-vm.csv");
+    let ns = namespace("misses-lockstep");
+    let dir = scratch("misses-lockstep");
+    let out = run(
+        "launch.sh",
+        Command::new(root().join("scripts/launch.sh"))
+            .args(["--clock", "lockstep", "--namespace", &ns, "--out"])
+            .arg(&dir)
+            .arg("--misses")
+            .arg(&misses)
+            .env("LASHLESS_BIN_DIR", bin_dir()),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 0, "launch.sh:\n{}", String::from_utf8_lossy(&out.stderr));
+    let sim_path = dir.join("sim.csv");
+    let sim = run(
+        "lashctl sim",
+        Command::new(bin("lashctl"))
+            .args(["sim", "--misses"])
+            .arg(&misses)
+            .arg("--out")
+            .arg(&sim_path),
+        LONG,
+    );
+    assert_eq!(code(&sim.status), 0, "{}", String::from_utf8_lossy(&sim.stderr));
+    let (a, b) = (
+        std::fs::read_to_string(dir.join("trace.csv")).unwrap(),
+        std::fs::read_to_string(&sim_path).unwrap(),
+    );
+    assert_eq!(a.lines().count(), 12_501, "a row for every tick");
+    if let Some((i, (x, y))) = a.lines().zip(b.lines()).enumerate().find(|(_, (x, y))| x != y) {
+        panic!("line {}: process set\n{x}\nsimulator\n{y}", i + 1);
+    }
+    assert_eq!(a, b);
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(metrics["deadline_misses"], 177, "{metrics}");
+    assert!(iceoryx_files(&ns).is_empty(), "iceoryx2 files left: {:?}", iceoryx_files(&ns));
 }
