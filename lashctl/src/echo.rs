@@ -378,11 +378,8 @@ fn echo<T: Named + ZeroCopySend + std::fmt::Debug + Copy + 'static>(
     let topic = ep.topic::<T>(&opts.topic)?;
     // A deep queue rides out a slow terminal; when it overflows anyway the oldest samples
     // are dropped (safe overflow): the loop is never held up by an echo.
-    let rx = topic.receiver(RECORDER_BUFFER)?;
-    let waitset = ipc::waitset()?;
-    let _guard = waitset
-        .attach_notification(rx.listener())
-        .map_err(|e| RunError::Runtime(format!("attaching a listener: {e:?}")))?;
+    // Polled every POLL (no listener: the loop's publishers wake nobody for an echo).
+    let rx = topic.poller(RECORDER_BUFFER)?;
     let service = topics::service_name(&opts.namespace, &opts.topic);
     if topic.publishers() == 0 {
         eprintln!("lashctl echo: nothing publishes {service} yet; waiting (Ctrl-C to stop)");
@@ -410,9 +407,13 @@ fn echo<T: Named + ZeroCopySend + std::fmt::Debug + Copy + 'static>(
         if opts.count.is_some_and(|n| seen >= n) || stopped(stop) {
             return Ok(());
         }
-        ipc::wait(&waitset, Duration::from_millis(100))?;
+        std::thread::sleep(POLL);
     }
 }
+
+/// How often an echo reads its queue: 100 times a second, 10 samples a read at 1 kHz
+/// against a 2048-deep queue.
+const POLL: Duration = Duration::from_millis(10);
 
 /// Writes one line; `Ok(false)` when the reader went away (`lashctl echo … | head`),
 /// which ends the echo successfully.

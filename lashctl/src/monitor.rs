@@ -17,7 +17,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::ZeroCopySend;
-use lashless::ipc::{self, Endpoint, Receiver};
+use lashless::ipc::{self, Endpoint, Poller};
 use lashless::runtime::{RunError, stopped};
 use lashless::topics;
 use lashless::wire::{
@@ -121,7 +121,7 @@ impl Drop for TerminalGuard {
 }
 
 fn drain<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
-    rx: &Receiver<T>,
+    rx: &Poller<T>,
     mut f: impl FnMut(&T),
 ) -> Result<(), RunError> {
     // Bounded: a queue that refills faster than we read cannot keep us from drawing.
@@ -145,10 +145,10 @@ fn dashboard(
     stop: &AtomicBool,
     status: &mpsc::Receiver<Result<Status, String>>,
 ) -> Result<(), RunError> {
-    let sensor = ep.topic::<SensorSample>(topics::SENSOR)?.receiver(QUEUE)?;
-    let cycle = ep.topic::<CycleSample>(topics::CYCLE)?.receiver(QUEUE)?;
-    let actuator = ep.topic::<ActuatorSample>(topics::ACTUATOR)?.receiver(QUEUE)?;
-    let events = ep.topic::<EventSample>(topics::EVENTS)?.receiver(QUEUE)?;
+    let sensor = ep.topic::<SensorSample>(topics::SENSOR)?.poller(QUEUE)?;
+    let cycle = ep.topic::<CycleSample>(topics::CYCLE)?.poller(QUEUE)?;
+    let actuator = ep.topic::<ActuatorSample>(topics::ACTUATOR)?.poller(QUEUE)?;
+    let events = ep.topic::<EventSample>(topics::EVENTS)?.poller(QUEUE)?;
 
     let mut model = Model::new(namespace, window_s);
     let _guard = TerminalGuard;

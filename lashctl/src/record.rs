@@ -12,7 +12,7 @@ use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use lashless::config::Config;
-use lashless::ipc::{self, Endpoint, PeerWatch, RECORDER_BUFFER};
+use lashless::ipc::{Endpoint, PeerWatch, RECORDER_BUFFER};
 use lashless::metrics::MetricsAccumulator;
 use lashless::runtime::{RunError, stopped};
 use lashless::sim::{ReferenceSource, metrics_spec};
@@ -22,6 +22,9 @@ use lashless::wire::{
     ActuatorSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN, FLAG_MISSED,
     ReferenceSample, SensorSample, decode_name,
 };
+
+/// How often the recorder reads its queues.
+const POLL: Duration = Duration::from_millis(5);
 
 /// Plant samples queued beyond a tick the loop never completed before the recorder
 /// stops waiting for it (the loop is gone or stalled for good): 1 s at 1 kHz.
@@ -110,24 +113,14 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
     };
     let ep = Endpoint::open(&opts.namespace, "recorder")?;
     let sensor = ep.topic::<SensorSample>(topics::SENSOR)?;
-    let sensor_rx = sensor.receiver(RECORDER_BUFFER)?;
-    let cycle_rx = ep.topic::<CycleSample>(topics::CYCLE)?.receiver(RECORDER_BUFFER)?;
+    // Polled (no listeners: the loop's publishers wake nobody for the recorder); every
+    // POLL the queues, 2048 deep, hold 5 samples of a 1 kHz loop, 25 of a lockstep one.
+    let sensor_rx = sensor.poller(RECORDER_BUFFER)?;
+    let cycle_rx = ep.topic::<CycleSample>(topics::CYCLE)?.poller(RECORDER_BUFFER)?;
     let actuator = ep.topic::<ActuatorSample>(topics::ACTUATOR)?;
-    let actuator_rx = actuator.receiver(RECORDER_BUFFER)?;
-    let events_rx = ep.topic::<EventSample>(topics::EVENTS)?.receiver(RECORDER_BUFFER)?;
-    let reference_rx = ep.topic::<ReferenceSample>(topics::REFERENCE)?.receiver(RECORDER_BUFFER)?;
-    let waitset = ipc::waitset()?;
-    let attach = |l| {
-        waitset
-            .attach_notification(l)
-            .map_err(|e| RunError::Runtime(format!("attaching a listener: {e:?}")))
-    };
-    let _g = [
-        attach(sensor_rx.listener())?,
-        attach(actuator_rx.listener())?,
-        attach(events_rx.listener())?,
-    ];
-
+    let actuator_rx = actuator.poller(RECORDER_BUFFER)?;
+    let events_rx = ep.topic::<EventSample>(topics::EVENTS)?.poller(RECORDER_BUFFER)?;
+    let reference_rx = ep.topic::<ReferenceSample>(topics::REFERENCE)?.poller(RECORDER_BUFFER)?;
     let file = std::fs::File::create(&opts.out).map_err(|e| io(&opts.out, e))?;
     let mut trace = std::io::BufWriter::new(file);
     writeln!(trace, "{HEADER}").map_err(|e| io(&opts.out, e))?;
@@ -294,7 +287,7 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
             why = "the loop's producers are gone";
             break;
         }
-        ipc::wait(&waitset, Duration::from_millis(20))?;
+        std::thread::sleep(POLL);
     }
     trace.flush().map_err(|e| io(&opts.out, e))?;
     if let Some((p, mut w)) = events_out {

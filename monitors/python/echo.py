@@ -31,11 +31,10 @@ import time
 
 import lashless_wire as wire
 
+POLL_S = 0.01
+"""How often the queue is read, s (10 samples of a 1 kHz loop a read)."""
 BUFFER = 64
 """Subscriber queue depth: 64 ms of a 1 kHz loop of slack for a printing process."""
-WAKE_MS = 100
-"""Longest sleep without a sample, ms: Ctrl-C, --timeout and a vanished producer are
-noticed within it."""
 NODE_NAME = "echo-py"
 
 
@@ -131,29 +130,19 @@ def echo(iox2, args, stop) -> int:
         service = node.service_builder(name).publish_subscribe(payload).open()
     except iox2.PublishSubscribeOpenError as e:
         raise open_error(e, "service", args)
-    try:
-        wake = node.service_builder(name).event().open()
-    except iox2.EventOpenError as e:
-        raise open_error(e, "event service", args)
+    # Polled every POLL_S without a listener: the loop's publishers notify every
+    # listener after every sample, and a monitor that polls costs them nothing.
     try:
         subscriber = service.subscriber_builder().buffer_size(BUFFER).create()
-        listener = wake.listener_builder().create()
-    except (iox2.SubscriberCreateError, iox2.ListenerCreateError) as e:
+    except iox2.SubscriberCreateError as e:
         raise Exit(1, f"echo.py: subscribing to {args.topic!r}: {e.args[0] if e.args else e!r}")
-    waitset = (
-        iox2.WaitSetBuilder.new()
-        .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
-        .create(iox2.ServiceType.Ipc)
-    )
-    guard = waitset.attach_notification(listener)
     fmt = format_json if args.json else format_text
     printed = 0
     last_sample = time.monotonic()
     producer_seen = False
     try:
         while not stop["now"]:
-            waitset.wait_and_process_with_timeout(iox2.Duration.from_millis(WAKE_MS))
-            listener.try_wait()  # consume the wake-ups; the samples are drained below
+            time.sleep(POLL_S)
             got = False
             while not stop["now"]:
                 sample = subscriber.receive()
@@ -195,10 +184,8 @@ def echo(iox2, args, stop) -> int:
                 )
         return 0
     finally:
-        # Drop in reverse order of creation; the node goes last when this frame ends.
-        del guard
-        for port in (waitset, listener, subscriber):
-            port.delete()
+        # The node goes last when this frame ends.
+        subscriber.delete()
 
 
 def remove_node_counter(iox2, namespace: str) -> None:

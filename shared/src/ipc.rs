@@ -259,6 +259,41 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Topic<T> {
     }
 }
 
+impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Topic<T> {
+    /// A subscriber without a listener, for monitors that read at their own pace (a
+    /// recorder, an echo, a dashboard): the loop's publishers notify listeners after every
+    /// sample, one wake-up per listener on the loop's critical path, and a monitor that
+    /// polls its queue has none. `buffer` as for [`Topic::receiver`].
+    pub fn poller(&self, buffer: usize) -> Result<Poller<T>, IpcError> {
+        let subscriber = self
+            .data
+            .subscriber_builder()
+            .buffer_size(buffer.clamp(1, RECORDER_BUFFER))
+            .create()
+            .map_err(|e| err(format!("subscriber on {:?}", self.name), e))?;
+        Ok(Poller { subscriber, topic: self.name.clone() })
+    }
+}
+
+/// Receives samples of one topic by polling: no listener, so no wake-up costs the
+/// publisher anything.
+#[derive(Debug)]
+pub struct Poller<T: ZeroCopySend + std::fmt::Debug + 'static> {
+    subscriber: Subscriber<Svc, T, ()>,
+    topic: String,
+}
+
+impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Poller<T> {
+    /// Takes the next queued sample, if any.
+    pub fn try_recv(&self) -> Result<Option<T>, IpcError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample.payload())),
+            Ok(None) => Ok(None),
+            Err(e) => Err(err(format!("receiving on {:?}", self.topic), e)),
+        }
+    }
+}
+
 /// Publishes samples of one topic and wakes its listeners.
 #[derive(Debug)]
 pub struct Sender<T: ZeroCopySend + std::fmt::Debug + 'static> {
