@@ -244,12 +244,7 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Topic<T> {
 
     /// A subscriber with its listener; `buffer` is the queue depth (≤ [`RECORDER_BUFFER`]).
     pub fn receiver(&self, buffer: usize) -> Result<Receiver<T>, IpcError> {
-        let subscriber = self
-            .data
-            .subscriber_builder()
-            .buffer_size(buffer.clamp(1, RECORDER_BUFFER))
-            .create()
-            .map_err(|e| err(format!("subscriber on {:?}", self.name), e))?;
+        let subscriber = self.subscriber(buffer)?;
         let listener = self
             .wake
             .listener_builder()
@@ -265,13 +260,15 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Topic<T> {
     /// sample, one wake-up per listener on the loop's critical path, and a monitor that
     /// polls its queue has none. `buffer` as for [`Topic::receiver`].
     pub fn poller(&self, buffer: usize) -> Result<Poller<T>, IpcError> {
-        let subscriber = self
-            .data
+        Ok(Poller { subscriber: self.subscriber(buffer)?, topic: self.name.clone() })
+    }
+
+    fn subscriber(&self, buffer: usize) -> Result<Subscriber<Svc, T, ()>, IpcError> {
+        self.data
             .subscriber_builder()
             .buffer_size(buffer.clamp(1, RECORDER_BUFFER))
             .create()
-            .map_err(|e| err(format!("subscriber on {:?}", self.name), e))?;
-        Ok(Poller { subscriber, topic: self.name.clone() })
+            .map_err(|e| err(format!("subscriber on {:?}", self.name), e))
     }
 }
 
