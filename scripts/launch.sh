@@ -23,7 +23,7 @@
 # --misses injects the deadline misses of a recorded run's events.csv into the plant
 # (lockstep replays it bit for bit like `lashctl sim --misses`).
 #
-# Writes DIR/trace.csv (one row per tick), DIR/metrics.json (DESIGN §5), DIR/events.csv,
+# Writes DIR/trace.csv (one row per tick), DIR/metrics.json (docs/architecture.md §5), DIR/events.csv,
 # DIR/run.toml (the resolved configuration every process ran) and DIR/logs/*.log.
 # Ctrl-C stops every process cleanly; nothing of the loop is left behind.
 # LASHLESS_BIN_DIR=DIR uses prebuilt binaries instead of building with cargo.

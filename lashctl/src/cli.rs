@@ -1,4 +1,4 @@
-//! Command-line surface of lashctl (DESIGN §6).
+//! Command-line surface of lashctl (docs/architecture.md §6).
 
 use std::path::PathBuf;
 
@@ -14,7 +14,7 @@ pub struct Cli {
     pub command: Command,
 }
 
-/// A standard scenario and its overrides (DESIGN §5).
+/// A standard scenario and its overrides (docs/architecture.md §5).
 #[derive(Debug, Clone, Args)]
 pub struct ScenarioArgs {
     /// Standard scenario: `nominal` (sine 1 rad, 0.16 Hz, 12.5 s, true backlash 0.1 rad, adaptive compensation).
@@ -59,7 +59,7 @@ pub enum Command {
         /// Write the per-tick trace CSV here.
         #[arg(long, value_name = "FILE")]
         out: Option<PathBuf>,
-        /// Print the DESIGN §5 metrics as JSON on stdout.
+        /// Print the docs/architecture.md §5 metrics as JSON on stdout.
         #[arg(long)]
         json: bool,
         /// Also plot the run (θr/θl, θd with the ±a band, Tm/Ts, mode) to this PNG.
@@ -154,7 +154,7 @@ pub enum Command {
         /// Trace CSV to write.
         #[arg(long, value_name = "FILE")]
         out: PathBuf,
-        /// Also write the DESIGN §5 metrics JSON here.
+        /// Also write the docs/architecture.md §5 metrics JSON here.
         #[arg(long, value_name = "FILE")]
         metrics: Option<PathBuf>,
         /// Also write `tick,kind,detail` events CSV here.
@@ -240,7 +240,7 @@ pub enum Command {
         #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
         backlash: Option<f64>,
     },
-    /// Compute the DESIGN §5 metrics of a trace CSV.
+    /// Compute the docs/architecture.md §5 metrics of a trace CSV.
     Metrics {
         /// Trace CSV.
         trace: PathBuf,

@@ -1,4 +1,4 @@
-//! `lashctl figures`: the paper's figure set (DESIGN §5: Figs. 4–11) as PNGs, with the
+//! `lashctl figures`: the paper's figure set (docs/architecture.md §5: Figs. 4–11) as PNGs, with the
 //! metrics of every figure and a table that compares `none`, `pi-p`, `paper` and `adaptive` on
 //! every scenario, and the gap-robustness sweep (`robustness.png`, `robustness.md`).
 
@@ -180,7 +180,7 @@ fn robustness(base: &Config, dir: &Path) -> Result<(), RunError> {
     let note = format!(
         "`lashctl figures`: the figures' base scenario with the plant's true half gap G swept \
          while every controller keeps the nominal a = {a} rad; metrics over the steady window \
-         (DESIGN §5). Rows: G (`backlash`); columns: compensation."
+         (docs/architecture.md §5). Rows: G (`backlash`); columns: compensation."
     );
     write(&dir.join("robustness.md"), &sweep::markdown(&sweep, &title, &note))
 }
@@ -228,7 +228,7 @@ fn frequency(base: &Config, dir: &Path) -> Result<(), RunError> {
         FREQUENCY_POINTS.iter().map(|(f, a, d)| format!("{f} Hz: {a} rad, {d} s")).collect();
     let note = format!(
         "`lashctl figures`: the figures' base scenario at each reference frequency with its \
-         amplitude and run length ({}); metrics over the steady window (DESIGN §5). At 10 Hz \
+         amplitude and run length ({}); metrics over the steady window (docs/architecture.md §5). At 10 Hz \
          the gap takes most of each half period and the load barely moves under any \
          compensation (rms ≈ the amplitude/√2). Rows: frequency; columns: compensation.",
         points.join("; ")

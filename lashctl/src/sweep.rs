@@ -399,7 +399,7 @@ impl From<SweepError> for RunError {
 pub struct Cell {
     /// Where it sits in the grid.
     pub key: CellKey,
-    /// Its metrics over the steady window (DESIGN §5).
+    /// Its metrics over the steady window (docs/architecture.md §5).
     pub metrics: Metrics,
 }
 
@@ -704,7 +704,7 @@ pub fn write(sweep: &Sweep, dir: &Path) -> Result<Vec<String>, RunError> {
     crate::write(&dir.join("sweep.json"), &(to_json(sweep)? + "\n"))?;
     let n = sweep.cells.len();
     let note = format!(
-        "{n} in-process runs (`lashctl sweep`); metrics over the steady window (DESIGN §5). \
+        "{n} in-process runs (`lashctl sweep`); metrics over the steady window (docs/architecture.md §5). \
          Rows: {}; columns: compensation.",
         sweep.grid.axes.iter().map(|a| a.param.name()).collect::<Vec<_>>().join(" × ")
     );

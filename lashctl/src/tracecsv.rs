@@ -1,7 +1,7 @@
 //! Reads a trace or a recording for `lashctl plot`, by column name.
 //!
 //! `lashctl sim --out`, `launch.sh` and `lashctl record` all write the trace header of
-//! DESIGN §6, but a trace edited in a spreadsheet, cut with `cut`, or written by another
+//! docs/architecture.md §6, but a trace edited in a spreadsheet, cut with `cut`, or written by another
 //! tool may order or omit columns differently. So this reader looks columns up by header
 //! name and needs only what the standard plot draws: `t`, `theta_r`, `theta_l`, `theta_m`
 //! (or `theta_d`), `torque` and `mode`. `shaft_torque` and `direction` are drawn when

@@ -336,7 +336,7 @@ impl CompensatorGains {
     ///   drives Jm alone instead of Jm + Jl; scaling it by the inertia ratio gives the motor
     ///   the acceleration the contact controller asked of the whole drive.
     /// * Deceleration, eq. (13): with the load coasting, g = a − d·θd obeys
-    ///   Jm·g″ + kp4·g′ + k5·g = 0 (DESIGN §4). ζ = 1 lands without overshooting into the
+    ///   Jm·g″ + kp4·g′ + k5·g = 0 (docs/architecture.md §4). ζ = 1 lands without overshooting into the
     ///   flank as long as the closing speed at the switch, v0, is below ωn·g0; the
     ///   acceleration phase delivers v0 = ω3·√(s² − (γs)²) ≈ 4.6 rad/s at g0 = γs = 0.1 rad,
     ///   so ωn = 60 rad/s (≥ v0/g0 = 46 with 30 % margin): k5 = Jm·ωn² = 504 N·m/rad,
@@ -1022,7 +1022,7 @@ impl Config {
     }
 }
 
-/// The compensation variants of DESIGN §5.
+/// The compensation variants of docs/architecture.md §5.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Compensation {
     /// Contact controller in every mode (Fig. 5).
@@ -1093,7 +1093,7 @@ impl Compensation {
     }
 }
 
-/// Overrides of a standard scenario (DESIGN §5), as given on the command line.
+/// Overrides of a standard scenario (docs/architecture.md §5), as given on the command line.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Overrides {
     /// `--compensation`.

@@ -1,5 +1,5 @@
 //! Contact-mode linear controller: Bode-method design on eq. (7), Tustin discretisation,
-//! loop margins and the real-time difference equation (paper §3.2, DESIGN.md §4).
+//! loop margins and the real-time difference equation (paper §3.2, docs/architecture.md §4).
 //!
 //! # Plant
 //!
@@ -48,7 +48,7 @@ use std::ops::{Add, Div, Mul, Sub};
 
 use crate::params::{ParamError, PlantParams};
 
-/// Default control period Ts, s: DESIGN.md §3 (1 ms).
+/// Default control period Ts, s: docs/architecture.md §3 (1 ms).
 pub const DEFAULT_PERIOD_S: f64 = 1e-3;
 
 /// Largest phase a single lead stage is allowed to provide, degrees.
@@ -161,7 +161,7 @@ impl Div for Cx {
 /// What the contact-mode loop should achieve; the input of [`design_contact_controller`].
 ///
 /// In configuration files every field is optional (missing ones take the
-/// [`Default`] value) and unknown keys are rejected (DESIGN.md §6).
+/// [`Default`] value) and unknown keys are rejected (docs/architecture.md §6).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ContactDesignSpec {
@@ -190,9 +190,9 @@ pub struct ContactDesignSpec {
 }
 
 impl Default for ContactDesignSpec {
-    /// The design DESIGN.md §4 asks for, for the plant of eq. (28):
+    /// The design docs/architecture.md §4 asks for, for the plant of eq. (28):
     ///
-    /// * `crossover_rad_s = 30`: DESIGN.md §4. It is 8.6× below the 259 rad/s resonance, so
+    /// * `crossover_rad_s = 30`: docs/architecture.md §4. It is 8.6× below the 259 rad/s resonance, so
     ///   the rigid-body roll-off (−40 dB/decade) buys ≈ 37 dB before the resonance peak
     ///   (+32 dB at ζ ≈ 0.013), and 30× above the 1 rad/s of the nominal 0.16 Hz reference.
     /// * `phase_margin_deg = 50`: the contract asks for ≥ 45°; 5° of head room for
@@ -1081,7 +1081,7 @@ impl LinearController {
     /// Like [`update`](Self::update) but with the PI integrator held: its state is not
     /// advanced and it contributes its stored value (the integral up to the previous tick
     /// plus half that tick's trapezoid) unchanged. The lead, notch and low-pass still run.
-    /// Used by the `pi-p` baseline inside the gap (DESIGN.md §4: P only, integrator frozen).
+    /// Used by the `pi-p` baseline inside the gap (docs/architecture.md §4: P only, integrator frozen).
     pub fn update_integrator_frozen(&mut self, error_rad: f64) -> f64 {
         self.step(error_rad, true)
     }

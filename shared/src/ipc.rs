@@ -416,7 +416,8 @@ impl DeadlineTimer {
         Ok(Self { fd })
     }
 
-    /// Arms the timer to fire once after `after` (a zero duration disarms it).
+    /// Arms the timer to fire once after `after`; a zero duration fires at once (after
+    /// 1 ns: timerfd would read zero as disarm). [`DeadlineTimer::disarm`] disarms.
     pub fn arm(&self, after: Duration) {
         let after = if after.is_zero() { Duration::from_nanos(1) } else { after };
         self.set(after);

@@ -1,4 +1,4 @@
-//! Tracking and impact metrics of a run (DESIGN §5), computed from simulation truth.
+//! Tracking and impact metrics of a run (docs/architecture.md §5), computed from simulation truth.
 //!
 //! Every run, in-process or multi-process, ends in the same [`Metrics`] object so the
 //! paper's figures can be compared by number. The metrics are taken over a *steady
@@ -45,7 +45,7 @@ pub struct TickRecord {
     pub missed: bool,
 }
 
-/// The metrics object of DESIGN §5, as printed by `lashctl sim --json` and written to
+/// The metrics object of docs/architecture.md §5, as printed by `lashctl sim --json` and written to
 /// `metrics.json`. Field names are the JSON keys.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Metrics {
@@ -111,9 +111,9 @@ const WINDOW_TOLERANCE_S: f64 = 1e-9;
 /// non-periodic reference (`None`) is treated like f ≥ 1 Hz, i.e. 1 s.
 ///
 /// When the run is not longer than that start, the window is the second half of the run
-/// (t ≥ duration/2). DESIGN says "shorter than"; a run of *exactly* the start length
-/// is included in the fallback too, because its ticks end at or just before t = duration
-/// and the window would otherwise hold at most one tick.
+/// (t ≥ duration/2), as docs/architecture.md §5 says: a run of *exactly* the start length
+/// falls back too, because its ticks end at or just before t = duration and the window
+/// would otherwise hold at most one tick.
 pub fn steady_window_start(spec: &MetricsSpec) -> f64 {
     let nominal = match spec.reference_frequency_hz {
         Some(f) if f > 0.0 && f < 1.0 => 1.0 / f,
@@ -526,7 +526,7 @@ mod tests {
     #[test]
     fn metrics_fields_are_the_design_keys() {
         // serde's derive names the JSON keys after the fields, and scripts read those
-        // keys (DESIGN §5). Destructuring every field by name makes a rename a compile
+        // keys (docs/architecture.md §5). Destructuring every field by name makes a rename a compile
         // error here, next to this reminder, rather than a silent change of the format.
         let Metrics {
             rms_error,
@@ -549,7 +549,7 @@ mod tests {
         assert_eq!((impacts, ticks_in_window, window_start_s), (0, 0, 1.0));
     }
 
-    /// The metrics straight from the DESIGN §5 definitions, with the whole trace in
+    /// The metrics straight from the docs/architecture.md §5 definitions, with the whole trace in
     /// hand: an independent check on the streaming accumulator.
     fn metrics_by_definition(records: &[TickRecord], spec: &MetricsSpec) -> Metrics {
         let start = steady_window_start(spec);

@@ -1,6 +1,6 @@
 //! Reference signals θr(t) with their first two time derivatives.
 //!
-//! `reference-proc` publishes θr, θ̇r and θ̈r keyed to plant ticks (DESIGN §2); the
+//! `reference-proc` publishes θr, θ̇r and θ̈r keyed to plant ticks (docs/architecture.md §2); the
 //! in-process simulator calls the very same [`Signal::at`]. Everything here is pure: no
 //! clock, no I/O. A CSV table is parsed from the *contents* of a file
 //! ([`parse_table_csv`]); reading the file is the caller's job.

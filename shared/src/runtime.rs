@@ -54,7 +54,7 @@ pub fn stopped(stop: &AtomicBool) -> bool {
     stop.load(Ordering::Relaxed)
 }
 
-/// How a process run ended, mapped to the DESIGN §6 exit codes.
+/// How a process run ended, mapped to the docs/architecture.md §6 exit codes.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
     /// Bad input: exit code 2. The message names the offending value.

@@ -161,7 +161,7 @@ pub fn metrics_spec(cfg: &Config) -> MetricsSpec {
     }
 }
 
-/// DESIGN §5 metrics of a trace of `cfg`.
+/// docs/architecture.md §5 metrics of a trace of `cfg`.
 pub fn metrics(cfg: &Config, rows: &[TraceRow]) -> Metrics {
     let records: Vec<_> = rows.iter().map(TraceRow::record).collect();
     compute(&records, &metrics_spec(cfg))

@@ -1,7 +1,8 @@
 //! The supervisory controller of §3.4 as pure state machines: mode estimation with the
 //! jitter threshold β (eqs. 20–23), the switch to deceleration (eqs. 24/26), the return
-//! to contact (eqs. 25/27), and the arbitration that turns controller outputs into one
-//! safe motor torque.
+//! to contact (eqs. 25/27), and the composition of the active instances' outputs into
+//! one safe motor torque. Which instance of a slot is active (swaps, failover) is
+//! decided in `arbiter`.
 //!
 //! How this project reads the paper where it is vague:
 //! - The direction of movement is the sign of an *indicator*: the paper's e = θr − θl,

@@ -1,4 +1,4 @@
-//! Trace files: one CSV row per control tick (DESIGN §6). The header starts with the
+//! Trace files: one CSV row per control tick (docs/architecture.md §6). The header starts with the
 //! contract columns `tick,t,theta_r,theta_m,theta_l,omega_m,omega_l,shaft_torque,torque,mode`;
 //! more follow. Floats are written in Rust's shortest round-trip form, so a trace read
 //! back gives the same bits and two traces can be compared as text.
