@@ -125,7 +125,7 @@ pub fn run(
 )]
 pub struct Args {
     #[command(flatten)]
-    pub common: lashless::config::CommonArgs,
+    pub common: lashless::args::CommonArgs,
     /// Slot served: `contact` or `backlash`.
     #[arg(long, value_name = "SLOT", value_parser = ["contact", "backlash"])]
     pub slot: String,

@@ -391,7 +391,7 @@ fn await_realtime(
 )]
 pub struct Args {
     #[command(flatten)]
-    pub common: lashless::config::CommonArgs,
+    pub common: lashless::args::CommonArgs,
     /// Plant driver: `sim` integrates the two-mass backlash model of eqs. (1)–(5).
     #[arg(long, default_value = "sim", value_parser = ["sim"])]
     pub driver: String,

@@ -102,7 +102,7 @@ pub fn run(
 )]
 pub struct Args {
     #[command(flatten)]
-    pub common: lashless::config::CommonArgs,
+    pub common: lashless::args::CommonArgs,
     /// Signal: sine, step, square, triangle, chirp or file.
     #[arg(long, value_name = "KIND", value_parser = ["sine", "step", "square", "triangle", "chirp", "file"])]
     pub signal: Option<String>,

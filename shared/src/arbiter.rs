@@ -6,8 +6,9 @@ use crate::config::{Config, LawKind};
 use crate::control::{ConfigureError, Controller};
 use crate::wire::{ControlSample, CycleSample, NAME_LEN, Slot, decode_name, encode_name};
 
-/// Instances tracked per slot (= the topic's publisher limit).
-pub const MAX_INSTANCES: usize = crate::ipc::MAX_PUBLISHERS;
+/// Instances tracked per slot: at least the publishers a `control/<slot>` topic admits
+/// (supervisor-proc asserts it against the transport's limit).
+pub const MAX_INSTANCES: usize = 8;
 /// Largest forward step in tick numbers between two answers that keeps a streak.
 pub const MAX_TICK_GAP: u64 = 3;
 /// Name under which the built-in fallback appears.

@@ -59,7 +59,7 @@ pub enum ConfigError {
 }
 
 impl ConfigError {
-    fn value(key: &str, value: impl std::fmt::Display, reason: &str) -> Self {
+    pub(crate) fn value(key: &str, value: impl std::fmt::Display, reason: &str) -> Self {
         ConfigError::Value { key: key.into(), value: value.to_string(), reason: reason.into() }
     }
 }
@@ -735,7 +735,7 @@ pub enum LawKind {
     /// Backlash slot: the paper's compensator, eqs. (9)–(16).
     Paper,
     /// Contact slot: the linear controller with its integrator frozen outside contact;
-    /// backlash slot: proportional only (the paper's reference [3]).
+    /// backlash slot: proportional only (the paper's reference \[3\]).
     PiP,
     /// Backlash slot: no compensation, the contact controller acts in every mode (Fig. 5).
     None,
@@ -1029,7 +1029,7 @@ pub enum Compensation {
     None,
     /// The paper's switching strategy.
     Paper,
-    /// PI in contact, P in the gap (reference [3]).
+    /// PI in contact, P in the gap (reference \[3\]).
     PiP,
     /// The project's own: the switching strategy on the online gap estimate, with a
     /// soft-landing traversal.
@@ -1181,50 +1181,6 @@ pub fn resolve(
     overrides.apply(&mut cfg);
     cfg.validate()?;
     Ok(cfg)
-}
-
-/// `--namespace` and `--config`, common to every process.
-#[derive(Debug, Clone, clap::Args)]
-pub struct CommonArgs {
-    /// Loop namespace: services are `lashless/<NS>/<topic>`, files use the prefix `lashless_<NS>_`.
-    #[arg(long, default_value = "default", value_name = "NS")]
-    pub namespace: String,
-    /// Run configuration (TOML, unknown keys rejected; see `lashctl scenario`). Flags override it.
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    /// How the process waits for samples: `event` (sleep until notified), `spin` (busy-poll; one core per process) or `spin-then-block` (busy-poll up to --spin-us, then sleep).
-    #[arg(long, default_value = "event", value_name = "STRATEGY", value_parser = crate::ipc::WaitStrategy::NAMES)]
-    pub wait: String,
-    /// Spin budget of `--wait spin-then-block`, µs.
-    #[arg(long, default_value_t = 200.0, value_name = "US", allow_negative_numbers = true)]
-    pub spin_us: f64,
-}
-
-impl CommonArgs {
-    /// The wait strategy of the command line (exit 2 naming a bad --spin-us).
-    pub fn wait_strategy(&self) -> Result<crate::ipc::WaitStrategy, ConfigError> {
-        if !(self.spin_us.is_finite() && (0.0..=1e6).contains(&self.spin_us)) {
-            return Err(ConfigError::value(
-                "--spin-us",
-                self.spin_us,
-                "must be between 0 and 1000000 µs",
-            ));
-        }
-        let spin = std::time::Duration::from_secs_f64(self.spin_us * 1e-6);
-        crate::ipc::WaitStrategy::parse(&self.wait, spin).ok_or_else(|| {
-            ConfigError::value("--wait", &self.wait, "use event, spin or spin-then-block")
-        })
-    }
-
-    /// The configuration file, or the defaults (the nominal scenario), not yet validated.
-    pub fn load(&self) -> Result<Config, ConfigError> {
-        crate::topics::validate_namespace(&self.namespace)
-            .map_err(|m| ConfigError::value("--namespace", &self.namespace, &m))?;
-        match &self.config {
-            Some(p) => Config::from_file(p),
-            None => Ok(Config::default()),
-        }
-    }
 }
 
 #[cfg(test)]

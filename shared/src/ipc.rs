@@ -53,6 +53,10 @@ pub fn max_subscribers() -> Result<usize, IpcError> {
 }
 /// Publishers per topic: several controller instances share a `control/<slot>` topic.
 pub const MAX_PUBLISHERS: usize = 8;
+
+/// How often a waiting process re-checks that its peers are alive: often enough to
+/// notice a crash within a fraction of a second, rarely enough to cost nothing.
+pub const LIVENESS_PERIOD: Duration = Duration::from_millis(200);
 /// Nodes per service.
 pub const MAX_NODES: usize = 32;
 /// Event id published after every sample.
@@ -634,7 +638,7 @@ impl PeerWatch {
         self.last_data = Some(std::time::Instant::now());
     }
 
-    /// Checks at most every [`crate::runtime::LIVENESS_PERIOD`]; true when the producer
+    /// Checks at most every [`LIVENESS_PERIOD`]; true when the producer
     /// is gone.
     pub fn gone<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
         &mut self,
@@ -645,12 +649,10 @@ impl PeerWatch {
         // While data flows the producer is alive: skip the check, whose dead-node scan
         // (a directory walk) would otherwise cost every process milliseconds per second
         // and show up as deadline misses.
-        if now < self.next_check
-            || self.last_data.is_some_and(|t| t.elapsed() < crate::runtime::LIVENESS_PERIOD)
-        {
+        if now < self.next_check || self.last_data.is_some_and(|t| t.elapsed() < LIVENESS_PERIOD) {
             return false;
         }
-        self.next_check = now + crate::runtime::LIVENESS_PERIOD;
+        self.next_check = now + LIVENESS_PERIOD;
         ep.cleanup_dead_peers();
         let alive = topic.publishers() > 0;
         if alive {

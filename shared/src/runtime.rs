@@ -91,9 +91,9 @@ impl From<crate::config::ConfigError> for RunError {
     }
 }
 
-/// How often a waiting process re-checks that its peers are alive: often enough to
-/// notice a crash within a fraction of a second, rarely enough to cost nothing.
-pub const LIVENESS_PERIOD: Duration = Duration::from_millis(200);
+/// How long a peer may stay silent before it counts as gone (the transport's own
+/// constant, [`crate::ipc::LIVENESS_PERIOD`]).
+pub use crate::ipc::LIVENESS_PERIOD;
 /// Lockstep retransmission timeout: a request (sensor, cycle) without answer is sent
 /// again, so start-up order does not matter and a lost wake-up cannot stall the loop.
 pub const RETRANSMIT: Duration = Duration::from_millis(20);

@@ -33,6 +33,9 @@ use lashless::wire::{
     SensorSample, Slot, decode_name, encode_name,
 };
 
+// The arbiter tracks every instance the control topics admit.
+const _: () = assert!(lashless::ipc::MAX_PUBLISHERS <= lashless::arbiter::MAX_INSTANCES);
+
 /// How long lockstep waits for an active output before failing the slot over: long
 /// enough that a descheduled controller on a busy 2-core machine is not mistaken for a
 /// dead one, short enough that a crash costs a fraction of a second.
@@ -491,7 +494,7 @@ pub fn run(
 )]
 pub struct Args {
     #[command(flatten)]
-    pub common: lashless::config::CommonArgs,
+    pub common: lashless::args::CommonArgs,
     /// Active instance of the contact slot at start.
     #[arg(long, default_value = lashless::sim::DEFAULT_CONTACT_INSTANCE, value_name = "NAME")]
     pub contact_instance: String,
