@@ -6,6 +6,7 @@
 
 use std::sync::atomic::AtomicBool;
 
+use lashless::args::ClockMode;
 use lashless::config::{Config, LawKind};
 use lashless::control::Controller;
 use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch, Upstream};
@@ -136,8 +137,8 @@ pub struct Args {
     #[arg(long, value_name = "NAME")]
     pub instance: Option<String>,
     /// The loop's clock: with `realtime` a lost supervisor is waited for (it may be restarted) instead of ending this process.
-    #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
-    pub clock: String,
+    #[arg(long, value_enum, default_value_t = ClockMode::Lockstep)]
+    pub clock: ClockMode,
 }
 
 /// Resolves the command line and runs.
@@ -153,7 +154,7 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<ControllerSummary, Run
             "--instance {instance:?} is invalid: use 1-32 bytes"
         )));
     }
-    let wait_for_peers = args.clock == "realtime";
+    let wait_for_peers = args.clock == ClockMode::Realtime;
     let wait = args.common.wait_strategy()?;
     let opts = ControllerOptions {
         namespace: args.common.namespace,

@@ -22,14 +22,7 @@ use lashless::wire::{
     ActuatorSample, EventKind, EventSample, FLAG_END_OF_RUN, FLAG_STALLED, SensorSample,
 };
 
-/// How the plant's ticks are paced.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ClockMode {
-    /// Advance only when the command of the tick arrived (deterministic).
-    Lockstep,
-    /// Advance on the wall clock.
-    Realtime,
-}
+pub use lashless::args::ClockMode;
 
 /// Options beyond the run configuration.
 #[derive(Debug, Clone)]
@@ -396,8 +389,8 @@ pub struct Args {
     #[arg(long, default_value = "sim", value_parser = ["sim"])]
     pub driver: String,
     /// `lockstep`: advance when the tick's command arrived (deterministic, as fast as possible); `realtime`: tick on the wall clock.
-    #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
-    pub clock: String,
+    #[arg(long, value_enum, default_value_t = ClockMode::Lockstep)]
+    pub clock: ClockMode,
     /// Control rate, Hz (sets timing.period_s = 1/rate).
     #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
     pub rate: Option<f64>,
@@ -445,7 +438,7 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<PlantSummary, RunError
         cfg.timing.duration_s = d;
     }
     cfg.validate()?;
-    let clock = if args.clock == "realtime" { ClockMode::Realtime } else { ClockMode::Lockstep };
+    let clock = args.clock;
     let misses = match &args.misses {
         Some(path) => {
             let text = std::fs::read_to_string(path)

@@ -6,6 +6,7 @@
 
 use std::sync::atomic::AtomicBool;
 
+use lashless::args::ClockMode;
 use lashless::config::Config;
 use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch, Upstream};
 use lashless::runtime::{Clock, RETRANSMIT, RunError, stopped};
@@ -134,8 +135,8 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     pub file: Option<std::path::PathBuf>,
     /// The loop's clock: with `realtime` a lost plant is waited for instead of ending this process.
-    #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
-    pub clock: String,
+    #[arg(long, value_enum, default_value_t = ClockMode::Lockstep)]
+    pub clock: ClockMode,
 }
 
 /// Resolves the command line and runs.
@@ -168,7 +169,7 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<u64, RunError> {
     let opts = ReferenceOptions {
         wait: args.common.wait_strategy()?,
         namespace: args.common.namespace,
-        wait_for_peers: args.clock == "realtime",
+        wait_for_peers: args.clock == ClockMode::Realtime,
     };
     run(&cfg, &opts, &lashless::runtime::SystemClock::default(), stop)
 }

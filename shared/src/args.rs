@@ -51,3 +51,23 @@ impl CommonArgs {
         }
     }
 }
+
+/// How a process set is paced: `--clock` of every process.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ClockMode {
+    /// The plant advances when the tick's command arrived: deterministic, as fast as
+    /// the processes allow, bit for bit the in-process simulator.
+    Lockstep,
+    /// The plant ticks on the wall clock; peers wait for a restarted process.
+    Realtime,
+}
+
+impl ClockMode {
+    /// The command-line name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ClockMode::Lockstep => "lockstep",
+            ClockMode::Realtime => "realtime",
+        }
+    }
+}

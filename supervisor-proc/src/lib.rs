@@ -21,6 +21,7 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use lashless::arbiter::{SlotArbiter, Switch};
+use lashless::args::ClockMode;
 use lashless::config::Config;
 use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch, Upstream};
 use lashless::runtime::{Clock, RETRANSMIT, RunError, stopped};
@@ -505,8 +506,8 @@ pub struct Args {
     #[arg(long, value_name = "NM", allow_negative_numbers = true)]
     pub torque_limit: Option<f64>,
     /// The plant's clock: `realtime` bridges a silent slot 0.75 of a period after the sensor sample, `lockstep` after 250 ms.
-    #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
-    pub clock: String,
+    #[arg(long, value_enum, default_value_t = ClockMode::Lockstep)]
+    pub clock: ClockMode,
     /// W: consecutive ticks of finite output that make an instance warm (eligible for swap and failover).
     #[arg(long, default_value_t = 50, value_name = "TICKS")]
     pub warm_ticks: u32,
@@ -533,7 +534,7 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<SupervisorSummary, Run
         namespace: args.common.namespace,
         contact_instance: args.contact_instance,
         backlash_instance: args.backlash_instance,
-        realtime: args.clock == "realtime",
+        realtime: args.clock == ClockMode::Realtime,
         warm_ticks: args.warm_ticks.max(1),
         max_swap_step_nm: args.max_swap_step,
     };
