@@ -128,11 +128,11 @@ pub struct Args {
     #[command(flatten)]
     pub common: lashless::args::CommonArgs,
     /// Slot served: `contact` or `backlash`.
-    #[arg(long, value_name = "SLOT", value_parser = ["contact", "backlash"])]
-    pub slot: String,
+    #[arg(long, value_name = "SLOT", value_enum)]
+    pub slot: Slot,
     /// Law: contact slot `linear`, `pi-p` or `inverse`; backlash slot `paper`, `adaptive`, `pi-p` or `none` (default: the config's `[laws]`).
-    #[arg(long, value_name = "LAW", value_parser = ["linear", "paper", "adaptive", "pi-p", "none", "inverse"])]
-    pub law: Option<String>,
+    #[arg(long, value_name = "LAW", value_enum)]
+    pub law: Option<LawKind>,
     /// Instance name, unique per slot (default `<slot>-a`).
     #[arg(long, value_name = "NAME")]
     pub instance: Option<String>,
@@ -145,9 +145,7 @@ pub struct Args {
 pub fn main_with(args: Args, stop: &AtomicBool) -> Result<ControllerSummary, RunError> {
     let cfg = args.common.load()?;
     cfg.validate()?;
-    let slot = Slot::parse(&args.slot)
-        .ok_or_else(|| RunError::BadInput(format!("--slot {:?} is invalid", args.slot)))?;
-    let law = args.law.as_deref().and_then(LawKind::parse);
+    let (slot, law) = (args.slot, args.law);
     let instance = args.instance.unwrap_or_else(|| format!("{}-a", slot.name()));
     if instance.is_empty() || instance.len() > lashless::wire::NAME_LEN {
         return Err(RunError::BadInput(format!(

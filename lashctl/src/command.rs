@@ -14,14 +14,7 @@ use lashless::wire::{
 const TIMEOUT: Duration = Duration::from_secs(3);
 
 /// Every law, for decoding wire codes.
-const LAWS: [LawKind; 6] = [
-    LawKind::Linear,
-    LawKind::Paper,
-    LawKind::PiP,
-    LawKind::None,
-    LawKind::Adaptive,
-    LawKind::Inverse,
-];
+const LAWS: [LawKind; 6] = LawKind::ALL;
 
 /// The name of a law code (`?` for a code this build does not know).
 pub(crate) fn law_name(code: u8) -> &'static str {

@@ -57,22 +57,12 @@ fn name(field: &[u8]) -> Value {
 
 /// A mode code as its name, or the raw number when a peer sent an unknown one.
 fn mode(code: u8) -> Value {
-    match ModeCode::from_u8(code) {
-        Some(ModeCode::Contact) => Value::S("contact".into()),
-        Some(ModeCode::Accelerate) => Value::S("accelerate".into()),
-        Some(ModeCode::Decelerate) => Value::S("decelerate".into()),
-        None => Value::U(code.into()),
-    }
+    ModeCode::from_u8(code).map_or(Value::U(code.into()), |m| Value::S(m.name().into()))
 }
 
-/// The name of a mode code (for the monitor too).
+/// The name of a mode code, `?` for one a peer made up (for the monitor too).
 pub fn mode_name(code: u8) -> &'static str {
-    match ModeCode::from_u8(code) {
-        Some(ModeCode::Contact) => "contact",
-        Some(ModeCode::Accelerate) => "accelerate",
-        Some(ModeCode::Decelerate) => "decelerate",
-        None => "?",
-    }
+    ModeCode::from_u8(code).map_or("?", ModeCode::name)
 }
 
 fn law(code: u8) -> Value {

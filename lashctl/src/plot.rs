@@ -22,6 +22,7 @@ use std::sync::OnceLock;
 
 use lashless::design::{BodePoint, Margins};
 use lashless::trace::TraceRow;
+use lashless::wire::ModeCode;
 use plotters::coord::CoordTranslate;
 use plotters::coord::Shift;
 use plotters::coord::combinators::{BindKeyPoints, IntoLogRange};
@@ -412,11 +413,9 @@ fn mode_label(v: &f64) -> String {
     if (v - r).abs() > 1e-6 {
         return String::new();
     }
-    match r as i64 {
-        0 => "contact".into(),
-        1 => "accelerate".into(),
-        2 => "decelerate".into(),
-        n => n.to_string(),
+    match u8::try_from(r as i64).ok().and_then(ModeCode::from_u8) {
+        Some(m) => m.name().into(),
+        None => (r as i64).to_string(),
     }
 }
 

@@ -4,9 +4,10 @@
 
 use std::path::PathBuf;
 
-use crate::config::{Config, ConfigError};
+use crate::config::{Config, ConfigError, LawKind};
 use crate::ipc::WaitStrategy;
 use crate::topics::validate_namespace;
+use crate::wire::Slot;
 
 /// `--namespace` and `--config`, common to every process.
 #[derive(Debug, Clone, clap::Args)]
@@ -69,5 +70,26 @@ impl ClockMode {
             ClockMode::Lockstep => "lockstep",
             ClockMode::Realtime => "realtime",
         }
+    }
+}
+
+// The core's own enums on the command line, under the names they have everywhere else.
+impl clap::ValueEnum for Slot {
+    fn value_variants<'a>() -> &'a [Self] {
+        &Slot::ALL
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(self.name()))
+    }
+}
+
+impl clap::ValueEnum for LawKind {
+    fn value_variants<'a>() -> &'a [Self] {
+        &LawKind::ALL
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(self.name()))
     }
 }

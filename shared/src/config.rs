@@ -749,6 +749,16 @@ pub enum LawKind {
 }
 
 impl LawKind {
+    /// Every law, in wire-code order.
+    pub const ALL: [LawKind; 6] = [
+        LawKind::Linear,
+        LawKind::Paper,
+        LawKind::PiP,
+        LawKind::None,
+        LawKind::Adaptive,
+        LawKind::Inverse,
+    ];
+
     /// Wire code of the law.
     pub fn code(self) -> u8 {
         match self {

@@ -328,14 +328,6 @@ impl TickEvents {
     }
 }
 
-fn mode_name(m: ModeCode) -> &'static str {
-    match m {
-        ModeCode::Contact => "contact",
-        ModeCode::Accelerate => "accelerate",
-        ModeCode::Decelerate => "decelerate",
-    }
-}
-
 /// The supervisor's per-tick computation, shared by supervisor-proc and the in-process
 /// simulator so both produce the same bits.
 #[derive(Debug, Clone)]
@@ -726,7 +718,7 @@ impl SupervisorCore {
                 }
                 _ => {}
             }
-            let detail = format!("{} -> {}", mode_name(self.reported_mode), mode_name(code));
+            let detail = format!("{} -> {}", self.reported_mode.name(), code.name());
             events.push(EventSample::new(
                 cycle.tick,
                 EventKind::ModeChange,

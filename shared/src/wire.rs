@@ -132,6 +132,15 @@ impl ModeCode {
             _ => None,
         }
     }
+
+    /// The mode's name, as events, echo, plots and the dashboard spell it.
+    pub fn name(self) -> &'static str {
+        match self {
+            ModeCode::Contact => "contact",
+            ModeCode::Accelerate => "accelerate",
+            ModeCode::Decelerate => "decelerate",
+        }
+    }
 }
 
 /// `cycle`: everything a controller needs for tick k, from the supervisor.
