@@ -9,7 +9,6 @@ pub mod monitor;
 pub mod plot;
 pub mod record;
 pub mod sweep;
-pub mod tracecsv;
 
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
@@ -247,8 +246,7 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
         Command::Plot { file, out, config, backlash } => plot_file(&file, &out, config, backlash),
         Command::Metrics { trace: path, scenario } => {
             let cfg = scenario_config(&scenario)?;
-            let rows = trace::parse_csv(&read(&path)?)
-                .map_err(|e| RunError::BadInput(format!("{}: {e}", path.display())))?;
+            let rows = trace::read_csv(&path).map_err(|e| RunError::BadInput(e.to_string()))?;
             let m = sim::metrics(&cfg, &rows);
             println!(
                 "{}",
@@ -279,7 +277,7 @@ fn plot_file(
         rate: None,
     };
     let cfg = scenario_config(&args)?;
-    let rows = tracecsv::read(file).map_err(|e| RunError::BadInput(e.to_string()))?;
+    let rows = trace::read_csv(file).map_err(|e| RunError::BadInput(e.to_string()))?;
     let name =
         file.file_name().map_or_else(|| file.display().to_string(), |n| n.to_string_lossy().into());
     let tick = |r: Option<&lashless::trace::TraceRow>| r.map_or(0, |r| r.tick);

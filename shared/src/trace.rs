@@ -1,7 +1,9 @@
 //! Trace files: one CSV row per control tick (docs/architecture.md §6). The header starts with the
 //! contract columns `tick,t,theta_r,theta_m,theta_l,omega_m,omega_l,shaft_torque,torque,mode`;
 //! more follow. Floats are written in Rust's shortest round-trip form, so a trace read
-//! back gives the same bits and two traces can be compared as text.
+//! back gives the same bits and two traces can be compared as text. One reader,
+//! [`parse_csv`] / [`read_csv`], takes columns by name for `lashctl plot` and `lashctl
+//! metrics` alike.
 
 use std::fmt::Write as _;
 
@@ -141,21 +143,54 @@ impl TraceRow {
     }
 }
 
-/// A trace that cannot be read.
+/// Why a trace could not be read; the message names the file, line and column.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TraceError {
-    /// The header does not start with the contract columns.
-    #[error("trace header {0:?} does not start with `tick,t,theta_r,...`")]
-    Header(String),
-    /// A cell is not a number (or not a whole number in range, for integer columns).
-    #[error("trace line {line}: cell {cell:?} in column {column} is not a valid number")]
-    Cell {
-        /// 1-based line number.
-        line: usize,
-        /// Column name.
+    /// The file could not be read.
+    #[error("cannot read {file}: {message}")]
+    Read {
+        /// The file.
+        file: String,
+        /// The I/O error.
+        message: String,
+    },
+    /// The file has no header line.
+    #[error("{file} is empty: expected a trace header such as `tick,t,theta_r,...`")]
+    Empty {
+        /// The file.
+        file: String,
+    },
+    /// A column the plot needs is not in the header.
+    #[error(
+        "{file}: the header has no column `{column}`, which the plot needs (header: {header:?})"
+    )]
+    MissingColumn {
+        /// The file.
+        file: String,
+        /// The column.
         column: &'static str,
-        /// The cell text.
+        /// The header as found.
+        header: String,
+    },
+    /// A cell is missing, not a number, or (for `mode`) not a mode code.
+    #[error("{file} line {line}: cell {cell:?} in column `{column}` is not {expected}")]
+    Cell {
+        /// The file.
+        file: String,
+        /// 1-based line.
+        line: usize,
+        /// The column.
+        column: &'static str,
+        /// The cell text (empty when the row is too short).
         cell: String,
+        /// What was expected.
+        expected: &'static str,
+    },
+    /// A header without data rows.
+    #[error("{file} has a header but no data rows")]
+    NoRows {
+        /// The file.
+        file: String,
     },
 }
 
@@ -170,91 +205,124 @@ pub fn to_csv(rows: &[TraceRow]) -> String {
     out
 }
 
-/// Reads a trace written by [`to_csv`] (or anything with the contract columns first).
-pub fn parse_csv(text: &str) -> Result<Vec<TraceRow>, TraceError> {
-    let mut lines = text.lines();
-    let header = lines.next().unwrap_or("").trim();
-    let contract = "tick,t,theta_r,theta_m,theta_l,omega_m,omega_l,shaft_torque,torque,mode";
-    if !header.starts_with(contract) {
-        return Err(TraceError::Header(header.into()));
-    }
-    let names: Vec<&str> = header.split(',').collect();
+/// Reads the trace CSV at `path` (see [`parse_csv`]).
+pub fn read_csv(path: &std::path::Path) -> Result<Vec<TraceRow>, TraceError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| TraceError::Read { file: file.clone(), message: e.to_string() })?;
+    parse_csv(&text, &file)
+}
+
+/// Parses trace text by column name; `file` names it in errors.
+///
+/// `lashctl sim --out`, launch.sh and `lashctl record` write [`HEADER`], but a trace edited
+/// in a spreadsheet, cut with `cut`, or written by another tool may order or omit columns
+/// differently. Required: `t`, `theta_r`, `theta_l`, `theta_m` (or `theta_d`), `torque`
+/// and `mode`; every other column of [`HEADER`] is read when present (NaN, 0 or empty
+/// otherwise). Every problem names the file, the line and the column.
+pub fn parse_csv(text: &str, file: &str) -> Result<Vec<TraceRow>, TraceError> {
+    let mut lines = text.lines().enumerate();
+    let header = loop {
+        match lines.next() {
+            Some((_, l)) if l.trim().is_empty() => continue,
+            Some((_, l)) => break l.trim().trim_start_matches('\u{feff}'),
+            None => return Err(TraceError::Empty { file: file.into() }),
+        }
+    };
+    let names: Vec<&str> = header.split(',').map(str::trim).collect();
     let col = |n: &str| names.iter().position(|c| *c == n);
-    let (dir_col, wm_col, wl_col, flags_col) =
-        (col("direction"), col("omega_m_hat"), col("omega_l_hat"), col("flags"));
-    let (est_col, sigma_col) = (col("a_estimate"), col("a_sigma"));
-    const COLS: [&str; 10] = [
-        "tick",
-        "t",
-        "theta_r",
-        "theta_m",
-        "theta_l",
-        "omega_m",
-        "omega_l",
-        "shaft_torque",
-        "torque",
-        "mode",
-    ];
+    let need = |column: &'static str| {
+        col(column).ok_or_else(|| TraceError::MissingColumn {
+            file: file.into(),
+            column,
+            header: header.into(),
+        })
+    };
+    let c_t = need("t")?;
+    let c_r = need("theta_r")?;
+    let c_l = need("theta_l")?;
+    // θm, or θd = θm − θl when only that was kept.
+    let (c_m, c_d) = (col("theta_m"), col("theta_d"));
+    if c_m.is_none() && c_d.is_none() {
+        need("theta_m")?;
+    }
+    let c_torque = need("torque")?;
+    let c_mode = need("mode")?;
+    let (c_ts, c_dir, c_tick) = (col("shaft_torque"), col("direction"), col("tick"));
+    let (c_ci, c_bi) = (col("contact_instance"), col("backlash_instance"));
+    let (c_est, c_sigma) = (col("a_estimate"), col("a_sigma"));
+    let (c_wm, c_wl) = (col("omega_m"), col("omega_l"));
+    let (c_wmh, c_wlh, c_flags) = (col("omega_m_hat"), col("omega_l_hat"), col("flags"));
+
     let mut rows = Vec::new();
-    for (i, line) in lines.enumerate() {
-        let line_no = i + 2;
+    for (i, line) in lines {
         if line.trim().is_empty() {
             continue;
         }
-        let cells: Vec<&str> = line.trim().split(',').collect();
-        let num = |idx: usize, column: &'static str| -> Result<f64, TraceError> {
-            let cell = cells.get(idx).copied().unwrap_or("");
-            cell.trim().parse::<f64>().map_err(|_| TraceError::Cell {
+        let line_no = i + 1;
+        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        let cell_err =
+            |column: &'static str, idx: usize, expected: &'static str| TraceError::Cell {
+                file: file.into(),
                 line: line_no,
                 column,
-                cell: cell.into(),
-            })
+                cell: cells.get(idx).copied().unwrap_or("").into(),
+                expected,
+            };
+        let num = |idx: usize, column: &'static str| -> Result<f64, TraceError> {
+            cells
+                .get(idx)
+                .and_then(|c| c.parse::<f64>().ok())
+                .ok_or_else(|| cell_err(column, idx, "a number"))
         };
-        let mut v = [0.0; 10];
-        for (j, name) in COLS.iter().enumerate() {
-            v[j] = num(j, name)?;
+        let opt =
+            |idx: Option<usize>, column: &'static str| idx.map(|j| num(j, column)).transpose();
+        let theta_l = num(c_l, "theta_l")?;
+        let theta_m = match (c_m, c_d) {
+            (Some(j), _) => num(j, "theta_m")?,
+            (None, Some(j)) => num(j, "theta_d")? + theta_l,
+            (None, None) => f64::NAN,
+        };
+        let mode = num(c_mode, "mode")?;
+        if !(mode.fract() == 0.0 && (0.0..=2.0).contains(&mode)) {
+            return Err(cell_err("mode", c_mode, "a mode code 0, 1 or 2"));
         }
-        let opt = |c: Option<usize>, name: &'static str| c.map(|j| num(j, name)).transpose();
-        // Integer columns must hold whole numbers in range.
-        let int = |v: f64,
-                   idx: usize,
-                   column: &'static str,
-                   lo: f64,
-                   hi: f64|
-         -> Result<f64, TraceError> {
-            if v.fract() == 0.0 && (lo..=hi).contains(&v) {
-                Ok(v)
-            } else {
-                let cell = cells.get(idx).copied().unwrap_or("").to_string();
-                Err(TraceError::Cell { line: line_no, column, cell })
-            }
+        let tick = match opt(c_tick, "tick")? {
+            Some(v) if v.fract() == 0.0 && (0.0..=2f64.powi(53)).contains(&v) => v as u64,
+            Some(_) => return Err(cell_err("tick", c_tick.unwrap_or(0), "a whole tick number")),
+            None => rows.len() as u64,
         };
-        int(v[0], 0, "tick", 0.0, 2f64.powi(53))?;
-        int(v[9], 9, "mode", 0.0, 2.0)?;
+        let direction = opt(c_dir, "direction")?.unwrap_or(0.0);
+        let name =
+            |c: Option<usize>| encode_name(c.and_then(|j| cells.get(j)).copied().unwrap_or(""));
         rows.push(TraceRow {
-            tick: v[0] as u64,
-            t: v[1],
-            theta_r: v[2],
-            theta_m: v[3],
-            theta_l: v[4],
-            omega_m: v[5],
-            omega_l: v[6],
-            shaft_torque: v[7],
-            torque: v[8],
-            mode: v[9] as u8,
-            direction: opt(dir_col, "direction")?.unwrap_or(0.0).clamp(-1.0, 1.0) as i8,
-            omega_m_hat: opt(wm_col, "omega_m_hat")?.unwrap_or(0.0),
-            omega_l_hat: opt(wl_col, "omega_l_hat")?.unwrap_or(0.0),
-            flags: opt(flags_col, "flags")?.unwrap_or(0.0).clamp(0.0, u32::MAX as f64) as u32,
-            contact_instance: encode_name(
-                col("contact_instance").and_then(|j| cells.get(j)).copied().unwrap_or(""),
-            ),
-            backlash_instance: encode_name(
-                col("backlash_instance").and_then(|j| cells.get(j)).copied().unwrap_or(""),
-            ),
-            a_estimate: opt(est_col, "a_estimate")?.unwrap_or(0.0),
-            a_sigma: opt(sigma_col, "a_sigma")?.unwrap_or(0.0),
+            tick,
+            t: num(c_t, "t")?,
+            theta_r: num(c_r, "theta_r")?,
+            theta_m,
+            theta_l,
+            omega_m: opt(c_wm, "omega_m")?.unwrap_or(f64::NAN),
+            omega_l: opt(c_wl, "omega_l")?.unwrap_or(f64::NAN),
+            // A trace without Ts (a hardware recording) simply has no Ts line.
+            shaft_torque: opt(c_ts, "shaft_torque")?.unwrap_or(f64::NAN),
+            torque: num(c_torque, "torque")?,
+            mode: mode as u8,
+            direction: if direction.is_nan() { 0 } else { direction.clamp(-1.0, 1.0) as i8 },
+            omega_m_hat: opt(c_wmh, "omega_m_hat")?.unwrap_or(f64::NAN),
+            omega_l_hat: opt(c_wlh, "omega_l_hat")?.unwrap_or(f64::NAN),
+            flags: match opt(c_flags, "flags")? {
+                Some(v) if v.fract() == 0.0 && (0.0..=f64::from(u32::MAX)).contains(&v) => v as u32,
+                Some(_) => return Err(cell_err("flags", c_flags.unwrap_or(0), "flag bits")),
+                None => 0,
+            },
+            contact_instance: name(c_ci),
+            backlash_instance: name(c_bi),
+            a_estimate: opt(c_est, "a_estimate")?.unwrap_or(f64::NAN),
+            a_sigma: opt(c_sigma, "a_sigma")?.unwrap_or(f64::NAN),
         });
+    }
+    if rows.is_empty() {
+        return Err(TraceError::NoRows { file: file.into() });
     }
     Ok(rows)
 }
@@ -285,7 +353,7 @@ mod tests {
             a_estimate: 0.0999,
             a_sigma: 1e-5,
         };
-        let back = parse_csv(&to_csv(&[row])).unwrap();
+        let back = parse_csv(&to_csv(&[row]), "t.csv").unwrap();
         assert_eq!(back.len(), 1);
         assert_eq!(back[0].theta_m.to_bits(), row.theta_m.to_bits());
         assert_eq!(back[0], row);
@@ -293,19 +361,99 @@ mod tests {
 
     #[test]
     fn a_fractional_tick_or_an_unknown_mode_is_rejected() {
-        let text = format!("{HEADER}\n0.5,0,0,0,0,0,0,0,0,0\n");
-        assert!(parse_csv(&text).unwrap_err().to_string().contains("tick"));
-        let text = format!("{HEADER}\n0,0,0,0,0,0,0,0,0,7\n");
-        assert!(parse_csv(&text).unwrap_err().to_string().contains("mode"));
+        let short = &HEADER[..HEADER.find(",direction").unwrap()];
+        let text = format!("{short}\n0.5,0,0,0,0,0,0,0,0,0\n");
+        assert!(parse_csv(&text, "t.csv").unwrap_err().to_string().contains("tick"));
+        let text = format!("{short}\n0,0,0,0,0,0,0,0,0,7\n");
+        assert!(parse_csv(&text, "t.csv").unwrap_err().to_string().contains("mode"));
     }
 
     #[test]
     fn a_non_numeric_cell_names_line_column_and_text() {
-        let text = format!("{HEADER}\n0,0,x,0,0,0,0,0,0,0\n");
-        let err = parse_csv(&text).unwrap_err().to_string();
+        let text =
+            format!("{}\n0,0,x,0,0,0,0,0,0,0\n", &HEADER[..HEADER.find(",direction").unwrap()]);
+        let err = parse_csv(&text, "t.csv").unwrap_err().to_string();
         assert!(
             err.contains("line 2") && err.contains("theta_r") && err.contains("\"x\""),
             "{err}"
         );
+    }
+
+    mod by_name {
+        use super::super::*;
+        use crate::wire::encode_name;
+
+        fn row(tick: u64) -> TraceRow {
+            TraceRow {
+                tick,
+                t: tick as f64 * 1e-3,
+                theta_r: 0.5,
+                theta_m: 0.25,
+                theta_l: 0.2,
+                omega_m: 1.0,
+                omega_l: 2.0,
+                shaft_torque: 3.0,
+                torque: -4.0,
+                mode: 1,
+                direction: -1,
+                omega_m_hat: 0.0,
+                omega_l_hat: 0.0,
+                flags: 0,
+                contact_instance: encode_name("contact-a"),
+                backlash_instance: encode_name("backlash-a"),
+                a_estimate: 0.1,
+                a_sigma: 1e-4,
+            }
+        }
+
+        #[test]
+        fn a_standard_trace_reads_back_what_the_plot_draws() {
+            let rows = parse_csv(&to_csv(&[row(0), row(1)]), "x.csv").unwrap();
+            assert_eq!(rows.len(), 2);
+            let r = &rows[1];
+            assert_eq!((r.tick, r.t, r.theta_r, r.theta_m, r.theta_l), (1, 1e-3, 0.5, 0.25, 0.2));
+            assert_eq!((r.shaft_torque, r.torque, r.mode, r.direction), (3.0, -4.0, 1, -1));
+        }
+
+        #[test]
+        fn columns_are_found_by_name_in_any_order_and_theta_d_stands_in_for_theta_m() {
+            let text = "mode,torque,theta_d,theta_l,theta_r,t\n2,1.5,0.05,0.25,0.3,0.01\n";
+            let rows = parse_csv(text, "cut.csv").unwrap();
+            assert!((rows[0].theta_m - 0.3).abs() < 1e-15);
+            assert_eq!((rows[0].mode, rows[0].tick, rows[0].t), (2, 0, 0.01));
+            assert!(rows[0].shaft_torque.is_nan(), "no Ts column: no Ts line");
+        }
+
+        #[test]
+        fn a_missing_column_names_the_file_and_the_column() {
+            let e = parse_csv("tick,t,theta_r,theta_m,theta_l,mode\n0,0,0,0,0,0\n", "run.csv")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("run.csv") && e.contains("`torque`"), "{e}");
+            let e = parse_csv("t,theta_r,theta_l,torque,mode\n", "a.csv").unwrap_err().to_string();
+            assert!(e.contains("`theta_m`"), "{e}");
+            assert!(parse_csv("", "e.csv").unwrap_err().to_string().contains("e.csv is empty"));
+            let e = parse_csv(&format!("{HEADER}\n"), "h.csv").unwrap_err().to_string();
+            assert!(e.contains("no data rows"), "{e}");
+        }
+
+        #[test]
+        fn a_bad_cell_names_file_line_column_and_text() {
+            let mut text = to_csv(&[row(0), row(1)]);
+            text = text.replacen("-4", "oops", 1);
+            let e = parse_csv(&text, "r.csv").unwrap_err().to_string();
+            assert!(
+                e.contains("r.csv line 2") && e.contains("`torque`") && e.contains("\"oops\""),
+                "{e}"
+            );
+            let e = parse_csv("t,theta_r,theta_m,theta_l,torque,mode\n0,0,0,0,0,7\n", "m.csv")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("`mode`") && e.contains("mode code"), "{e}");
+            let e = parse_csv("t,theta_r,theta_m,theta_l,torque,mode\n0,0,0\n", "s.csv")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("s.csv line 2") && e.contains("`theta_l`"), "{e}");
+        }
     }
 }
