@@ -227,8 +227,7 @@ impl Controller {
         instance: &str,
     ) -> Result<Self, ConfigureError> {
         let design =
-            design_contact_controller(&cfg.model_params(), &cfg.contact, cfg.timing.period_s)
-                .map_err(|e| ConfigureError::Design(e.to_string()))?;
+            design_contact_controller(&cfg.model_params(), &cfg.contact, cfg.timing.period_s)?;
         let law = Self::law(&design, cfg, slot, kind)?;
         Ok(Self { slot, kind, instance: encode_name(instance), law, last_ff: 0.0 })
     }
@@ -427,7 +426,7 @@ impl Controller {
 pub enum ConfigureError {
     /// The contact controller design failed.
     #[error("contact controller design failed: {0}")]
-    Design(String),
+    Design(#[from] crate::design::DesignError),
     /// The law does not fit the slot.
     #[error(transparent)]
     Slot(#[from] LawSlotError),
