@@ -21,8 +21,8 @@ use lashless::runtime::{RunError, stopped};
 use lashless::topics;
 use lashless::wire::{
     ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_CREEP,
-    FLAG_END_OF_RUN, FLAG_FALLBACK, FLAG_MISSED, FLAG_SATURATED, FLAG_TRUTH, ModeCode,
-    ReferenceSample, SensorSample, Slot, decode_name,
+    FLAG_END_OF_RUN, FLAG_FALLBACK, FLAG_MISSED, FLAG_SATURATED, FLAG_STALLED, FLAG_TRUTH,
+    ModeCode, ReferenceSample, SensorSample, Slot, decode_name,
 };
 
 /// One field value of a sample.
@@ -202,13 +202,14 @@ impl Named for EventSample {
 
 /// `FLAG_*` bits as names joined by `|` (`0` when none; unknown bits in hex).
 pub fn flag_names(flags: u32) -> String {
-    const NAMES: [(u32, &str); 6] = [
+    const NAMES: [(u32, &str); 7] = [
         (FLAG_END_OF_RUN, "end_of_run"),
         (FLAG_FALLBACK, "fallback"),
         (FLAG_SATURATED, "saturated"),
         (FLAG_TRUTH, "truth"),
         (FLAG_CREEP, "creep"),
         (FLAG_MISSED, "missed"),
+        (FLAG_STALLED, "stalled"),
     ];
     if flags == 0 {
         return "0".into();
