@@ -1,10 +1,12 @@
 //! The Python client (`monitors/python/echo.py`, on the official `iceoryx2` package from
 //! PyPI) reads a live loop through its ctypes mirrors of the wire types.
 //!
-//! Needs `python3` with `iceoryx2==0.10.0` (`python3 -m pip install -r
-//! monitors/python/requirements.txt`, as `.ci/run` does). A missing package fails the
-//! test with that hint instead of skipping it: a skipped client test would let the
-//! mirrors drift from `shared/src/wire.rs` unnoticed.
+//! Needs `python3` with pip. The pinned `iceoryx2==0.10.0` of
+//! `monitors/python/requirements.txt` is used from the interpreter when it has it, else
+//! the harness installs it once into `target/py-iceoryx2` (`pip install --target`, which
+//! a distribution's "externally managed" Python allows) and puts that on `PYTHONPATH`.
+//! What cannot be provisioned fails the test saying what is missing; nothing is skipped:
+//! a skipped client test would let the mirrors drift from `shared/src/wire.rs`.
 
 #![allow(clippy::unwrap_used)]
 
@@ -28,30 +30,75 @@ fn python() -> String {
     std::env::var("PYTHON").unwrap_or_else(|_| "python3".into())
 }
 
-/// Fails (never skips) unless python3 and the pinned iceoryx2 package are there.
+/// The pinned package version.
+const PINNED: &str = "0.10.0";
+
+/// Whether `python()` imports the pinned iceoryx2, with `dir` on its path if given.
+fn has_pinned(dir: Option<&Path>) -> bool {
+    let mut cmd = Command::new(python());
+    cmd.args(["-c", "import importlib.metadata as m, iceoryx2; print(m.version('iceoryx2'))"]);
+    if let Some(d) = dir {
+        cmd.env("PYTHONPATH", d);
+    }
+    cmd.output()
+        .is_ok_and(|o| o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == PINNED)
+}
+
+/// Where the harness put the pinned package (`None`: the interpreter has it itself).
+/// Provisioned once per test run; fails (never skips) naming what is missing.
+fn site() -> Option<PathBuf> {
+    static SITE: std::sync::OnceLock<Option<PathBuf>> = std::sync::OnceLock::new();
+    SITE.get_or_init(|| {
+        if let Err(e) = Command::new(python()).arg("--version").output() {
+            panic!(
+                "cannot run {} ({e}): the Python client's tests need Python 3 with pip",
+                python()
+            );
+        }
+        if has_pinned(None) {
+            return None;
+        }
+        let dir = root().join("target/py-iceoryx2");
+        if has_pinned(Some(&dir)) {
+            return Some(dir);
+        }
+        let out = Command::new(python())
+            .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "--upgrade"])
+            .arg("--target")
+            .arg(&dir)
+            .arg("-r")
+            .arg(root().join("monitors/python/requirements.txt"))
+            .env("PIP_BREAK_SYSTEM_PACKAGES", "1")
+            .output()
+            .unwrap_or_else(|e| panic!("cannot run {} -m pip ({e}): install pip", python()));
+        assert!(
+            out.status.success(),
+            "installing iceoryx2=={PINNED} into {} failed (pip needs the package registry):\n{}",
+            dir.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(has_pinned(Some(&dir)), "iceoryx2=={PINNED} in {} does not import", dir.display());
+        Some(dir)
+    })
+    .clone()
+}
+
+/// `PYTHONPATH` for a client command: `dirs`, then the provisioned package if any.
+fn python_path(dirs: &[PathBuf]) -> std::ffi::OsString {
+    let all: Vec<PathBuf> = dirs.iter().cloned().chain(site()).collect();
+    std::env::join_paths(all).unwrap_or_default()
+}
+
+/// Fails (never skips) unless the Python client can run: Python 3, and the pinned
+/// iceoryx2 package, provisioned if need be.
 fn require_python_client() {
-    let hint = "run `python3 -m pip install -r monitors/python/requirements.txt`";
-    let probe = Command::new(python())
-        .args(["-c", "import importlib.metadata as m, iceoryx2; print(m.version('iceoryx2'))"])
-        .output();
-    let out = match probe {
-        Ok(out) => out,
-        Err(e) => panic!("cannot run {} ({e}): install Python 3, then {hint}", python()),
-    };
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        out.status.success(),
-        "the iceoryx2 Python package is missing for {}: {hint} ({})",
-        python(),
-        err.lines().last().unwrap_or_default()
-    );
-    let version = String::from_utf8_lossy(&out.stdout).trim().to_string();
-    assert_eq!(version, "0.10.0", "iceoryx2 {version} is installed for Python; {hint}");
+    let site = site();
+    assert!(has_pinned(site.as_deref()), "iceoryx2=={PINNED} is not importable");
 }
 
 fn echo(args: &[&str]) -> Command {
     let mut cmd = Command::new(python());
-    cmd.arg(root().join("monitors/python/echo.py")).args(args);
+    cmd.arg(root().join("monitors/python/echo.py")).args(args).env("PYTHONPATH", python_path(&[]));
     cmd
 }
 
@@ -333,7 +380,8 @@ fn echo_reads_live_samples_that_match_the_recorded_trace_and_stops_cleanly_on_ct
     // The CommandReply mirror: a Python status request gets the supervisor's answer,
     // gap estimate included.
     let mut cmd = Command::new(python());
-    cmd.args(["-c", STATUS_PY, &ns]).env("PYTHONPATH", root().join("monitors/python"));
+    cmd.args(["-c", STATUS_PY, &ns])
+        .env("PYTHONPATH", python_path(&[root().join("monitors/python")]));
     let out = run("status.py", &mut cmd, LONG);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(code(&out.status), 0, "{err}");
@@ -362,7 +410,7 @@ fn echo_reads_live_samples_that_match_the_recorded_trace_and_stops_cleanly_on_ct
 
     let trace = lp.stop();
     // The recorder saw the same samples: the trace row of a tick holds that tick's
-    // sensor angles and actuator torque.
+    // sensor angles and, when it made its deadline, the actuator torque.
     let row = |tick: u64| trace.iter().find(|r| r[0] == tick.to_string());
     let col = |r: &[String], i: usize| r[i].parse::<f64>().unwrap();
     let mut matched = 0;
@@ -380,7 +428,10 @@ fn echo_reads_live_samples_that_match_the_recorded_trace_and_stops_cleanly_on_ct
         }
     }
     for a in &actuator {
-        if let Some(r) = row(a["tick"].as_u64().unwrap()) {
+        // The trace holds the torque that reached the motor: the command unless the tick
+        // missed its deadline (flags bit 5), when it is the plant watchdog's.
+        let missed = |r: &[String]| r[15].parse::<u32>().unwrap() & 32 != 0;
+        if let Some(r) = row(a["tick"].as_u64().unwrap()).filter(|r| !missed(r)) {
             assert!(close(col(r, 8), a["torque"].as_f64().unwrap()), "Tm: trace {r:?} vs echo {a}");
             assert_eq!(r[16], a["contact_instance"].as_str().unwrap());
             matched += 1;
