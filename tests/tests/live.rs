@@ -159,10 +159,11 @@ fn swap_during_a_realtime_run_is_bumpless_and_the_new_instance_is_in_charge_from
     assert_gap_estimate(&status);
     let (trace, events) = live.stop();
     // contact_instance is column 17 (index 16); flags column 16 (index 15). A tick that
-    // a standby or the fallback bridged (FLAG_FALLBACK = 2) is not the active's own.
+    // a standby or the fallback bridged (FLAG_FALLBACK = 2) is not the active's own, nor
+    // one the loop never completed (FLAG_MISSED = 32: its row is filled from the plant).
     let mut own = 0;
     for row in &trace {
-        let bridged = row[15].parse::<u32>().unwrap() & 2 != 0;
+        let bridged = row[15].parse::<u32>().unwrap() & (2 | 32) != 0;
         if !bridged {
             let expected = if tick(row) < at { "contact-a" } else { "contact-b" };
             assert_eq!(row[16], expected, "tick {}", tick(row));
