@@ -59,6 +59,16 @@ impl Live {
         live
     }
 
+    /// Waits until the loop is past its start-up (the first traversal from the middle of
+    /// the gap, the first events, page faults): the timing claims of these tests are
+    /// about a swap or a failover, not about the loop's first 0.1 s on a busy VM.
+    fn settle(&self) {
+        let settled = eventually(Duration::from_secs(30), || {
+            self.status()["tick"].as_u64().is_some_and(|k| k >= 500)
+        });
+        assert!(settled, "the loop did not reach tick 500: {}", self.status());
+    }
+
     fn lashctl(&self, args: &[&str]) -> (i32, Value, String) {
         let out = run(
             "lashctl",
@@ -137,12 +147,7 @@ fn tick(row: &[String]) -> u64 {
 fn swap_during_a_realtime_run_is_bumpless_and_the_new_instance_is_in_charge_from_the_reported_tick()
 {
     let live = Live::start("swap");
-    // Past the start-up (the first traversal from the middle of the gap, the first
-    // events and page faults): the claim is about the swap, not the loop's first 0.1 s.
-    let settled = eventually(Duration::from_secs(30), || {
-        live.status()["tick"].as_u64().is_some_and(|k| k >= 500)
-    });
-    assert!(settled, "the loop did not reach tick 500: {}", live.status());
+    live.settle();
     let (rc, reply) = live.swap("contact", "contact-b");
     assert_eq!(rc, 0, "{reply}");
     assert_eq!(reply["accepted"], true);
@@ -216,6 +221,7 @@ fn swap_is_refused_for_an_unknown_instance_and_for_one_that_is_not_warm() {
 fn kill_9_of_the_active_contact_controller_fails_over_to_the_standby_with_finite_limited_torque_and_it_rejoins()
  {
     let live = Live::start("failover");
+    live.settle();
     let pid = live.pid_of("contact-a");
     // SAFETY: kill(2) on a pid we found; no memory effects.
     unsafe { libc::kill(pid as i32, libc::SIGKILL) };
