@@ -30,28 +30,6 @@ const POLL: Duration = Duration::from_millis(5);
 /// stops waiting for it (the loop is gone or stalled for good): 1 s at 1 kHz.
 const GIVE_UP_TICKS: usize = 1000;
 
-/// The state a missed first row inherits: contact, no instance, no estimate.
-const EMPTY_ROW: TraceRow = TraceRow {
-    tick: 0,
-    t: 0.0,
-    theta_r: 0.0,
-    theta_m: 0.0,
-    theta_l: 0.0,
-    omega_m: 0.0,
-    omega_l: 0.0,
-    shaft_torque: 0.0,
-    torque: 0.0,
-    mode: 0,
-    direction: 0,
-    omega_m_hat: 0.0,
-    omega_l_hat: 0.0,
-    flags: 0,
-    contact_instance: [0; lashless::wire::NAME_LEN],
-    backlash_instance: [0; lashless::wire::NAME_LEN],
-    a_estimate: f64::NAN,
-    a_sigma: f64::NAN,
-};
-
 /// Where and how long to record.
 #[derive(Debug, Clone)]
 pub struct RecordOptions {
@@ -149,7 +127,9 @@ pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), 
     let mut watch = PeerWatch::new();
     let mut deadline_misses = 0u64;
     let mut missed_rows = 0u64;
-    let mut previous_row = TraceRow::missed(&SensorSample::default(), 0.0, &EMPTY_ROW, 0.0);
+    // Always a whole tick's row by the time a missed one inherits from it: the recording
+    // starts at the first whole tick.
+    let mut previous_row = TraceRow::default();
     let mut refs = std::collections::BTreeMap::new();
     let source = ReferenceSource::new(
         cfg.reference.signal().map_err(|e| RunError::BadInput(e.to_string()))?,

@@ -14,7 +14,7 @@ use std::time::Duration;
 use lashless::config::Config;
 use lashless::driver::{Driver, SimDriver};
 use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch};
-use lashless::misses::MissPattern;
+use lashless::misses::{Miss, MissPattern};
 use lashless::runtime::{Clock, RETRANSMIT, RunError, stopped};
 use lashless::topics;
 use lashless::watchdog::{Stage, Watchdog};
@@ -111,10 +111,12 @@ pub fn run_driver(
     let period = Duration::from_secs_f64(cfg.timing.period_s);
     let mut summary = PlantSummary::default();
     let mut watch = PeerWatch::new();
-    let mut watchdog = Watchdog::from_settings(&cfg.watchdog, cfg.timing.period_s);
+    let mut settings = cfg.watchdog;
     if let Some(h) = opts.hold_ticks {
-        watchdog = Watchdog::new(h, watchdog_ramp_ticks(cfg), h);
+        settings.hold_s = f64::from(h) * cfg.timing.period_s;
+        settings.traversal_hold_s = settings.hold_s;
     }
+    let mut watchdog = Watchdog::from_settings(&settings, cfg.timing.period_s);
     let mut supervisor_lost = false;
     let mut latencies: Vec<u32> =
         Vec::with_capacity(ticks.map_or(1 << 20, |n| n.min(MAX_LATENCY_SAMPLES as u64) as usize));
@@ -136,9 +138,9 @@ pub fn run_driver(
         // An injected miss (never the last tick, which ends the run): the first tick of a
         // burst goes round the loop and its command is dropped; the loop is deemed stalled
         // for the others, which the supervisor does not read.
-        let injected = !last && opts.misses.is_missed(k);
-        let stalled = injected && opts.misses.is_missed(k - 1);
-        if stalled {
+        let miss = opts.misses.at(k, ticks.unwrap_or(u64::MAX));
+        let injected = miss.is_some();
+        if miss == Some(Miss::Stalled) {
             sensor.flags |= FLAG_STALLED;
             sensor_tx.send(sensor)?;
             let torque = injected_miss(&mut watchdog, &events_tx, k, &mut summary);
@@ -265,11 +267,6 @@ fn injected_miss(
     let (torque, stage) = watchdog.miss();
     let _ = events.send(EventSample::new(k, EventKind::DeadlineMiss, torque, stage.detail()));
     torque
-}
-
-/// The ramp of `[watchdog]` in ticks.
-fn watchdog_ramp_ticks(cfg: &Config) -> u32 {
-    (cfg.watchdog.ramp_s / cfg.timing.period_s).round().clamp(0.0, f64::from(u32::MAX)) as u32
 }
 
 fn notable(

@@ -239,22 +239,21 @@ impl Controller {
         kind: LawKind,
     ) -> Result<Law, LawSlotError> {
         let lin = || LinearController::new(design);
+        let feedforward = || {
+            cfg.contact
+                .feedforward
+                .then(|| Feedforward::new(&cfg.model_params(), cfg.supervisor.torque_limit_nm))
+        };
         Ok(match (slot, kind) {
             (Slot::Contact, LawKind::Linear) => Law::Linear {
                 c: lin(),
-                feedforward: cfg
-                    .contact
-                    .feedforward
-                    .then(|| Feedforward::new(&cfg.model_params(), cfg.supervisor.torque_limit_nm)),
+                feedforward: feedforward(),
                 bumpless: cfg.contact.bumpless_return,
                 reversal: None,
             },
             (Slot::Contact, LawKind::Inverse) => Law::Linear {
                 c: lin(),
-                feedforward: cfg
-                    .contact
-                    .feedforward
-                    .then(|| Feedforward::new(&cfg.model_params(), cfg.supervisor.torque_limit_nm)),
+                feedforward: feedforward(),
                 bumpless: false,
                 reversal: Some(ReversalOffset::new(
                     cfg.model.backlash_rad,

@@ -4,6 +4,16 @@
 
 use std::collections::BTreeSet;
 
+/// How an injected miss at a tick plays out (the plant's realtime semantics).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Miss {
+    /// The first tick of a burst: it goes round the loop, and its command is dropped as
+    /// late.
+    Late,
+    /// A later tick of the burst: the loop is stalled and never reads it.
+    Stalled,
+}
+
 /// The ticks whose command misses its deadline.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct MissPattern {
@@ -76,7 +86,9 @@ impl MissPattern {
                 line: i + 2,
                 value: value.into(),
             })?;
-            ticks.insert(tick);
+            if tick > 0 {
+                ticks.insert(tick);
+            }
         }
         Ok(Self { ticks })
     }
@@ -107,12 +119,25 @@ impl MissPattern {
 
     /// Whether tick k misses its deadline. Tick 0 never does (the plant waits for it).
     pub fn is_missed(&self, k: u64) -> bool {
-        k > 0 && self.ticks.contains(&k)
+        self.ticks.contains(&k)
+    }
+
+    /// What an injected miss does at tick k of a run of `ticks` ticks, if one is there.
+    /// The last tick never misses: it ends the run. The simulator and plant-proc both ask
+    /// this, so a lockstep replay is the simulator's bit for bit.
+    pub fn at(&self, k: u64, ticks: u64) -> Option<Miss> {
+        if k + 1 >= ticks || !self.is_missed(k) {
+            None
+        } else if self.is_missed(k - 1) {
+            Some(Miss::Stalled)
+        } else {
+            Some(Miss::Late)
+        }
     }
 
     /// Number of missed ticks.
     pub fn len(&self) -> usize {
-        self.ticks.iter().filter(|&&k| k > 0).count()
+        self.ticks.len()
     }
 
     /// Whether nothing misses.
@@ -122,9 +147,9 @@ impl MissPattern {
 
     /// The longest run of consecutive missed ticks.
     pub fn longest_burst(&self) -> u64 {
-        let (mut best, mut run, mut prev) = (0, 0, None);
+        let (mut best, mut run, mut prev) = (0, 0, None::<u64>);
         for &k in &self.ticks {
-            run = if prev.is_some_and(|p: u64| p + 1 == k) { run + 1 } else { 1 };
+            run = if prev.is_some_and(|p| p + 1 == k) { run + 1 } else { 1 };
             best = best.max(run);
             prev = Some(k);
         }

@@ -9,7 +9,7 @@ use crate::config::Config;
 use crate::control::{ConfigureError, Controller};
 use crate::driver::{Driver, SimDriver};
 use crate::metrics::{Metrics, MetricsSpec, compute};
-use crate::misses::MissPattern;
+use crate::misses::{Miss, MissPattern};
 use crate::plant::PlantError;
 use crate::reference::Signal;
 use crate::supervisor::SupervisorCore;
@@ -110,10 +110,10 @@ pub fn simulate_with_misses(cfg: &Config, misses: &MissPattern) -> Result<SimOut
             sensor.flags |= FLAG_END_OF_RUN;
         }
         let r = reference.sample(k);
-        // Never the last tick, which ends the run (as in plant-proc).
-        let missed = k + 1 < ticks && misses.is_missed(k);
+        let miss = misses.at(k, ticks);
+        let missed = miss.is_some();
         // Inside a burst (never its first tick, so there is a row before it).
-        let stalled = rows.last().copied().filter(|_| missed && misses.is_missed(k - 1));
+        let stalled = rows.last().copied().filter(|_| miss == Some(Miss::Stalled));
         let torque = if let Some(previous) = stalled {
             // The loop is stalled: it never sees this tick.
             let (torque, stage) = watchdog.miss();

@@ -14,7 +14,7 @@ use crate::wire::{ActuatorSample, CycleSample, NAME_LEN, SensorSample, decode_na
 pub const HEADER: &str = "tick,t,theta_r,theta_m,theta_l,omega_m,omega_l,shaft_torque,torque,mode,direction,theta_d,error,omega_m_hat,omega_l_hat,flags,contact_instance,backlash_instance,a_estimate,a_sigma";
 
 /// One tick of a run: truth from the sensor, the supervisor's view, the applied torque.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct TraceRow {
     /// Tick k.
     pub tick: u64,

@@ -169,6 +169,40 @@ pub fn number(metrics: &serde_json::Value, key: &str) -> f64 {
     metrics[key].as_f64().unwrap_or_else(|| panic!("{key} missing in {metrics}"))
 }
 
+/// Runs `scenario` as a lockstep process set through launch.sh and in process, asserts
+/// the two traces are the same bit for bit, and returns the process set's output folder.
+pub fn lockstep_matches_sim(test: &str, scenario: &[&str]) -> std::path::PathBuf {
+    let ns = namespace(test);
+    let dir = scratch(test);
+    let out = run(
+        "launch.sh",
+        Command::new(root().join("scripts/launch.sh"))
+            .args(["--clock", "lockstep", "--namespace", &ns, "--out"])
+            .arg(&dir)
+            .args(scenario)
+            .env("LASHLESS_BIN_DIR", bin_dir()),
+        Duration::from_secs(120),
+    );
+    assert_eq!(code(&out.status), 0, "launch.sh failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    let sim_path = dir.join("sim.csv");
+    let sim = run(
+        "lashctl sim",
+        Command::new(bin("lashctl")).arg("sim").args(scenario).arg("--out").arg(&sim_path),
+        Duration::from_secs(120),
+    );
+    assert_eq!(code(&sim.status), 0, "{}", String::from_utf8_lossy(&sim.stderr));
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).expect("trace file");
+    let sim_trace = std::fs::read_to_string(&sim_path).expect("trace file");
+    if let Some((i, (a, b))) =
+        trace.lines().zip(sim_trace.lines()).enumerate().find(|(_, (a, b))| a != b)
+    {
+        panic!("traces differ at line {}:\n process set: {a}\n in process:  {b}", i + 1);
+    }
+    assert_eq!(trace, sim_trace);
+    assert!(iceoryx_files(&ns).is_empty(), "iceoryx2 files left: {:?}", iceoryx_files(&ns));
+    dir
+}
+
 /// Exit code of a finished process (-1 if killed by a signal).
 pub fn code(status: &ExitStatus) -> i32 {
     status.code().unwrap_or(-1)

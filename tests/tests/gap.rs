@@ -6,43 +6,9 @@
 use std::process::Command;
 use std::time::Duration;
 
-use lashless_tests::{bin, bin_dir, code, iceoryx_files, namespace, root, run, scratch, sim_json};
+use lashless_tests::{bin, code, lockstep_matches_sim, namespace, run, sim_json};
 
 const LONG: Duration = Duration::from_secs(120);
-
-/// Runs `scenario` as a lockstep process set through launch.sh and in process, asserts
-/// the two traces are the same bit for bit, and returns the process set's output folder.
-fn lockstep_matches_sim(test: &str, scenario: &[&str]) -> std::path::PathBuf {
-    let ns = namespace(test);
-    let dir = scratch(test);
-    let out = run(
-        "launch.sh",
-        Command::new(root().join("scripts/launch.sh"))
-            .args(["--clock", "lockstep", "--namespace", &ns, "--out"])
-            .arg(&dir)
-            .args(scenario)
-            .env("LASHLESS_BIN_DIR", bin_dir()),
-        LONG,
-    );
-    assert_eq!(code(&out.status), 0, "launch.sh failed:\n{}", String::from_utf8_lossy(&out.stderr));
-    let sim_path = dir.join("sim.csv");
-    let sim = run(
-        "lashctl sim",
-        Command::new(bin("lashctl")).arg("sim").args(scenario).arg("--out").arg(&sim_path),
-        LONG,
-    );
-    assert_eq!(code(&sim.status), 0, "{}", String::from_utf8_lossy(&sim.stderr));
-    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
-    let sim_trace = std::fs::read_to_string(&sim_path).unwrap();
-    if let Some((i, (a, b))) =
-        trace.lines().zip(sim_trace.lines()).enumerate().find(|(_, (a, b))| a != b)
-    {
-        panic!("traces differ at line {}:\n process set: {a}\n in process:  {b}", i + 1);
-    }
-    assert_eq!(trace, sim_trace);
-    assert!(iceoryx_files(&ns).is_empty(), "iceoryx2 files left: {:?}", iceoryx_files(&ns));
-    dir
-}
 
 /// A gap 20 % smaller than the controllers assume, drifting wider over the run, on
 /// 17-bit encoders: every option of the gap reaches plant-proc and the supervisor through

@@ -7,7 +7,8 @@ use std::process::Command;
 use std::time::Duration;
 
 use lashless_tests::{
-    bin, bin_dir, code, iceoryx_files, namespace, number, root, run, scratch, sim_json,
+    bin, bin_dir, code, iceoryx_files, lockstep_matches_sim, namespace, number, root, run, scratch,
+    sim_json,
 };
 
 const LONG: Duration = Duration::from_secs(120);
@@ -141,41 +142,10 @@ fn a_miss_file_or_rate_that_makes_no_sense_exits_2_naming_it() {
 #[test]
 fn a_lockstep_process_set_replays_a_miss_pattern_bit_for_bit_like_the_simulator() {
     let misses = root().join("tests/data/misses-vm.csv");
-    let ns = namespace("misses-lockstep");
-    let dir = scratch("misses-lockstep");
-    let out = run(
-        "launch.sh",
-        Command::new(root().join("scripts/launch.sh"))
-            .args(["--clock", "lockstep", "--namespace", &ns, "--out"])
-            .arg(&dir)
-            .arg("--misses")
-            .arg(&misses)
-            .env("LASHLESS_BIN_DIR", bin_dir()),
-        LONG,
-    );
-    assert_eq!(code(&out.status), 0, "launch.sh:\n{}", String::from_utf8_lossy(&out.stderr));
-    let sim_path = dir.join("sim.csv");
-    let sim = run(
-        "lashctl sim",
-        Command::new(bin("lashctl"))
-            .args(["sim", "--misses"])
-            .arg(&misses)
-            .arg("--out")
-            .arg(&sim_path),
-        LONG,
-    );
-    assert_eq!(code(&sim.status), 0, "{}", String::from_utf8_lossy(&sim.stderr));
-    let (a, b) = (
-        std::fs::read_to_string(dir.join("trace.csv")).unwrap(),
-        std::fs::read_to_string(&sim_path).unwrap(),
-    );
-    assert_eq!(a.lines().count(), 12_501, "a row for every tick");
-    if let Some((i, (x, y))) = a.lines().zip(b.lines()).enumerate().find(|(_, (x, y))| x != y) {
-        panic!("line {}: process set\n{x}\nsimulator\n{y}", i + 1);
-    }
-    assert_eq!(a, b);
+    let dir = lockstep_matches_sim("misses-lockstep", &["--misses", misses.to_str().unwrap()]);
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    assert_eq!(trace.lines().count(), 12_501, "a row for every tick");
     let metrics: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(metrics["deadline_misses"], 177, "{metrics}");
-    assert!(iceoryx_files(&ns).is_empty(), "iceoryx2 files left: {:?}", iceoryx_files(&ns));
 }
