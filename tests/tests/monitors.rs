@@ -539,11 +539,13 @@ fn four_monitors_one_frozen_by_sigstop_add_no_deadline_miss_at_1khz() {
     frozen.signal(libc::SIGCONT);
     // A publisher held by the frozen subscriber would miss every tick from the moment its
     // queue filled (2 s at 1 kHz) — about 2000 of the window's 4000. What is allowed is
-    // the machine's own noise, which on the 2-core VM is 0-25 misses per 4 s window with
-    // or without monitors (README): twice the baseline plus 0.6 % of the window.
+    // the machine's own noise: the README's paired runs on the 2-core VM saw 40-130
+    // misses per 8 s without any monitor, up to 65 in a 4 s window, and a full-suite run
+    // 42 against a quiet baseline of 7. Twice the baseline plus 2.5 % of the window
+    // still leaves a held publisher 20x over the bound.
     assert!(ticked > 3500, "the loop ran {ticked} ticks in {window:?} with a frozen monitor");
     assert!(
-        with_monitors <= 2 * baseline + 25,
+        with_monitors <= 2 * baseline + 100,
         "{with_monitors} deadline misses with four monitors (one frozen) against {baseline} without"
     );
     for p in others.into_iter().chain([frozen]) {
