@@ -328,8 +328,12 @@ fn echo_reads_live_samples_that_match_the_recorded_trace_and_stops_cleanly_on_ct
     assert!(actuator_ticks[0] > sensor_ticks[19], "the second echo starts later in the same run");
     for a in &actuator {
         assert!(a["torque"].as_f64().unwrap().abs() <= limit, "|Tm| ≤ {limit} N·m: {a}");
-        assert_eq!(a["contact_instance"], "contact-a");
-        assert_eq!(a["backlash_instance"], "backlash-a");
+        // A tick the VM stole from a controller is bridged by the fallback (FLAG_FALLBACK
+        // = 2, a one-tick failover); every other names the instances launch.sh started.
+        if a["flags"].as_u64().unwrap() & 2 == 0 {
+            assert_eq!(a["contact_instance"], "contact-a", "{a}");
+            assert_eq!(a["backlash_instance"], "backlash-a", "{a}");
+        }
         assert!(a["mode"].as_u64().unwrap() <= 2, "a ModeCode: {a}");
     }
 
