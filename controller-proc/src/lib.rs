@@ -6,13 +6,13 @@
 
 use std::sync::atomic::AtomicBool;
 
-use lashless::args::ClockMode;
 use lashless::config::{Config, LawKind};
-use lashless::control::Controller;
-use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch, Upstream};
-use lashless::runtime::{Clock, RETRANSMIT, RunError, stopped};
-use lashless::topics;
+use lashless::control::laws::Controller;
+use lashless::io::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch, Upstream};
+use lashless::io::topics;
 use lashless::wire::{ControlSample, CycleSample, FLAG_END_OF_RUN, Slot};
+use lashless_process::args::ClockMode;
+use lashless_process::runtime::{Clock, RETRANSMIT, RunError, stopped};
 
 /// Options beyond the run configuration.
 #[derive(Debug, Clone)]
@@ -126,7 +126,7 @@ pub fn run(
 )]
 pub struct Args {
     #[command(flatten)]
-    pub common: lashless::args::CommonArgs,
+    pub common: lashless_process::args::CommonArgs,
     /// Slot served: `contact` or `backlash`.
     #[arg(long, value_name = "SLOT", value_enum)]
     pub slot: Slot,
@@ -162,5 +162,5 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<ControllerSummary, Run
         wait_for_peers,
         wait,
     };
-    run(&cfg, &opts, &lashless::runtime::SystemClock::default(), stop)
+    run(&cfg, &opts, &lashless_process::runtime::SystemClock::default(), stop)
 }

@@ -1,5 +1,5 @@
 use clap::Parser;
-use lashless::runtime;
+use lashless_process::runtime;
 
 fn main() -> std::process::ExitCode {
     let args = controller_proc::Args::parse();

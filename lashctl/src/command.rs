@@ -3,13 +3,13 @@
 use std::time::Duration;
 
 use lashless::config::LawKind;
-use lashless::ipc::send_command;
-use lashless::runtime::RunError;
-use lashless::topics::validate_namespace;
+use lashless::io::ipc::send_command;
+use lashless::io::topics::validate_namespace;
 use lashless::wire::{
     COMMAND_STATUS, COMMAND_SWAP, CommandReply, CommandRequest, INSTANCE_ACTIVE, INSTANCE_BACKLASH,
     INSTANCE_WARM, Slot, decode_name, encode_name,
 };
+use lashless_process::runtime::RunError;
 
 const TIMEOUT: Duration = Duration::from_secs(3);
 

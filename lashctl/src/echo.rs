@@ -16,14 +16,14 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use iceoryx2::prelude::ZeroCopySend;
-use lashless::ipc::{self, Endpoint, RECORDER_BUFFER};
-use lashless::runtime::{RunError, stopped};
-use lashless::topics;
+use lashless::io::ipc::{self, Endpoint, RECORDER_BUFFER};
+use lashless::io::topics;
 use lashless::wire::{
     ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_CREEP,
     FLAG_END_OF_RUN, FLAG_FALLBACK, FLAG_MISSED, FLAG_SATURATED, FLAG_STALLED, FLAG_TRUTH,
     ModeCode, ReferenceSample, SensorSample, Slot, decode_name,
 };
+use lashless_process::runtime::{RunError, stopped};
 
 /// One field value of a sample.
 #[derive(Debug, Clone, PartialEq)]

@@ -5,11 +5,11 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use lashless::analysis::metrics::Metrics;
+use lashless::analysis::sim;
+use lashless::analysis::trace::TraceRow;
 use lashless::config::{Compensation, Config, Overrides, scenario};
-use lashless::metrics::Metrics;
-use lashless::runtime::RunError;
-use lashless::sim;
-use lashless::trace::TraceRow;
+use lashless_process::runtime::RunError;
 use serde::Serialize;
 
 use crate::plot::{TracePlot, plot_lines, plot_trace};
@@ -331,12 +331,20 @@ pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
         }
     }
     let plant = base.model_params();
-    let design =
-        lashless::design::design_contact_controller(&plant, &base.contact, base.timing.period_s)
-            .map_err(|e| RunError::BadInput(e.to_string()))?;
-    let margins = lashless::design::margins(&plant, &design);
-    let points =
-        lashless::design::bode(&plant, &design, 0.1, std::f64::consts::PI / design.period_s, 2000);
+    let design = lashless::control::design::design_contact_controller(
+        &plant,
+        &base.contact,
+        base.timing.period_s,
+    )
+    .map_err(|e| RunError::BadInput(e.to_string()))?;
+    let margins = lashless::control::design::margins(&plant, &design);
+    let points = lashless::control::design::bode(
+        &plant,
+        &design,
+        0.1,
+        std::f64::consts::PI / design.period_s,
+        2000,
+    );
     let title = format!(
         "contact controller: Bode design on eq. (7), Tustin at {} ms",
         design.period_s * 1e3

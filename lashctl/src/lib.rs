@@ -13,14 +13,14 @@ pub mod sweep;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
+use lashless::analysis::misses::MissPattern;
+use lashless::analysis::sim;
+use lashless::analysis::trace;
 use lashless::config::{Compensation, Config, ConfigError, Overrides, resolve};
-use lashless::design::{design_contact_controller, margins};
-use lashless::misses::MissPattern;
-use lashless::plant::Plant;
-use lashless::runtime::RunError;
-use lashless::sim;
-use lashless::trace;
+use lashless::control::design::{design_contact_controller, margins};
+use lashless::model::plant::Plant;
 use lashless::wire::{EventKind, decode_name};
+use lashless_process::runtime::RunError;
 
 use crate::cli::{Cli, Command, ScenarioArgs};
 
@@ -127,7 +127,7 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
                 .map_err(|e| RunError::BadInput(e.to_string()))?;
             let m = margins(&plant, &d);
             if let Some(path) = plot {
-                let points = lashless::design::bode(
+                let points = lashless::control::design::bode(
                     &plant,
                     &d,
                     0.1,
@@ -223,14 +223,14 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             };
             let result = record::run(&cfg, &opts, stop);
             // A recorder that waited for a loop that never came leaves no node counter.
-            let _ = lashless::ipc::cleanup_namespace(&opts.namespace);
+            let _ = lashless::io::ipc::cleanup_namespace(&opts.namespace);
             result
         }
         Command::Swap { namespace, slot, to, json } => command::swap(&namespace, &slot, &to, json),
         Command::Status { namespace, json } => command::status(&namespace, json),
         Command::Cleanup { namespace } => {
-            lashless::topics::validate_namespace(&namespace).map_err(RunError::BadInput)?;
-            let r = lashless::ipc::cleanup_namespace(&namespace)?;
+            lashless::io::topics::validate_namespace(&namespace).map_err(RunError::BadInput)?;
+            let r = lashless::io::ipc::cleanup_namespace(&namespace)?;
             println!(
                 "namespace {namespace}: removed {} dead node(s); {} alive; node counter {}",
                 r.dead_removed,
@@ -280,7 +280,7 @@ fn plot_file(
     let rows = trace::read_csv(file).map_err(|e| RunError::BadInput(e.to_string()))?;
     let name =
         file.file_name().map_or_else(|| file.display().to_string(), |n| n.to_string_lossy().into());
-    let tick = |r: Option<&lashless::trace::TraceRow>| r.map_or(0, |r| r.tick);
+    let tick = |r: Option<&lashless::analysis::trace::TraceRow>| r.map_or(0, |r| r.tick);
     let (first, last) = (tick(rows.first()), tick(rows.last()));
     let title = format!(
         "{name}: {} ticks ({first}..{last}), a = {} rad{}",

@@ -17,12 +17,12 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::ZeroCopySend;
-use lashless::ipc::{self, Endpoint, Poller};
-use lashless::runtime::{RunError, stopped};
-use lashless::topics;
+use lashless::io::ipc::{self, Endpoint, Poller};
+use lashless::io::topics;
 use lashless::wire::{
     ActuatorSample, COMMAND_STATUS, CommandRequest, CycleSample, EventSample, SensorSample,
 };
+use lashless_process::runtime::{RunError, stopped};
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 
 use self::view::{Model, Status};

@@ -20,8 +20,8 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use lashless::design::{BodePoint, Margins};
-use lashless::trace::TraceRow;
+use lashless::analysis::trace::TraceRow;
+use lashless::control::design::{BodePoint, Margins};
 use lashless::wire::ModeCode;
 use plotters::coord::CoordTranslate;
 use plotters::coord::Shift;
@@ -1364,8 +1364,8 @@ fn true_minus(s: String) -> String {
 mod tests {
     use super::*;
     use lashless::config::{Overrides, resolve};
-    use lashless::design::{ContactDesignSpec, bode, design_contact_controller, margins};
-    use lashless::params::PlantParams;
+    use lashless::control::design::{ContactDesignSpec, bode, design_contact_controller, margins};
+    use lashless::model::params::PlantParams;
 
     /// A file in the temporary directory that is removed when the test ends.
     struct TempPng(PathBuf);
@@ -1627,7 +1627,7 @@ mod tests {
     fn renders_the_examples_for_inspection() {
         let overrides = Overrides { backlash_rad: Some(0.12), ..Overrides::default() };
         let cfg = resolve(None, Some("nominal"), &overrides).unwrap();
-        let rows = lashless::sim::simulate(&cfg).unwrap().rows;
+        let rows = lashless::analysis::sim::simulate(&cfg).unwrap().rows;
         let meta = TracePlot {
             title:
                 "nominal scenario, paper compensation, true a = 0.12 rad (controllers assume 0.1)"

@@ -11,17 +11,17 @@ use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
+use lashless::analysis::metrics::MetricsAccumulator;
+use lashless::analysis::sim::{ReferenceSource, metrics_spec};
+use lashless::analysis::trace::{HEADER, TraceRow};
 use lashless::config::Config;
-use lashless::ipc::{Endpoint, PeerWatch, RECORDER_BUFFER};
-use lashless::metrics::MetricsAccumulator;
-use lashless::runtime::{RunError, stopped};
-use lashless::sim::{ReferenceSource, metrics_spec};
-use lashless::topics;
-use lashless::trace::{HEADER, TraceRow};
+use lashless::io::ipc::{Endpoint, PeerWatch, RECORDER_BUFFER};
+use lashless::io::topics;
 use lashless::wire::{
     ActuatorSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN, FLAG_MISSED,
     ReferenceSample, SensorSample, decode_name,
 };
+use lashless_process::runtime::{RunError, stopped};
 
 /// How often the recorder reads its queues.
 const POLL: Duration = Duration::from_millis(5);

@@ -18,10 +18,10 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use lashless::analysis::metrics::Metrics;
+use lashless::analysis::sim;
 use lashless::config::{Compensation, Config, ConfigError, Overrides};
-use lashless::metrics::Metrics;
-use lashless::runtime::RunError;
-use lashless::sim;
+use lashless_process::runtime::RunError;
 use rayon::prelude::*;
 use serde::ser::{SerializeMap, SerializeStruct};
 use serde::{Serialize, Serializer};

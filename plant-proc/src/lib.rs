@@ -11,18 +11,18 @@
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
+use lashless::analysis::misses::{Miss, MissPattern};
 use lashless::config::Config;
-use lashless::driver::{Driver, SimDriver};
-use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch};
-use lashless::misses::{Miss, MissPattern};
-use lashless::runtime::{Clock, RETRANSMIT, RunError, stopped};
-use lashless::topics;
-use lashless::watchdog::{Stage, Watchdog};
+use lashless::control::watchdog::{Stage, Watchdog};
+use lashless::io::driver::{Driver, SimDriver};
+use lashless::io::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch};
+use lashless::io::topics;
 use lashless::wire::{
     ActuatorSample, EventKind, EventSample, FLAG_END_OF_RUN, FLAG_STALLED, SensorSample,
 };
+use lashless_process::runtime::{Clock, RETRANSMIT, RunError, stopped};
 
-pub use lashless::args::ClockMode;
+pub use lashless_process::args::ClockMode;
 
 /// Options beyond the run configuration.
 #[derive(Debug, Clone)]
@@ -250,7 +250,7 @@ pub fn run_driver(
         k += 1;
     }
     summary.elapsed_s = (clock.now() - first_done).as_secs_f64();
-    summary.latency_us = lashless::metrics::latency_percentiles_us(&mut latencies);
+    summary.latency_us = lashless::analysis::metrics::latency_percentiles_us(&mut latencies);
     tracing::info!(%summary, "plant finished");
     Ok(summary)
 }
@@ -381,7 +381,7 @@ fn await_realtime(
 )]
 pub struct Args {
     #[command(flatten)]
-    pub common: lashless::args::CommonArgs,
+    pub common: lashless_process::args::CommonArgs,
     /// Plant driver: `sim` integrates the two-mass backlash model of eqs. (1)–(5).
     #[arg(long, default_value = "sim", value_parser = ["sim"])]
     pub driver: String,
@@ -452,5 +452,5 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<PlantSummary, RunError
         hold_ticks: args.hold_ticks,
         misses,
     };
-    run(&cfg, &opts, &lashless::runtime::SystemClock::default(), stop)
+    run(&cfg, &opts, &lashless_process::runtime::SystemClock::default(), stop)
 }

@@ -6,13 +6,13 @@
 
 use std::sync::atomic::AtomicBool;
 
-use lashless::args::ClockMode;
+use lashless::analysis::sim::ReferenceSource;
 use lashless::config::Config;
-use lashless::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch, Upstream};
-use lashless::runtime::{Clock, RETRANSMIT, RunError, stopped};
-use lashless::sim::ReferenceSource;
-use lashless::topics;
+use lashless::io::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch, Upstream};
+use lashless::io::topics;
 use lashless::wire::{FLAG_END_OF_RUN, ReferenceSample, SensorSample};
+use lashless_process::args::ClockMode;
+use lashless_process::runtime::{Clock, RETRANSMIT, RunError, stopped};
 
 /// Options beyond the run configuration.
 #[derive(Debug, Clone)]
@@ -103,7 +103,7 @@ pub fn run(
 )]
 pub struct Args {
     #[command(flatten)]
-    pub common: lashless::args::CommonArgs,
+    pub common: lashless_process::args::CommonArgs,
     /// Signal: sine, step, square, triangle, chirp or file.
     #[arg(long, value_name = "KIND", value_parser = ["sine", "step", "square", "triangle", "chirp", "file"])]
     pub signal: Option<String>,
@@ -171,5 +171,5 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<u64, RunError> {
         namespace: args.common.namespace,
         wait_for_peers: args.clock == ClockMode::Realtime,
     };
-    run(&cfg, &opts, &lashless::runtime::SystemClock::default(), stop)
+    run(&cfg, &opts, &lashless_process::runtime::SystemClock::default(), stop)
 }

@@ -21,10 +21,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::design::ContactDesignSpec;
-use crate::params::PlantParams;
-use crate::plant::IntegratorSettings;
-use crate::reference::{Signal, parse_table_csv};
+use crate::model::params::PlantParams;
+use crate::model::plant::IntegratorSettings;
+use crate::model::reference::{Signal, parse_table_csv};
 
 /// A configuration that cannot be used. Every variant names the key and the value.
 #[derive(Debug, Error)]
@@ -59,7 +58,9 @@ pub enum ConfigError {
 }
 
 impl ConfigError {
-    pub(crate) fn value(key: &str, value: impl std::fmt::Display, reason: &str) -> Self {
+    /// A [`ConfigError::Value`]: `key` (a config key or a flag such as `--rate`) had
+    /// `value`, and `reason` says what a valid one looks like.
+    pub fn value(key: &str, value: impl std::fmt::Display, reason: &str) -> Self {
         ConfigError::Value { key: key.into(), value: value.to_string(), reason: reason.into() }
     }
 }
@@ -1020,8 +1021,12 @@ impl Config {
         non_negative("watchdog.ramp_s", self.watchdog.ramp_s)?;
         non_negative("watchdog.traversal_hold_s", self.watchdog.traversal_hold_s)?;
         self.reference.signal()?;
-        crate::design::design_contact_controller(&self.model_params(), &self.contact, t.period_s)
-            .map_err(|e| ConfigError::value("contact", "(design)", &e.to_string()))?;
+        crate::control::design::design_contact_controller(
+            &self.model_params(),
+            &self.contact,
+            t.period_s,
+        )
+        .map_err(|e| ConfigError::value("contact", "(design)", &e.to_string()))?;
         Ok(())
     }
 
@@ -1191,6 +1196,86 @@ pub fn resolve(
     overrides.apply(&mut cfg);
     cfg.validate()?;
     Ok(cfg)
+}
+
+/// What the contact-mode loop should achieve; the input of [`design_contact_controller`](crate::control::design::design_contact_controller).
+///
+/// In configuration files every field is optional (missing ones take the
+/// [`Default`] value) and unknown keys are rejected (docs/architecture.md §6).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ContactDesignSpec {
+    /// Gain-crossover frequency ωc, rad/s: where `|L(jω)| = 1`. Sets the bandwidth.
+    pub crossover_rad_s: f64,
+    /// Phase margin at ωc, degrees, in (0, 90): `180° + arg L(jωc)`.
+    pub phase_margin_deg: f64,
+    /// ωc/ωi: how far below the crossover the PI zero ωi sits (> 1). The PI costs
+    /// `atan(1/ratio)` of phase at ωc.
+    pub integral_ratio: f64,
+    /// Damping ratio ζz of the notch zeros (≥ 0, < `notch_zeta_pole`). The notch depth at
+    /// ωn is ζz/ζp.
+    pub notch_zeta_zero: f64,
+    /// Damping ratio ζp of the notch poles (> 0). Sets the notch width, and its phase lag
+    /// at the crossover (≈ `atan(2ζp·(ωc/ωn))`).
+    pub notch_zeta_pole: f64,
+    /// Low-pass pole as a multiple of the contact resonance ωn (pole at `ratio·ωn`);
+    /// 0 = no low-pass.
+    pub lowpass_ratio: f64,
+    /// Add the rigid-body reference feedforward (Jm+Jl)·θ̈r + (cm+cl)·θ̇r to the
+    /// feedback (a two-degree-of-freedom design; not part of the loop gain).
+    pub feedforward: bool,
+    /// During the compensator's deceleration (eq. 13) follow the applied torque, so the
+    /// return to this controller (eq. 25) is bumpless.
+    pub bumpless_return: bool,
+}
+
+impl Default for ContactDesignSpec {
+    /// The design docs/architecture.md §4 asks for, for the plant of eq. (28):
+    ///
+    /// * `crossover_rad_s = 30`: docs/architecture.md §4. It is 8.6× below the 259 rad/s resonance, so
+    ///   the rigid-body roll-off (−40 dB/decade) buys ≈ 37 dB before the resonance peak
+    ///   (+32 dB at ζ ≈ 0.013), and 30× above the 1 rad/s of the nominal 0.16 Hz reference.
+    /// * `phase_margin_deg = 50`: the contract asks for ≥ 45°; 5° of head room for
+    ///   the plant/model mismatch (step overshoot ≈ 25 % with the PI zero).
+    /// * `integral_ratio = 10`: the classic PI placement, a decade below crossover; it
+    ///   costs atan(0.1) = 5.7° at ωc. (The PI zero, 3 rad/s, sits next to the rigid-body
+    ///   pole, 2.7 rad/s; for the nominal plant the lead zero keeps the low-frequency
+    ///   phase above −180°. With both inertias 30 % higher the pole drops to 2.05 rad/s
+    ///   and the loop becomes conditionally stable below 1.3 rad/s, where |L| ≈ +42 dB:
+    ///   harmless; a ratio ≥ 12 (ωi ≤ 2.5 rad/s) avoids it at the cost of slower integral action.)
+    /// * `notch_zeta_pole = 0.7`: a wide notch. A ±30 % stiffness error moves the resonance
+    ///   by −16 %…+14 %; there the notch still takes off ≥ 10 dB, which keeps the moved
+    ///   peak below −7 dB. The price is ≈ 9° of lag at ωc, which the lead recovers.
+    /// * `notch_zeta_zero = 0.05`: depth ζz/ζp = 1/14 (−23 dB) on the nominal resonance, which
+    ///   puts the nominal peak near −20 dB; about 4× the plant's own damping, so the bottom
+    ///   is broader than the peak it cancels. A deeper notch only helps exactly at ωn.
+    /// * `lowpass_ratio = 3`: a pole at 3·ωn ≈ 780 rad/s caps the lead's high-frequency
+    ///   gain (encoder noise, torque chatter) and adds roll-off above the resonance for a
+    ///   stiffer plant, for ≈ 2° of lag at ωc.
+    fn default() -> Self {
+        Self {
+            crossover_rad_s: 30.0,
+            phase_margin_deg: 50.0,
+            integral_ratio: 10.0,
+            notch_zeta_zero: 0.05,
+            notch_zeta_pole: 0.7,
+            lowpass_ratio: 3.0,
+            feedforward: true,
+            bumpless_return: true,
+        }
+    }
+}
+
+/// On the command line under the name it has everywhere else (`--slot`, `--law`).
+#[cfg(feature = "clap")]
+impl clap::ValueEnum for LawKind {
+    fn value_variants<'a>() -> &'a [Self] {
+        &LawKind::ALL
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(self.name()))
+    }
 }
 
 #[cfg(test)]

@@ -1,49 +1,34 @@
 //! Lashless core: the two-mass backlash plant, reference signals, the contact
 //! controller's Bode design, the paper's compensator and the project's adaptive strategy,
-//! the supervisor as pure state machines, metrics, the in-process simulator, wire types
-//! and topic names. Equation numbers refer to Ling et al., "Robust Switching Control
+//! the supervisor as pure state machines, metrics, the in-process simulator, wire types,
+//! topic names and the iceoryx2 transport. Equation numbers refer to Ling et al., "Robust Switching Control
 //! Strategy for a Transmission System with Unknown Backlash"; the design is in
 //! `docs/architecture.md`.
 //!
 //! # Layout
 //!
-//! Dependencies point down this list and there is no module cycle; the one upward use is
-//! `config`'s of `design`, whose settings and check it holds.
+//! Folders are layers; dependencies point down this list and there is no module cycle.
 //!
-//! - **io and processes** — [`args`] (the processes' common command line), [`runtime`]
-//!   (clock, stop signal, exit codes), [`ipc`] (iceoryx2 topics, waits, timers: the only
-//!   module that touches the transport), [`topics`], [`wire`] (the samples on the wire).
-//! - **analysis** — [`sim`] (the in-process simulator), [`metrics`], [`trace`],
-//!   [`misses`] (deadline-miss patterns).
-//! - **control** — [`supervisor`] (mode machine and the per-tick core), [`arbiter`]
-//!   (which instance is in charge), [`control`] (the laws), [`landing`] (the adaptive
-//!   traversal), [`gap`] (the online gap estimate), [`estimate`] (speeds), [`design`]
-//!   (the contact controller's Bode design and its real-time form), [`watchdog`].
-//! - **model and configuration** — [`config`] (every section and its validation),
-//!   [`driver`], [`plant`], [`params`], [`mod@reference`].
+//! - [`wire`] — the samples on the wire (`#[repr(C)]`, the field-by-field contract of
+//!   docs/architecture.md §2). Plain data, used by every layer; depends on nothing.
+//! - [`model`] — the plant ([`model::plant`]), its parameters ([`model::params`]) and
+//!   the reference signals ([`model::reference`]).
+//! - [`config`] — every section of a run configuration and its validation.
+//! - [`control`] — the laws, the contact controller's design and its real-time form,
+//!   the supervisor, the arbiter, the gap estimate, the adaptive traversal, speed
+//!   estimates, the plant's watchdog.
+//! - [`io`] — the plant driver, topic names and iceoryx2 (the only module with a
+//!   transport and timers).
+//! - [`analysis`] — the in-process simulator, metrics, trace files, miss patterns.
 //!
-//! Only `args`, `runtime` and `ipc` have a clock, signals or a transport; everything else
-//! is plain Rust that a test drives tick by tick.
+//! Everything below `io` is plain Rust that a test drives tick by tick: no clock, no
+//! signals, no transport. The processes' command line, clock, stop signal and exit codes
+//! are the `lashless-process` crate (`process/`), above this one. With the `clap`
+//! feature, [`wire::Slot`] and [`config::LawKind`] are clap value enums.
 
-pub mod arbiter;
-pub mod args;
+pub mod analysis;
 pub mod config;
 pub mod control;
-pub mod design;
-pub mod driver;
-pub mod estimate;
-pub mod gap;
-pub mod ipc;
-pub mod landing;
-pub mod metrics;
-pub mod misses;
-pub mod params;
-pub mod plant;
-pub mod reference;
-pub mod runtime;
-pub mod sim;
-pub mod supervisor;
-pub mod topics;
-pub mod trace;
-pub mod watchdog;
+pub mod io;
+pub mod model;
 pub mod wire;

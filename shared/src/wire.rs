@@ -433,6 +433,18 @@ const _: () = assert!(std::mem::size_of::<ActuatorSample>() == 96 + 8 * HORIZON)
 const _: () = assert!(std::mem::size_of::<EventSample>() == 120);
 const _: () = assert!(std::mem::align_of::<CycleSample>() == 8);
 
+/// On the command line under the name it has everywhere else (`--slot`, `--law`).
+#[cfg(feature = "clap")]
+impl clap::ValueEnum for Slot {
+    fn value_variants<'a>() -> &'a [Self] {
+        &Slot::ALL
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(self.name()))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -8,7 +8,7 @@
 //! when `actuator(k)` is not there by t_{k+1}.
 //!
 //! The chain is this bench binary re-run as four processes that do nothing but forward
-//! ticks over the same topics, wire types, QoS and wait code (`lashless::ipc`, i.e.
+//! ticks over the same topics, wire types, QoS and wait code (`lashless::io::ipc`, i.e.
 //! iceoryx2 publish + notify): plant →sensor→ supervisor →cycle→ 2 controllers
 //! →control/contact, control/backlash→ supervisor →actuator→ plant. Four hops with a
 //! fan-out of two, paced and timed exactly like plant-proc. What Lashless adds on top
@@ -30,12 +30,12 @@
 use std::process::Command;
 use std::time::Duration;
 
-use lashless::ipc::{self, Endpoint, LOOP_BUFFER, WaitStrategy};
-use lashless::runtime::{Clock, SystemClock};
-use lashless::topics;
+use lashless::io::ipc::{self, Endpoint, LOOP_BUFFER, WaitStrategy};
+use lashless::io::topics;
 use lashless::wire::{
     ActuatorSample, ControlSample, CycleSample, FLAG_END_OF_RUN, SensorSample, Slot,
 };
+use lashless_process::runtime::{Clock, SystemClock};
 use lashless_tests::{
     FIFO_PRIORITY, Proc, bin, fifo_permitted, machine, namespace, remove_iceoryx_files, scratch,
 };
@@ -154,7 +154,7 @@ fn chain_plant(a: &RoleArgs) {
             misses += 1;
         }
     }
-    let [p50, p99, p999, max] = lashless::metrics::latency_percentiles_us(&mut lat);
+    let [p50, p99, p999, max] = lashless::analysis::metrics::latency_percentiles_us(&mut lat);
     println!("{}", Stats { ticks: a.ticks, misses, p50, p99, p999, max }.line());
 }
 

@@ -8,8 +8,8 @@
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+use lashless::analysis::sim::simulate;
 use lashless::config::scenario;
-use lashless::sim::simulate;
 use lashless_tests::{Proc, bin, machine, namespace, remove_iceoryx_files, scratch};
 
 fn median(mut v: Vec<f64>) -> f64 {

@@ -2,6 +2,8 @@
 //! gives every test its own loop namespace, kills child processes on drop, and checks
 //! for leftover processes and iceoryx2 files.
 
+pub mod python;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::sync::OnceLock;
@@ -234,7 +236,7 @@ pub fn processes_mentioning(needle: &str) -> Vec<u32> {
 
 /// iceoryx2 files of `namespace` still present (including the node counter).
 pub fn iceoryx_files(namespace: &str) -> Vec<PathBuf> {
-    lashless::ipc::leftover_files(namespace)
+    lashless::io::ipc::leftover_files(namespace)
 }
 
 /// Polls `cond` every 20 ms until it holds or `timeout` passes.

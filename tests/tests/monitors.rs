@@ -499,6 +499,7 @@ fn monitor_in_an_80x24_terminal_shows_the_live_loop_pauses_and_quits_cleanly() {
 
 #[test]
 fn four_monitors_one_frozen_by_sigstop_add_no_deadline_miss_at_1khz() {
+    lashless_tests::python::require_python_client(); // before the loop: pip may run
     let lp = Loop::start("nodisturb", "0", &[]);
     lp.wait_up(2);
     let misses = || lp.status()["deadline_misses"].as_u64().unwrap();
@@ -515,7 +516,9 @@ fn four_monitors_one_frozen_by_sigstop_add_no_deadline_miss_at_1khz() {
         format!("{} echo {topic} --namespace {} --json", bin("lashctl").display(), lp.ns)
     };
     let python = format!(
-        "python3 {} --namespace {} --topic cycle --json",
+        "env PYTHONPATH={} {} {} --namespace {} --topic cycle --json",
+        lashless_tests::python::python_path(&[]).to_string_lossy(),
+        lashless_tests::python::python(),
         root().join("monitors/python/echo.py").display(),
         lp.ns
     );

@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::Duration;
 
+use lashless_tests::python::{python, python_path, require_python_client};
 use lashless_tests::{
     Proc, bin_dir, code, eventually, iceoryx_files, kill_set, namespace, processes_mentioning,
     remove_iceoryx_files, root, run, scratch,
@@ -24,77 +25,6 @@ use serde_json::Value;
 const LONG: Duration = Duration::from_secs(120);
 /// `FLAG_TRUTH` of `shared/src/wire.rs`: the simulated plant fills the truth fields.
 const FLAG_TRUTH: u64 = 1 << 3;
-
-/// The interpreter: `$PYTHON` if set, else `python3` from `PATH`.
-fn python() -> String {
-    std::env::var("PYTHON").unwrap_or_else(|_| "python3".into())
-}
-
-/// The pinned package version.
-const PINNED: &str = "0.10.0";
-
-/// Whether `python()` imports the pinned iceoryx2, with `dir` on its path if given.
-fn has_pinned(dir: Option<&Path>) -> bool {
-    let mut cmd = Command::new(python());
-    cmd.args(["-c", "import importlib.metadata as m, iceoryx2; print(m.version('iceoryx2'))"]);
-    if let Some(d) = dir {
-        cmd.env("PYTHONPATH", d);
-    }
-    cmd.output()
-        .is_ok_and(|o| o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == PINNED)
-}
-
-/// Where the harness put the pinned package (`None`: the interpreter has it itself).
-/// Provisioned once per test run; fails (never skips) naming what is missing.
-fn site() -> Option<PathBuf> {
-    static SITE: std::sync::OnceLock<Option<PathBuf>> = std::sync::OnceLock::new();
-    SITE.get_or_init(|| {
-        if let Err(e) = Command::new(python()).arg("--version").output() {
-            panic!(
-                "cannot run {} ({e}): the Python client's tests need Python 3 with pip",
-                python()
-            );
-        }
-        if has_pinned(None) {
-            return None;
-        }
-        let dir = root().join("target/py-iceoryx2");
-        if has_pinned(Some(&dir)) {
-            return Some(dir);
-        }
-        let out = Command::new(python())
-            .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "--upgrade"])
-            .arg("--target")
-            .arg(&dir)
-            .arg("-r")
-            .arg(root().join("monitors/python/requirements.txt"))
-            .env("PIP_BREAK_SYSTEM_PACKAGES", "1")
-            .output()
-            .unwrap_or_else(|e| panic!("cannot run {} -m pip ({e}): install pip", python()));
-        assert!(
-            out.status.success(),
-            "installing iceoryx2=={PINNED} into {} failed (pip needs the package registry):\n{}",
-            dir.display(),
-            String::from_utf8_lossy(&out.stderr)
-        );
-        assert!(has_pinned(Some(&dir)), "iceoryx2=={PINNED} in {} does not import", dir.display());
-        Some(dir)
-    })
-    .clone()
-}
-
-/// `PYTHONPATH` for a client command: `dirs`, then the provisioned package if any.
-fn python_path(dirs: &[PathBuf]) -> std::ffi::OsString {
-    let all: Vec<PathBuf> = dirs.iter().cloned().chain(site()).collect();
-    std::env::join_paths(all).unwrap_or_default()
-}
-
-/// Fails (never skips) unless the Python client can run: Python 3, and the pinned
-/// iceoryx2 package, provisioned if need be.
-fn require_python_client() {
-    let site = site();
-    assert!(has_pinned(site.as_deref()), "iceoryx2=={PINNED} is not importable");
-}
 
 fn echo(args: &[&str]) -> Command {
     let mut cmd = Command::new(python());

@@ -17,7 +17,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
-use crate::topics;
+use crate::io::topics;
 
 /// The iceoryx2 service type of every loop port (inter-process, single-threaded ports).
 pub type Svc = ipc::Service;

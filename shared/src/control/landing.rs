@@ -39,8 +39,8 @@
 //! on θd ≥ a (the adaptive form of eq. (25)).
 
 use crate::config::{AdaptiveSection, Config};
-use crate::gap::GapEstimate;
-use crate::params::PlantParams;
+use crate::control::gap::GapEstimate;
+use crate::model::params::PlantParams;
 
 /// The traversal profile for one drive and one set of settings. Pure; real-time path.
 #[derive(Debug, Clone, Copy, PartialEq)]

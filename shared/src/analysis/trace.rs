@@ -7,7 +7,7 @@
 
 use std::fmt::Write as _;
 
-use crate::metrics::TickRecord;
+use crate::analysis::metrics::TickRecord;
 use crate::wire::{ActuatorSample, CycleSample, NAME_LEN, SensorSample, decode_name, encode_name};
 
 /// The CSV header.

@@ -6,9 +6,10 @@
 //! supervisor composes the motor torque as `u + contact_gain · u_contact`.
 
 use crate::config::{CompensatorGains, Config, LawKind};
-use crate::design::{ContactDesign, LinearController, SNAPSHOT_LEN, design_contact_controller};
-use crate::gap::GapEstimate;
-use crate::landing::{Approach, LandingPlan};
+use crate::control::design::{ContactDesign, design_contact_controller};
+use crate::control::gap::GapEstimate;
+use crate::control::landing::{Approach, LandingPlan};
+use crate::control::linear::{LinearController, SNAPSHOT_LEN};
 use crate::wire::{
     ControlSample, CycleSample, FLAG_CREEP, ModeCode, NAME_LEN, STATE_LEN, Slot, encode_name,
 };
@@ -92,7 +93,7 @@ impl Feedforward {
     /// limit: a reference that asks for more than the drive can give (1 rad at 10 Hz
     /// needs (Jm+Jl)·ω²·A ≈ 1200 N·m) must not drive the loop into saturation and windup;
     /// feedback keeps the remaining authority.
-    pub fn new(p: &crate::params::PlantParams, torque_limit_nm: f64) -> Self {
+    pub fn new(p: &crate::model::params::PlantParams, torque_limit_nm: f64) -> Self {
         Self { inertia: p.jm + p.jl, friction: p.cm + p.cl, limit: 0.2 * torque_limit_nm }
     }
 
@@ -425,7 +426,7 @@ impl Controller {
 pub enum ConfigureError {
     /// The contact controller design failed.
     #[error("contact controller design failed: {0}")]
-    Design(#[from] crate::design::DesignError),
+    Design(#[from] crate::control::design::DesignError),
     /// The law does not fit the slot.
     #[error(transparent)]
     Slot(#[from] LawSlotError),

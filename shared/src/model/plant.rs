@@ -8,7 +8,7 @@
 //!
 //! Everything here is pure: no I/O, no clock, no logging, and `step` does not allocate.
 
-use crate::params::{ParamError, PlantParams};
+use crate::model::params::{ParamError, PlantParams};
 use nalgebra::{Matrix4, Matrix6, Vector4};
 
 /// Longest control period accepted, s. The plant's contact resonance is ≈ 41 Hz for eq. (28),

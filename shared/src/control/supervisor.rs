@@ -19,9 +19,9 @@
 //!   same tick, and then the contact controller's output of that tick is applied.
 
 use crate::config::{Config, DirectionSignal, LawKind, SupervisorSection};
-use crate::estimate::SpeedEstimator;
-use crate::gap::{GapEstimate, GapEstimator, GapNews, Phase};
-use crate::landing::{Approach, LandingPlan};
+use crate::control::estimate::SpeedEstimator;
+use crate::control::gap::{GapEstimate, GapEstimator, GapNews, Phase};
+use crate::control::landing::{Approach, LandingPlan};
 use crate::wire::{
     ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_CREEP,
     FLAG_END_OF_RUN, FLAG_FALLBACK, FLAG_SATURATED, ModeCode, NAME_LEN, ReferenceSample, STATE_LEN,

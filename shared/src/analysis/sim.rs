@@ -5,16 +5,16 @@
 //! Per tick k: plant `sense(k)` → reference(k) → supervisor `begin_tick` → contact and
 //! backlash controllers `update` → supervisor `finish_tick` → plant `actuate`.
 
+use crate::analysis::metrics::{Metrics, MetricsSpec, compute};
+use crate::analysis::misses::{Miss, MissPattern};
+use crate::analysis::trace::TraceRow;
 use crate::config::Config;
-use crate::control::{ConfigureError, Controller};
-use crate::driver::{Driver, SimDriver};
-use crate::metrics::{Metrics, MetricsSpec, compute};
-use crate::misses::{Miss, MissPattern};
-use crate::plant::PlantError;
-use crate::reference::Signal;
-use crate::supervisor::SupervisorCore;
-use crate::trace::TraceRow;
-use crate::watchdog::{Stage, Watchdog};
+use crate::control::laws::{ConfigureError, Controller};
+use crate::control::supervisor::SupervisorCore;
+use crate::control::watchdog::{Stage, Watchdog};
+use crate::io::driver::{Driver, SimDriver};
+use crate::model::plant::PlantError;
+use crate::model::reference::Signal;
 use crate::wire::{EventKind, EventSample, FLAG_END_OF_RUN, FLAG_MISSED, ReferenceSample, Slot};
 
 /// Default instance names, as launch.sh starts them.

@@ -75,8 +75,8 @@ impl RunError {
     }
 }
 
-impl From<crate::ipc::IpcError> for RunError {
-    fn from(e: crate::ipc::IpcError) -> Self {
+impl From<lashless::io::ipc::IpcError> for RunError {
+    fn from(e: lashless::io::ipc::IpcError) -> Self {
         if e.bad_input {
             RunError::BadInput(e.to_string())
         } else {
@@ -85,15 +85,21 @@ impl From<crate::ipc::IpcError> for RunError {
     }
 }
 
-impl From<crate::config::ConfigError> for RunError {
-    fn from(e: crate::config::ConfigError) -> Self {
+impl From<lashless::control::laws::ConfigureError> for RunError {
+    fn from(e: lashless::control::laws::ConfigureError) -> Self {
+        RunError::BadInput(e.to_string())
+    }
+}
+
+impl From<lashless::config::ConfigError> for RunError {
+    fn from(e: lashless::config::ConfigError) -> Self {
         RunError::BadInput(e.to_string())
     }
 }
 
 /// How long a peer may stay silent before it counts as gone (the transport's own
-/// constant, [`crate::ipc::LIVENESS_PERIOD`]).
-pub use crate::ipc::LIVENESS_PERIOD;
+/// constant, [`lashless::io::ipc::LIVENESS_PERIOD`]).
+pub use lashless::io::ipc::LIVENESS_PERIOD;
 /// Lockstep retransmission timeout: a request (sensor, cycle) without answer is sent
 /// again, so start-up order does not matter and a lost wake-up cannot stall the loop.
 pub const RETRANSMIT: Duration = Duration::from_millis(20);
@@ -109,7 +115,7 @@ pub fn init_logging() {
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_target(false)
         .try_init();
-    crate::ipc::init_iceoryx_logging();
+    lashless::io::ipc::init_iceoryx_logging();
 }
 
 /// The process's one stop flag, raised by SIGINT, SIGTERM and SIGHUP.

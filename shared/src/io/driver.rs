@@ -4,8 +4,8 @@
 //! that publishes `sensor` and consumes `actuator` with the same wire types).
 
 use crate::config::Config;
-use crate::estimate::quantise;
-use crate::plant::{ContactMode, Plant, PlantError};
+use crate::control::estimate::quantise;
+use crate::model::plant::{ContactMode, Plant, PlantError};
 use crate::wire::{FLAG_TRUTH, SensorSample};
 
 /// What plant-proc needs from a drive: sample the encoders at a tick, apply a torque

@@ -3,7 +3,7 @@
 //! the supervisor's built-in fallback law. Pure state machine; supervisor-proc feeds it.
 
 use crate::config::{Config, LawKind};
-use crate::control::{ConfigureError, Controller};
+use crate::control::laws::{ConfigureError, Controller};
 use crate::wire::{ControlSample, CycleSample, NAME_LEN, Slot, decode_name, encode_name};
 
 /// Instances tracked per slot: at least the publishers a `control/<slot>` topic admits

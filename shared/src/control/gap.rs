@@ -41,7 +41,7 @@
 use nalgebra::{Matrix3, RowVector3, Vector3};
 
 use crate::config::EstimatorSection;
-use crate::params::PlantParams;
+use crate::model::params::PlantParams;
 
 /// What the supervisor was doing over a tick, as the estimator needs to know it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -4,10 +4,9 @@
 
 use std::path::PathBuf;
 
-use crate::config::{Config, ConfigError, LawKind};
-use crate::ipc::WaitStrategy;
-use crate::topics::validate_namespace;
-use crate::wire::Slot;
+use lashless::config::{Config, ConfigError};
+use lashless::io::ipc::WaitStrategy;
+use lashless::io::topics::validate_namespace;
 
 /// `--namespace` and `--config`, common to every process.
 #[derive(Debug, Clone, clap::Args)]
@@ -70,26 +69,5 @@ impl ClockMode {
             ClockMode::Lockstep => "lockstep",
             ClockMode::Realtime => "realtime",
         }
-    }
-}
-
-// The core's own enums on the command line, under the names they have everywhere else.
-impl clap::ValueEnum for Slot {
-    fn value_variants<'a>() -> &'a [Self] {
-        &Slot::ALL
-    }
-
-    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
-        Some(clap::builder::PossibleValue::new(self.name()))
-    }
-}
-
-impl clap::ValueEnum for LawKind {
-    fn value_variants<'a>() -> &'a [Self] {
-        &LawKind::ALL
-    }
-
-    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
-        Some(clap::builder::PossibleValue::new(self.name()))
     }
 }

@@ -1,0 +1,8 @@
+//! The edges of the core: the plant behind the [`driver::Driver`] trait (the simulated
+//! drive, or a hardware driver), the loop's topic names ([`topics`]) and iceoryx2
+//! ([`ipc`]: topics, waits, timers, the command service — the only module that touches
+//! the transport).
+
+pub mod driver;
+pub mod ipc;
+pub mod topics;
