@@ -11,18 +11,18 @@
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use lashless::analysis::misses::{Miss, MissPattern};
+use lashless::analysis::misses::MissPattern;
 use lashless::config::Config;
-use lashless::control::watchdog::{Stage, Watchdog};
 use lashless::io::driver::{Driver, SimDriver};
 use lashless::io::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch};
 use lashless::io::topics;
-use lashless::wire::{
-    ActuatorSample, EventKind, EventSample, FLAG_END_OF_RUN, FLAG_STALLED, SensorSample,
-};
+use lashless::wire::{ActuatorSample, EventKind, EventSample, FLAG_STALLED, SensorSample};
 use lashless_process::runtime::{Clock, RETRANSMIT, RunError, stopped};
 
 pub use lashless_process::args::ClockMode;
+
+pub mod pacing;
+pub use pacing::{Pacer, Wait};
 
 /// Options beyond the run configuration.
 #[derive(Debug, Clone)]
@@ -92,7 +92,8 @@ pub fn run(
     run_driver(&mut driver, cfg, opts, clock, stop)
 }
 
-/// Runs any [`Driver`] (the simulated drive or a hardware implementation).
+/// Runs any [`Driver`] (the simulated drive or a hardware implementation): senses,
+/// publishes, waits and actuates as the [`Pacer`] says.
 pub fn run_driver(
     driver: &mut dyn Driver,
     cfg: &Config,
@@ -107,190 +108,97 @@ pub fn run_driver(
     let events_tx = ep.topic::<EventSample>(topics::EVENTS)?.sender()?;
     let waiter = ipc::Waiter::new(opts.wait)?;
     let _guards = [waiter.attach(actuator_rx.listener())?, waiter.attach_timer()?];
-    let ticks = cfg.timing.ticks();
-    let period = Duration::from_secs_f64(cfg.timing.period_s);
+    let mut io = Io {
+        ep: &ep,
+        sensor_tx: &sensor_tx,
+        actuator: &actuator,
+        rx: &actuator_rx,
+        waiter: &waiter,
+        watch: PeerWatch::new(),
+    };
+    let mut pacer = Pacer::new(cfg, opts, clock.now());
     let mut summary = PlantSummary::default();
-    let mut watch = PeerWatch::new();
-    let mut settings = cfg.watchdog;
-    if let Some(h) = opts.hold_ticks {
-        settings.hold_s = f64::from(h) * cfg.timing.period_s;
-        settings.traversal_hold_s = settings.hold_s;
-    }
-    let mut watchdog = Watchdog::from_settings(&settings, cfg.timing.period_s);
-    let mut supervisor_lost = false;
+    let ticks = pacer.ticks();
     let mut latencies: Vec<u32> =
         Vec::with_capacity(ticks.map_or(1 << 20, |n| n.min(MAX_LATENCY_SAMPLES as u64) as usize));
-    let mut t0 = clock.now();
-    let mut first_done = t0;
+    let mut first_done = clock.now();
     tracing::info!(namespace = %opts.namespace, clock = ?opts.clock, ticks = ?ticks, "plant running");
     let mut k = 0u64;
-    while ticks.is_none_or(|n| k < n) {
+    while !pacer.finished(k) {
         if stopped(stop) {
             tracing::info!(tick = k, "stop requested");
             break;
         }
-        let mut sensor = driver.sense(k);
-        sensor.deadline_misses = summary.deadline_misses;
-        let last = ticks == Some(k + 1);
-        if last {
-            sensor.flags |= FLAG_END_OF_RUN;
-        }
-        // An injected miss (never the last tick, which ends the run): the first tick of a
-        // burst goes round the loop and its command is dropped; the loop is deemed stalled
-        // for the others, which the supervisor does not read.
-        let miss = opts.misses.at(k, ticks.unwrap_or(u64::MAX));
-        let injected = miss.is_some();
-        if miss == Some(Miss::Stalled) {
-            sensor.flags |= FLAG_STALLED;
-            sensor_tx.send(sensor)?;
-            let torque = injected_miss(&mut watchdog, &events_tx, k, &mut summary);
-            driver.actuate(torque);
-            summary.ticks += 1;
-            if opts.clock == ClockMode::Realtime {
-                clock.sleep_until(t0 + period.mul_f64((k + 1) as f64));
-            }
-            k += 1;
-            continue;
-        }
+        let sensor = pacer.begin(k, driver.sense(k));
         sensor_tx.send(sensor)?;
-        let sent_at = clock.now();
-        let misses_before = summary.deadline_misses;
-        // Lockstep waits for every command; realtime does so for tick 0 only and starts its
-        // clock after tick 0 went round the whole loop, so start-up (peers connecting)
-        // never counts as deadline misses.
-        let command = match opts.clock {
-            _ if opts.clock == ClockMode::Lockstep || k == 0 => {
-                let answer = await_lockstep(
-                    k,
-                    &sensor,
-                    &sensor_tx,
-                    &actuator_rx,
-                    &waiter,
-                    &ep,
-                    &actuator,
-                    &mut watch,
-                    clock,
-                    stop,
-                    &mut summary,
-                )?;
-                let Some(a) = answer else { break }; // stopped
-                if opts.clock == ClockMode::Realtime {
-                    t0 = clock.now();
-                }
-                // An injected miss's command is deemed late: never taken (below).
-                if injected { a.torque } else { watchdog.command_sample(&a) }
-            }
-            _ => {
-                let deadline = t0 + period.mul_f64((k + 1) as f64);
-                match await_realtime(k, &mut watch, &actuator_rx, &waiter, clock, deadline)? {
-                    Some(a) if injected => a.torque,
-                    Some(a) => {
-                        if watchdog.misses_in_row() > watchdog.hold_ticks() {
-                            notable(
-                                &events_tx,
-                                k,
-                                EventKind::Watchdog,
-                                a.torque,
-                                "commands resumed",
-                            );
-                        }
-                        supervisor_lost = false;
-                        watchdog.command_sample(&a)
-                    }
-                    None => {
-                        if !supervisor_lost && watch.gone(&ep, &actuator, clock.now()) {
-                            // Realtime keeps ticking safely (hold, then let the load down)
-                            // so a restarted supervisor can take over; say so once.
-                            supervisor_lost = true;
-                            let what = "the supervisor is gone; holding, then ramping to zero";
-                            notable(&events_tx, k, EventKind::PeerLost, 0.0, what);
-                        }
-                        summary.deadline_misses += 1;
-                        // Watchdog (module `watchdog`): hold, then ramp a contact command
-                        // to zero; a traversal command drops to zero after its short hold.
-                        let (torque, stage) = watchdog.miss();
-                        let detail = stage.detail();
-                        if !matches!(stage, Stage::Hold | Stage::Plan)
-                            && watchdog.misses_in_row() == watchdog.hold_ticks() + 1
-                        {
-                            let what = "no fresh command; letting the load down";
-                            notable(&events_tx, k, EventKind::Watchdog, torque, what);
-                        }
-                        let _ = events_tx.send(EventSample::new(
-                            k,
-                            EventKind::DeadlineMiss,
-                            torque,
-                            detail,
-                        ));
-                        torque
-                    }
-                }
-            }
-        };
-        if k > 0
-            && summary.deadline_misses == misses_before
-            && latencies.len() < latencies.capacity()
-        {
-            latencies.push((clock.now() - sent_at).as_nanos().min(u32::MAX as u128) as u32);
-        }
-        let command = if injected && summary.deadline_misses == misses_before {
-            // Computed, but deemed too late: the watchdog's torque instead.
-            injected_miss(&mut watchdog, &events_tx, k, &mut summary)
+        let torque = if sensor.flags & FLAG_STALLED != 0 {
+            pacer.stalled(k)
         } else {
-            command
+            let sent_at = clock.now();
+            let answer = match pacer.wait(k) {
+                Wait::Answer => {
+                    let Some(a) = io.await_answer(k, &sensor, clock, stop, &mut summary)? else {
+                        break; // stopped
+                    };
+                    Some(a)
+                }
+                Wait::Until(deadline) => io.await_until(k, clock, deadline)?,
+            };
+            let now = clock.now();
+            if k > 0 && answer.is_some() && latencies.len() < latencies.capacity() {
+                latencies.push((now - sent_at).as_nanos().min(u32::MAX as u128) as u32);
+            }
+            match answer {
+                Some(a) => pacer.answered(k, &a, now),
+                None => {
+                    let gone = !pacer.supervisor_lost() && io.watch.gone(&ep, &actuator, now);
+                    pacer.missed(k, gone)
+                }
+            }
         };
-        driver.actuate(command);
+        for e in pacer.events() {
+            if e.notable {
+                log_notable(&e.sample);
+            }
+            let _ = events_tx.send(e.sample);
+        }
+        driver.actuate(torque);
         summary.ticks += 1;
         if k == 0 {
             first_done = clock.now();
         }
-        if opts.clock == ClockMode::Realtime {
-            clock.sleep_until(t0 + period.mul_f64((k + 1) as f64));
+        if let Some(t) = pacer.next_tick_at(k) {
+            clock.sleep_until(t);
         }
         k += 1;
     }
+    summary.deadline_misses = pacer.deadline_misses();
     summary.elapsed_s = (clock.now() - first_done).as_secs_f64();
     summary.latency_us = lashless::analysis::metrics::latency_percentiles_us(&mut latencies);
     tracing::info!(%summary, "plant finished");
     Ok(summary)
 }
 
-/// Logs a rare happening and reports it on `events` (a monitor's view of the plant).
-/// An injected miss at tick k: counted, reported on `events`, the watchdog's torque.
-fn injected_miss(
-    watchdog: &mut Watchdog,
-    events: &ipc::Sender<EventSample>,
-    k: u64,
-    summary: &mut PlantSummary,
-) -> f64 {
-    summary.deadline_misses += 1;
-    let (torque, stage) = watchdog.miss();
-    let _ = events.send(EventSample::new(k, EventKind::DeadlineMiss, torque, stage.detail()));
-    torque
-}
-
-fn notable(
-    events: &ipc::Sender<EventSample>,
-    tick: u64,
-    kind: EventKind,
-    value: f64,
-    detail: &str,
-) {
-    // Every happening goes on `events`; the log gets at most one line a second, so a
-    // fast loop on a busy machine does not flood stderr with watchdog lines.
+/// Logs a rare happening (it also goes on `events`, a monitor's view of the plant). The
+/// log gets at most one line a second, so a fast loop on a busy machine does not flood
+/// stderr with watchdog lines.
+fn log_notable(e: &EventSample) {
     static LOGGED: std::sync::Mutex<(Option<std::time::Instant>, u64)> =
         std::sync::Mutex::new((None, 0));
+    let kind = EventKind::from_u32(e.kind).map_or("event", EventKind::name);
+    let detail = lashless::wire::decode_name(&e.detail);
+    let tick = e.tick;
     if let Ok(mut logged) = LOGGED.lock() {
         let (last, suppressed) = &mut *logged;
         if last.is_none_or(|t| t.elapsed() >= std::time::Duration::from_secs(1)) {
             if *suppressed > 0 {
                 tracing::warn!(
                     tick,
-                    kind = kind.name(),
+                    kind,
                     "{detail} ({suppressed} more since the last line; all on `events`)"
                 );
             } else {
-                tracing::warn!(tick, kind = kind.name(), "{detail}");
+                tracing::warn!(tick, kind, "{detail}");
             }
             *last = Some(std::time::Instant::now());
             *suppressed = 0;
@@ -298,77 +206,81 @@ fn notable(
             *suppressed += 1;
         }
     }
-    let _ = events.send(EventSample::new(tick, kind, value, detail));
 }
 
 /// Latency samples kept (ns each; 40 MB at most): beyond that an endless run stops
 /// adding to its statistics.
 const MAX_LATENCY_SAMPLES: usize = 10_000_000;
 
-/// Waits for `actuator(k)`, re-sending `sensor(k)` while none comes. `None` if stopped.
-#[allow(clippy::too_many_arguments)]
-fn await_lockstep(
-    k: u64,
-    sensor: &SensorSample,
-    sensor_tx: &ipc::Sender<SensorSample>,
-    rx: &ipc::Receiver<ActuatorSample>,
-    waiter: &ipc::Waiter,
-    ep: &Endpoint,
-    actuator: &ipc::Topic<ActuatorSample>,
-    watch: &mut PeerWatch,
-    clock: &dyn Clock,
-    stop: &AtomicBool,
-    summary: &mut PlantSummary,
-) -> Result<Option<ActuatorSample>, RunError> {
-    let mut last_send = clock.now();
-    loop {
-        while let Some(a) = rx.try_recv()? {
-            watch.saw_data();
-            if a.tick == k {
-                return Ok(Some(a));
+/// The plant's side of the transport while it waits for a command.
+struct Io<'a> {
+    ep: &'a Endpoint,
+    sensor_tx: &'a ipc::Sender<SensorSample>,
+    actuator: &'a ipc::Topic<ActuatorSample>,
+    rx: &'a ipc::Receiver<ActuatorSample>,
+    waiter: &'a ipc::Waiter,
+    watch: PeerWatch,
+}
+
+impl Io<'_> {
+    /// Waits for `actuator(k)`, re-sending `sensor` every [`RETRANSMIT`] while none
+    /// comes. `None` if stopped.
+    fn await_answer(
+        &mut self,
+        k: u64,
+        sensor: &SensorSample,
+        clock: &dyn Clock,
+        stop: &AtomicBool,
+        summary: &mut PlantSummary,
+    ) -> Result<Option<ActuatorSample>, RunError> {
+        let mut last_send = clock.now();
+        loop {
+            while let Some(a) = self.rx.try_recv()? {
+                self.watch.saw_data();
+                if a.tick == k {
+                    return Ok(Some(a));
+                }
             }
-        }
-        if stopped(stop) {
-            return Ok(None);
-        }
-        waiter.wait(RETRANSMIT, || rx.has_samples())?;
-        let now = clock.now();
-        if now - last_send >= RETRANSMIT {
-            sensor_tx.send(*sensor)?;
-            summary.retransmissions += 1;
-            last_send = now;
-            if watch.gone(ep, actuator, now) {
-                return Err(RunError::Runtime(format!(
-                    "plant-proc: the supervisor is gone (no publisher on `actuator` in namespace {:?}) while waiting for tick {k}; stopping",
-                    ep.namespace()
-                )));
+            if stopped(stop) {
+                return Ok(None);
+            }
+            self.waiter.wait(RETRANSMIT, || self.rx.has_samples())?;
+            let now = clock.now();
+            if now - last_send >= RETRANSMIT {
+                self.sensor_tx.send(*sensor)?;
+                summary.retransmissions += 1;
+                last_send = now;
+                if self.watch.gone(self.ep, self.actuator, now) {
+                    return Err(RunError::Runtime(format!(
+                        "plant-proc: the supervisor is gone (no publisher on `actuator` in namespace {:?}) while waiting for tick {k}; stopping",
+                        self.ep.namespace()
+                    )));
+                }
             }
         }
     }
-}
 
-/// Waits for `actuator(k)` until `deadline`; later commands are dropped.
-fn await_realtime(
-    k: u64,
-    watch: &mut PeerWatch,
-    rx: &ipc::Receiver<ActuatorSample>,
-    waiter: &ipc::Waiter,
-    clock: &dyn Clock,
-    deadline: Duration,
-) -> Result<Option<ActuatorSample>, RunError> {
-    loop {
-        while let Some(a) = rx.try_recv()? {
-            if a.tick == k {
-                watch.saw_data();
-                return Ok(Some(a));
+    /// Waits for `actuator(k)` until `deadline`; later commands are dropped.
+    fn await_until(
+        &mut self,
+        k: u64,
+        clock: &dyn Clock,
+        deadline: Duration,
+    ) -> Result<Option<ActuatorSample>, RunError> {
+        loop {
+            while let Some(a) = self.rx.try_recv()? {
+                if a.tick == k {
+                    self.watch.saw_data();
+                    return Ok(Some(a));
+                }
+                // a.tick < k: late, dropped, never applied.
             }
-            // a.tick < k: late, dropped, never applied.
+            let now = clock.now();
+            if now >= deadline {
+                return Ok(None);
+            }
+            self.waiter.wait(deadline - now, || self.rx.has_samples())?;
         }
-        let now = clock.now();
-        if now >= deadline {
-            return Ok(None);
-        }
-        waiter.wait(deadline - now, || rx.has_samples())?;
     }
 }
 
