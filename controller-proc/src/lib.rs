@@ -12,7 +12,7 @@ use lashless::io::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch, Upstream};
 use lashless::io::topics;
 use lashless::wire::{ControlSample, CycleSample, FLAG_END_OF_RUN, Slot};
 use lashless_process::args::ClockMode;
-use lashless_process::runtime::{Clock, RETRANSMIT, RunError, stopped};
+use lashless_process::runtime::{Clock, PeerGone, RETRANSMIT, RunError, stopped};
 
 /// Options beyond the run configuration.
 #[derive(Debug, Clone)]
@@ -52,8 +52,7 @@ pub fn run(
         Slot::Contact => cfg.laws.contact,
         Slot::Backlash => cfg.laws.backlash,
     });
-    let mut controller = Controller::new(cfg, opts.slot, law, &opts.instance)
-        .map_err(|e| RunError::BadInput(e.to_string()))?;
+    let mut controller = Controller::new(cfg, opts.slot, law, &opts.instance)?;
     let node_name = format!("controller-{}-{}", opts.slot.name(), opts.instance);
     let ep = Endpoint::open(&opts.namespace, &node_name)?;
     let cycle = ep.topic::<CycleSample>(topics::CYCLE)?;
@@ -75,8 +74,7 @@ pub fn run(
                     "cycle 0 after tick {}: the plant restarted; new run",
                     last.map_or(0, |l| l.tick)
                 );
-                controller = Controller::new(cfg, opts.slot, law, &opts.instance)
-                    .map_err(|e| RunError::BadInput(e.to_string()))?;
+                controller = Controller::new(cfg, opts.slot, law, &opts.instance)?;
                 last = None;
                 ended = false;
             }
@@ -103,11 +101,14 @@ pub fn run(
                 return Ok(summary);
             }
             Upstream::Lost => {
-                return Err(RunError::Runtime(format!(
-                    "controller-proc {}: the supervisor is gone (no publisher on `cycle` in namespace {:?}); stopping",
-                    opts.instance,
-                    ep.namespace()
-                )));
+                return Err(PeerGone {
+                    process: format!("controller-proc {}", opts.instance),
+                    peer: "supervisor",
+                    topic: topics::CYCLE,
+                    namespace: ep.namespace().into(),
+                    waiting_for: None,
+                }
+                .into());
             }
             Upstream::Alive | Upstream::Waiting => {}
         }

@@ -99,7 +99,7 @@ fn poll_status(
     while !quit.load(Ordering::Relaxed) && !stopped(stop) {
         let status = ipc::send_command(namespace, request, STATUS_TIMEOUT)
             .map(|r| Status::from_reply(&r))
-            .map_err(|e| e.message);
+            .map_err(|e| e.cause.to_string());
         if tx.send(status).is_err() {
             return;
         }

@@ -35,10 +35,16 @@ FLAG_STALLED = 1 << 6
 COMMAND_SWAP = 1
 COMMAND_STATUS = 2
 
+INSTANCE_BACKLASH = 1 << 0
+INSTANCE_WARM = 1 << 1
+INSTANCE_ACTIVE = 1 << 2
+
 MODES = {0: "contact", 1: "accelerate", 2: "decelerate"}
 """`ModeCode` wire values."""
 SLOTS = {0: "contact", 1: "backlash"}
 """`Slot` wire values."""
+LAWS = {1: "linear", 2: "paper", 3: "pi-p", 4: "none", 5: "adaptive", 6: "inverse"}
+"""`LawKind` wire codes (`ControlSample.law`, `CommandReply.instance_law`)."""
 EVENT_KINDS = {
     1: "mode",
     2: "rejected",

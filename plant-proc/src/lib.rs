@@ -17,7 +17,7 @@ use lashless::io::driver::{Driver, SimDriver};
 use lashless::io::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch};
 use lashless::io::topics;
 use lashless::wire::{ActuatorSample, EventKind, EventSample, FLAG_STALLED, SensorSample};
-use lashless_process::runtime::{Clock, RETRANSMIT, RunError, stopped};
+use lashless_process::runtime::{Clock, PeerGone, RETRANSMIT, RunError, stopped};
 
 pub use lashless_process::args::ClockMode;
 
@@ -88,7 +88,7 @@ pub fn run(
     stop: &AtomicBool,
 ) -> Result<PlantSummary, RunError> {
     cfg.validate()?;
-    let mut driver = SimDriver::new(cfg).map_err(|e| RunError::BadInput(e.to_string()))?;
+    let mut driver = SimDriver::new(cfg)?;
     run_driver(&mut driver, cfg, opts, clock, stop)
 }
 
@@ -251,10 +251,14 @@ impl Io<'_> {
                 summary.retransmissions += 1;
                 last_send = now;
                 if self.watch.gone(self.ep, self.actuator, now) {
-                    return Err(RunError::Runtime(format!(
-                        "plant-proc: the supervisor is gone (no publisher on `actuator` in namespace {:?}) while waiting for tick {k}; stopping",
-                        self.ep.namespace()
-                    )));
+                    return Err(PeerGone {
+                        process: "plant-proc".into(),
+                        peer: "supervisor",
+                        topic: topics::ACTUATOR,
+                        namespace: self.ep.namespace().into(),
+                        waiting_for: Some(k),
+                    }
+                    .into());
                 }
             }
         }
@@ -352,8 +356,7 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<PlantSummary, RunError
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .map_err(|e| RunError::BadInput(format!("--misses {}: {e}", path.display())))?;
-            MissPattern::from_events_csv(&text, &path.display().to_string())
-                .map_err(|e| RunError::BadInput(e.to_string()))?
+            MissPattern::from_events_csv(&text, &path.display().to_string())?
         }
         None => MissPattern::default(),
     };

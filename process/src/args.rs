@@ -18,8 +18,8 @@ pub struct CommonArgs {
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// How the process waits for samples: `event` (sleep until notified), `spin` (busy-poll; one core per process) or `spin-then-block` (busy-poll up to --spin-us, then sleep).
-    #[arg(long, default_value = "event", value_name = "STRATEGY", value_parser = WaitStrategy::NAMES)]
-    pub wait: String,
+    #[arg(long, value_enum, default_value_t = WaitMode::Event, value_name = "STRATEGY")]
+    pub wait: WaitMode,
     /// Spin budget of `--wait spin-then-block`, µs.
     #[arg(long, default_value_t = 200.0, value_name = "US", allow_negative_numbers = true)]
     pub spin_us: f64,
@@ -36,8 +36,10 @@ impl CommonArgs {
             ));
         }
         let spin = std::time::Duration::from_secs_f64(self.spin_us * 1e-6);
-        WaitStrategy::parse(&self.wait, spin).ok_or_else(|| {
-            ConfigError::value("--wait", &self.wait, "use event, spin or spin-then-block")
+        Ok(match self.wait {
+            WaitMode::Event => WaitStrategy::Event,
+            WaitMode::Spin => WaitStrategy::Spin,
+            WaitMode::SpinThenBlock => WaitStrategy::SpinThenBlock(spin),
         })
     }
 
@@ -50,6 +52,18 @@ impl CommonArgs {
             None => Ok(Config::default()),
         }
     }
+}
+
+/// `--wait`: how a process waits for samples (the [`WaitStrategy`] without its spin
+/// budget, which is `--spin-us`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum WaitMode {
+    /// Sleep until notified.
+    Event,
+    /// Busy-poll.
+    Spin,
+    /// Busy-poll up to `--spin-us`, then sleep.
+    SpinThenBlock,
 }
 
 /// How a process set is paced: `--clock` of every process.

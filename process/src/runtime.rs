@@ -2,8 +2,16 @@
 //! outcome every process reports. Library loops take a [`Clock`] and a stop flag, so
 //! tests drive the very same loops.
 
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
+
+use lashless::analysis::misses::MissFileError;
+use lashless::config::ConfigError;
+use lashless::control::laws::ConfigureError;
+use lashless::io::ipc::IpcError;
+use lashless::model::plant::PlantError;
+use lashless::model::reference::SignalError;
 
 /// Time source of a loop: monotonic time since an arbitrary origin, and a sleep to an
 /// absolute point of that time base (absolute, so per-tick overheads do not add up).
@@ -54,47 +62,97 @@ pub fn stopped(stop: &AtomicBool) -> bool {
     stop.load(Ordering::Relaxed)
 }
 
-/// How a process run ended, mapped to the docs/architecture.md §6 exit codes.
+/// How a process run failed; [`RunError::is_bad_input`] decides the docs/architecture.md
+/// §6 exit code (2 for bad input, 1 for a runtime failure). Errors of the layers below
+/// keep their type and are the [`source`](std::error::Error::source) of this one.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
-    /// Bad input: exit code 2. The message names the offending value.
+    /// A configuration key or flag out of range, or a config file that does not parse.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// A law or controller instance the configuration cannot build.
+    #[error(transparent)]
+    Configure(#[from] ConfigureError),
+    /// A plant the configuration cannot build.
+    #[error(transparent)]
+    Plant(#[from] PlantError),
+    /// A reference signal the configuration cannot build.
+    #[error(transparent)]
+    Signal(#[from] SignalError),
+    /// A deadline-miss file that cannot be used (`--misses`).
+    #[error(transparent)]
+    Misses(#[from] MissFileError),
+    /// The transport failed, or refused a name the user gave.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    /// A peer the process cannot run without is gone for good.
+    #[error(transparent)]
+    PeerGone(#[from] PeerGone),
+    /// A file the user named that cannot be read.
+    #[error("{path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// An output file that cannot be written.
+    #[error("cannot write {path}: {source}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Other bad input, described (the message names the offending value).
     #[error("{0}")]
     BadInput(String),
-    /// Runtime failure (lost peer, iceoryx2 failure): exit code 1.
+    /// Other runtime failure, described.
     #[error("{0}")]
     Runtime(String),
 }
 
 impl RunError {
+    /// Whether the user's input is at fault (exit code 2) rather than the run (1).
+    pub fn is_bad_input(&self) -> bool {
+        match self {
+            RunError::Config(_)
+            | RunError::Configure(_)
+            | RunError::Plant(_)
+            | RunError::Signal(_)
+            | RunError::Misses(_)
+            | RunError::Read { .. }
+            | RunError::BadInput(_) => true,
+            RunError::Ipc(e) => e.is_bad_input(),
+            RunError::PeerGone(_) | RunError::Write { .. } | RunError::Runtime(_) => false,
+        }
+    }
+
     /// The process exit code.
     pub fn exit_code(&self) -> i32 {
-        match self {
-            RunError::BadInput(_) => 2,
-            RunError::Runtime(_) => 1,
-        }
+        if self.is_bad_input() { 2 } else { 1 }
     }
 }
 
-impl From<lashless::io::ipc::IpcError> for RunError {
-    fn from(e: lashless::io::ipc::IpcError) -> Self {
-        if e.bad_input {
-            RunError::BadInput(e.to_string())
-        } else {
-            RunError::Runtime(e.to_string())
-        }
-    }
-}
-
-impl From<lashless::control::laws::ConfigureError> for RunError {
-    fn from(e: lashless::control::laws::ConfigureError) -> Self {
-        RunError::BadInput(e.to_string())
-    }
-}
-
-impl From<lashless::config::ConfigError> for RunError {
-    fn from(e: lashless::config::ConfigError) -> Self {
-        RunError::BadInput(e.to_string())
-    }
+/// A peer a process cannot run without has no publisher any more.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "{process}: the {peer} is gone (no publisher on `{topic}` in namespace {namespace:?}){}; stopping",
+    .waiting_for.map(|k| format!(" while waiting for tick {k}")).unwrap_or_default()
+)]
+pub struct PeerGone {
+    /// Who noticed (`plant-proc`, `controller-proc contact-a`, …).
+    pub process: String,
+    /// The peer (`plant`, `supervisor`).
+    pub peer: &'static str,
+    /// Its topic that has no publisher.
+    pub topic: &'static str,
+    /// The loop's namespace.
+    pub namespace: String,
+    /// The tick the process was waiting for, if any.
+    pub waiting_for: Option<u64>,
 }
 
 /// How long a peer may stay silent before it counts as gone (the transport's own

@@ -12,7 +12,7 @@ use lashless::io::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch, Upstream};
 use lashless::io::topics;
 use lashless::wire::{FLAG_END_OF_RUN, ReferenceSample, SensorSample};
 use lashless_process::args::ClockMode;
-use lashless_process::runtime::{Clock, RETRANSMIT, RunError, stopped};
+use lashless_process::runtime::{Clock, PeerGone, RETRANSMIT, RunError, stopped};
 
 /// Options beyond the run configuration.
 #[derive(Debug, Clone)]
@@ -82,10 +82,14 @@ pub fn run(
                 return Ok(sent);
             }
             Upstream::Lost => {
-                return Err(RunError::Runtime(format!(
-                    "reference-proc: the plant is gone (no publisher on `sensor` in namespace {:?}); stopping",
-                    ep.namespace()
-                )));
+                return Err(PeerGone {
+                    process: "reference-proc".into(),
+                    peer: "plant",
+                    topic: topics::SENSOR,
+                    namespace: ep.namespace().into(),
+                    waiting_for: None,
+                }
+                .into());
             }
             Upstream::Alive | Upstream::Back | Upstream::Waiting => {}
         }

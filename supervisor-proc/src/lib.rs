@@ -27,7 +27,7 @@ use lashless::wire::{
     ActuatorSample, ControlSample, CycleSample, EventSample, ReferenceSample, SensorSample, Slot,
 };
 use lashless_process::args::ClockMode;
-use lashless_process::runtime::{Clock, RunError, stopped};
+use lashless_process::runtime::{Clock, PeerGone, RunError, stopped};
 
 pub mod engine;
 pub use engine::{Engine, Output};
@@ -176,10 +176,14 @@ pub fn run(
                 return Ok(summary);
             }
             Upstream::Lost => {
-                return Err(RunError::Runtime(format!(
-                    "supervisor-proc: the plant is gone (no publisher on `sensor` in namespace {:?}); stopping",
-                    ep.namespace()
-                )));
+                return Err(PeerGone {
+                    process: "supervisor-proc".into(),
+                    peer: "plant",
+                    topic: topics::SENSOR,
+                    namespace: ep.namespace().into(),
+                    waiting_for: None,
+                }
+                .into());
             }
             Upstream::Alive | Upstream::Back | Upstream::Waiting => {}
         }

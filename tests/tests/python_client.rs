@@ -403,3 +403,66 @@ fn echo_exits_2_naming_a_bad_topic_or_namespace_and_1_when_no_loop_runs() {
     assert!(!err.contains("Traceback"), "{err}");
     assert!(iceoryx_files(&ns).is_empty(), "iceoryx2 files left: {:?}", iceoryx_files(&ns));
 }
+
+/// Prints the Python mirrors' constants and struct sizes as one JSON object.
+const MIRROR_PY: &str = r#"
+import ctypes, json, lashless_wire as w
+consts = ["NAME_LEN", "STATE_LEN", "HORIZON", "DETAIL_LEN", "REPLY_INSTANCES",
+          "COMMAND_SWAP", "COMMAND_STATUS", "INSTANCE_BACKLASH", "INSTANCE_WARM",
+          "INSTANCE_ACTIVE"] + sorted(n for n in dir(w) if n.startswith("FLAG_"))
+print(json.dumps({
+    "consts": {n: getattr(w, n) for n in consts},
+    "modes": w.MODES, "slots": w.SLOTS, "laws": w.LAWS, "event_kinds": w.EVENT_KINDS,
+    "sizes": {t: ctypes.sizeof(getattr(w, t)) for t in [
+        "SensorSample", "ReferenceSample", "CycleSample", "ControlSample",
+        "ActuatorSample", "EventSample", "CommandRequest", "CommandReply"]},
+}))
+"#;
+
+#[test]
+fn the_python_mirrors_spell_every_code_flag_name_and_size_as_the_rust_wire_types_do() {
+    use lashless::config::LawKind;
+    use lashless::wire::{self, EventKind, ModeCode, Slot};
+    use serde_json::json;
+    require_python_client();
+    let out = Command::new(python())
+        .args(["-c", MIRROR_PY])
+        .env("PYTHONPATH", python_path(&[root().join("monitors/python")]))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let got: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let names = |pairs: Vec<(u64, &str)>| -> Value {
+        pairs.into_iter().map(|(k, v)| (k.to_string(), json!(v))).collect()
+    };
+    let modes = (0..=u8::MAX).filter_map(ModeCode::from_u8).map(|m| (m as u64, m.name()));
+    let kinds = (0..=u32::from(u8::MAX)).filter_map(EventKind::from_u32);
+    let expected = json!({
+        "consts": {
+            "NAME_LEN": wire::NAME_LEN, "STATE_LEN": wire::STATE_LEN, "HORIZON": wire::HORIZON,
+            "DETAIL_LEN": wire::DETAIL_LEN, "REPLY_INSTANCES": wire::REPLY_INSTANCES,
+            "COMMAND_SWAP": wire::COMMAND_SWAP, "COMMAND_STATUS": wire::COMMAND_STATUS,
+            "INSTANCE_BACKLASH": wire::INSTANCE_BACKLASH, "INSTANCE_WARM": wire::INSTANCE_WARM,
+            "INSTANCE_ACTIVE": wire::INSTANCE_ACTIVE,
+            "FLAG_END_OF_RUN": wire::FLAG_END_OF_RUN, "FLAG_FALLBACK": wire::FLAG_FALLBACK,
+            "FLAG_SATURATED": wire::FLAG_SATURATED, "FLAG_TRUTH": wire::FLAG_TRUTH,
+            "FLAG_CREEP": wire::FLAG_CREEP, "FLAG_MISSED": wire::FLAG_MISSED,
+            "FLAG_STALLED": wire::FLAG_STALLED,
+        },
+        "modes": names(modes.collect()),
+        "slots": names(Slot::ALL.iter().map(|s| (*s as u64, s.name())).collect()),
+        "laws": names(LawKind::ALL.iter().map(|l| (u64::from(l.code()), l.name())).collect()),
+        "event_kinds": names(kinds.map(|k| (k as u64, k.name())).collect()),
+        "sizes": {
+            "SensorSample": size_of::<wire::SensorSample>(),
+            "ReferenceSample": size_of::<wire::ReferenceSample>(),
+            "CycleSample": size_of::<wire::CycleSample>(),
+            "ControlSample": size_of::<wire::ControlSample>(),
+            "ActuatorSample": size_of::<wire::ActuatorSample>(),
+            "EventSample": size_of::<wire::EventSample>(),
+            "CommandRequest": size_of::<wire::CommandRequest>(),
+            "CommandReply": size_of::<wire::CommandReply>(),
+        },
+    });
+    assert_eq!(got, expected, "the mirrors in monitors/python/lashless_wire.py have drifted");
+}

@@ -42,11 +42,10 @@ pub fn max_subscribers() -> Result<usize, IpcError> {
         Err(_) => Ok(MAX_SUBSCRIBERS),
         Ok(v) => {
             v.trim().parse::<usize>().ok().filter(|n| (4..=256).contains(n)).ok_or_else(|| {
-                IpcError {
-                    context: format!("{MAX_SUBSCRIBERS_ENV}={v:?}"),
-                    message: "is invalid: use a whole number from 4 to 256".into(),
-                    bad_input: true,
-                }
+                IpcError::bad_input(
+                    format!("{MAX_SUBSCRIBERS_ENV}={v:?}"),
+                    "is invalid: use a whole number from 4 to 256",
+                )
             })
         }
     }
@@ -62,20 +61,51 @@ pub const MAX_NODES: usize = 32;
 /// Event id published after every sample.
 pub const DATA_READY: EventId = EventId::new(1);
 
-/// An iceoryx2 failure, with what we were doing when it happened.
-#[derive(Debug, Clone, thiserror::Error)]
-#[error("{context}: {message}")]
+/// A transport failure, with what was being done when it happened.
+#[derive(Debug, thiserror::Error)]
+#[error("{context}: {cause}")]
 pub struct IpcError {
-    /// What was being done (names the topic).
+    /// What was being done (names the topic, node or namespace).
     pub context: String,
-    /// iceoryx2's error.
-    pub message: String,
-    /// The error is the user's input (exit code 2), not a runtime failure.
-    pub bad_input: bool,
+    /// Why it failed.
+    #[source]
+    pub cause: IpcCause,
 }
 
-fn err(context: impl Into<String>, e: impl std::fmt::Debug) -> IpcError {
-    IpcError { context: context.into(), message: format!("{e:?}"), bad_input: false }
+/// Why a transport operation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcCause {
+    /// A value the user gave: a namespace, an environment variable (exit code 2).
+    #[error("{0}")]
+    BadInput(String),
+    /// iceoryx2 refused; its own typed error (`PublisherCreateError`,
+    /// `ListenerCreateError`, …), shown by its variant name.
+    #[error("{0:?}")]
+    Iceoryx(Box<dyn std::error::Error + Send + Sync>),
+    /// The operating system refused (the deadline timer's `timerfd`).
+    #[error(transparent)]
+    Os(#[from] std::io::Error),
+    /// No supervisor serves the command channel.
+    #[error("no supervisor is running (nobody serves the command channel)")]
+    NoServer,
+    /// The supervisor did not answer a command in time.
+    #[error("the supervisor did not answer within {0:?}")]
+    NoReply(Duration),
+}
+
+impl IpcError {
+    /// Whether the user's input is at fault (exit code 2) rather than the run (1).
+    pub fn is_bad_input(&self) -> bool {
+        matches!(self.cause, IpcCause::BadInput(_))
+    }
+
+    fn bad_input(context: impl Into<String>, message: impl Into<String>) -> IpcError {
+        IpcError { context: context.into(), cause: IpcCause::BadInput(message.into()) }
+    }
+}
+
+fn err(context: impl Into<String>, e: impl std::error::Error + Send + Sync + 'static) -> IpcError {
+    IpcError { context: context.into(), cause: IpcCause::Iceoryx(Box::new(e)) }
 }
 
 /// The iceoryx2 file prefix of a namespace.
@@ -110,11 +140,7 @@ impl Endpoint {
     /// (the process's one stop flag, set by `ctrlc`, decides). Creating a node also
     /// removes the resources of dead nodes a crashed process left behind.
     pub fn open(namespace: &str, name: &str) -> Result<Self, IpcError> {
-        topics::validate_namespace(namespace).map_err(|m| IpcError {
-            context: "namespace".into(),
-            message: m,
-            bad_input: true,
-        })?;
+        topics::validate_namespace(namespace).map_err(|m| IpcError::bad_input("namespace", m))?;
         let max_subscribers = max_subscribers()?;
         let cfg = iceoryx_config(namespace)?;
         let node_name: NodeName =
@@ -414,8 +440,7 @@ impl DeadlineTimer {
         };
         let fd = FileDescriptor::new(raw).ok_or_else(|| IpcError {
             context: "creating a deadline timer (timerfd_create)".into(),
-            message: std::io::Error::last_os_error().to_string(),
-            bad_input: false,
+            cause: std::io::Error::last_os_error().into(),
         })?;
         Ok(Self { fd })
     }
@@ -773,8 +798,7 @@ pub fn send_command(
     if service.dynamic_config().number_of_servers() == 0 {
         return Err(IpcError {
             context: format!("namespace {namespace:?}"),
-            message: "no supervisor is running (nobody serves the command channel)".into(),
-            bad_input: false,
+            cause: IpcCause::NoServer,
         });
     }
     let client =
@@ -788,8 +812,7 @@ pub fn send_command(
         if start.elapsed() > timeout {
             return Err(IpcError {
                 context: format!("namespace {namespace:?}"),
-                message: format!("the supervisor did not answer within {timeout:?}"),
-                bad_input: false,
+                cause: IpcCause::NoReply(timeout),
             });
         }
         std::thread::sleep(Duration::from_micros(200));
