@@ -479,30 +479,7 @@ impl SupervisorCore {
         self.previous_theta_m = Some(theta_m);
         let error = theta_r - theta_l;
         let theta_d = theta_m - theta_l;
-        let indicator = match self.settings.direction_signal {
-            DirectionSignal::Error => error,
-            DirectionSignal::Demand => self.contact_prev,
-            DirectionSignal::Load => {
-                let (jl, cl) = (self.load_inertia, self.load_friction);
-                let wb = self.settings.direction_bandwidth_rad_s;
-                let (d, dd) = (reference.d_theta, reference.dd_theta);
-                let (d, dd) =
-                    (if d.is_finite() { d } else { 0.0 }, if dd.is_finite() { dd } else { 0.0 });
-                let need = jl * dd + cl * d;
-                // Under `adaptive` the flank change is centred on the instant the load's
-                // need changes sign: the need is read half a traversal ahead, from its
-                // rate of change (the reference's own derivatives, differenced).
-                let rate = match self.previous_need {
-                    Some(prev) if elapsed > 0 => {
-                        (need - prev) / (elapsed as f64 * self.landing.period_s())
-                    }
-                    _ => 0.0,
-                };
-                self.previous_need = Some(need);
-                let lead = if adaptive { self.traversal_lead_s } else { 0.0 };
-                need + lead * rate + jl * (wb * wb * error + 2.0 * wb * (d - omega_l_hat))
-            }
-        };
+        let indicator = self.direction_indicator(reference, error, omega_l_hat, elapsed, adaptive);
         // The gap estimate learns from the torque applied over [k−1, k) and the mode
         // that was in force for it.
         let phase = match self.machine.mode() {
@@ -511,23 +488,7 @@ impl SupervisorCore {
             Mode::Backlash(_) => Phase::Other,
         };
         let omega_d_hat = omega_m_hat - omega_l_hat;
-        if !contiguous {
-            self.estimator.interrupt();
-            self.history_len = 0;
-        } else if let Some(news) =
-            self.estimator.update(theta_d, omega_m_hat, omega_d_hat, self.applied_prev, phase)
-        {
-            self.gap_news = Some(news);
-        }
-        let slot = self.history_len % STALL_WINDOW;
-        let theta_d_moved = if self.history_len >= STALL_WINDOW {
-            theta_d - self.theta_d_history[slot]
-        } else {
-            f64::NAN
-        };
-        self.theta_d_history[slot] = theta_d;
-        self.speed_history[slot] = omega_d_hat.abs();
-        self.history_len = self.history_len.saturating_add(1);
+        let theta_d_moved = self.learn(contiguous, theta_d, omega_m_hat, omega_d_hat, phase);
         let mut estimate = self.estimator.estimate();
         // ω̂d at the sampling instant (the landing profile's own correction of the lag).
         let relative_speed =
@@ -608,6 +569,72 @@ impl SupervisorCore {
             active_law: [0, 1].map(|i| self.active_prev[i].map_or(0, |c| c.law)),
             flags: (sensor.flags & FLAG_END_OF_RUN) | if creeping { FLAG_CREEP } else { 0 },
         }
+    }
+
+    /// The sign whose change moves the load to the other flank (eqs. (17)–(23)'s e, or
+    /// the demand, or by default the shaft torque the load needs to follow θr).
+    fn direction_indicator(
+        &mut self,
+        reference: &ReferenceSample,
+        error: f64,
+        omega_l_hat: f64,
+        elapsed: u64,
+        adaptive: bool,
+    ) -> f64 {
+        match self.settings.direction_signal {
+            DirectionSignal::Error => error,
+            DirectionSignal::Demand => self.contact_prev,
+            DirectionSignal::Load => {
+                let (jl, cl) = (self.load_inertia, self.load_friction);
+                let wb = self.settings.direction_bandwidth_rad_s;
+                let (d, dd) = (reference.d_theta, reference.dd_theta);
+                let (d, dd) =
+                    (if d.is_finite() { d } else { 0.0 }, if dd.is_finite() { dd } else { 0.0 });
+                let need = jl * dd + cl * d;
+                // Under `adaptive` the flank change is centred on the instant the load's
+                // need changes sign: the need is read half a traversal ahead, from its
+                // rate of change (the reference's own derivatives, differenced).
+                let rate = match self.previous_need {
+                    Some(prev) if elapsed > 0 => {
+                        (need - prev) / (elapsed as f64 * self.landing.period_s())
+                    }
+                    _ => 0.0,
+                };
+                self.previous_need = Some(need);
+                let lead = if adaptive { self.traversal_lead_s } else { 0.0 };
+                need + lead * rate + jl * (wb * wb * error + 2.0 * wb * (d - omega_l_hat))
+            }
+        }
+    }
+
+    /// Feeds one sample to the gap estimate (reset across a gap in the input) and the
+    /// stall window; returns how far θd moved over the window (NaN until it is full).
+    fn learn(
+        &mut self,
+        contiguous: bool,
+        theta_d: f64,
+        omega_m_hat: f64,
+        omega_d_hat: f64,
+        phase: Phase,
+    ) -> f64 {
+        if !contiguous {
+            self.estimator.interrupt();
+            self.history_len = 0;
+        } else if let Some(news) =
+            self.estimator.update(theta_d, omega_m_hat, omega_d_hat, self.applied_prev, phase)
+        {
+            self.gap_news = Some(news);
+        }
+        let slot = self.history_len % STALL_WINDOW;
+        let theta_d_moved = if self.history_len >= STALL_WINDOW {
+            theta_d - self.theta_d_history[slot]
+        } else {
+            f64::NAN
+        };
+        self.theta_d_history[slot] = theta_d;
+        self.speed_history[slot] = omega_d_hat.abs();
+        self.history_len = self.history_len.saturating_add(1);
+        theta_d_moved
     }
 
     /// Second half of a tick: compose the torque from the active instances' outputs
