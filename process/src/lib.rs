@@ -4,7 +4,7 @@
 //! signal, logging and the exit codes of docs/architecture.md §6 ([`runtime`]).
 //!
 //! Library loops take a [`runtime::Clock`] and a stop flag, so tests drive the very same
-//! loops.
+//! loops; the decisions inside them take the time as a value (see [`runtime`]).
 
 pub mod args;
 pub mod runtime;

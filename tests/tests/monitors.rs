@@ -1,13 +1,15 @@
 //! The monitors of a running loop: `lashctl echo`, `record`, `monitor` and `plot`,
 //! against the real process set on the wall clock (1 kHz), each test in its own namespace.
+//! The dashboard runs in a pseudo-terminal of the harness's own (`lashless_tests::pty`).
 
 #![allow(clippy::unwrap_used)]
 
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
+use lashless_tests::pty::Terminal;
 use lashless_tests::{
     Proc, bin, bin_dir, code, eventually, iceoryx_files, kill_set, namespace, processes_mentioning,
     root, run, scratch,
@@ -359,45 +361,6 @@ fn echo_of_an_unknown_topic_exits_2_naming_it_and_ctrl_c_while_waiting_exits_0_l
     assert!(iceoryx_files(&ns).is_empty(), "left: {:?}", iceoryx_files(&ns));
 }
 
-/// A tmux server of our own (its own socket), killed on drop.
-struct Tmux {
-    socket: String,
-}
-
-impl Tmux {
-    fn cmd(&self, args: &[&str]) -> std::process::Output {
-        Command::new("tmux")
-            .arg("-L")
-            .arg(&self.socket)
-            .args(args)
-            .env("TERM", "xterm-256color")
-            .output()
-            .unwrap()
-    }
-
-    fn screen(&self) -> String {
-        String::from_utf8_lossy(&self.cmd(&["capture-pane", "-p", "-t", "mon"]).stdout).into()
-    }
-
-    fn wait_screen(&self, what: &str, timeout: Duration, cond: impl Fn(&str) -> bool) -> String {
-        let start = Instant::now();
-        loop {
-            let s = self.screen();
-            if cond(&s) {
-                return s;
-            }
-            assert!(start.elapsed() < timeout, "the screen never showed {what}:\n{s}");
-            std::thread::sleep(Duration::from_millis(100));
-        }
-    }
-}
-
-impl Drop for Tmux {
-    fn drop(&mut self) {
-        let _ = self.cmd(&["kill-server"]);
-    }
-}
-
 fn header_tick(screen: &str) -> Option<u64> {
     let head = screen.lines().next()?;
     let rest = head.split(" tick ").nth(1)?;
@@ -418,10 +381,6 @@ fn gap_estimate(screen: &str) -> Option<f64> {
 
 #[test]
 fn monitor_in_an_80x24_terminal_shows_the_live_loop_pauses_and_quits_cleanly() {
-    assert!(
-        Command::new("tmux").arg("-V").output().is_ok_and(|o| o.status.success()),
-        "tmux is needed"
-    );
     let lp = Loop::start("monitor", "0", &["--standbys"]);
     lp.wait_up(4);
     // The backlash slot's law as the supervisor names it (the scenario's default).
@@ -432,20 +391,17 @@ fn monitor_in_an_80x24_terminal_shows_the_live_loop_pauses_and_quits_cleanly() {
         .and_then(|i| i["law"].as_str())
         .map(str::to_string)
         .unwrap_or_else(|| panic!("no law for backlash-a: {status}"));
-    let rc = lp.dir.join("monitor.rc");
-    let tmux = Tmux { socket: format!("lashless-{}", lp.ns) };
-    let shell = format!(
-        "{} monitor --namespace {} 2>{}; echo $? > {}; sleep 60",
-        bin("lashctl").display(),
-        lp.ns,
-        lp.dir.join("monitor.err").display(),
-        rc.display()
+    let err = lp.dir.join("monitor.err");
+    let mut term = Terminal::spawn(
+        Command::new(bin("lashctl"))
+            .args(["monitor", "--namespace", &lp.ns])
+            .stderr(std::fs::File::create(&err).unwrap()),
+        24,
+        80,
     );
-    let started = tmux.cmd(&["new-session", "-d", "-x", "80", "-y", "24", "-s", "mon", &shell]);
-    assert!(started.status.success(), "{}", String::from_utf8_lossy(&started.stderr));
 
     let modes = ["contact", "accelerate", "decelerate"];
-    let s = tmux.wait_screen("instances, rates and a mode", Duration::from_secs(20), |s| {
+    let s = term.wait_screen("instances, rates and a mode", Duration::from_secs(20), |s| {
         ["▶ contact-a", "contact-b", "▶ backlash-a", "backlash-b", "warm", "linear", law.as_str()]
             .iter()
             .all(|n| s.contains(n))
@@ -456,13 +412,13 @@ fn monitor_in_an_80x24_terminal_shows_the_live_loop_pauses_and_quits_cleanly() {
     let t1 = header_tick(&s).unwrap();
     // The θd panel names the nominal band and the live gap estimate (nominal scenario:
     // the true gap is the nominal 0.1 rad).
-    let s = tmux.wait_screen("the gap estimate", Duration::from_secs(10), |s| {
+    let s = term.wait_screen("the gap estimate", Duration::from_secs(10), |s| {
         s.contains("±a 0.1") && gap_estimate(s).is_some()
     });
     let a = gap_estimate(&s).unwrap();
     assert!((a - 0.1).abs() <= 0.01, "â = {a} on\n{s}");
     // The tick count grows, and mode changes of the sine reach the event log.
-    tmux.wait_screen(
+    term.wait_screen(
         &format!("a tick after {t1} and a mode-change event"),
         Duration::from_secs(20),
         |s| {
@@ -473,27 +429,21 @@ fn monitor_in_an_80x24_terminal_shows_the_live_loop_pauses_and_quits_cleanly() {
         },
     );
 
-    tmux.cmd(&["send-keys", "-t", "mon", "p"]);
-    tmux.wait_screen("PAUSED", Duration::from_secs(5), |s| {
+    term.send("p");
+    term.wait_screen("PAUSED", Duration::from_secs(5), |s| {
         s.lines().next().is_some_and(|h| h.contains("PAUSED"))
     });
-    tmux.cmd(&["send-keys", "-t", "mon", "Space"]);
-    tmux.wait_screen("LIVE again", Duration::from_secs(5), |s| {
+    term.send(" ");
+    term.wait_screen("LIVE again", Duration::from_secs(5), |s| {
         s.lines().next().is_some_and(|h| h.contains("LIVE"))
     });
 
-    tmux.cmd(&["send-keys", "-t", "mon", "q"]);
-    assert!(eventually(Duration::from_secs(10), || std::fs::read_to_string(&rc)
-        .is_ok_and(|t| !t.is_empty())));
-    assert_eq!(
-        std::fs::read_to_string(&rc).unwrap().trim(),
-        "0",
-        "{}",
-        std::fs::read_to_string(lp.dir.join("monitor.err")).unwrap_or_default()
-    );
+    term.send("q");
+    let status = term.wait(Duration::from_secs(10)).expect("the monitor quits on q");
+    assert!(status.success(), "{status}: {}", std::fs::read_to_string(&err).unwrap_or_default());
     // The terminal is back from the alternate screen: the dashboard is gone.
-    assert!(!tmux.screen().contains("instances (▶ active)"), "{}", tmux.screen());
-    drop(tmux);
+    assert!(!term.screen().contains("instances (▶ active)"), "{}", term.screen());
+    drop(term);
     lp.stop();
 }
 
@@ -559,34 +509,30 @@ fn four_monitors_one_frozen_by_sigstop_add_no_deadline_miss_at_1khz() {
     lp.stop();
 }
 
-/// Whether process `pid` has ended (gone, or a zombie its parent has not reaped yet).
-fn ended(pid: u32) -> bool {
-    std::fs::read_to_string(format!("/proc/{pid}/stat"))
-        .map_or(true, |s| s.rsplit(')').next().is_some_and(|r| r.trim_start().starts_with('Z')))
-}
-
 #[test]
 fn monitor_ends_when_its_terminal_hangs_up_and_on_sigterm() {
     let lp = Loop::start("monhup", "0", &[]);
     lp.wait_up(2);
-    let tmux = Tmux { socket: format!("lashless-{}", lp.ns) };
-    let exe = format!("exec {} monitor --namespace {}", bin("lashctl").display(), lp.ns);
     for how in ["hang-up", "SIGTERM"] {
-        let started = tmux.cmd(&["new-session", "-d", "-x", "80", "-y", "24", "-s", "mon", &exe]);
-        assert!(started.status.success(), "{}", String::from_utf8_lossy(&started.stderr));
-        tmux.wait_screen("the dashboard", Duration::from_secs(20), |s| s.contains("instances"));
-        let pane = tmux.cmd(&["display-message", "-p", "-t", "mon", "#{pane_pid}"]);
-        let pid: u32 = String::from_utf8_lossy(&pane.stdout).trim().parse().unwrap();
+        let mut term = Terminal::spawn(
+            // Its complaint that the hung-up terminal cannot be restored is expected.
+            Command::new(bin("lashctl"))
+                .args(["monitor", "--namespace", &lp.ns])
+                .stderr(std::process::Stdio::null()),
+            24,
+            80,
+        );
+        term.wait_screen("the dashboard", Duration::from_secs(20), |s| s.contains("instances"));
+        let pid = term.pid();
         if how == "hang-up" {
-            tmux.cmd(&["kill-session", "-t", "mon"]); // closes the pty: SIGHUP, then EOF
+            term.hang_up(); // closes the pty: SIGHUP, then EOF
         } else {
             // SAFETY: kill(2) on the monitor's pid; no memory effects.
             unsafe { libc::kill(pid as i32, libc::SIGTERM) };
         }
-        assert!(eventually(Duration::from_secs(5), || ended(pid)), "the monitor outlived a {how}");
-        let _ = tmux.cmd(&["kill-session", "-t", "mon"]);
+        let status = term.wait(Duration::from_secs(5));
+        assert!(status.is_some(), "the monitor outlived a {how}");
     }
-    drop(tmux);
     lp.stop();
 }
 
