@@ -5,9 +5,10 @@
 //! hold a publisher, and their queues are deep ([`RECORDER_BUFFER`]) so that it loses
 //! nothing while it is descheduled. It reports every tick it could not join.
 
-use std::collections::VecDeque;
-use std::io::Write as _;
-use std::path::PathBuf;
+use std::collections::{BTreeMap, VecDeque};
+use std::fs::File;
+use std::io::{BufWriter, Write as _};
+use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
@@ -15,7 +16,7 @@ use lashless::analysis::metrics::MetricsAccumulator;
 use lashless::analysis::sim::{ReferenceSource, metrics_spec};
 use lashless::analysis::trace::{HEADER, TraceRow};
 use lashless::config::Config;
-use lashless::io::ipc::{Endpoint, PeerWatch, RECORDER_BUFFER};
+use lashless::io::ipc::{Endpoint, PeerWatch, Poller, RECORDER_BUFFER, Topic};
 use lashless::io::topics;
 use lashless::wire::{
     ActuatorSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN, FLAG_MISSED,
@@ -55,7 +56,7 @@ pub struct RecordOptions {
     pub strict: bool,
 }
 
-fn io(path: &std::path::Path, e: std::io::Error) -> RunError {
+fn io(path: &Path, e: std::io::Error) -> RunError {
     RunError::Runtime(format!("cannot write {}: {e}", path.display()))
 }
 
@@ -70,222 +71,385 @@ fn push_new<T>(q: &mut VecDeque<T>, last: &mut Option<u64>, tick: u64, v: T) {
 /// Records until the run ends (the end-of-run tick was joined), the loop's producers
 /// are gone, the time limit passes, or `stop`. Fails if ticks were lost.
 pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), RunError> {
-    let limit = match opts.max_seconds {
-        0.0 => None,
-        s => Some(Duration::try_from_secs_f64(s).map_err(|_| {
+    let limit = time_limit(opts.max_seconds)?;
+    let wanted_ticks = wanted_ticks(opts.duration_s, cfg.timing.period_s)?;
+    let subs = Subscriptions::open(&opts.namespace)?;
+    let mut out = Outputs::create(opts)?;
+    let mut watch = PeerWatch::new();
+    let mut joiner = Joiner::new(cfg, wanted_ticks)?;
+    let started = Instant::now();
+    let why = loop {
+        joiner.receive(&subs, &mut watch, &mut out)?;
+        let duration_done = joiner.join(&mut out)?;
+        if joiner.ended {
+            break "end of run";
+        }
+        if duration_done {
+            break "duration";
+        }
+        if stopped(stop) {
+            break "stopped";
+        }
+        if limit.is_some_and(|l| started.elapsed() >= l) {
+            break "time limit";
+        }
+        if subs.producers_gone(&mut watch, started.elapsed()) {
+            break "the loop's producers are gone";
+        }
+        std::thread::sleep(POLL);
+    };
+    out.flush()?;
+    let tally = joiner.tally;
+    if let Some(p) = &opts.metrics {
+        write_metrics(p, &joiner.acc, &tally)?;
+    }
+    report(&tally, why, opts)
+}
+
+/// `--max-seconds` as a wall-clock limit (0: none).
+fn time_limit(max_seconds: f64) -> Result<Option<Duration>, RunError> {
+    match max_seconds {
+        0.0 => Ok(None),
+        s => Duration::try_from_secs_f64(s).map(Some).map_err(|_| {
             RunError::BadInput(format!(
                 "--max-seconds {s} is invalid: use a finite number of seconds >= 0"
             ))
-        })?),
-    };
-    let wanted_ticks = match opts.duration_s {
-        None => None,
-        Some(s) if s.is_finite() && s > 0.0 => {
-            Some((s / cfg.timing.period_s).round().max(1.0) as u64)
-        }
-        Some(s) => {
-            return Err(RunError::BadInput(format!(
-                "--duration {s} is invalid: use a finite number of seconds > 0 (or 0 for the whole run)"
-            )));
-        }
-    };
-    let ep = Endpoint::open(&opts.namespace, "recorder")?;
-    let sensor = ep.topic::<SensorSample>(topics::SENSOR)?;
-    // Polled (no listeners: the loop's publishers wake nobody for the recorder); every
-    // POLL the queues, 2048 deep, hold 5 samples of a 1 kHz loop, 25 of a lockstep one.
-    let sensor_rx = sensor.poller(RECORDER_BUFFER)?;
-    let cycle_rx = ep.topic::<CycleSample>(topics::CYCLE)?.poller(RECORDER_BUFFER)?;
-    let actuator = ep.topic::<ActuatorSample>(topics::ACTUATOR)?;
-    let actuator_rx = actuator.poller(RECORDER_BUFFER)?;
-    let events_rx = ep.topic::<EventSample>(topics::EVENTS)?.poller(RECORDER_BUFFER)?;
-    let reference_rx = ep.topic::<ReferenceSample>(topics::REFERENCE)?.poller(RECORDER_BUFFER)?;
-    let file = std::fs::File::create(&opts.out).map_err(|e| io(&opts.out, e))?;
-    let mut trace = std::io::BufWriter::new(file);
-    writeln!(trace, "{HEADER}").map_err(|e| io(&opts.out, e))?;
-    let mut events_out = match &opts.events {
-        Some(p) => {
-            let mut w = std::io::BufWriter::new(std::fs::File::create(p).map_err(|e| io(p, e))?);
-            writeln!(w, "tick,kind,detail").map_err(|e| io(p, e))?;
-            Some((p.clone(), w))
-        }
-        None => None,
-    };
-    if let Some(p) = &opts.ready_file {
-        std::fs::write(p, b"ready\n").map_err(|e| io(p, e))?;
+        }),
+    }
+}
+
+/// `--duration` as a number of ticks of `period_s` (none: until the run ends).
+fn wanted_ticks(duration_s: Option<f64>, period_s: f64) -> Result<Option<u64>, RunError> {
+    match duration_s {
+        None => Ok(None),
+        Some(s) if s.is_finite() && s > 0.0 => Ok(Some((s / period_s).round().max(1.0) as u64)),
+        Some(s) => Err(RunError::BadInput(format!(
+            "--duration {s} is invalid: use a finite number of seconds > 0 (or 0 for the whole run)"
+        ))),
+    }
+}
+
+/// The loop's topics as the recorder polls them. The fields drop in their order: the
+/// ports first, the endpoint they came from last.
+struct Subscriptions {
+    reference_rx: Poller<ReferenceSample>,
+    events_rx: Poller<EventSample>,
+    actuator_rx: Poller<ActuatorSample>,
+    actuator: Topic<ActuatorSample>,
+    cycle_rx: Poller<CycleSample>,
+    sensor_rx: Poller<SensorSample>,
+    sensor: Topic<SensorSample>,
+    ep: Endpoint,
+}
+
+impl Subscriptions {
+    fn open(namespace: &str) -> Result<Subscriptions, RunError> {
+        let ep = Endpoint::open(namespace, "recorder")?;
+        let sensor = ep.topic::<SensorSample>(topics::SENSOR)?;
+        // Polled (no listeners: the loop's publishers wake nobody for the recorder); every
+        // POLL the queues, 2048 deep, hold 5 samples of a 1 kHz loop, 25 of a lockstep one.
+        let sensor_rx = sensor.poller(RECORDER_BUFFER)?;
+        let cycle_rx = ep.topic::<CycleSample>(topics::CYCLE)?.poller(RECORDER_BUFFER)?;
+        let actuator = ep.topic::<ActuatorSample>(topics::ACTUATOR)?;
+        let actuator_rx = actuator.poller(RECORDER_BUFFER)?;
+        let events_rx = ep.topic::<EventSample>(topics::EVENTS)?.poller(RECORDER_BUFFER)?;
+        let reference_rx =
+            ep.topic::<ReferenceSample>(topics::REFERENCE)?.poller(RECORDER_BUFFER)?;
+        Ok(Subscriptions {
+            reference_rx,
+            events_rx,
+            actuator_rx,
+            actuator,
+            cycle_rx,
+            sensor_rx,
+            sensor,
+            ep,
+        })
     }
 
-    let mut acc = MetricsAccumulator::new(&metrics_spec(cfg));
-    let (mut qs, mut qc, mut qa) = (VecDeque::new(), VecDeque::new(), VecDeque::new());
-    let (mut ls, mut lc, mut la) = (None, None, None);
-    let mut next_tick: Option<u64> = None;
-    let mut first_tick: Option<u64> = None;
-    let mut lost = 0u64;
-    let mut rows = 0u64;
-    let mut ended = false;
-    let mut duration_done = false;
-    let mut line = String::with_capacity(256);
-    let mut watch = PeerWatch::new();
-    let mut deadline_misses = 0u64;
-    let mut missed_rows = 0u64;
-    // Always a whole tick's row by the time a missed one inherits from it: the recording
-    // starts at the first whole tick.
-    let mut previous_row = TraceRow::default();
-    let mut refs = std::collections::BTreeMap::new();
-    let source = ReferenceSource::new(
-        cfg.reference.signal().map_err(|e| RunError::BadInput(e.to_string()))?,
-        cfg.timing.period_s,
-    );
-    let mut counts = [0u64; 2]; // failovers, swaps
-    let started = Instant::now();
-    let mut why = "stopped";
-    loop {
-        while let Some(s) = sensor_rx.try_recv()? {
+    /// True when the plant (as `watch` follows it) and the actuator have no publisher.
+    fn producers_gone(&self, watch: &mut PeerWatch, now: Duration) -> bool {
+        watch.gone(&self.ep, &self.sensor, now) && self.actuator.publishers() == 0
+    }
+}
+
+/// The files written while recording: the trace and, when asked for, the events.
+struct Outputs<'o> {
+    trace_path: &'o Path,
+    trace: BufWriter<File>,
+    events: Option<(&'o Path, BufWriter<File>)>,
+}
+
+impl<'o> Outputs<'o> {
+    /// Creates the trace and the events file with their headers, then the ready file.
+    fn create(opts: &'o RecordOptions) -> Result<Outputs<'o>, RunError> {
+        let file = File::create(&opts.out).map_err(|e| io(&opts.out, e))?;
+        let mut trace = BufWriter::new(file);
+        writeln!(trace, "{HEADER}").map_err(|e| io(&opts.out, e))?;
+        let events = match &opts.events {
+            Some(p) => {
+                let mut w = BufWriter::new(File::create(p).map_err(|e| io(p, e))?);
+                writeln!(w, "tick,kind,detail").map_err(|e| io(p, e))?;
+                Some((p.as_path(), w))
+            }
+            None => None,
+        };
+        if let Some(p) = &opts.ready_file {
+            std::fs::write(p, b"ready\n").map_err(|e| io(p, e))?;
+        }
+        Ok(Outputs { trace_path: &opts.out, trace, events })
+    }
+
+    fn write_row(&mut self, line: &str) -> Result<(), RunError> {
+        self.trace.write_all(line.as_bytes()).map_err(|e| io(self.trace_path, e))
+    }
+
+    /// Logs an event to the events file, if there is one.
+    fn write_event(&mut self, e: &EventSample) -> Result<(), RunError> {
+        if let Some((p, w)) = self.events.as_mut() {
+            let kind = EventKind::from_u32(e.kind).map_or("unknown", |k| k.name());
+            let detail = decode_name(&e.detail).replace([',', '\n'], ";");
+            writeln!(w, "{},{kind},{detail}", e.tick).map_err(|err| io(p, err))?;
+        }
+        Ok(())
+    }
+
+    /// Flushes the trace, then the events, and closes both.
+    fn flush(mut self) -> Result<(), RunError> {
+        self.trace.flush().map_err(|e| io(self.trace_path, e))?;
+        if let Some((p, mut w)) = self.events {
+            w.flush().map_err(|e| io(p, e))?;
+        }
+        Ok(())
+    }
+}
+
+/// What the recorder counted.
+#[derive(Debug, Clone, Copy, Default)]
+struct Tally {
+    /// Rows written.
+    rows: u64,
+    /// Ticks whose loop samples the recorder lost.
+    lost: u64,
+    /// Rows of ticks that missed their deadline.
+    missed_rows: u64,
+    /// The plant's deadline-miss counter, highest seen.
+    deadline_misses: u64,
+    failovers: u64,
+    swaps: u64,
+}
+
+/// The join of the loop's samples by tick into trace rows.
+struct Joiner {
+    /// Ticks to record from the first one joined (none: until the run ends).
+    wanted_ticks: Option<u64>,
+    /// θr of a tick whose reference sample was dropped from a full queue.
+    source: ReferenceSource,
+    acc: MetricsAccumulator,
+    /// The plant's, the loop's and the actuator's samples not joined yet.
+    qs: VecDeque<SensorSample>,
+    qc: VecDeque<CycleSample>,
+    qa: VecDeque<ActuatorSample>,
+    /// The tick last queued in `qs`, `qc` and `qa`.
+    ls: Option<u64>,
+    lc: Option<u64>,
+    la: Option<u64>,
+    /// θr by tick as the reference published it, for the rows not joined yet.
+    refs: BTreeMap<u64, f64>,
+    next_tick: Option<u64>,
+    first_tick: Option<u64>,
+    /// Always a whole tick's row by the time a missed one inherits from it: the recording
+    /// starts at the first whole tick.
+    previous_row: TraceRow,
+    /// The CSV line of a row, reused.
+    line: String,
+    /// The end-of-run tick was joined.
+    ended: bool,
+    tally: Tally,
+}
+
+impl Joiner {
+    fn new(cfg: &Config, wanted_ticks: Option<u64>) -> Result<Joiner, RunError> {
+        let acc = MetricsAccumulator::new(&metrics_spec(cfg));
+        let source = ReferenceSource::new(
+            cfg.reference.signal().map_err(|e| RunError::BadInput(e.to_string()))?,
+            cfg.timing.period_s,
+        );
+        Ok(Joiner {
+            wanted_ticks,
+            source,
+            acc,
+            qs: VecDeque::new(),
+            qc: VecDeque::new(),
+            qa: VecDeque::new(),
+            ls: None,
+            lc: None,
+            la: None,
+            refs: BTreeMap::new(),
+            next_tick: None,
+            first_tick: None,
+            previous_row: TraceRow::default(),
+            line: String::with_capacity(256),
+            ended: false,
+            tally: Tally::default(),
+        })
+    }
+
+    /// Takes everything queued on the topics: the samples to join, the reference, and the
+    /// events, counted and logged.
+    fn receive(
+        &mut self,
+        subs: &Subscriptions,
+        watch: &mut PeerWatch,
+        out: &mut Outputs<'_>,
+    ) -> Result<(), RunError> {
+        while let Some(s) = subs.sensor_rx.try_recv()? {
             watch.saw_data();
-            deadline_misses = deadline_misses.max(s.deadline_misses);
-            push_new(&mut qs, &mut ls, s.tick, s);
+            self.tally.deadline_misses = self.tally.deadline_misses.max(s.deadline_misses);
+            push_new(&mut self.qs, &mut self.ls, s.tick, s);
         }
-        while let Some(c) = cycle_rx.try_recv()? {
-            push_new(&mut qc, &mut lc, c.tick, c);
+        while let Some(c) = subs.cycle_rx.try_recv()? {
+            push_new(&mut self.qc, &mut self.lc, c.tick, c);
         }
-        while let Some(a) = actuator_rx.try_recv()? {
-            push_new(&mut qa, &mut la, a.tick, a);
+        while let Some(a) = subs.actuator_rx.try_recv()? {
+            push_new(&mut self.qa, &mut self.la, a.tick, a);
         }
-        while let Some(r) = reference_rx.try_recv()? {
-            refs.insert(r.tick, r.theta);
+        while let Some(r) = subs.reference_rx.try_recv()? {
+            self.refs.insert(r.tick, r.theta);
         }
-        while let Some(e) = events_rx.try_recv()? {
+        while let Some(e) = subs.events_rx.try_recv()? {
             match EventKind::from_u32(e.kind) {
-                Some(EventKind::Failover) => counts[0] += 1,
-                Some(EventKind::Swap) => counts[1] += 1,
+                Some(EventKind::Failover) => self.tally.failovers += 1,
+                Some(EventKind::Swap) => self.tally.swaps += 1,
                 _ => {}
             }
-            if let Some((p, w)) = events_out.as_mut() {
-                let kind = EventKind::from_u32(e.kind).map_or("unknown", |k| k.name());
-                let detail = decode_name(&e.detail).replace([',', '\n'], ";");
-                writeln!(w, "{},{kind},{detail}", e.tick).map_err(|err| io(p, err))?;
-            }
+            out.write_event(&e)?;
         }
-        // One row per tick the plant ran, in tick order, once the plant's next sample
-        // told what reached the motor over [k, k+1) (its `applied_torque`) and whether the
-        // command of tick k made its deadline (its miss counter). The loop's own samples
-        // of the tick fill the row when they came; a tick the loop never completed (a
-        // deadline-miss burst) is filled from the plant and flagged missed. The loop
-        // completes ticks in order: once it answered a later tick, tick k will not come.
-        while let Some(s) = qs.front().copied() {
+        Ok(())
+    }
+
+    /// Writes the rows that are ready; true once the wanted ticks are recorded.
+    ///
+    /// One row per tick the plant ran, in tick order, once the plant's next sample
+    /// told what reached the motor over [k, k+1) (its `applied_torque`) and whether the
+    /// command of tick k made its deadline (its miss counter). The loop's own samples
+    /// of the tick fill the row when they came; a tick the loop never completed (a
+    /// deadline-miss burst) is filled from the plant and flagged missed. The loop
+    /// completes ticks in order: once it answered a later tick, tick k will not come.
+    fn join(&mut self, out: &mut Outputs<'_>) -> Result<bool, RunError> {
+        while let Some(s) = self.qs.front().copied() {
             let k = s.tick;
-            while qc.front().is_some_and(|c: &CycleSample| c.tick < k) {
-                qc.pop_front();
+            while self.qc.front().is_some_and(|c: &CycleSample| c.tick < k) {
+                self.qc.pop_front();
             }
-            while qa.front().is_some_and(|a: &ActuatorSample| a.tick < k) {
-                qa.pop_front();
+            while self.qa.front().is_some_and(|a: &ActuatorSample| a.tick < k) {
+                self.qa.pop_front();
             }
-            let c = qc.front().copied().filter(|c| c.tick == k);
-            let a = qa.front().copied().filter(|a| a.tick == k);
-            let next = qs.get(1).copied();
+            let c = self.qc.front().copied().filter(|c| c.tick == k);
+            let a = self.qa.front().copied().filter(|a| a.tick == k);
+            let next = self.qs.get(1).copied();
             let ready = match next {
                 Some(_) => {
                     (c.is_some() && a.is_some())
-                        || la.is_some_and(|t| t > k)
-                        || qs.len() > GIVE_UP_TICKS
+                        || self.la.is_some_and(|t| t > k)
+                        || self.qs.len() > GIVE_UP_TICKS
                 }
                 None => a.is_some_and(|a| a.flags & FLAG_END_OF_RUN != 0) && c.is_some(),
             };
             if !ready {
                 break;
             }
-            if first_tick.is_none() && (c.is_none() || a.is_none()) {
+            if self.first_tick.is_none() && (c.is_none() || a.is_none()) {
                 // Subscribed mid-run: the recording starts at the first whole tick.
-                qs.pop_front();
+                self.qs.pop_front();
                 continue;
             }
-            if let Some(n) = next_tick
+            if let Some(n) = self.next_tick
                 && k > n
             {
-                lost += k - n; // the recorder's own queue overflowed
+                self.tally.lost += k - n; // the recorder's own queue overflowed
             }
-            let missed = next.is_some_and(|n| n.deadline_misses > s.deadline_misses);
-            let applied = next.map(|n| n.applied_torque).filter(|t| t.is_finite());
-            let row = match (c, a) {
-                (Some(c), Some(a)) => {
-                    let mut row = TraceRow::from_parts(&s, &c, &a);
-                    if let Some(t) = applied {
-                        row.torque = t;
-                    }
-                    if missed {
-                        row.flags |= FLAG_MISSED;
-                    }
-                    row
-                }
-                _ => {
-                    if !missed {
-                        lost += 1; // no miss counted: the recorder lost the loop's samples
-                    }
-                    // θr as the reference published it, or as the configured signal
-                    // gives it when its sample was dropped from a full queue.
-                    let theta_r = refs.get(&k).copied().unwrap_or_else(|| source.sample(k).theta);
-                    let torque = applied.unwrap_or(previous_row.torque);
-                    let mut row = TraceRow::missed(&s, theta_r, &previous_row, torque);
-                    if !missed {
-                        row.flags &= !FLAG_MISSED;
-                    }
-                    row
-                }
-            };
-            missed_rows += u64::from(row.flags & FLAG_MISSED != 0);
-            previous_row = row;
-            next_tick = k.checked_add(1);
-            let first = *first_tick.get_or_insert(k);
-            line.clear();
-            row.write_csv(&mut line);
-            trace.write_all(line.as_bytes()).map_err(|e| io(&opts.out, e))?;
-            acc.push(&row.record());
-            rows += 1;
-            ended |= a.is_some_and(|a| a.flags & FLAG_END_OF_RUN != 0);
-            qs.pop_front();
-            refs.retain(|&t, _| t > k);
-            if wanted_ticks.is_some_and(|n| k.saturating_sub(first) + 1 >= n) {
-                duration_done = true;
-                break;
+            let row = self.row(&s, c, a, next);
+            self.tally.missed_rows += u64::from(row.flags & FLAG_MISSED != 0);
+            self.previous_row = row;
+            self.next_tick = k.checked_add(1);
+            let first = *self.first_tick.get_or_insert(k);
+            self.line.clear();
+            row.write_csv(&mut self.line);
+            out.write_row(&self.line)?;
+            self.acc.push(&row.record());
+            self.tally.rows += 1;
+            self.ended |= a.is_some_and(|a| a.flags & FLAG_END_OF_RUN != 0);
+            self.qs.pop_front();
+            self.refs.retain(|&t, _| t > k);
+            if self.wanted_ticks.is_some_and(|n| k.saturating_sub(first) + 1 >= n) {
+                return Ok(true);
             }
         }
-        if ended {
-            why = "end of run";
-            break;
-        }
-        if duration_done {
-            why = "duration";
-            break;
-        }
-        if stopped(stop) {
-            break;
-        }
-        if limit.is_some_and(|l| started.elapsed() >= l) {
-            why = "time limit";
-            break;
-        }
-        if watch.gone(&ep, &sensor, started.elapsed()) && actuator.publishers() == 0 {
-            why = "the loop's producers are gone";
-            break;
-        }
-        std::thread::sleep(POLL);
+        Ok(false)
     }
-    trace.flush().map_err(|e| io(&opts.out, e))?;
-    if let Some((p, mut w)) = events_out {
-        w.flush().map_err(|e| io(&p, e))?;
+
+    /// The row of the plant's sample `s`: joined with the loop's samples `c` and `a` of its
+    /// tick when both came, else filled from the plant (and counted lost unless the tick
+    /// missed its deadline); `next` is the plant's sample of the tick after.
+    fn row(
+        &mut self,
+        s: &SensorSample,
+        c: Option<CycleSample>,
+        a: Option<ActuatorSample>,
+        next: Option<SensorSample>,
+    ) -> TraceRow {
+        let k = s.tick;
+        let missed = next.is_some_and(|n| n.deadline_misses > s.deadline_misses);
+        let applied = next.map(|n| n.applied_torque).filter(|t| t.is_finite());
+        match (c, a) {
+            (Some(c), Some(a)) => {
+                let mut row = TraceRow::from_parts(s, &c, &a);
+                if let Some(t) = applied {
+                    row.torque = t;
+                }
+                if missed {
+                    row.flags |= FLAG_MISSED;
+                }
+                row
+            }
+            _ => {
+                if !missed {
+                    self.tally.lost += 1; // no miss counted: the recorder lost the loop's samples
+                }
+                // θr as the reference published it, or as the configured signal
+                // gives it when its sample was dropped from a full queue.
+                let theta_r =
+                    self.refs.get(&k).copied().unwrap_or_else(|| self.source.sample(k).theta);
+                let torque = applied.unwrap_or(self.previous_row.torque);
+                let mut row = TraceRow::missed(s, theta_r, &self.previous_row, torque);
+                if !missed {
+                    row.flags &= !FLAG_MISSED;
+                }
+                row
+            }
+        }
     }
+}
+
+/// Writes the metrics JSON with the recorder's counts added.
+fn write_metrics(path: &Path, acc: &MetricsAccumulator, tally: &Tally) -> Result<(), RunError> {
     let m = acc.finish();
-    if let Some(p) = &opts.metrics {
-        let mut v = serde_json::to_value(m).map_err(|e| RunError::Runtime(e.to_string()))?;
-        if let Some(o) = v.as_object_mut() {
-            o.insert("deadline_misses".into(), deadline_misses.into());
-            o.insert("failovers".into(), counts[0].into());
-            o.insert("swaps".into(), counts[1].into());
-            o.insert("lost_ticks".into(), lost.into());
-        }
-        let json =
-            serde_json::to_string_pretty(&v).map_err(|e| RunError::Runtime(e.to_string()))?;
-        std::fs::write(p, json + "\n").map_err(|e| io(p, e))?;
+    let mut v = serde_json::to_value(m).map_err(|e| RunError::Runtime(e.to_string()))?;
+    if let Some(o) = v.as_object_mut() {
+        o.insert("deadline_misses".into(), tally.deadline_misses.into());
+        o.insert("failovers".into(), tally.failovers.into());
+        o.insert("swaps".into(), tally.swaps.into());
+        o.insert("lost_ticks".into(), tally.lost.into());
     }
+    let json = serde_json::to_string_pretty(&v).map_err(|e| RunError::Runtime(e.to_string()))?;
+    std::fs::write(path, json + "\n").map_err(|e| io(path, e))
+}
+
+/// Logs the end of the recording, reports missed and lost ticks, and fails when ticks
+/// were lost (unless `--allow-gaps`) or, with `--strict`, missed.
+fn report(tally: &Tally, why: &str, opts: &RecordOptions) -> Result<(), RunError> {
+    let Tally { rows, lost, missed_rows, .. } = *tally;
     tracing::info!(rows, lost, missed_rows, why, "recorder finished");
     if missed_rows > 0 {
         eprintln!(
