@@ -338,19 +338,7 @@ pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
     )
     .map_err(|e| RunError::BadInput(e.to_string()))?;
     let margins = lashless::control::design::margins(&plant, &design);
-    let points = lashless::control::design::bode(
-        &plant,
-        &design,
-        0.1,
-        std::f64::consts::PI / design.period_s,
-        2000,
-    );
-    let title = format!(
-        "contact controller: Bode design on eq. (7), Tustin at {} ms",
-        design.period_s * 1e3
-    );
-    crate::plot::plot_bode(&points, &margins, &title, &dir.join("bode.png"))
-        .map_err(|e| RunError::Runtime(e.to_string()))?;
+    crate::plot_design(&plant, &design, &margins, &dir.join("bode.png"))?;
     progress("bode.png  contact loop");
     robustness(base, dir)?;
     frequency(base, dir)?;

@@ -17,7 +17,8 @@ use lashless::analysis::misses::MissPattern;
 use lashless::analysis::sim;
 use lashless::analysis::trace;
 use lashless::config::{Compensation, Config, ConfigError, Overrides, resolve};
-use lashless::control::design::{design_contact_controller, margins};
+use lashless::control::design::{ContactDesign, Margins, design_contact_controller, margins};
+use lashless::model::params::PlantParams;
 use lashless::model::plant::Plant;
 use lashless::wire::{EventKind, decode_name};
 use lashless_process::runtime::RunError;
@@ -27,176 +28,20 @@ use crate::cli::{Cli, Command, ScenarioArgs};
 /// Runs one lashctl command.
 pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
     match cli.command {
-        Command::Figures { out, config } => {
-            let base = match config {
-                Some(p) => {
-                    let c = Config::from_file(&p)?;
-                    c.validate()?;
-                    c
-                }
-                None => figures::nominal()?,
-            };
-            figures::write_all(&base, &out)?;
-            eprintln!(
-                "figures, metrics.json, metrics.md, robustness.png/.md and frequency.png/.md written to {}",
-                out.display()
-            );
-            Ok(())
-        }
+        Command::Figures { out, config } => cmd_figures(&out, config.as_deref()),
         Command::Sim { scenario, out, json, plot, events, misses } => {
-            let cfg = scenario_config(&scenario)?;
-            let pattern = miss_pattern(&misses, cfg.timing.ticks().unwrap_or(0))?;
-            let result = sim::simulate_with_misses(&cfg, &pattern)
-                .map_err(|e| RunError::BadInput(e.to_string()))?;
-            if let Some(path) = out {
-                write(&path, &trace::to_csv(&result.rows))?;
-            }
-            if let Some(path) = events {
-                let mut text = String::from("tick,kind,detail\n");
-                for e in &result.events {
-                    let kind = EventKind::from_u32(e.kind).map_or("unknown", |k| k.name());
-                    let detail = decode_name(&e.detail).replace([',', '\n'], ";");
-                    text.push_str(&format!("{},{kind},{detail}\n", e.tick));
-                }
-                write(&path, &text)?;
-            }
-            if let Some(path) = plot {
-                let title = format!(
-                    "{} compensation, sine {} Hz, true a = {} rad (controllers assume {})",
-                    cfg.laws.backlash.name(),
-                    cfg.reference.frequency_hz,
-                    cfg.plant.backlash_rad,
-                    cfg.model.backlash_rad
-                );
-                let meta = plot::TracePlot {
-                    title,
-                    a_nominal_rad: cfg.model.backlash_rad,
-                    a_true_rad: cfg.plant.backlash_rad,
-                };
-                plot::plot_trace(&result.rows, &meta, &path)
-                    .map_err(|e| RunError::Runtime(e.to_string()))?;
-            }
-            let m = sim::metrics(&cfg, &result.rows);
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&m)
-                        .map_err(|e| RunError::Runtime(e.to_string()))?
-                );
-            } else {
-                println!(
-                    "{} ticks: rms_error {:.3e} rad, max_error {:.3e} rad, impacts {}, mean impact velocity {:.3e} rad/s, torque variation {:.3e} N·m/tick",
-                    result.rows.len(),
-                    m.rms_error,
-                    m.max_error,
-                    m.impacts,
-                    m.mean_impact_velocity,
-                    m.torque_variation
-                );
-            }
-            Ok(())
+            cmd_sim(&scenario, out.as_deref(), json, plot.as_deref(), events.as_deref(), &misses)
         }
         Command::Sweep { params, scenario, out, json, jobs } => {
             sweep::command(&params, &scenario, &out, json, jobs)
         }
         Command::ReplayPlant { torque, out, backlash, substeps, config } => {
-            let mut cfg = match config {
-                Some(p) => Config::from_file(&p)?,
-                None => Config::default(),
-            };
-            if let Some(a) = backlash {
-                cfg.plant.backlash_rad = a;
-            }
-            if let Some(n) = substeps {
-                cfg.plant.substeps = n;
-            }
-            let text = read(&torque)?;
-            let rows = parse_torque_csv(&text)
-                .map_err(|e| RunError::BadInput(format!("{}: {e}", torque.display())))?;
-            let csv = replay(&cfg, &rows)?;
-            write(&out, &csv)
+            cmd_replay_plant(&torque, &out, backlash, substeps, config.as_deref())
         }
         Command::Design { config, json, plot } => {
-            let cfg = match config {
-                Some(p) => Config::from_file(&p)?,
-                None => Config::default(),
-            };
-            cfg.validate()?;
-            let plant = cfg.model_params();
-            let d = design_contact_controller(&plant, &cfg.contact, cfg.timing.period_s)
-                .map_err(|e| RunError::BadInput(e.to_string()))?;
-            let m = margins(&plant, &d);
-            if let Some(path) = plot {
-                let points = lashless::control::design::bode(
-                    &plant,
-                    &d,
-                    0.1,
-                    std::f64::consts::PI / d.period_s,
-                    2000,
-                );
-                let title = format!(
-                    "contact controller: Bode design on eq. (7), Tustin at {} ms",
-                    d.period_s * 1e3
-                );
-                plot::plot_bode(&points, &m, &title, &path)
-                    .map_err(|e| RunError::Runtime(e.to_string()))?;
-            }
-            if json {
-                let v = serde_json::json!({
-                    "crossover_rad_s": m.crossover_rad_s,
-                    "phase_margin_deg": m.phase_margin_deg,
-                    "gain_margin_db": m.gain_margin_db,
-                    "phase_crossover_rad_s": m.phase_crossover_rad_s,
-                    "resonance_rad_s": m.resonance_rad_s,
-                    "resonance_loop_gain_db": m.resonance_loop_gain_db,
-                    "design": d,
-                });
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&v)
-                        .map_err(|e| RunError::Runtime(e.to_string()))?
-                );
-            } else {
-                println!(
-                    "contact controller (Bode design on eq. (7), Tustin at {} s):",
-                    d.period_s
-                );
-                println!("  gain K               {:.4} N·m/rad", d.gain);
-                println!("  PI corner ωi         {:.3} rad/s", d.integral_rad_s);
-                println!(
-                    "  lead zero / pole     {:.3} / {:.3} rad/s",
-                    d.lead_zero_rad_s, d.lead_pole_rad_s
-                );
-                println!(
-                    "  notch                {:.2} rad/s, ζ {} / {}",
-                    d.notch_rad_s, d.notch_zeta_zero, d.notch_zeta_pole
-                );
-                println!("  low-pass             {:.2} rad/s", d.lowpass_rad_s);
-                println!("margins:");
-                println!("  crossover            {:.3} rad/s", m.crossover_rad_s);
-                println!("  phase margin         {:.2} deg", m.phase_margin_deg);
-                println!(
-                    "  gain margin          {:.2} dB at {:.2} rad/s",
-                    m.gain_margin_db, m.phase_crossover_rad_s
-                );
-                println!(
-                    "  loop gain at resonance {:.2} dB (peak near {:.1} rad/s)",
-                    m.resonance_loop_gain_db, m.resonance_rad_s
-                );
-            }
-            Ok(())
+            cmd_design(config.as_deref(), json, plot.as_deref())
         }
-        Command::Scenario { scenario, out } => {
-            let cfg = scenario_config(&scenario)?;
-            let text = cfg.to_toml();
-            match out {
-                Some(p) => write(&p, &text),
-                None => {
-                    print!("{text}");
-                    Ok(())
-                }
-            }
-        }
+        Command::Scenario { scenario, out } => cmd_scenario(&scenario, out.as_deref()),
         Command::Record {
             namespace,
             scenario,
@@ -208,8 +53,6 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             allow_gaps,
             strict,
         } => {
-            let duration_s = scenario.duration.filter(|&d| d != 0.0);
-            let cfg = scenario_config(&scenario)?;
             let opts = record::RecordOptions {
                 namespace,
                 out,
@@ -217,44 +60,250 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
                 events,
                 ready_file,
                 max_seconds,
-                duration_s,
+                duration_s: scenario.duration.filter(|&d| d != 0.0),
                 allow_gaps,
                 strict,
             };
-            let result = record::run(&cfg, &opts, stop);
-            // A recorder that waited for a loop that never came leaves no node counter.
-            let _ = lashless::io::ipc::cleanup_namespace(&opts.namespace);
-            result
+            cmd_record(&scenario, &opts, stop)
         }
         Command::Swap { namespace, slot, to, json } => command::swap(&namespace, &slot, &to, json),
         Command::Status { namespace, json } => command::status(&namespace, json),
-        Command::Cleanup { namespace } => {
-            lashless::io::topics::validate_namespace(&namespace).map_err(RunError::BadInput)?;
-            let r = lashless::io::ipc::cleanup_namespace(&namespace)?;
-            println!(
-                "namespace {namespace}: removed {} dead node(s); {} alive; node counter {}",
-                r.dead_removed,
-                r.alive,
-                if r.counter_removed { "removed" } else { "kept" }
-            );
-            Ok(())
-        }
+        Command::Cleanup { namespace } => cmd_cleanup(&namespace),
         Command::Echo { topic, namespace, count, json } => {
             echo::run(&echo::EchoOptions { namespace, topic, count, json }, stop)
         }
         Command::Monitor { namespace, window } => monitor::run(&namespace, window, stop),
         Command::Plot { file, out, config, backlash } => plot_file(&file, &out, config, backlash),
-        Command::Metrics { trace: path, scenario } => {
-            let cfg = scenario_config(&scenario)?;
-            let rows = trace::read_csv(&path).map_err(|e| RunError::BadInput(e.to_string()))?;
-            let m = sim::metrics(&cfg, &rows);
-            println!(
-                "{}",
-                serde_json::to_string_pretty(&m).map_err(|e| RunError::Runtime(e.to_string()))?
-            );
+        Command::Metrics { trace: path, scenario } => cmd_metrics(&path, &scenario),
+    }
+}
+
+/// `lashctl figures`: the gallery, on the nominal scenario or the given base configuration.
+fn cmd_figures(out: &Path, config: Option<&Path>) -> Result<(), RunError> {
+    let base = match config {
+        Some(p) => {
+            let c = Config::from_file(p)?;
+            c.validate()?;
+            c
+        }
+        None => figures::nominal()?,
+    };
+    figures::write_all(&base, out)?;
+    eprintln!(
+        "figures, metrics.json, metrics.md, robustness.png/.md and frequency.png/.md written to {}",
+        out.display()
+    );
+    Ok(())
+}
+
+/// `lashctl sim`: one in-process run, with its trace, events and plot written where asked
+/// and its metrics printed.
+fn cmd_sim(
+    scenario: &ScenarioArgs,
+    out: Option<&Path>,
+    json: bool,
+    plot: Option<&Path>,
+    events: Option<&Path>,
+    misses: &cli::MissArgs,
+) -> Result<(), RunError> {
+    let cfg = scenario_config(scenario)?;
+    let pattern = miss_pattern(misses, cfg.timing.ticks().unwrap_or(0))?;
+    let result =
+        sim::simulate_with_misses(&cfg, &pattern).map_err(|e| RunError::BadInput(e.to_string()))?;
+    if let Some(path) = out {
+        write(path, &trace::to_csv(&result.rows))?;
+    }
+    if let Some(path) = events {
+        let mut text = String::from("tick,kind,detail\n");
+        for e in &result.events {
+            let kind = EventKind::from_u32(e.kind).map_or("unknown", |k| k.name());
+            let detail = decode_name(&e.detail).replace([',', '\n'], ";");
+            text.push_str(&format!("{},{kind},{detail}\n", e.tick));
+        }
+        write(path, &text)?;
+    }
+    if let Some(path) = plot {
+        let title = format!(
+            "{} compensation, sine {} Hz, true a = {} rad (controllers assume {})",
+            cfg.laws.backlash.name(),
+            cfg.reference.frequency_hz,
+            cfg.plant.backlash_rad,
+            cfg.model.backlash_rad
+        );
+        let meta = plot::TracePlot {
+            title,
+            a_nominal_rad: cfg.model.backlash_rad,
+            a_true_rad: cfg.plant.backlash_rad,
+        };
+        plot::plot_trace(&result.rows, &meta, path)
+            .map_err(|e| RunError::Runtime(e.to_string()))?;
+    }
+    let m = sim::metrics(&cfg, &result.rows);
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&m).map_err(|e| RunError::Runtime(e.to_string()))?
+        );
+    } else {
+        println!(
+            "{} ticks: rms_error {:.3e} rad, max_error {:.3e} rad, impacts {}, mean impact velocity {:.3e} rad/s, torque variation {:.3e} N·m/tick",
+            result.rows.len(),
+            m.rms_error,
+            m.max_error,
+            m.impacts,
+            m.mean_impact_velocity,
+            m.torque_variation
+        );
+    }
+    Ok(())
+}
+
+/// `lashctl replay-plant`: the plant driven open loop by a torque table.
+fn cmd_replay_plant(
+    torque: &Path,
+    out: &Path,
+    backlash: Option<f64>,
+    substeps: Option<u32>,
+    config: Option<&Path>,
+) -> Result<(), RunError> {
+    let mut cfg = match config {
+        Some(p) => Config::from_file(p)?,
+        None => Config::default(),
+    };
+    if let Some(a) = backlash {
+        cfg.plant.backlash_rad = a;
+    }
+    if let Some(n) = substeps {
+        cfg.plant.substeps = n;
+    }
+    let text = read(torque)?;
+    let rows = parse_torque_csv(&text)
+        .map_err(|e| RunError::BadInput(format!("{}: {e}", torque.display())))?;
+    let csv = replay(&cfg, &rows)?;
+    write(out, &csv)
+}
+
+/// `lashctl design`: the contact controller's Bode design and margins, printed as text or
+/// JSON, and plotted where asked.
+fn cmd_design(config: Option<&Path>, json: bool, plot: Option<&Path>) -> Result<(), RunError> {
+    let cfg = match config {
+        Some(p) => Config::from_file(p)?,
+        None => Config::default(),
+    };
+    cfg.validate()?;
+    let plant = cfg.model_params();
+    let d = design_contact_controller(&plant, &cfg.contact, cfg.timing.period_s)
+        .map_err(|e| RunError::BadInput(e.to_string()))?;
+    let m = margins(&plant, &d);
+    if let Some(path) = plot {
+        plot_design(&plant, &d, &m, path)?;
+    }
+    if json {
+        let v = serde_json::json!({
+            "crossover_rad_s": m.crossover_rad_s,
+            "phase_margin_deg": m.phase_margin_deg,
+            "gain_margin_db": m.gain_margin_db,
+            "phase_crossover_rad_s": m.phase_crossover_rad_s,
+            "resonance_rad_s": m.resonance_rad_s,
+            "resonance_loop_gain_db": m.resonance_loop_gain_db,
+            "design": d,
+        });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).map_err(|e| RunError::Runtime(e.to_string()))?
+        );
+    } else {
+        print_design(&d, &m);
+    }
+    Ok(())
+}
+
+/// The Bode plot of a contact design (`lashctl design --plot`, the gallery's bode.png):
+/// 2000 points from 0.1 rad/s to the Nyquist frequency.
+pub(crate) fn plot_design(
+    plant: &PlantParams,
+    d: &ContactDesign,
+    m: &Margins,
+    path: &Path,
+) -> Result<(), RunError> {
+    let points =
+        lashless::control::design::bode(plant, d, 0.1, std::f64::consts::PI / d.period_s, 2000);
+    let title =
+        format!("contact controller: Bode design on eq. (7), Tustin at {} ms", d.period_s * 1e3);
+    plot::plot_bode(&points, m, &title, path).map_err(|e| RunError::Runtime(e.to_string()))
+}
+
+/// The text report of `lashctl design`.
+fn print_design(d: &ContactDesign, m: &Margins) {
+    println!("contact controller (Bode design on eq. (7), Tustin at {} s):", d.period_s);
+    println!("  gain K               {:.4} N·m/rad", d.gain);
+    println!("  PI corner ωi         {:.3} rad/s", d.integral_rad_s);
+    println!("  lead zero / pole     {:.3} / {:.3} rad/s", d.lead_zero_rad_s, d.lead_pole_rad_s);
+    println!(
+        "  notch                {:.2} rad/s, ζ {} / {}",
+        d.notch_rad_s, d.notch_zeta_zero, d.notch_zeta_pole
+    );
+    println!("  low-pass             {:.2} rad/s", d.lowpass_rad_s);
+    println!("margins:");
+    println!("  crossover            {:.3} rad/s", m.crossover_rad_s);
+    println!("  phase margin         {:.2} deg", m.phase_margin_deg);
+    println!(
+        "  gain margin          {:.2} dB at {:.2} rad/s",
+        m.gain_margin_db, m.phase_crossover_rad_s
+    );
+    println!(
+        "  loop gain at resonance {:.2} dB (peak near {:.1} rad/s)",
+        m.resonance_loop_gain_db, m.resonance_rad_s
+    );
+}
+
+/// `lashctl scenario`: the resolved configuration as TOML, to a file or stdout.
+fn cmd_scenario(scenario: &ScenarioArgs, out: Option<&Path>) -> Result<(), RunError> {
+    let cfg = scenario_config(scenario)?;
+    let text = cfg.to_toml();
+    match out {
+        Some(p) => write(p, &text),
+        None => {
+            print!("{text}");
             Ok(())
         }
     }
+}
+
+/// `lashctl record`: records a running loop, then removes the node counter a recorder
+/// that waited for a loop that never came leaves behind.
+fn cmd_record(
+    scenario: &ScenarioArgs,
+    opts: &record::RecordOptions,
+    stop: &AtomicBool,
+) -> Result<(), RunError> {
+    let cfg = scenario_config(scenario)?;
+    let result = record::run(&cfg, opts, stop);
+    // A recorder that waited for a loop that never came leaves no node counter.
+    let _ = lashless::io::ipc::cleanup_namespace(&opts.namespace);
+    result
+}
+
+/// `lashctl cleanup`: removes what crashed processes of a namespace left behind.
+fn cmd_cleanup(namespace: &str) -> Result<(), RunError> {
+    lashless::io::topics::validate_namespace(namespace).map_err(RunError::BadInput)?;
+    let r = lashless::io::ipc::cleanup_namespace(namespace)?;
+    println!(
+        "namespace {namespace}: removed {} dead node(s); {} alive; node counter {}",
+        r.dead_removed,
+        r.alive,
+        if r.counter_removed { "removed" } else { "kept" }
+    );
+    Ok(())
+}
+
+/// `lashctl metrics`: the metrics of a trace CSV as JSON.
+fn cmd_metrics(path: &Path, scenario: &ScenarioArgs) -> Result<(), RunError> {
+    let cfg = scenario_config(scenario)?;
+    let rows = trace::read_csv(path).map_err(|e| RunError::BadInput(e.to_string()))?;
+    let m = sim::metrics(&cfg, &rows);
+    println!("{}", serde_json::to_string_pretty(&m).map_err(|e| RunError::Runtime(e.to_string()))?);
+    Ok(())
 }
 
 /// `lashctl plot`: the standard trace plot of any trace or recording CSV.
