@@ -15,8 +15,8 @@ use super::format::{fmt_frequency, fmt_value, fmt_value_1, tick_formatter};
 use super::legend::{Entry, Swatch, draw_legend, with_legend};
 use super::series::{draw_runs, finite_runs};
 use super::{
-    Area, C_BLUE, C_DARK, C_GREEN, C_GREY, C_GRID_BOLD, C_GRID_LIGHT, C_ORANGE, C_PURPLE, C_RED,
-    DESC_PX, DrawResult, FONT, LEGEND_PX, TICK_PX, Y_LABEL_W, titled,
+    Area, C_BLUE, C_DARK, C_GREEN, C_GREY, C_ORANGE, C_PURPLE, C_RED, DEFAULT_LABELS, DrawResult,
+    FONT, LEGEND_PX, PanelAxes, PanelChart, panel_chart, titled,
 };
 
 /// Width of the column on the right of each panel that holds its legend, pixels. Legends
@@ -98,6 +98,15 @@ impl<'a> BodeFrame<'a> {
         interp_log(self.points, w, f)
     }
 
+    /// A circle of `radius` on `curve` at `w`, if `w` lies in the band and the curve has a
+    /// value there.
+    fn circle_on(&self, w: f64, curve: Curve, radius: i32, style: ShapeStyle) -> Option<Mark> {
+        if !self.in_band(w) {
+            return None;
+        }
+        Some(Mark::Circle((w, self.at(w, curve)?), radius, style))
+    }
+
     /// Draws the plant, controller and loop curves `[plant, controller, loop]`.
     fn draw_curves<CT>(
         &self,
@@ -153,34 +162,16 @@ fn bode_chart<'a, 'b, Y>(
     y_desc: &str,
     y_labels: usize,
     x_desc: Option<&str>,
-) -> DrawResult<ChartContext<'a, BitMapBackend<'b>, Cartesian2d<FrequencyAxis, Y>>>
+) -> DrawResult<PanelChart<'a, 'b, FrequencyAxis, Y>>
 where
     Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
 {
     let w_fmt = |w: &f64| fmt_frequency(*w);
     let x_axis = (f.w_lo..f.w_hi).log_scale().with_key_points(f.bold_w.clone());
     let x_axis = x_axis.with_light_points(f.light_w.clone());
-    let mut chart = ChartBuilder::on(area)
-        .margin_top(14)
-        .margin_right(12)
-        .margin_left(6)
-        .x_label_area_size(if x_desc.is_some() { 62 } else { 30 })
-        .y_label_area_size(Y_LABEL_W)
-        .build_cartesian_2d(x_axis, y)?;
-    let mut mesh = chart.configure_mesh();
-    mesh.y_labels(y_labels)
-        .x_label_formatter(&w_fmt)
-        .y_label_formatter(y_fmt)
-        .label_style((FONT, TICK_PX))
-        .axis_desc_style((FONT, DESC_PX))
-        .light_line_style(C_GRID_LIGHT)
-        .bold_line_style(C_GRID_BOLD)
-        .y_desc(y_desc);
-    if let Some(desc) = x_desc {
-        mesh.x_desc(desc);
-    }
-    mesh.draw()?;
-    Ok(chart)
+    let axes =
+        PanelAxes { labels: (DEFAULT_LABELS, y_labels), x_fmt: &w_fmt, y_fmt, x_desc, y_desc };
+    panel_chart(area, x_axis, y, &axes)
 }
 
 /// The margins on the magnitude panel: a dot at the gain crossover, the gain margin as a
@@ -188,11 +179,7 @@ where
 fn magnitude_marks(f: &BodeFrame<'_>) -> Vec<Mark> {
     let (m, crossover, phase_crossover) = (f.m, f.m.crossover_rad_s, f.m.phase_crossover_rad_s);
     let mut marks = Vec::new();
-    if f.in_band(crossover)
-        && let Some(db) = f.at(crossover, |p| p.loop_db)
-    {
-        marks.push(Mark::Circle((crossover, db), 6, f.s_pm.filled()));
-    }
+    marks.extend(f.circle_on(crossover, |p| p.loop_db, 6, f.s_pm.filled()));
     if f.in_band(phase_crossover)
         && m.gain_margin_db.is_finite()
         && let Some(db) = f.at(phase_crossover, |p| p.loop_db)
@@ -223,9 +210,9 @@ fn phase_panel(panel: &Area<'_>, f: &BodeFrame<'_>) -> DrawResult {
     let y_fmt = tick_formatter(y.end - y.start);
     let (bold_deg, light_deg) = degree_ticks(&y);
     let y_axis = TickedAxis { inner: y.clone().into(), bold: bold_deg, light: light_deg };
-    // 11 y labels: plotters' default, which the phase's own ticks ignore anyway.
+    // The phase's own ticks are all labelled, whatever the count.
     let x_desc = Some("ω (rad/s)");
-    let mut chart = bode_chart(&area, f, y_axis, &y_fmt, "phase (deg)", 11, x_desc)?;
+    let mut chart = bode_chart(&area, f, y_axis, &y_fmt, "phase (deg)", DEFAULT_LABELS, x_desc)?;
     let reference = [(f.w_lo, -180.0), (f.w_hi, -180.0)];
     chart.draw_series(DashedLineSeries::new(reference, 12, 8, f.s_ref))?;
     f.draw_curves(&mut chart, [|p| p.plant_deg, |p| p.controller_deg, |p| p.loop_deg])?;
@@ -250,16 +237,8 @@ fn phase_marks(f: &BodeFrame<'_>) -> Vec<Mark> {
         let label = format!("PM {}°", fmt_value_1(m.phase_margin_deg));
         marks.push(Mark::Tag((crossover, bottom), label, C_GREEN, (-20, 14)));
     }
-    if f.in_band(phase_crossover)
-        && let Some(deg) = f.at(phase_crossover, |p| p.loop_deg)
-    {
-        marks.push(Mark::Circle((phase_crossover, deg), 6, f.s_gm.filled()));
-    }
-    if f.in_band(m.resonance_rad_s)
-        && let Some(deg) = f.at(m.resonance_rad_s, |p| p.loop_deg)
-    {
-        marks.push(Mark::Circle((m.resonance_rad_s, deg), 7, f.s_res));
-    }
+    marks.extend(f.circle_on(phase_crossover, |p| p.loop_deg, 6, f.s_gm.filled()));
+    marks.extend(f.circle_on(m.resonance_rad_s, |p| p.loop_deg, 7, f.s_res));
     marks
 }
 

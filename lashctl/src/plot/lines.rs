@@ -10,8 +10,8 @@ use super::format::{fmt_frequency, fmt_value, tick_formatter};
 use super::legend::{Entry, Swatch, draw_legend, with_legend};
 use super::series::{draw_runs, finite_runs};
 use super::{
-    Area, C_BLUE, C_DARK, C_GREEN, C_GREY, C_GRID_BOLD, C_GRID_LIGHT, C_ORANGE, C_PURPLE, C_RED,
-    DESC_PX, DrawResult, FONT, TICK_PX, Y_LABEL_W, titled,
+    Area, C_BLUE, C_DARK, C_GREEN, C_GREY, C_ORANGE, C_PURPLE, C_RED, DEFAULT_LABELS, DrawResult,
+    PanelAxes, panel_chart, titled,
 };
 
 /// Legend column of a line plot: wide enough for `adaptive, freq = 0.16 Hz`.
@@ -147,25 +147,14 @@ fn draw_line_panel(
     let x_axis =
         TickedAxis { inner: x.clone().into(), bold: x_ticks.0.clone(), light: x_ticks.1.clone() };
     let y_axis = TickedAxis { inner: y.clone().into(), bold, light };
-    let mut chart = ChartBuilder::on(&area)
-        .margin_top(14)
-        .margin_right(12)
-        .margin_left(6)
-        .x_label_area_size(if x_desc.is_some() { 62 } else { 30 })
-        .y_label_area_size(Y_LABEL_W)
-        .build_cartesian_2d(x_axis, y_axis)?;
-    let mut mesh = chart.configure_mesh();
-    mesh.x_label_formatter(&x_fmt)
-        .y_label_formatter(&y_fmt)
-        .label_style((FONT, TICK_PX))
-        .axis_desc_style((FONT, DESC_PX))
-        .light_line_style(C_GRID_LIGHT)
-        .bold_line_style(C_GRID_BOLD)
-        .y_desc(spec.y_desc.as_str());
-    if let Some(desc) = x_desc {
-        mesh.x_desc(desc);
-    }
-    mesh.draw()?;
+    let axes = PanelAxes {
+        labels: (DEFAULT_LABELS, DEFAULT_LABELS),
+        x_fmt: &x_fmt,
+        y_fmt: &y_fmt,
+        x_desc,
+        y_desc: spec.y_desc.as_str(),
+    };
+    let mut chart = panel_chart(&area, x_axis, y_axis, &axes)?;
 
     // The marker first, so the lines are drawn over it; its legend entry comes last.
     let marker = marker.filter(|(at, _)| at.is_finite() && x.contains(at));

@@ -39,6 +39,7 @@ use std::sync::OnceLock;
 use lashless::analysis::trace::TraceRow;
 use lashless::control::design::{BodePoint, Margins};
 use plotters::coord::Shift;
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::prelude::*;
 use plotters::style::register_font;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -281,6 +282,63 @@ fn titled<'b>(root: &Area<'b>, title: &str) -> DrawResult<Area<'b>> {
     let style = style.pos(Pos::new(HPos::Center, VPos::Top));
     band.draw(&Text::new(title.to_string(), (w as i32 / 2, TITLE_PX as i32 / 2), style))?;
     Ok(body)
+}
+
+/// Labelled ticks plotters puts along an axis unless told otherwise.
+const DEFAULT_LABELS: usize = 11;
+
+/// A panel's chart on the bitmap, over axes `X` and `Y`.
+type PanelChart<'a, 'b, X, Y> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<X, Y>>;
+
+/// How a panel labels its grid and axes.
+struct PanelAxes<'f> {
+    /// About this many labelled ticks along x and along y (an axis with ticks of its own,
+    /// a [`TickedAxis`](axis::TickedAxis), has them all).
+    labels: (usize, usize),
+    x_fmt: &'f dyn Fn(&f64) -> String,
+    y_fmt: &'f dyn Fn(&f64) -> String,
+    /// Given to the bottom panel only, which names the horizontal axis.
+    x_desc: Option<&'f str>,
+    y_desc: &'f str,
+}
+
+/// A panel's chart over `x` and `y` with its grid and axes drawn. Every panel has the
+/// same margins and shows its horizontal tick labels (to read values in the upper panels
+/// too); the bottom one leaves room below them for the axis description.
+fn panel_chart<'a, 'b, X, Y>(
+    area: &'a Area<'b>,
+    x: X,
+    y: Y,
+    axes: &PanelAxes<'_>,
+) -> DrawResult<PanelChart<'a, 'b, X::CoordDescType, Y::CoordDescType>>
+where
+    X: AsRangedCoord<Value = f64>,
+    Y: AsRangedCoord<Value = f64>,
+    X::CoordDescType: ValueFormatter<f64>,
+    Y::CoordDescType: ValueFormatter<f64>,
+{
+    let mut chart = ChartBuilder::on(area)
+        .margin_top(14)
+        .margin_right(12)
+        .margin_left(6)
+        .x_label_area_size(if axes.x_desc.is_some() { 62 } else { 30 })
+        .y_label_area_size(Y_LABEL_W)
+        .build_cartesian_2d(x, y)?;
+    let mut mesh = chart.configure_mesh();
+    mesh.x_labels(axes.labels.0)
+        .y_labels(axes.labels.1)
+        .x_label_formatter(axes.x_fmt)
+        .y_label_formatter(axes.y_fmt)
+        .label_style((FONT, TICK_PX))
+        .axis_desc_style((FONT, DESC_PX))
+        .light_line_style(C_GRID_LIGHT)
+        .bold_line_style(C_GRID_BOLD)
+        .y_desc(axes.y_desc);
+    if let Some(desc) = axes.x_desc {
+        mesh.x_desc(desc);
+    }
+    mesh.draw()?;
+    Ok(chart)
 }
 
 #[cfg(test)]

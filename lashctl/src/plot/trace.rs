@@ -13,8 +13,8 @@ use super::format::{fmt_value, tick_formatter};
 use super::legend::{Entry, Swatch, draw_legend, with_legend};
 use super::series::{decimate, draw_runs};
 use super::{
-    Area, C_BAND, C_BLUE, C_DARK, C_GREEN, C_GREY, C_GRID_BOLD, C_GRID_LIGHT, C_ORANGE, C_RED,
-    DESC_PX, DrawResult, FONT, TICK_PX, Y_LABEL_W, titled,
+    Area, C_BAND, C_BLUE, C_DARK, C_GREEN, C_GREY, C_ORANGE, C_RED, DrawResult, PanelAxes,
+    PanelChart, panel_chart, titled,
 };
 
 /// What [`plot_trace`](super::plot_trace) draws besides the rows.
@@ -260,8 +260,7 @@ fn mode_runs(rows: &[&TraceRow], ts: &[f64], x: &Range<f64>) -> Vec<ModeRun> {
     runs
 }
 
-type TimeChart<'a, 'b> =
-    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+type TimeChart<'a, 'b> = PanelChart<'a, 'b, RangedCoordf64, RangedCoordf64>;
 
 /// Builds one trace panel and draws its grid and axes. Every panel shows the time tick
 /// labels (to read values in the upper panels too); only the bottom one names the axis.
@@ -275,28 +274,9 @@ fn time_chart<'a, 'b>(
     y_labels: usize,
 ) -> DrawResult<TimeChart<'a, 'b>> {
     let x_fmt = tick_formatter(x.end - x.start);
-    let mut chart = ChartBuilder::on(area)
-        .margin_top(14)
-        .margin_right(12)
-        .margin_left(6)
-        .x_label_area_size(if bottom { 62 } else { 30 })
-        .y_label_area_size(Y_LABEL_W)
-        .build_cartesian_2d(x, y)?;
-    let mut mesh = chart.configure_mesh();
-    mesh.x_labels(14)
-        .y_labels(y_labels)
-        .x_label_formatter(&x_fmt)
-        .y_label_formatter(y_fmt)
-        .label_style((FONT, TICK_PX))
-        .axis_desc_style((FONT, DESC_PX))
-        .light_line_style(C_GRID_LIGHT)
-        .bold_line_style(C_GRID_BOLD)
-        .y_desc(y_desc);
-    if bottom {
-        mesh.x_desc("time (s)");
-    }
-    mesh.draw()?;
-    Ok(chart)
+    let x_desc = bottom.then_some("time (s)");
+    let axes = PanelAxes { labels: (14, y_labels), x_fmt: &x_fmt, y_fmt, x_desc, y_desc };
+    panel_chart(area, x, y, &axes)
 }
 
 #[cfg(test)]
