@@ -47,7 +47,7 @@ pub fn run(
     clock: &dyn Clock,
     stop: &AtomicBool,
 ) -> Result<ControllerSummary, RunError> {
-    cfg.validate()?;
+    lashless::control::validate(cfg)?;
     let law = opts.law.unwrap_or(match opts.slot {
         Slot::Contact => cfg.laws.contact,
         Slot::Backlash => cfg.laws.backlash,
@@ -145,7 +145,7 @@ pub struct Args {
 /// Resolves the command line and runs.
 pub fn main_with(args: Args, stop: &AtomicBool) -> Result<ControllerSummary, RunError> {
     let cfg = args.common.load()?;
-    cfg.validate()?;
+    lashless::control::validate(&cfg)?;
     let (slot, law) = (args.slot, args.law);
     let instance = args.instance.unwrap_or_else(|| format!("{}-a", slot.name()));
     if instance.is_empty() || instance.len() > lashless::wire::NAME_LEN {

@@ -176,7 +176,7 @@ fn robustness(base: &Config, dir: &Path) -> Result<(), RunError> {
         sweep::line_plot(&sweep, title.clone(), &[sweep::MEAN_IMPACT_VELOCITY, sweep::RMS_ERROR]);
     plot.x_desc = "true half gap G (rad)".into();
     plot.x_marker = Some((a, format!("assumed a = {a} rad")));
-    plot_lines(&plot, &dir.join("robustness.png")).map_err(|e| RunError::Runtime(e.to_string()))?;
+    plot_lines(&plot, &dir.join("robustness.png")).map_err(RunError::runtime)?;
     let note = format!(
         "`lashctl figures`: the figures' base scenario with the plant's true half gap G swept \
          while every controller keeps the nominal a = {a} rad; metrics over the steady window \
@@ -214,7 +214,7 @@ fn frequency(base: &Config, dir: &Path) -> Result<(), RunError> {
         let (_, amplitude, duration) = FREQUENCY_POINTS[key.indices[0]];
         cfg.reference.amplitude_rad = amplitude;
         cfg.timing.duration_s = duration;
-        cfg.validate()?;
+        lashless::control::validate(cfg)?;
     }
     let sweep = sweep::run(&grid, &configs, None)?;
     let title = "Tracking and landing against the reference frequency".to_string();
@@ -223,7 +223,7 @@ fn frequency(base: &Config, dir: &Path) -> Result<(), RunError> {
     plot.x_desc =
         "reference frequency (Hz); amplitude 1 rad to 1 Hz, 0.5 at 2, 0.1 at 5, 0.03 at 10".into();
     plot.x_log = true;
-    plot_lines(&plot, &dir.join("frequency.png")).map_err(|e| RunError::Runtime(e.to_string()))?;
+    plot_lines(&plot, &dir.join("frequency.png")).map_err(RunError::runtime)?;
     let points: Vec<String> =
         FREQUENCY_POINTS.iter().map(|(f, a, d)| format!("{f} Hz: {a} rad, {d} s")).collect();
     let note = format!(
@@ -239,12 +239,12 @@ fn frequency(base: &Config, dir: &Path) -> Result<(), RunError> {
 fn config(base: &Config, o: &Overrides) -> Result<Config, RunError> {
     let mut cfg = base.clone();
     o.apply(&mut cfg);
-    cfg.validate()?;
+    lashless::control::validate(&cfg)?;
     Ok(cfg)
 }
 
 fn run(cfg: &Config) -> Result<(Vec<TraceRow>, Metrics), RunError> {
-    let out = sim::simulate(cfg).map_err(|e| RunError::BadInput(e.to_string()))?;
+    let out = sim::simulate(cfg)?;
     let m = sim::metrics(cfg, &out.rows);
     Ok((out.rows, m))
 }
@@ -301,8 +301,7 @@ pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
             a_nominal_rad: cfg.model.backlash_rad,
             a_true_rad: cfg.plant.backlash_rad,
         };
-        plot_trace(&shown, &meta, &dir.join(&file))
-            .map_err(|e| RunError::Runtime(e.to_string()))?;
+        plot_trace(&shown, &meta, &dir.join(&file)).map_err(RunError::runtime)?;
         progress(&format!("{file}  {}", f.caption));
         figures.push(FigureRecord {
             id: f.id,
@@ -335,8 +334,7 @@ pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
         &plant,
         &base.contact,
         base.timing.period_s,
-    )
-    .map_err(|e| RunError::BadInput(e.to_string()))?;
+    )?;
     let margins = lashless::control::design::margins(&plant, &design);
     crate::plot_design(&plant, &design, &margins, &dir.join("bode.png"))?;
     progress("bode.png  contact loop");
@@ -347,7 +345,7 @@ pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
         Compensation::ALL.len()
     );
     let json = serde_json::json!({ "figures": figures, "comparison": table, "design": { "crossover_rad_s": margins.crossover_rad_s, "phase_margin_deg": margins.phase_margin_deg, "gain_margin_db": margins.gain_margin_db, "resonance_loop_gain_db": margins.resonance_loop_gain_db } });
-    let text = serde_json::to_string_pretty(&json).map_err(|e| RunError::Runtime(e.to_string()))?;
+    let text = serde_json::to_string_pretty(&json).map_err(RunError::runtime)?;
     write(&dir.join("metrics.json"), &(text + "\n"))?;
     write(&dir.join("metrics.md"), &markdown(&table))?;
     Ok(())

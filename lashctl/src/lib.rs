@@ -20,6 +20,7 @@ use lashless::config::{Compensation, Config, ConfigError, Overrides, resolve};
 use lashless::control::design::{ContactDesign, Margins, design_contact_controller, margins};
 use lashless::model::params::PlantParams;
 use lashless::model::plant::Plant;
+use lashless::model::reference::{CsvError, read_csv_columns};
 use lashless::wire::{EventKind, decode_name};
 use lashless_process::runtime::RunError;
 
@@ -83,7 +84,7 @@ fn cmd_figures(out: &Path, config: Option<&Path>) -> Result<(), RunError> {
     let base = match config {
         Some(p) => {
             let c = Config::from_file(p)?;
-            c.validate()?;
+            lashless::control::validate(&c)?;
             c
         }
         None => figures::nominal()?,
@@ -108,8 +109,7 @@ fn cmd_sim(
 ) -> Result<(), RunError> {
     let cfg = scenario_config(scenario)?;
     let pattern = miss_pattern(misses, cfg.timing.ticks().unwrap_or(0))?;
-    let result =
-        sim::simulate_with_misses(&cfg, &pattern).map_err(|e| RunError::BadInput(e.to_string()))?;
+    let result = sim::simulate_with_misses(&cfg, &pattern)?;
     if let Some(path) = out {
         write(path, &trace::to_csv(&result.rows))?;
     }
@@ -135,15 +135,11 @@ fn cmd_sim(
             a_nominal_rad: cfg.model.backlash_rad,
             a_true_rad: cfg.plant.backlash_rad,
         };
-        plot::plot_trace(&result.rows, &meta, path)
-            .map_err(|e| RunError::Runtime(e.to_string()))?;
+        plot::plot_trace(&result.rows, &meta, path).map_err(RunError::runtime)?;
     }
     let m = sim::metrics(&cfg, &result.rows);
     if json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&m).map_err(|e| RunError::Runtime(e.to_string()))?
-        );
+        println!("{}", serde_json::to_string_pretty(&m).map_err(RunError::runtime)?);
     } else {
         println!(
             "{} ticks: rms_error {:.3e} rad, max_error {:.3e} rad, impacts {}, mean impact velocity {:.3e} rad/s, torque variation {:.3e} N·m/tick",
@@ -190,10 +186,9 @@ fn cmd_design(config: Option<&Path>, json: bool, plot: Option<&Path>) -> Result<
         Some(p) => Config::from_file(p)?,
         None => Config::default(),
     };
-    cfg.validate()?;
+    lashless::control::validate(&cfg)?;
     let plant = cfg.model_params();
-    let d = design_contact_controller(&plant, &cfg.contact, cfg.timing.period_s)
-        .map_err(|e| RunError::BadInput(e.to_string()))?;
+    let d = design_contact_controller(&plant, &cfg.contact, cfg.timing.period_s)?;
     let m = margins(&plant, &d);
     if let Some(path) = plot {
         plot_design(&plant, &d, &m, path)?;
@@ -208,10 +203,7 @@ fn cmd_design(config: Option<&Path>, json: bool, plot: Option<&Path>) -> Result<
             "resonance_loop_gain_db": m.resonance_loop_gain_db,
             "design": d,
         });
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&v).map_err(|e| RunError::Runtime(e.to_string()))?
-        );
+        println!("{}", serde_json::to_string_pretty(&v).map_err(RunError::runtime)?);
     } else {
         print_design(&d, &m);
     }
@@ -230,7 +222,7 @@ pub(crate) fn plot_design(
         lashless::control::design::bode(plant, d, 0.1, std::f64::consts::PI / d.period_s, 2000);
     let title =
         format!("contact controller: Bode design on eq. (7), Tustin at {} ms", d.period_s * 1e3);
-    plot::plot_bode(&points, m, &title, path).map_err(|e| RunError::Runtime(e.to_string()))
+    plot::plot_bode(&points, m, &title, path).map_err(RunError::runtime)
 }
 
 /// The text report of `lashctl design`.
@@ -300,9 +292,9 @@ fn cmd_cleanup(namespace: &str) -> Result<(), RunError> {
 /// `lashctl metrics`: the metrics of a trace CSV as JSON.
 fn cmd_metrics(path: &Path, scenario: &ScenarioArgs) -> Result<(), RunError> {
     let cfg = scenario_config(scenario)?;
-    let rows = trace::read_csv(path).map_err(|e| RunError::BadInput(e.to_string()))?;
+    let rows = trace::read_csv(path)?;
     let m = sim::metrics(&cfg, &rows);
-    println!("{}", serde_json::to_string_pretty(&m).map_err(|e| RunError::Runtime(e.to_string()))?);
+    println!("{}", serde_json::to_string_pretty(&m).map_err(RunError::runtime)?);
     Ok(())
 }
 
@@ -326,7 +318,7 @@ fn plot_file(
         rate: None,
     };
     let cfg = scenario_config(&args)?;
-    let rows = trace::read_csv(file).map_err(|e| RunError::BadInput(e.to_string()))?;
+    let rows = trace::read_csv(file)?;
     let name =
         file.file_name().map_or_else(|| file.display().to_string(), |n| n.to_string_lossy().into());
     let tick = |r: Option<&lashless::analysis::trace::TraceRow>| r.map_or(0, |r| r.tick);
@@ -350,7 +342,7 @@ fn plot_file(
         plot::PlotError::EmptyTrace { .. } => {
             RunError::BadInput(format!("{}: {e}", file.display()))
         }
-        e => RunError::Runtime(e.to_string()),
+        e => RunError::runtime(e),
     })?;
     eprintln!("plot of {} written to {}", file.display(), out.display());
     Ok(())
@@ -405,27 +397,9 @@ fn write(path: &Path, text: &str) -> Result<(), RunError> {
 /// A torque table that cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TorqueCsvError {
-    /// Wrong header.
-    #[error("line 1: header {0:?} must be `t,torque`")]
-    Header(String),
-    /// Non-numeric or non-finite cell.
-    #[error("line {line}: cell {cell:?} in column {column} is not a finite number")]
-    Cell {
-        /// 1-based line.
-        line: usize,
-        /// Column name.
-        column: &'static str,
-        /// Cell text.
-        cell: String,
-    },
-    /// Wrong number of cells.
-    #[error("line {line}: expected 2 cells `t,torque`, found {found}")]
-    Cells {
-        /// 1-based line.
-        line: usize,
-        /// Cells found.
-        found: usize,
-    },
+    /// Not a `t,torque` table of finite numbers.
+    #[error(transparent)]
+    Csv(#[from] CsvError),
     /// Fewer than two rows: no period.
     #[error("the table needs at least 2 rows to define its period, found {0}")]
     TooShort(usize),
@@ -452,33 +426,11 @@ pub struct TorqueTable {
     pub torques: Vec<f64>,
 }
 
-/// Parses `t,torque` rows; checks they are finite and uniform.
+/// Parses `t,torque` rows (the reference table's reader); checks they are uniform.
 pub fn parse_torque_csv(text: &str) -> Result<TorqueTable, TorqueCsvError> {
-    let mut lines = text.lines().enumerate();
-    let header = lines.next().map(|(_, l)| l.trim().trim_start_matches('\u{feff}')).unwrap_or("");
-    if header.replace(' ', "") != "t,torque" {
-        return Err(TorqueCsvError::Header(header.into()));
-    }
-    let mut ts = Vec::new();
-    let mut torques = Vec::new();
-    for (i, line) in lines {
-        let line_no = i + 1;
-        if line.trim().is_empty() {
-            continue;
-        }
-        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
-        if cells.len() != 2 {
-            return Err(TorqueCsvError::Cells { line: line_no, found: cells.len() });
-        }
-        let num =
-            |cell: &str, column| {
-                cell.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
-                    TorqueCsvError::Cell { line: line_no, column, cell: cell.into() }
-                })
-            };
-        ts.push((line_no, num(cells[0], "t")?));
-        torques.push(num(cells[1], "torque")?);
-    }
+    let rows = read_csv_columns(text, "torque")?;
+    let ts: Vec<(usize, f64)> = rows.iter().map(|r| (r.line, r.t)).collect();
+    let torques: Vec<f64> = rows.iter().map(|r| r.value).collect();
     if ts.len() < 2 {
         return Err(TorqueCsvError::TooShort(ts.len()));
     }
@@ -501,8 +453,7 @@ pub fn replay(cfg: &Config, table: &TorqueTable) -> Result<String, RunError> {
     cfg.plant.params().validate().map_err(|e| {
         RunError::BadInput(format!("plant.{} = {} is invalid: {}", e.name, e.value, e.reason))
     })?;
-    let mut plant = Plant::new(cfg.plant.params(), cfg.plant.integrator(), *period)
-        .map_err(|e| RunError::BadInput(e.to_string()))?;
+    let mut plant = Plant::new(cfg.plant.params(), cfg.plant.integrator(), *period)?;
     let mut out = String::with_capacity(torques.len() * 120);
     out.push_str("t,theta_m,theta_l,omega_m,omega_l,shaft_torque\n");
     for (k, &u) in torques.iter().enumerate() {
@@ -526,12 +477,10 @@ fn miss_pattern(args: &cli::MissArgs, ticks: u64) -> Result<MissPattern, RunErro
     if let Some(path) = &args.misses {
         let text = std::fs::read_to_string(path)
             .map_err(|e| RunError::BadInput(format!("--misses {}: {e}", path.display())))?;
-        return MissPattern::from_events_csv(&text, &path.display().to_string())
-            .map_err(|e| RunError::BadInput(e.to_string()));
+        return Ok(MissPattern::from_events_csv(&text, &path.display().to_string())?);
     }
     match args.miss_rate {
-        Some(rate) => MissPattern::generate(rate, args.miss_burst, args.seed, ticks)
-            .map_err(|e| RunError::BadInput(e.to_string())),
+        Some(rate) => Ok(MissPattern::generate(rate, args.miss_burst, args.seed, ticks)?),
         None if args.miss_burst != 1.0 => {
             Err(RunError::BadInput(format!("--miss-burst {} needs --miss-rate", args.miss_burst)))
         }

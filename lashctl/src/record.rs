@@ -271,10 +271,7 @@ struct Joiner {
 impl Joiner {
     fn new(cfg: &Config, wanted_ticks: Option<u64>) -> Result<Joiner, RunError> {
         let acc = MetricsAccumulator::new(&metrics_spec(cfg));
-        let source = ReferenceSource::new(
-            cfg.reference.signal().map_err(|e| RunError::BadInput(e.to_string()))?,
-            cfg.timing.period_s,
-        );
+        let source = ReferenceSource::new(cfg.reference.signal()?, cfg.timing.period_s);
         Ok(Joiner {
             wanted_ticks,
             source,
@@ -435,14 +432,14 @@ impl Joiner {
 /// Writes the metrics JSON with the recorder's counts added.
 fn write_metrics(path: &Path, acc: &MetricsAccumulator, tally: &Tally) -> Result<(), RunError> {
     let m = acc.finish();
-    let mut v = serde_json::to_value(m).map_err(|e| RunError::Runtime(e.to_string()))?;
+    let mut v = serde_json::to_value(m).map_err(RunError::runtime)?;
     if let Some(o) = v.as_object_mut() {
         o.insert("deadline_misses".into(), tally.deadline_misses.into());
         o.insert("failovers".into(), tally.failovers.into());
         o.insert("swaps".into(), tally.swaps.into());
         o.insert("lost_ticks".into(), tally.lost.into());
     }
-    let json = serde_json::to_string_pretty(&v).map_err(|e| RunError::Runtime(e.to_string()))?;
+    let json = serde_json::to_string_pretty(&v).map_err(RunError::runtime)?;
     std::fs::write(path, json + "\n").map_err(|e| io(path, e))
 }
 

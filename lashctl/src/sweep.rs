@@ -316,7 +316,7 @@ impl Grid {
                 }
                 let mut cfg = base.clone();
                 o.apply(&mut cfg);
-                cfg.validate()
+                lashless::control::validate(&cfg)
                     .map_err(|source| SweepError::Cell { cell: self.describe(key), source })?;
                 if cfg.timing.ticks().is_none() {
                     return Err(SweepError::Endless(self.describe(key)));
@@ -390,7 +390,7 @@ pub enum SweepError {
 
 impl From<SweepError> for RunError {
     fn from(e: SweepError) -> Self {
-        RunError::BadInput(e.to_string())
+        RunError::input(e)
     }
 }
 
@@ -717,7 +717,7 @@ pub fn write(sweep: &Sweep, dir: &Path) -> Result<Vec<String>, RunError> {
         let x = sweep.grid.axes.first().map_or("", |a| a.param.name());
         let plot = line_plot(sweep, format!("sweep: {} against {x}", metric.label), &[*metric]);
         let file = format!("{}.png", metric.key);
-        plot_lines(&plot, &dir.join(&file)).map_err(|e| RunError::Runtime(e.to_string()))?;
+        plot_lines(&plot, &dir.join(&file)).map_err(RunError::runtime)?;
         pngs.push(file);
     }
     Ok(pngs)
@@ -725,7 +725,7 @@ pub fn write(sweep: &Sweep, dir: &Path) -> Result<Vec<String>, RunError> {
 
 /// `sweep.json`'s text (pretty-printed).
 pub fn to_json(sweep: &Sweep) -> Result<String, RunError> {
-    serde_json::to_string_pretty(sweep).map_err(|e| RunError::Runtime(e.to_string()))
+    serde_json::to_string_pretty(sweep).map_err(RunError::runtime)
 }
 
 /// `lashctl sweep`: parses and validates the whole grid, runs it and writes `out`.

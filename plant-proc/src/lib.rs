@@ -87,7 +87,7 @@ pub fn run(
     clock: &dyn Clock,
     stop: &AtomicBool,
 ) -> Result<PlantSummary, RunError> {
-    cfg.validate()?;
+    lashless::control::validate(cfg)?;
     let mut driver = SimDriver::new(cfg)?;
     run_driver(&mut driver, cfg, opts, clock, stop)
 }
@@ -350,7 +350,7 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<PlantSummary, RunError
     if let Some(d) = args.duration {
         cfg.timing.duration_s = d;
     }
-    cfg.validate()?;
+    lashless::control::validate(&cfg)?;
     let clock = args.clock;
     let misses = match &args.misses {
         Some(path) => {

@@ -8,8 +8,11 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use lashless::analysis::misses::MissFileError;
+use lashless::analysis::misses::{MissFileError, MissGenError};
+use lashless::analysis::sim::SimError;
+use lashless::analysis::trace::TraceError;
 use lashless::config::ConfigError;
+use lashless::control::design::DesignError;
 use lashless::control::laws::ConfigureError;
 use lashless::io::ipc::IpcError;
 use lashless::model::plant::PlantError;
@@ -84,6 +87,18 @@ pub enum RunError {
     /// A deadline-miss file that cannot be used (`--misses`).
     #[error(transparent)]
     Misses(#[from] MissFileError),
+    /// Deadline-miss generation settings out of range (`--miss-rate`, `--miss-burst`).
+    #[error(transparent)]
+    MissSettings(#[from] MissGenError),
+    /// A contact design the specification cannot give.
+    #[error(transparent)]
+    Design(#[from] DesignError),
+    /// A simulation the configuration cannot run.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// A trace file that cannot be used.
+    #[error(transparent)]
+    Trace(#[from] TraceError),
     /// The transport failed, or refused a name the user gave.
     #[error(transparent)]
     Ipc(#[from] IpcError),
@@ -108,6 +123,16 @@ pub enum RunError {
         #[source]
         source: std::io::Error,
     },
+    /// Any other failure, its error kept as the source ([`RunError::input`],
+    /// [`RunError::runtime`]).
+    #[error("{source}")]
+    Failed {
+        /// Whether the user's input is at fault.
+        bad_input: bool,
+        /// The error.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     /// Other bad input, described (the message names the offending value).
     #[error("{0}")]
     BadInput(String),
@@ -125,11 +150,26 @@ impl RunError {
             | RunError::Plant(_)
             | RunError::Signal(_)
             | RunError::Misses(_)
+            | RunError::MissSettings(_)
+            | RunError::Design(_)
+            | RunError::Sim(_)
+            | RunError::Trace(_)
             | RunError::Read { .. }
             | RunError::BadInput(_) => true,
             RunError::Ipc(e) => e.is_bad_input(),
+            RunError::Failed { bad_input, .. } => *bad_input,
             RunError::PeerGone(_) | RunError::Write { .. } | RunError::Runtime(_) => false,
         }
+    }
+
+    /// `e`, the user's input at fault (exit code 2), kept as the source.
+    pub fn input(e: impl std::error::Error + Send + Sync + 'static) -> RunError {
+        RunError::Failed { bad_input: true, source: Box::new(e) }
+    }
+
+    /// `e`, a runtime failure (exit code 1), kept as the source.
+    pub fn runtime(e: impl std::error::Error + Send + Sync + 'static) -> RunError {
+        RunError::Failed { bad_input: false, source: Box::new(e) }
     }
 
     /// The process exit code.

@@ -32,7 +32,7 @@ pub fn run(
     clock: &dyn Clock,
     stop: &AtomicBool,
 ) -> Result<u64, RunError> {
-    cfg.validate()?;
+    lashless::control::validate(cfg)?;
     let source = ReferenceSource::new(cfg.reference.signal()?, cfg.timing.period_s);
     let ep = Endpoint::open(&opts.namespace, "reference")?;
     let sensor = ep.topic::<SensorSample>(topics::SENSOR)?;
@@ -169,7 +169,7 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<u64, RunError> {
     if args.file.is_some() {
         r.file = args.file;
     }
-    cfg.validate()?;
+    lashless::control::validate(&cfg)?;
     let opts = ReferenceOptions {
         wait: args.common.wait_strategy()?,
         namespace: args.common.namespace,

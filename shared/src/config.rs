@@ -885,7 +885,8 @@ impl Config {
         toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialise config: {e}\n"))
     }
 
-    /// Checks every value; the error names the key and the value.
+    /// Checks every value's range; the error names the key and the value. Whether the
+    /// contact design can be made is `control::validate`'s part (a layer above).
     pub fn validate(&self) -> Result<(), ConfigError> {
         let t = &self.timing;
         positive("timing.period_s", t.period_s)?;
@@ -1021,12 +1022,6 @@ impl Config {
         non_negative("watchdog.ramp_s", self.watchdog.ramp_s)?;
         non_negative("watchdog.traversal_hold_s", self.watchdog.traversal_hold_s)?;
         self.reference.signal()?;
-        crate::control::design::design_contact_controller(
-            &self.model_params(),
-            &self.contact,
-            t.period_s,
-        )
-        .map_err(|e| ConfigError::value("contact", "(design)", &e.to_string()))?;
         Ok(())
     }
 
@@ -1198,7 +1193,8 @@ pub fn resolve(
     Ok(cfg)
 }
 
-/// What the contact-mode loop should achieve; the input of [`design_contact_controller`](crate::control::design::design_contact_controller).
+/// What the contact-mode loop should achieve; the input of the contact design
+/// (`control::design::design_contact_controller`).
 ///
 /// In configuration files every field is optional (missing ones take the
 /// [`Default`] value) and unknown keys are rejected (docs/architecture.md §6).

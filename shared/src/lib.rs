@@ -13,7 +13,8 @@
 //!   docs/architecture.md §2). Plain data, used by every layer; depends on nothing.
 //! - [`model`] — the plant ([`model::plant`]), its parameters ([`model::params`]) and
 //!   the reference signals ([`model::reference`]).
-//! - [`config`] — every section of a run configuration and its validation.
+//! - [`config`] — every section of a run configuration and its range checks
+//!   ([`control::validate`] adds whether the contact design can be made).
 //! - [`control`] — the laws, the contact controller's design and its real-time form,
 //!   the supervisor, the arbiter, the gap estimate, the adaptive traversal, speed
 //!   estimates, the plant's watchdog.

@@ -91,7 +91,7 @@ pub fn run(
     clock: &dyn Clock,
     stop: &AtomicBool,
 ) -> Result<SupervisorSummary, RunError> {
-    cfg.validate()?;
+    lashless::control::validate(cfg)?;
     let mut engine = Engine::new(cfg, opts, clock.now())?;
     let ep = Endpoint::open(&opts.namespace, "supervisor")?;
     let sensor = ep.topic::<SensorSample>(topics::SENSOR)?;
@@ -233,7 +233,7 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<SupervisorSummary, Run
     if let Some(l) = args.torque_limit {
         cfg.supervisor.torque_limit_nm = l;
     }
-    cfg.validate()?;
+    lashless::control::validate(&cfg)?;
     if !(args.max_swap_step.is_finite() && args.max_swap_step >= 0.0) {
         return Err(RunError::BadInput(format!(
             "--max-swap-step {} is invalid: use N·m >= 0",

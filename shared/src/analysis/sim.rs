@@ -90,7 +90,7 @@ pub fn simulate(cfg: &Config) -> Result<SimOutput, SimError> {
 /// the view a stalled supervisor has when it catches up on the newest sample. Every tick
 /// has a trace row; a missed one carries [`FLAG_MISSED`] and the torque that was applied.
 pub fn simulate_with_misses(cfg: &Config, misses: &MissPattern) -> Result<SimOutput, SimError> {
-    cfg.validate()?;
+    crate::control::validate(cfg)?;
     let ticks = cfg.timing.ticks().ok_or(SimError::Endless)?;
     let mut driver = SimDriver::new(cfg)?;
     let reference = ReferenceSource::new(cfg.reference.signal()?, cfg.timing.period_s);

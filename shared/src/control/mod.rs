@@ -14,3 +14,18 @@ pub mod laws;
 pub mod linear;
 pub mod supervisor;
 pub mod watchdog;
+
+use crate::config::{Config, ConfigError};
+
+/// Whether `cfg` can be run: every section in range ([`Config::validate`]) and a contact
+/// design its `[contact]` specification can give for its plant and period (the design is
+/// made here, a layer above the configuration, so `config` knows nothing of it).
+///
+/// # Errors
+/// The first offending value, naming its key.
+pub fn validate(cfg: &Config) -> Result<(), ConfigError> {
+    cfg.validate()?;
+    design::design_contact_controller(&cfg.model_params(), &cfg.contact, cfg.timing.period_s)
+        .map_err(|e| ConfigError::value("contact", "(design)", &e.to_string()))?;
+    Ok(())
+}

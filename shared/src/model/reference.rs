@@ -187,45 +187,9 @@ pub enum SignalError {
         /// 0-based row index of the segment's end.
         row: usize,
     },
-    /// The CSV text has no header line.
-    #[error("line 1: file is empty, expected the header \"t,theta\"")]
-    CsvEmpty,
-    /// The first non-blank line is not `t,theta`.
-    #[error("line {line}: header must be \"t,theta\", found \"{found}\"")]
-    CsvHeader {
-        /// 1-based line number.
-        line: usize,
-        /// The header line as found (trimmed).
-        found: String,
-    },
-    /// A data line does not have exactly two cells.
-    #[error("line {line}: expected 2 cells (t,theta), found {found}")]
-    CsvCellCount {
-        /// 1-based line number, counting the header.
-        line: usize,
-        /// Number of comma-separated cells on the line.
-        found: usize,
-    },
-    /// A cell does not parse as a number.
-    #[error("line {line}: cell \"{cell}\" in column {column} is not a number")]
-    CsvNotANumber {
-        /// 1-based line number, counting the header.
-        line: usize,
-        /// `t` or `theta`.
-        column: &'static str,
-        /// The cell text (trimmed).
-        cell: String,
-    },
-    /// A cell parses as NaN or infinity.
-    #[error("line {line}: cell \"{cell}\" in column {column} is not finite")]
-    CsvNotFinite {
-        /// 1-based line number, counting the header.
-        line: usize,
-        /// `t` or `theta`.
-        column: &'static str,
-        /// The cell text (trimmed).
-        cell: String,
-    },
+    /// The CSV text is not a `t,theta` table of finite numbers.
+    #[error(transparent)]
+    Csv(#[from] CsvError),
     /// A time is not greater than the time on the previous data line.
     #[error(
         "line {line}: cell \"{cell}\" in column t is not greater than the previous t {previous}"
@@ -489,6 +453,111 @@ impl Table {
     }
 }
 
+/// Why a two-column `t,<value>` CSV table was rejected (the reference table, the torque
+/// table of `lashctl replay-plant`). Every variant names the 1-based line (the header is
+/// line 1) and, where there is one, the cell.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CsvError {
+    /// The text has no header line.
+    #[error("line 1: file is empty, expected the header \"t,{value}\"")]
+    Empty {
+        /// The value column's name.
+        value: &'static str,
+    },
+    /// The first non-blank line is not `t,<value>`.
+    #[error("line {line}: header must be \"t,{value}\", found \"{found}\"")]
+    Header {
+        /// 1-based line number.
+        line: usize,
+        /// The value column's name.
+        value: &'static str,
+        /// The header line as found (trimmed).
+        found: String,
+    },
+    /// A data line does not have exactly two cells.
+    #[error("line {line}: expected 2 cells (t,{value}), found {found}")]
+    CellCount {
+        /// 1-based line number, counting the header.
+        line: usize,
+        /// The value column's name.
+        value: &'static str,
+        /// Number of comma-separated cells on the line.
+        found: usize,
+    },
+    /// A cell does not parse as a number.
+    #[error("line {line}: cell \"{cell}\" in column {column} is not a number")]
+    NotANumber {
+        /// 1-based line number, counting the header.
+        line: usize,
+        /// `t` or the value column.
+        column: &'static str,
+        /// The cell text (trimmed).
+        cell: String,
+    },
+    /// A cell parses as NaN or infinity.
+    #[error("line {line}: cell \"{cell}\" in column {column} is not finite")]
+    NotFinite {
+        /// 1-based line number, counting the header.
+        line: usize,
+        /// `t` or the value column.
+        column: &'static str,
+        /// The cell text (trimmed).
+        cell: String,
+    },
+}
+
+/// One data row of a `t,<value>` CSV table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CsvRow {
+    /// 1-based line number, counting the header.
+    pub line: usize,
+    /// The time cell as written (trimmed), for messages.
+    pub t_cell: String,
+    /// t, s.
+    pub t: f64,
+    /// The value.
+    pub value: f64,
+}
+
+/// The data rows of a two-column CSV table with the header `t,<value>` (cells may carry
+/// surrounding whitespace), every cell a finite number. CRLF line ends, a leading UTF-8
+/// byte-order mark and blank lines are accepted. The one reader of this format: the
+/// callers check what their table needs beyond it (increasing times, a uniform period).
+pub fn read_csv_columns(text: &str, value: &'static str) -> Result<Vec<CsvRow>, CsvError> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    // `lines()` strips "\n" and "\r\n"; blank lines are skipped but still counted.
+    let mut lines =
+        text.lines().enumerate().map(|(i, l)| (i + 1, l.trim())).filter(|(_, l)| !l.is_empty());
+    let (header_line, header) = lines.next().ok_or(CsvError::Empty { value })?;
+    let mut names = header.split(',').map(str::trim);
+    if !(names.next() == Some("t") && names.next() == Some(value) && names.next().is_none()) {
+        return Err(CsvError::Header { line: header_line, value, found: header.to_owned() });
+    }
+    let cell = |line: usize, column: &'static str, cell: &str| -> Result<f64, CsvError> {
+        let x: f64 = cell.parse().map_err(|_| CsvError::NotANumber {
+            line,
+            column,
+            cell: cell.to_owned(),
+        })?;
+        if x.is_finite() {
+            Ok(x)
+        } else {
+            Err(CsvError::NotFinite { line, column, cell: cell.to_owned() })
+        }
+    };
+    let mut rows = Vec::new();
+    for (line, content) in lines {
+        let cells: Vec<&str> = content.split(',').map(str::trim).collect();
+        if cells.len() != 2 {
+            return Err(CsvError::CellCount { line, value, found: cells.len() });
+        }
+        let t = cell(line, "t", cells[0])?;
+        let v = cell(line, value, cells[1])?;
+        rows.push(CsvRow { line, t_cell: cells[0].to_owned(), t, value: v });
+    }
+    Ok(rows)
+}
+
 /// Parses a reference table from the text of a CSV file.
 ///
 /// Format: the header `t,theta` (cells may carry surrounding whitespace), then one
@@ -496,54 +565,33 @@ impl Table {
 /// CRLF line ends, a leading UTF-8 byte-order mark and blank lines are accepted. Errors
 /// name the 1-based line number (the header is line 1) and the offending cell.
 pub fn parse_table_csv(text: &str) -> Result<Table, SignalError> {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    // `lines()` strips "\n" and "\r\n"; blank lines are skipped but still counted.
-    let mut lines =
-        text.lines().enumerate().map(|(i, l)| (i + 1, l.trim())).filter(|(_, l)| !l.is_empty());
-
-    let (header_line, header) = lines.next().ok_or(SignalError::CsvEmpty)?;
-    let mut names = header.split(',').map(str::trim);
-    let header_ok =
-        names.next() == Some("t") && names.next() == Some("theta") && names.next().is_none();
-    if !header_ok {
-        return Err(SignalError::CsvHeader { line: header_line, found: header.to_owned() });
-    }
-
-    let mut t = Vec::new();
-    let mut theta = Vec::new();
-    let mut line_of_row = Vec::new();
-    for (line, content) in lines {
-        let cells: Vec<&str> = content.split(',').map(str::trim).collect();
-        if cells.len() != 2 {
-            return Err(SignalError::CsvCellCount { line, found: cells.len() });
-        }
-        let ti = parse_cell(line, Column::T, cells[0])?;
-        let vi = parse_cell(line, Column::Theta, cells[1])?;
+    let rows = read_csv_columns(text, "theta")?;
+    let mut t = Vec::with_capacity(rows.len());
+    let mut theta = Vec::with_capacity(rows.len());
+    for row in &rows {
         // Both cells are finite here, so `<=` is the exact negation of "increasing".
         if let Some(&previous) = t.last()
-            && ti <= previous
+            && row.t <= previous
         {
             return Err(SignalError::CsvNotIncreasing {
-                line,
-                cell: cells[0].to_owned(),
+                line: row.line,
+                cell: row.t_cell.clone(),
                 previous,
             });
         }
-        t.push(ti);
-        theta.push(vi);
-        line_of_row.push(line);
+        t.push(row.t);
+        theta.push(row.value);
     }
-
     if t.len() < 2 {
         return Err(SignalError::CsvTooFewRows {
             line: text.lines().count().max(1),
             rows: t.len(),
         });
     }
-    // Finiteness and ordering were checked cell by cell above; what is left is the
+    // Finiteness and ordering were checked row by row above; what is left is the
     // slope check, shared with `Table::new`.
     if let Some((row, _)) = first_fault(&t, &theta) {
-        return Err(SignalError::CsvSlopeOverflow { line: line_of_row[row] });
+        return Err(SignalError::CsvSlopeOverflow { line: rows[row].line });
     }
     Ok(Table { t, theta })
 }
@@ -592,19 +640,6 @@ fn first_fault(t: &[f64], theta: &[f64]) -> Option<(usize, RowFault)> {
         }
     }
     None
-}
-
-fn parse_cell(line: usize, column: Column, cell: &str) -> Result<f64, SignalError> {
-    let value: f64 = cell.parse().map_err(|_| SignalError::CsvNotANumber {
-        line,
-        column: column.name(),
-        cell: cell.to_owned(),
-    })?;
-    if value.is_finite() {
-        Ok(value)
-    } else {
-        Err(SignalError::CsvNotFinite { line, column: column.name(), cell: cell.to_owned() })
-    }
 }
 
 /// Fractional part of a cycle count in [0, 1); 0 when the count is not finite.
@@ -915,9 +950,9 @@ mod tests {
         // A header with an extra column is not "exactly t,theta".
         assert!(matches!(
             parse_table_csv("t,theta,x\n0,0\n1,1\n"),
-            Err(SignalError::CsvHeader { line: 1, .. })
+            Err(SignalError::Csv(CsvError::Header { line: 1, .. }))
         ));
-        assert_eq!(parse_table_csv(""), Err(SignalError::CsvEmpty));
+        assert_eq!(parse_table_csv(""), Err(SignalError::Csv(CsvError::Empty { value: "theta" })));
     }
 
     #[test]
@@ -935,7 +970,7 @@ mod tests {
         assert_eq!(err.to_string(), "line 3: cell \"NaN\" in column theta is not finite");
         assert!(matches!(
             parse_table_csv("t,theta\ninf,0\n1,1\n"),
-            Err(SignalError::CsvNotFinite { line: 2, column: "t", .. })
+            Err(SignalError::Csv(CsvError::NotFinite { line: 2, column: "t", .. }))
         ));
     }
 
@@ -953,11 +988,11 @@ mod tests {
     fn csv_row_with_wrong_cell_count_is_rejected() {
         assert_eq!(
             parse_table_csv("t,theta\n0,0\n1\n"),
-            Err(SignalError::CsvCellCount { line: 3, found: 1 })
+            Err(SignalError::Csv(CsvError::CellCount { line: 3, value: "theta", found: 1 }))
         );
         assert_eq!(
             parse_table_csv("t,theta\n0,0,0\n1,1\n"),
-            Err(SignalError::CsvCellCount { line: 2, found: 3 })
+            Err(SignalError::Csv(CsvError::CellCount { line: 2, value: "theta", found: 3 }))
         );
     }
 
