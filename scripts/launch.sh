@@ -8,7 +8,7 @@
 #                     [--freq HZ] [--amplitude RAD] [--rate HZ]
 #                     [--standbys] [--cpus LIST] [--fifo PRIO|auto|off]
 #                     [--wait event|spin|spin-then-block] [--spin-us US]
-#                     [--misses EVENTS.csv]
+#                     [--misses EVENTS.csv] [--mcap]
 #
 # Default: the nominal scenario on the wall clock at 1 kHz, with controller instances
 # contact-a (linear) and backlash-a (adaptive: the online gap estimate and soft landing;
@@ -24,7 +24,8 @@
 # (lockstep replays it bit for bit like `lashctl sim --misses`).
 #
 # Writes DIR/trace.csv (one row per tick), DIR/metrics.json (docs/architecture.md §5), DIR/events.csv,
-# DIR/run.toml (the resolved configuration every process ran) and DIR/logs/*.log.
+# DIR/run.toml (the resolved configuration every process ran) and DIR/logs/*.log; with
+# --mcap also DIR/run.mcap, every topic as an MCAP recording (Foxglove, PlotJuggler).
 # Ctrl-C stops every process cleanly; nothing of the loop is left behind.
 # LASHLESS_BIN_DIR=DIR uses prebuilt binaries instead of building with cargo.
 # Exit codes: 0 success, 2 bad input, 1 a process failed, 130/143 interrupted.
@@ -32,12 +33,12 @@
 set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-clock=realtime namespace=default out="$root/out/latest" standbys=0 cpus="" fifo=auto misses=""
+clock=realtime namespace=default out="$root/out/latest" standbys=0 cpus="" fifo=auto misses="" mcap=0
 
 wait_args=()
 scenario_args=()
 
-usage() { sed -n '2,28p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,30p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 need() { [ $# -ge 2 ] || { echo "launch.sh: $1 needs a value" >&2; exit 2; }; }
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -45,6 +46,7 @@ while [ $# -gt 0 ]; do
     --namespace) need "$@"; namespace=$2; shift 2 ;;
     --out) need "$@"; out=$2; shift 2 ;;
     --standbys) standbys=1; shift ;;
+    --mcap) mcap=1; shift ;;
     --cpus) need "$@"; cpus=$2; shift 2 ;;
     --misses) need "$@"; misses=$2; shift 2 ;;
     --fifo) need "$@"; fifo=$2; shift 2 ;;
@@ -85,7 +87,7 @@ else
 fi
 
 mkdir -p "$out/logs"
-rm -f "$out/trace.csv" "$out/metrics.json" "$out/events.csv" "$out/.recorder-ready"
+rm -f "$out/trace.csv" "$out/metrics.json" "$out/events.csv" "$out/run.mcap" "$out/.recorder-ready"
 # Every process runs this one resolved configuration, so the run can be reproduced
 # bit for bit with `lashctl sim --config run.toml`.
 "$bin/lashctl" scenario ${scenario_args[@]+"${scenario_args[@]}"} --out "$out/run.toml"
@@ -128,6 +130,7 @@ trap 'interrupted 143' TERM
 # The recorder subscribes first, so it sees tick 0.
 gaps=()
 [ "$clock" = realtime ] && gaps=(--allow-gaps)
+[ "$mcap" = 1 ] && gaps+=(--mcap "$out/run.mcap")
 start recorder "$bin/lashctl" record "${cfg[@]}" ${gaps[@]+"${gaps[@]}"} --out "$out/trace.csv" --metrics "$out/metrics.json" \
   --events "$out/events.csv" --ready-file "$out/.recorder-ready"
 for i in $(seq 100); do [ -e "$out/.recorder-ready" ] && break; sleep 0.05; done
@@ -199,4 +202,4 @@ wall=$(awk -v a="$began" -v b="$ended" 'BEGIN { printf "%.2f", b - a }')
 echo "lashless: $ticks ticks ($clock) in ${wall}s wall, namespace $namespace"
 sed -n 's/^ *"\(rms_error\|max_error\|impacts\|mean_impact_velocity\|max_impact_velocity\|torque_variation\)": \(.*\),\{0,1\}$/  \1 = \2/p' "$out/metrics.json" | sed 's/,$//'
 sed -n 's/^ *"\(deadline_misses\|failovers\|swaps\)": \(.*\),\{0,1\}$/  \1 = \2/p' "$out/metrics.json" | sed 's/,$//'
-echo "  trace: $out/trace.csv  metrics: $out/metrics.json  events: $out/events.csv"
+echo "  trace: $out/trace.csv  metrics: $out/metrics.json  events: $out/events.csv$( [ "$mcap" = 1 ] && echo "  recording: $out/run.mcap")"

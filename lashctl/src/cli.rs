@@ -56,7 +56,7 @@ pub enum Command {
     Sim {
         #[command(flatten)]
         scenario: ScenarioArgs,
-        /// Write the per-tick trace CSV here.
+        /// Write the per-tick trace here: CSV, or MCAP when the name ends in `.mcap` (the trace rows and the events as JSON-schema channels).
         #[arg(long, value_name = "FILE")]
         out: Option<PathBuf>,
         /// Print the docs/architecture.md §5 metrics as JSON on stdout.
@@ -151,9 +151,12 @@ pub enum Command {
         namespace: String,
         #[command(flatten)]
         scenario: ScenarioArgs,
-        /// Trace CSV to write.
+        /// The trace to write: CSV, or, when the name ends in `.mcap`, an MCAP recording of every topic (sensor, reference, cycle, control/*, actuator, events, and the joined trace rows; JSON-schema channels that Foxglove and PlotJuggler open).
         #[arg(long, value_name = "FILE")]
         out: PathBuf,
+        /// Also write an MCAP recording of every topic here (with a CSV `--out`).
+        #[arg(long, value_name = "FILE")]
+        mcap: Option<PathBuf>,
         /// Also write the docs/architecture.md §5 metrics JSON here.
         #[arg(long, value_name = "FILE")]
         metrics: Option<PathBuf>,
@@ -228,7 +231,7 @@ pub enum Command {
     },
     /// Draw the standard plot (θr/θl, θd with the ±a band, Tm/Ts, mode) of a trace or recording CSV.
     Plot {
-        /// Trace CSV (`lashctl sim --out`, launch.sh's trace.csv, `lashctl record --out`); columns are found by header name.
+        /// Trace CSV (`lashctl sim --out`, launch.sh's trace.csv, `lashctl record --out`; columns are found by header name) or MCAP recording (`.mcap`: its `/trace` channel).
         file: PathBuf,
         /// PNG to write.
         #[arg(long, value_name = "FILE.png")]
@@ -242,7 +245,7 @@ pub enum Command {
     },
     /// Compute the docs/architecture.md §5 metrics of a trace CSV.
     Metrics {
-        /// Trace CSV.
+        /// Trace CSV or MCAP recording (`.mcap`).
         trace: PathBuf,
         #[command(flatten)]
         scenario: ScenarioArgs,

@@ -5,6 +5,7 @@ pub mod cli;
 pub mod command;
 pub mod echo;
 pub mod figures;
+pub mod mcap;
 pub mod monitor;
 pub mod plot;
 pub mod record;
@@ -15,7 +16,7 @@ use std::sync::atomic::AtomicBool;
 
 use lashless::analysis::misses::MissPattern;
 use lashless::analysis::sim;
-use lashless::analysis::trace;
+use lashless::analysis::trace::{self, TraceRow};
 use lashless::config::{Compensation, Config, ConfigError, Overrides, resolve};
 use lashless::control::design::{ContactDesign, Margins, design_contact_controller, margins};
 use lashless::model::params::PlantParams;
@@ -47,6 +48,7 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             namespace,
             scenario,
             out,
+            mcap,
             metrics,
             events,
             ready_file,
@@ -57,6 +59,7 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             let opts = record::RecordOptions {
                 namespace,
                 out,
+                mcap,
                 metrics,
                 events,
                 ready_file,
@@ -110,8 +113,10 @@ fn cmd_sim(
     let cfg = scenario_config(scenario)?;
     let pattern = miss_pattern(misses, cfg.timing.ticks().unwrap_or(0))?;
     let result = sim::simulate_with_misses(&cfg, &pattern)?;
-    if let Some(path) = out {
-        write(path, &trace::to_csv(&result.rows))?;
+    match out {
+        Some(path) if mcap::is_mcap(path) => write_mcap(path, &cfg, &result)?,
+        Some(path) => write(path, &trace::to_csv(&result.rows))?,
+        None => {}
     }
     if let Some(path) = events {
         let mut text = String::from("tick,kind,detail\n");
@@ -152,6 +157,36 @@ fn cmd_sim(
         );
     }
     Ok(())
+}
+
+/// A simulated run as MCAP: its trace rows and its events (the in-process simulator has
+/// no topics; a recording of a process set has them all, `lashctl record`).
+fn write_mcap(path: &Path, cfg: &Config, result: &sim::SimOutput) -> Result<(), RunError> {
+    let period = cfg.timing.period_s;
+    let meta = [("source", "lashctl sim".to_string()), ("period_s", period.to_string())];
+    let mut rec = mcap::Recording::create(path, &meta).map_err(RunError::runtime)?;
+    let mut events = result.events.iter().peekable();
+    for row in &result.rows {
+        while let Some(e) = events.next_if(|e| e.tick <= row.tick) {
+            rec.write_sample(mcap::Channel::Events, e.tick as f64 * period, e)
+                .map_err(RunError::runtime)?;
+        }
+        rec.write_row(row).map_err(RunError::runtime)?;
+    }
+    for e in events {
+        rec.write_sample(mcap::Channel::Events, e.tick as f64 * period, e)
+            .map_err(RunError::runtime)?;
+    }
+    rec.finish().map_err(RunError::runtime)
+}
+
+/// The trace rows of a CSV trace or an MCAP recording (by the file's extension).
+fn read_trace(path: &Path) -> Result<Vec<TraceRow>, RunError> {
+    if mcap::is_mcap(path) {
+        mcap::read_trace(path).map_err(RunError::input)
+    } else {
+        Ok(trace::read_csv(path)?)
+    }
 }
 
 /// `lashctl replay-plant`: the plant driven open loop by a torque table.
@@ -292,7 +327,7 @@ fn cmd_cleanup(namespace: &str) -> Result<(), RunError> {
 /// `lashctl metrics`: the metrics of a trace CSV as JSON.
 fn cmd_metrics(path: &Path, scenario: &ScenarioArgs) -> Result<(), RunError> {
     let cfg = scenario_config(scenario)?;
-    let rows = trace::read_csv(path)?;
+    let rows = read_trace(path)?;
     let m = sim::metrics(&cfg, &rows);
     println!("{}", serde_json::to_string_pretty(&m).map_err(RunError::runtime)?);
     Ok(())
@@ -318,7 +353,7 @@ fn plot_file(
         rate: None,
     };
     let cfg = scenario_config(&args)?;
-    let rows = trace::read_csv(file)?;
+    let rows = read_trace(file)?;
     let name =
         file.file_name().map_or_else(|| file.display().to_string(), |n| n.to_string_lossy().into());
     let tick = |r: Option<&lashless::analysis::trace::TraceRow>| r.map_or(0, |r| r.tick);

@@ -19,9 +19,12 @@ use lashless::config::Config;
 use lashless::io::ipc::{Endpoint, PeerWatch, Poller, RECORDER_BUFFER, Topic};
 use lashless::io::topics;
 use lashless::wire::{
-    ActuatorSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN, FLAG_MISSED,
-    ReferenceSample, SensorSample, decode_name,
+    ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN,
+    FLAG_MISSED, ReferenceSample, SensorSample, Slot, decode_name,
 };
+
+use crate::echo::Named;
+use crate::mcap::{Channel, Recording, is_mcap};
 use lashless_process::runtime::{RunError, stopped};
 
 /// How often the recorder reads its queues.
@@ -36,8 +39,10 @@ const GIVE_UP_TICKS: usize = 1000;
 pub struct RecordOptions {
     /// Loop namespace.
     pub namespace: String,
-    /// Trace CSV.
+    /// The trace: CSV, or an MCAP recording of every topic when it ends in `.mcap`.
     pub out: PathBuf,
+    /// Also an MCAP recording of every topic here (`--mcap`).
+    pub mcap: Option<PathBuf>,
     /// Metrics JSON.
     pub metrics: Option<PathBuf>,
     /// Events CSV.
@@ -54,6 +59,18 @@ pub struct RecordOptions {
     pub allow_gaps: bool,
     /// Fail (exit 1) when any tick missed its deadline, too.
     pub strict: bool,
+}
+
+impl RecordOptions {
+    /// The trace CSV, unless `out` is an MCAP file.
+    fn trace_csv(&self) -> Option<&Path> {
+        (!is_mcap(&self.out)).then_some(self.out.as_path())
+    }
+
+    /// The MCAP recording: `out` if it is one, else `--mcap`.
+    fn mcap_file(&self) -> Option<&Path> {
+        if is_mcap(&self.out) { Some(&self.out) } else { self.mcap.as_deref() }
+    }
 }
 
 fn io(path: &Path, e: std::io::Error) -> RunError {
@@ -73,8 +90,8 @@ fn push_new<T>(q: &mut VecDeque<T>, last: &mut Option<u64>, tick: u64, v: T) {
 pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), RunError> {
     let limit = time_limit(opts.max_seconds)?;
     let wanted_ticks = wanted_ticks(opts.duration_s, cfg.timing.period_s)?;
-    let subs = Subscriptions::open(&opts.namespace)?;
-    let mut out = Outputs::create(opts)?;
+    let subs = Subscriptions::open(&opts.namespace, opts.mcap_file().is_some())?;
+    let mut out = Outputs::create(opts, cfg)?;
     let mut watch = PeerWatch::new();
     let mut joiner = Joiner::new(cfg, wanted_ticks)?;
     let started = Instant::now();
@@ -132,6 +149,8 @@ fn wanted_ticks(duration_s: Option<f64>, period_s: f64) -> Result<Option<u64>, R
 /// The loop's topics as the recorder polls them. The fields drop in their order: the
 /// ports first, the endpoint they came from last.
 struct Subscriptions {
+    /// `control/contact` and `control/backlash`, for an MCAP recording only.
+    control_rx: Option<[Poller<ControlSample>; 2]>,
     reference_rx: Poller<ReferenceSample>,
     events_rx: Poller<EventSample>,
     actuator_rx: Poller<ActuatorSample>,
@@ -143,7 +162,7 @@ struct Subscriptions {
 }
 
 impl Subscriptions {
-    fn open(namespace: &str) -> Result<Subscriptions, RunError> {
+    fn open(namespace: &str, controls: bool) -> Result<Subscriptions, RunError> {
         let ep = Endpoint::open(namespace, "recorder")?;
         let sensor = ep.topic::<SensorSample>(topics::SENSOR)?;
         // Polled (no listeners: the loop's publishers wake nobody for the recorder); every
@@ -155,7 +174,13 @@ impl Subscriptions {
         let events_rx = ep.topic::<EventSample>(topics::EVENTS)?.poller(RECORDER_BUFFER)?;
         let reference_rx =
             ep.topic::<ReferenceSample>(topics::REFERENCE)?.poller(RECORDER_BUFFER)?;
+        let control = |slot| -> Result<Poller<ControlSample>, RunError> {
+            Ok(ep.topic::<ControlSample>(topics::control(slot))?.poller(RECORDER_BUFFER)?)
+        };
+        let control_rx =
+            if controls { Some([control(Slot::Contact)?, control(Slot::Backlash)?]) } else { None };
         Ok(Subscriptions {
+            control_rx,
             reference_rx,
             events_rx,
             actuator_rx,
@@ -173,19 +198,38 @@ impl Subscriptions {
     }
 }
 
-/// The files written while recording: the trace and, when asked for, the events.
+/// The files written while recording: the trace (CSV, MCAP or both) and, when asked
+/// for, the events.
 struct Outputs<'o> {
-    trace_path: &'o Path,
-    trace: BufWriter<File>,
+    trace: Option<(&'o Path, BufWriter<File>)>,
     events: Option<(&'o Path, BufWriter<File>)>,
+    mcap: Option<Recording>,
+    /// Ts, s: a sample's log time in the MCAP recording is its tick's time.
+    period_s: f64,
 }
 
 impl<'o> Outputs<'o> {
-    /// Creates the trace and the events file with their headers, then the ready file.
-    fn create(opts: &'o RecordOptions) -> Result<Outputs<'o>, RunError> {
-        let file = File::create(&opts.out).map_err(|e| io(&opts.out, e))?;
-        let mut trace = BufWriter::new(file);
-        writeln!(trace, "{HEADER}").map_err(|e| io(&opts.out, e))?;
+    /// Creates the trace, the MCAP recording and the events file, then the ready file.
+    fn create(opts: &'o RecordOptions, cfg: &Config) -> Result<Outputs<'o>, RunError> {
+        let trace = match opts.trace_csv() {
+            Some(p) => {
+                let mut w = BufWriter::new(File::create(p).map_err(|e| io(p, e))?);
+                writeln!(w, "{HEADER}").map_err(|e| io(p, e))?;
+                Some((p, w))
+            }
+            None => None,
+        };
+        let mcap = match opts.mcap_file() {
+            Some(p) => {
+                let meta = [
+                    ("source", "lashctl record".to_string()),
+                    ("namespace", opts.namespace.clone()),
+                    ("period_s", cfg.timing.period_s.to_string()),
+                ];
+                Some(Recording::create(p, &meta).map_err(RunError::runtime)?)
+            }
+            None => None,
+        };
         let events = match &opts.events {
             Some(p) => {
                 let mut w = BufWriter::new(File::create(p).map_err(|e| io(p, e))?);
@@ -197,26 +241,46 @@ impl<'o> Outputs<'o> {
         if let Some(p) = &opts.ready_file {
             std::fs::write(p, b"ready\n").map_err(|e| io(p, e))?;
         }
-        Ok(Outputs { trace_path: &opts.out, trace, events })
+        Ok(Outputs { trace, events, mcap, period_s: cfg.timing.period_s })
     }
 
-    fn write_row(&mut self, line: &str) -> Result<(), RunError> {
-        self.trace.write_all(line.as_bytes()).map_err(|e| io(self.trace_path, e))
+    /// Writes a trace row: its CSV `line` and, to the recording, the row.
+    fn write_row(&mut self, line: &str, row: &TraceRow) -> Result<(), RunError> {
+        if let Some((p, w)) = self.trace.as_mut() {
+            w.write_all(line.as_bytes()).map_err(|e| io(p, e))?;
+        }
+        if let Some(rec) = self.mcap.as_mut() {
+            rec.write_row(row).map_err(RunError::runtime)?;
+        }
+        Ok(())
     }
 
-    /// Logs an event to the events file, if there is one.
+    /// A loop sample of `tick`, to the recording if there is one.
+    fn sample<T: Named>(&mut self, channel: Channel, tick: u64, v: &T) -> Result<(), RunError> {
+        if let Some(rec) = self.mcap.as_mut() {
+            rec.write_sample(channel, tick as f64 * self.period_s, v).map_err(RunError::runtime)?;
+        }
+        Ok(())
+    }
+
+    /// Logs an event to the events file and the recording, where there are ones.
     fn write_event(&mut self, e: &EventSample) -> Result<(), RunError> {
         if let Some((p, w)) = self.events.as_mut() {
             let kind = EventKind::from_u32(e.kind).map_or("unknown", |k| k.name());
             let detail = decode_name(&e.detail).replace([',', '\n'], ";");
             writeln!(w, "{},{kind},{detail}", e.tick).map_err(|err| io(p, err))?;
         }
-        Ok(())
+        self.sample(Channel::Events, e.tick, e)
     }
 
-    /// Flushes the trace, then the events, and closes both.
-    fn flush(mut self) -> Result<(), RunError> {
-        self.trace.flush().map_err(|e| io(self.trace_path, e))?;
+    /// Flushes and closes the trace, the recording and the events.
+    fn flush(self) -> Result<(), RunError> {
+        if let Some((p, mut w)) = self.trace {
+            w.flush().map_err(|e| io(p, e))?;
+        }
+        if let Some(rec) = self.mcap {
+            rec.finish().map_err(RunError::runtime)?;
+        }
         if let Some((p, mut w)) = self.events {
             w.flush().map_err(|e| io(p, e))?;
         }
@@ -302,17 +366,26 @@ impl Joiner {
     ) -> Result<(), RunError> {
         while let Some(s) = subs.sensor_rx.try_recv()? {
             watch.saw_data();
+            out.sample(Channel::Sensor, s.tick, &s)?;
             self.tally.deadline_misses = self.tally.deadline_misses.max(s.deadline_misses);
             push_new(&mut self.qs, &mut self.ls, s.tick, s);
         }
         while let Some(c) = subs.cycle_rx.try_recv()? {
+            out.sample(Channel::Cycle, c.tick, &c)?;
             push_new(&mut self.qc, &mut self.lc, c.tick, c);
         }
         while let Some(a) = subs.actuator_rx.try_recv()? {
+            out.sample(Channel::Actuator, a.tick, &a)?;
             push_new(&mut self.qa, &mut self.la, a.tick, a);
         }
         while let Some(r) = subs.reference_rx.try_recv()? {
+            out.sample(Channel::Reference, r.tick, &r)?;
             self.refs.insert(r.tick, r.theta);
+        }
+        for (slot, rx) in Slot::ALL.into_iter().zip(subs.control_rx.iter().flatten()) {
+            while let Some(c) = rx.try_recv()? {
+                out.sample(Channel::control(slot), c.tick, &c)?;
+            }
         }
         while let Some(e) = subs.events_rx.try_recv()? {
             match EventKind::from_u32(e.kind) {
@@ -373,7 +446,7 @@ impl Joiner {
             let first = *self.first_tick.get_or_insert(k);
             self.line.clear();
             row.write_csv(&mut self.line);
-            out.write_row(&self.line)?;
+            out.write_row(&self.line, &row)?;
             self.acc.push(&row.record());
             self.tally.rows += 1;
             self.ended |= a.is_some_and(|a| a.flags & FLAG_END_OF_RUN != 0);

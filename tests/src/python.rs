@@ -1,9 +1,10 @@
-//! The Python interpreter for the tests that run the Python client
-//! (`monitors/python/`), with the pinned `iceoryx2` of
-//! `monitors/python/requirements.txt`: used from the interpreter when it has it, else
-//! installed once into `target/py-iceoryx2` (`pip install --target`, which a
-//! distribution's "externally managed" Python allows) and put on `PYTHONPATH`. What
-//! cannot be provisioned fails the test saying what is missing; nothing is skipped.
+//! The Python interpreter for the tests that run Python clients (`monitors/python/`, the
+//! MCAP reader), with the packages pinned in `tests/python-requirements.txt` (the
+//! client's `iceoryx2` of `monitors/python/requirements.txt`, and `mcap`): used from the
+//! interpreter when it has them, else installed once into `target/py-iceoryx2`
+//! (`pip install --target`, which a distribution's "externally managed" Python allows)
+//! and put on `PYTHONPATH`. What cannot be provisioned fails the test saying what is
+//! missing; nothing is skipped.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -18,15 +19,23 @@ pub fn python() -> String {
 /// The pinned package version.
 pub const PINNED: &str = "0.10.0";
 
+/// The pinned `mcap` package (the MCAP recording test reads recordings with it).
+pub const PINNED_MCAP: &str = "1.6.0";
+
 /// Whether `python()` imports the pinned iceoryx2, with `dir` on its path if given.
 pub fn has_pinned(dir: Option<&Path>) -> bool {
     let mut cmd = Command::new(python());
-    cmd.args(["-c", "import importlib.metadata as m, iceoryx2; print(m.version('iceoryx2'))"]);
+    cmd.args([
+        "-c",
+        "import importlib.metadata as m, iceoryx2, mcap; print(m.version('iceoryx2'), m.version('mcap'))",
+    ]);
     if let Some(d) = dir {
         cmd.env("PYTHONPATH", d);
     }
-    cmd.output()
-        .is_ok_and(|o| o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == PINNED)
+    cmd.output().is_ok_and(|o| {
+        o.status.success()
+            && String::from_utf8_lossy(&o.stdout).trim() == format!("{PINNED} {PINNED_MCAP}")
+    })
 }
 
 /// Where the harness put the pinned package (`None`: the interpreter has it itself).
@@ -52,17 +61,17 @@ pub fn site() -> Option<PathBuf> {
             .arg("--target")
             .arg(&dir)
             .arg("-r")
-            .arg(root().join("monitors/python/requirements.txt"))
+            .arg(root().join("tests/python-requirements.txt"))
             .env("PIP_BREAK_SYSTEM_PACKAGES", "1")
             .output()
             .unwrap_or_else(|e| panic!("cannot run {} -m pip ({e}): install pip", python()));
         assert!(
             out.status.success(),
-            "installing iceoryx2=={PINNED} into {} failed (pip needs the package registry):\n{}",
+            "installing iceoryx2=={PINNED} and mcap=={PINNED_MCAP} into {} failed (pip needs the package registry):\n{}",
             dir.display(),
             String::from_utf8_lossy(&out.stderr)
         );
-        assert!(has_pinned(Some(&dir)), "iceoryx2=={PINNED} in {} does not import", dir.display());
+        assert!(has_pinned(Some(&dir)), "iceoryx2=={PINNED} or mcap=={PINNED_MCAP} in {} does not import", dir.display());
         Some(dir)
     })
     .clone()
@@ -78,5 +87,8 @@ pub fn python_path(dirs: &[PathBuf]) -> std::ffi::OsString {
 /// iceoryx2 package, provisioned if need be.
 pub fn require_python_client() {
     let site = site();
-    assert!(has_pinned(site.as_deref()), "iceoryx2=={PINNED} is not importable");
+    assert!(
+        has_pinned(site.as_deref()),
+        "iceoryx2=={PINNED} or mcap=={PINNED_MCAP} is not importable"
+    );
 }

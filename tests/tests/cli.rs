@@ -248,3 +248,23 @@ fn a_sweep_with_a_bad_param_value_or_compensation_exits_2_naming_it_before_runni
         assert!(!out.exists(), "{args:?}: nothing is written on bad input");
     }
 }
+
+#[test]
+fn an_mcap_path_that_cannot_be_created_exits_1_and_a_file_that_is_not_mcap_exits_2_naming_it() {
+    let (rc, _, err) = lashctl(&["sim", "--duration", "0.1", "--out", "/nonexistent-dir/run.mcap"]);
+    assert_eq!(rc, 1, "{err}");
+    assert!(err.contains("/nonexistent-dir/run.mcap"), "{err}");
+    let dir = scratch("badmcap");
+    let bad = dir.join("bad.mcap");
+    std::fs::write(&bad, "not an mcap file\n").unwrap();
+    for cmd in ["metrics", "plot"] {
+        let mut args = vec![cmd, bad.to_str().unwrap()];
+        let png = dir.join("bad.png");
+        if cmd == "plot" {
+            args.extend(["--out", png.to_str().unwrap()]);
+        }
+        let (rc, _, err) = lashctl(&args);
+        assert_eq!(rc, 2, "{cmd}: {err}");
+        assert!(err.contains("bad.mcap"), "{cmd}: {err}");
+    }
+}

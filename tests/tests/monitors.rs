@@ -617,3 +617,86 @@ fn plot_draws_a_sim_trace_and_names_the_file_and_column_of_bad_input() {
     assert_eq!(code(&out.status), 2);
     assert!(String::from_utf8_lossy(&out.stderr).contains("none.csv"));
 }
+
+/// Reads an MCAP recording with the `mcap` package and prints, per topic, the schema's
+/// name and encoding, the message encoding, the message count, the ticks seen, whether
+/// every message decodes as a JSON object and whether its log time is its tick's (1 kHz).
+const MCAP_PY: &str = r#"
+import json, sys
+from mcap.reader import make_reader
+topics = {}
+with open(sys.argv[1], "rb") as f:
+    reader = make_reader(f)
+    for schema, channel, message in reader.iter_messages():
+        t = topics.setdefault(channel.topic, {
+            "schema": schema.name, "schema_encoding": schema.encoding,
+            "encoding": channel.message_encoding, "count": 0, "ticks": set(),
+            "objects": True, "log_time_is_tick_time": True})
+        t["count"] += 1
+        v = json.loads(message.data)
+        t["objects"] &= isinstance(v, dict)
+        if "tick" in v:
+            t["ticks"].add(int(v["tick"]))
+            t["log_time_is_tick_time"] &= message.log_time == int(v["tick"]) * 1_000_000
+for t in topics.values():
+    t["ticks"] = sorted(t["ticks"])
+print(json.dumps(topics))
+"#;
+
+#[test]
+fn an_mcap_recording_of_a_live_loop_has_every_channel_and_reads_back_in_rust_and_python() {
+    lashless_tests::python::require_python_client();
+    let lp = Loop::start("mcap", "3", &["--mcap"]);
+    let dir = lp.dir.clone();
+    lp.finish();
+    let mcap = dir.join("run.mcap");
+    // The project's reader: the recording's trace is launch.sh's trace.csv, tick for tick.
+    let metrics = |file: &Path| {
+        let out = run(
+            "lashctl metrics",
+            Command::new(bin("lashctl")).arg("metrics").arg(file).args(["--duration", "3"]),
+            LONG,
+        );
+        assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stdout).to_string()
+    };
+    assert_eq!(metrics(&mcap), metrics(&dir.join("trace.csv")));
+    let png = dir.join("mcap.png");
+    let out = run(
+        "lashctl plot",
+        Command::new(bin("lashctl")).arg("plot").arg(&mcap).arg("--out").arg(&png),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
+    // The Python `mcap` package: every topic a JSON-schema channel of JSON objects, and
+    // the loop's topics hold at least 95 % of the run's 3000 ticks.
+    let out = Command::new(lashless_tests::python::python())
+        .args(["-c", MCAP_PY])
+        .arg(&mcap)
+        .env("PYTHONPATH", lashless_tests::python::python_path(&[]))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let topics: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let ticks = 3000;
+    for topic in [
+        "/sensor",
+        "/reference",
+        "/cycle",
+        "/control/contact",
+        "/control/backlash",
+        "/actuator",
+        "/trace",
+    ] {
+        let t = &topics[topic];
+        assert_eq!(t["schema_encoding"], "jsonschema", "{topic}: {t}");
+        assert_eq!(t["encoding"], "json", "{topic}");
+        assert_eq!(t["objects"], true, "{topic}");
+        assert_eq!(t["log_time_is_tick_time"], true, "{topic}: log time = k·Ts");
+        let seen = t["ticks"].as_array().map_or(0, Vec::len);
+        assert!(seen * 100 >= ticks * 95, "{topic}: {seen} of {ticks} ticks");
+    }
+    assert_eq!(topics["/trace"]["ticks"].as_array().unwrap().len(), ticks, "every tick joined");
+    assert!(topics["/events"]["count"].as_u64() > Some(0), "mode changes are events");
+    assert_eq!(topics["/sensor"]["schema"], "lashless.SensorSample");
+}
