@@ -243,6 +243,23 @@ pub enum Command {
         #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
         backlash: Option<f64>,
     },
+    /// Serve a running loop's topics over the Foxglove WebSocket protocol, for the Foxglove app's live view (a monitor: never holds the loop).
+    Foxglove {
+        /// Loop namespace.
+        #[arg(long, default_value = "default")]
+        namespace: String,
+        /// Address to listen on.
+        #[arg(long, default_value = "127.0.0.1")]
+        host: String,
+        /// Port to listen on (0: any free one, printed on stderr).
+        #[arg(long, default_value_t = 8765)]
+        port: u16,
+        /// Largest message rate per topic, Hz of loop time (events are never decimated); default every sample.
+        #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+        max_rate: Option<f64>,
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+    },
     /// Compute the docs/architecture.md §5 metrics of a trace CSV.
     Metrics {
         /// Trace CSV or MCAP recording (`.mcap`).

@@ -5,6 +5,7 @@ pub mod cli;
 pub mod command;
 pub mod echo;
 pub mod figures;
+pub mod foxglove;
 pub mod mcap;
 pub mod monitor;
 pub mod plot;
@@ -44,6 +45,17 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             cmd_design(config.as_deref(), json, plot.as_deref())
         }
         Command::Scenario { scenario, out } => cmd_scenario(&scenario, out.as_deref()),
+        Command::Foxglove { namespace, host, port, max_rate, scenario } => {
+            let cfg = scenario_config(&scenario)?;
+            let opts = foxglove::FoxgloveOptions {
+                namespace,
+                host,
+                port,
+                max_rate_hz: max_rate,
+                period_s: cfg.timing.period_s,
+            };
+            foxglove::run(&opts, stop)
+        }
         Command::Record {
             namespace,
             scenario,

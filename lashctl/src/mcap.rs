@@ -114,7 +114,7 @@ impl Channel {
     }
 
     /// The schema's name: the wire type's (iceoryx2) name, or the trace row's.
-    fn schema_name(self) -> &'static str {
+    pub(crate) fn schema_name(self) -> &'static str {
         match self {
             Channel::Sensor => "lashless.SensorSample",
             Channel::Reference => "lashless.ReferenceSample",
@@ -127,7 +127,7 @@ impl Channel {
     }
 
     /// The JSON schema of its messages.
-    fn schema(self) -> String {
+    pub(crate) fn schema(self) -> String {
         match self {
             Channel::Sensor => schema_of(self, &SensorSample::default().fields()),
             Channel::Reference => schema_of(self, &ReferenceSample::default().fields()),

@@ -700,3 +700,114 @@ fn an_mcap_recording_of_a_live_loop_has_every_channel_and_reads_back_in_rust_and
     assert!(topics["/events"]["count"].as_u64() > Some(0), "mode changes are events");
     assert_eq!(topics["/sensor"]["schema"], "lashless.SensorSample");
 }
+
+/// A Foxglove WebSocket client: connects with the SDK's subprotocol, takes the
+/// advertised channels, subscribes to all, and returns `(topic, log time, JSON)` of the
+/// messages received until `enough` holds or 20 s pass.
+fn foxglove_messages(
+    port: u16,
+    enough: impl Fn(&[(String, u64, Value)]) -> bool,
+) -> (Vec<Value>, Vec<(String, u64, Value)>) {
+    use tungstenite::client::IntoClientRequest;
+    let mut request = format!("ws://127.0.0.1:{port}").into_client_request().unwrap();
+    request.headers_mut().insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+    let start = std::time::Instant::now();
+    let (mut ws, _) = loop {
+        match tungstenite::connect(request.clone()) {
+            Ok(c) => break c,
+            Err(e) if start.elapsed() < Duration::from_secs(20) => {
+                let _ = e;
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            Err(e) => panic!("cannot connect to the Foxglove server on port {port}: {e}"),
+        }
+    };
+    if let tungstenite::stream::MaybeTlsStream::Plain(s) = ws.get_ref() {
+        s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    }
+    let mut channels: Vec<Value> = Vec::new();
+    let mut got = Vec::new();
+    while start.elapsed() < Duration::from_secs(20) && !enough(&got) {
+        match ws.read().unwrap() {
+            tungstenite::Message::Text(t) => {
+                let v: Value = serde_json::from_str(t.as_str()).unwrap();
+                if v["op"] == "advertise" {
+                    let new: Vec<Value> = v["channels"].as_array().unwrap().clone();
+                    let subs: Vec<Value> = new
+                        .iter()
+                        .map(|c| serde_json::json!({"id": c["id"], "channelId": c["id"]}))
+                        .collect();
+                    let msg = serde_json::json!({"op": "subscribe", "subscriptions": subs});
+                    ws.send(tungstenite::Message::text(msg.to_string())).unwrap();
+                    channels.extend(new);
+                }
+            }
+            tungstenite::Message::Binary(b) if b.first() == Some(&1) => {
+                // MessageData: opcode, subscription id (u32 LE), log time (u64 LE), payload.
+                let sub = u32::from_le_bytes(b[1..5].try_into().unwrap());
+                let log_time = u64::from_le_bytes(b[5..13].try_into().unwrap());
+                let topic = channels
+                    .iter()
+                    .find(|c| c["id"].as_u64() == Some(u64::from(sub)))
+                    .and_then(|c| c["topic"].as_str())
+                    .unwrap_or("?")
+                    .to_string();
+                got.push((topic, log_time, serde_json::from_slice(&b[13..]).unwrap()));
+            }
+            _ => {}
+        }
+    }
+    let _ = ws.close(None);
+    (channels, got)
+}
+
+#[test]
+fn the_foxglove_server_advertises_every_topic_with_a_schema_and_streams_decodable_samples() {
+    let lp = Loop::start("foxglove", "0", &[]);
+    lp.wait_up(2);
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let server = Proc::spawn(
+        "lashctl foxglove",
+        &mut lp.lashctl(&["foxglove", "--port", &port.to_string(), "--max-rate", "100"]),
+    );
+    let topics = ["/sensor", "/reference", "/cycle", "/control/contact", "/control/backlash"];
+    let (channels, got) = foxglove_messages(port, |got| {
+        topics.iter().chain(&["/actuator"]).all(|t| got.iter().filter(|g| g.0 == *t).count() >= 20)
+    });
+    for topic in topics.iter().chain(&["/actuator", "/events"]) {
+        let c = channels.iter().find(|c| c["topic"] == *topic).unwrap_or_else(|| {
+            panic!("{topic} not advertised: {channels:?}");
+        });
+        assert_eq!(c["encoding"], "json", "{c}");
+        assert_eq!(c["schemaEncoding"], "jsonschema", "{c}");
+        let schema: Value = serde_json::from_str(c["schema"].as_str().unwrap()).unwrap();
+        assert_eq!(schema["type"], "object", "{topic}");
+    }
+    for topic in topics.iter().chain(&["/actuator"]) {
+        let mine: Vec<&(String, u64, Value)> = got.iter().filter(|g| g.0 == *topic).collect();
+        assert!(mine.len() >= 20, "{topic}: {} messages", mine.len());
+        let ticks: Vec<u64> = mine.iter().map(|g| g.2["tick"].as_u64().unwrap()).collect();
+        for (g, k) in mine.iter().zip(&ticks) {
+            assert_eq!(g.1, k * 1_000_000, "{topic}: log time is the tick's time");
+        }
+        // --max-rate 100: at most one message per 10 ms of loop time.
+        assert!(ticks.windows(2).all(|w| w[1] >= w[0] + 10), "{topic}: {ticks:?}");
+    }
+    let sensor = got.iter().find(|g| g.0 == "/sensor").unwrap();
+    assert!(sensor.2["theta_l"].is_number(), "{}", sensor.2);
+    server.signal(libc::SIGINT);
+    let out = server.wait(Duration::from_secs(10));
+    assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains(&format!("ws://127.0.0.1:{port}")));
+    // A port in use: exit 2 naming it.
+    let busy = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let busy_port = busy.local_addr().unwrap().port().to_string();
+    let out = run(
+        "lashctl foxglove (port in use)",
+        &mut lp.lashctl(&["foxglove", "--port", &busy_port]),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 2);
+    assert!(String::from_utf8_lossy(&out.stderr).contains(&busy_port));
+    lp.stop();
+}

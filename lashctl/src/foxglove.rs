@@ -1,0 +1,169 @@
+//! `lashctl foxglove`: the live topics of a loop over the Foxglove WebSocket protocol
+//! (the `foxglove` crate's server), for the Foxglove app's live view.
+//!
+//! A monitor like `echo` and `record`: it polls the loop's topics (safe overflow, no
+//! listener the loop's publishers would wake), so a slow or absent viewer never holds
+//! the loop; the server drops what a slow client cannot take (its per-client backlog).
+//! Each topic is a channel with the MCAP recording's JSON schema and JSON messages
+//! (`crate::mcap`), logged at the tick's time k·Ts; `--max-rate` decimates per channel
+//! in loop time.
+
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
+use lashless::io::ipc::{Endpoint, Poller, RECORDER_BUFFER};
+use lashless::io::topics;
+use lashless::wire::{
+    ActuatorSample, ControlSample, CycleSample, EventSample, ReferenceSample, SensorSample, Slot,
+};
+use lashless_process::runtime::{RunError, stopped};
+
+use crate::echo::{Named, to_json};
+use crate::mcap::Channel;
+
+/// How often the server reads the loop's queues.
+const POLL: Duration = Duration::from_millis(5);
+
+/// Where to serve and how fast.
+#[derive(Debug, Clone)]
+pub struct FoxgloveOptions {
+    /// Loop namespace.
+    pub namespace: String,
+    /// Address to bind.
+    pub host: String,
+    /// Port (0: any free one; the one taken is printed).
+    pub port: u16,
+    /// Largest message rate per channel, Hz, in loop time (None: every sample).
+    pub max_rate_hz: Option<f64>,
+    /// Ts, s: a sample's time is its tick's.
+    pub period_s: f64,
+}
+
+/// One served topic: its channel and the loop time of the last message sent.
+struct Served {
+    channel: Arc<RawChannel>,
+    last_ns: Option<u64>,
+}
+
+struct Server {
+    served: Vec<(Channel, Served)>,
+    min_interval_ns: u64,
+    period_s: f64,
+}
+
+impl Server {
+    fn send<T: Named>(&mut self, channel: Channel, tick: u64, sample: &T) {
+        let ns = (tick as f64 * self.period_s * 1e9).round() as u64;
+        let Some((_, s)) = self.served.iter_mut().find(|(c, _)| *c == channel) else { return };
+        // Events are rare and each one matters: never decimated.
+        if channel != Channel::Events
+            && s.last_ns.is_some_and(|last| ns < last.saturating_add(self.min_interval_ns))
+        {
+            return;
+        }
+        s.last_ns = Some(ns);
+        let json = to_json(&sample.fields());
+        s.channel.log_with_meta(json.as_bytes(), PartialMetadata { log_time: Some(ns) });
+    }
+}
+
+/// Serves until `stop`.
+pub fn run(opts: &FoxgloveOptions, stop: &AtomicBool) -> Result<(), RunError> {
+    topics::validate_namespace(&opts.namespace).map_err(RunError::BadInput)?;
+    let min_interval_ns = match opts.max_rate_hz {
+        None => 0,
+        Some(hz) if hz.is_finite() && hz > 0.0 && hz <= 1e6 => (1e9 / hz) as u64,
+        Some(hz) => {
+            return Err(RunError::BadInput(format!(
+                "--max-rate {hz} is invalid: use a rate in Hz from 0 (exclusive) to 1000000"
+            )));
+        }
+    };
+    let ctx = Context::new();
+    let mut served = Vec::new();
+    for ch in Channel::ALL.iter().copied().filter(|c| *c != Channel::Trace) {
+        let schema = Schema::new(ch.schema_name(), "jsonschema", ch.schema().into_bytes());
+        let channel = ChannelBuilder::new(ch.topic())
+            .message_encoding("json")
+            .schema(schema)
+            .context(&ctx)
+            .build_raw()
+            .map_err(RunError::runtime)?;
+        served.push((ch, Served { channel, last_ns: None }));
+    }
+    let handle = WebSocketServer::new()
+        .name(format!("lashless {}", opts.namespace))
+        .bind(opts.host.clone(), opts.port)
+        .context(&ctx)
+        .start_blocking()
+        .map_err(|e| match e {
+            foxglove::FoxgloveError::Bind(io) => RunError::BadInput(format!(
+                "--host {} --port {}: cannot listen there: {io}",
+                opts.host, opts.port
+            )),
+            e => RunError::runtime(e),
+        })?;
+    eprintln!(
+        "lashctl foxglove: serving namespace {} on ws://{}:{} (open it in Foxglove: Open connection → Foxglove WebSocket)",
+        opts.namespace,
+        opts.host,
+        handle.port()
+    );
+    let mut server = Server { served, min_interval_ns, period_s: opts.period_s };
+    let result = serve(opts, &mut server, stop);
+    let _ = handle.stop();
+    result
+}
+
+/// The loop's topics as the server polls them (ports first, the endpoint last).
+struct Subscriptions {
+    sensor: Poller<SensorSample>,
+    reference: Poller<ReferenceSample>,
+    cycle: Poller<CycleSample>,
+    control: [Poller<ControlSample>; 2],
+    actuator: Poller<ActuatorSample>,
+    events: Poller<EventSample>,
+    _ep: Endpoint,
+}
+
+fn serve(opts: &FoxgloveOptions, server: &mut Server, stop: &AtomicBool) -> Result<(), RunError> {
+    let ep = Endpoint::open(&opts.namespace, "foxglove")?;
+    let subs = Subscriptions {
+        sensor: ep.topic::<SensorSample>(topics::SENSOR)?.poller(RECORDER_BUFFER)?,
+        reference: ep.topic::<ReferenceSample>(topics::REFERENCE)?.poller(RECORDER_BUFFER)?,
+        cycle: ep.topic::<CycleSample>(topics::CYCLE)?.poller(RECORDER_BUFFER)?,
+        control: [
+            ep.topic::<ControlSample>(topics::control(Slot::Contact))?.poller(RECORDER_BUFFER)?,
+            ep.topic::<ControlSample>(topics::control(Slot::Backlash))?.poller(RECORDER_BUFFER)?,
+        ],
+        actuator: ep.topic::<ActuatorSample>(topics::ACTUATOR)?.poller(RECORDER_BUFFER)?,
+        events: ep.topic::<EventSample>(topics::EVENTS)?.poller(RECORDER_BUFFER)?,
+        _ep: ep,
+    };
+    while !stopped(stop) {
+        while let Some(s) = subs.sensor.try_recv()? {
+            server.send(Channel::Sensor, s.tick, &s);
+        }
+        while let Some(r) = subs.reference.try_recv()? {
+            server.send(Channel::Reference, r.tick, &r);
+        }
+        while let Some(c) = subs.cycle.try_recv()? {
+            server.send(Channel::Cycle, c.tick, &c);
+        }
+        for (slot, rx) in Slot::ALL.into_iter().zip(&subs.control) {
+            while let Some(c) = rx.try_recv()? {
+                server.send(Channel::control(slot), c.tick, &c);
+            }
+        }
+        while let Some(a) = subs.actuator.try_recv()? {
+            server.send(Channel::Actuator, a.tick, &a);
+        }
+        while let Some(e) = subs.events.try_recv()? {
+            server.send(Channel::Events, e.tick, &e);
+        }
+        std::thread::sleep(POLL);
+    }
+    Ok(())
+}
