@@ -42,9 +42,9 @@ pub fn swap(namespace: &str, slot: &str, to: &str, json: bool) -> Result<(), Run
             "du": r.du,
             "reason": decode_name(&r.reason),
         });
-        println!("{v}");
+        out!("{v}");
     } else if accepted {
-        println!(
+        out!(
             "swapped {}: {} -> {} at tick {} (du {:+.6} N*m)",
             slot.name(),
             decode_name(&r.from),
@@ -53,7 +53,7 @@ pub fn swap(namespace: &str, slot: &str, to: &str, json: bool) -> Result<(), Run
             r.du
         );
     } else {
-        println!(
+        out!(
             "refused {}: {} -> {}: {}",
             slot.name(),
             decode_name(&r.from),
@@ -130,19 +130,24 @@ pub fn status(namespace: &str, json: bool) -> Result<(), RunError> {
             "active": { "contact": decode_name(&r.active[0]), "backlash": decode_name(&r.active[1]) },
             "instances": list,
         });
-        println!("{v}");
+        out!("{v}");
         return Ok(());
     }
-    println!(
+    out!(
         "namespace {namespace}: tick {}, {:.1} Hz, up {:.1} s, {} deadline misses, {} failovers, {} swaps",
-        r.tick, r.rate_hz, r.uptime_s, r.deadline_misses, r.failovers, r.swaps
+        r.tick,
+        r.rate_hz,
+        r.uptime_s,
+        r.deadline_misses,
+        r.failovers,
+        r.swaps
     );
-    println!("  gap estimate: {}", gap_text(r.a_estimate, r.a_sigma, r.a_nominal));
+    out!("  gap estimate: {}", gap_text(r.a_estimate, r.a_sigma, r.a_nominal));
     for (i, slot) in Slot::ALL.iter().enumerate() {
-        println!("  {:<8} active {}", slot.name(), decode_name(&r.active[i]));
+        out!("  {:<8} active {}", slot.name(), decode_name(&r.active[i]));
     }
     for v in list {
-        println!(
+        out!(
             "    {:<8} {:<16} {:<8} {}{}",
             v["slot"].as_str().unwrap_or(""),
             v["name"].as_str().unwrap_or(""),

@@ -1,6 +1,24 @@
 //! lashctl: the operator tool. Every subcommand is a function here; `main.rs` only
 //! parses, starts logging, installs the stop flag and maps the outcome to an exit code.
 
+/// `println!` for lashctl's results: a reader that closed stdout (`lashctl metrics x |
+/// head -2`) ends the output quietly instead of a panic; other write errors fail the
+/// command (exit 1). Returns from the enclosing function on failure.
+macro_rules! out {
+    ($($arg:tt)*) => {
+        $crate::write_stdout(format_args!($($arg)*))?
+    };
+}
+
+/// Writes one line to stdout; a closed pipe is not an error.
+pub(crate) fn write_stdout(args: std::fmt::Arguments<'_>) -> Result<(), RunError> {
+    use std::io::Write as _;
+    match writeln!(std::io::stdout().lock(), "{args}") {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(RunError::runtime(e)),
+        _ => Ok(()),
+    }
+}
+
 pub mod cli;
 pub mod command;
 pub mod echo;
@@ -124,11 +142,12 @@ fn cmd_sim(
 ) -> Result<(), RunError> {
     let cfg = scenario_config(scenario)?;
     let pattern = miss_pattern(misses, cfg.timing.ticks().unwrap_or(0))?;
-    let result = sim::simulate_with_misses(&cfg, &pattern)?;
-    match out {
-        Some(path) if mcap::is_mcap(path) => write_mcap(path, &cfg, &result)?,
-        Some(path) => write(path, &trace::to_csv(&result.rows))?,
-        None => {}
+    let result = match out {
+        Some(path) if mcap::is_mcap(path) => sim_to_mcap(path, &cfg, &pattern)?,
+        _ => sim::simulate_with_misses(&cfg, &pattern)?,
+    };
+    if let Some(path) = out.filter(|p| !mcap::is_mcap(p)) {
+        write(path, &trace::to_csv(&result.rows))?;
     }
     if let Some(path) = events {
         let mut text = String::from("tick,kind,detail\n");
@@ -156,9 +175,9 @@ fn cmd_sim(
     }
     let m = sim::metrics(&cfg, &result.rows);
     if json {
-        println!("{}", serde_json::to_string_pretty(&m).map_err(RunError::runtime)?);
+        out!("{}", serde_json::to_string_pretty(&m).map_err(RunError::runtime)?);
     } else {
-        println!(
+        out!(
             "{} ticks: rms_error {:.3e} rad, max_error {:.3e} rad, impacts {}, mean impact velocity {:.3e} rad/s, torque variation {:.3e} N·m/tick",
             result.rows.len(),
             m.rms_error,
@@ -171,25 +190,54 @@ fn cmd_sim(
     Ok(())
 }
 
-/// A simulated run as MCAP: its trace rows and its events (the in-process simulator has
-/// no topics; a recording of a process set has them all, `lashctl record`).
-fn write_mcap(path: &Path, cfg: &Config, result: &sim::SimOutput) -> Result<(), RunError> {
+/// Simulates `cfg` into an MCAP recording with the channels a recording of the process
+/// set has: the samples the loop's topics would carry, tick by tick, then the events and
+/// the trace rows.
+fn sim_to_mcap(
+    path: &Path,
+    cfg: &Config,
+    pattern: &MissPattern,
+) -> Result<sim::SimOutput, RunError> {
+    use mcap::Channel;
     let period = cfg.timing.period_s;
     let meta = [("source", "lashctl sim".to_string()), ("period_s", period.to_string())];
     let mut rec = mcap::Recording::create(path, &meta).map_err(RunError::runtime)?;
-    let mut events = result.events.iter().peekable();
-    for row in &result.rows {
-        while let Some(e) = events.next_if(|e| e.tick <= row.tick) {
-            rec.write_sample(mcap::Channel::Events, e.tick as f64 * period, e)
-                .map_err(RunError::runtime)?;
+    let mut failed = None;
+    let result = sim::simulate_observed(cfg, pattern, &mut |s| {
+        if failed.is_some() {
+            return;
         }
+        let t = s.sensor.tick as f64 * period;
+        let mut write = || -> Result<(), mcap::McapError> {
+            rec.write_sample(Channel::Sensor, t, s.sensor)?;
+            rec.write_sample(Channel::Reference, t, s.reference)?;
+            if let Some(c) = s.cycle {
+                rec.write_sample(Channel::Cycle, t, c)?;
+            }
+            if let Some([c, b]) = s.control {
+                rec.write_sample(Channel::ControlContact, t, c)?;
+                rec.write_sample(Channel::ControlBacklash, t, b)?;
+            }
+            if let Some(a) = s.actuator {
+                rec.write_sample(Channel::Actuator, t, a)?;
+            }
+            Ok(())
+        };
+        if let Err(e) = write() {
+            failed = Some(e);
+        }
+    })?;
+    if let Some(e) = failed {
+        return Err(RunError::runtime(e));
+    }
+    for e in &result.events {
+        rec.write_sample(Channel::Events, e.tick as f64 * period, e).map_err(RunError::runtime)?;
+    }
+    for row in &result.rows {
         rec.write_row(row).map_err(RunError::runtime)?;
     }
-    for e in events {
-        rec.write_sample(mcap::Channel::Events, e.tick as f64 * period, e)
-            .map_err(RunError::runtime)?;
-    }
-    rec.finish().map_err(RunError::runtime)
+    rec.finish().map_err(RunError::runtime)?;
+    Ok(result)
 }
 
 /// The trace rows of a CSV trace or an MCAP recording (by the file's extension).
@@ -250,9 +298,9 @@ fn cmd_design(config: Option<&Path>, json: bool, plot: Option<&Path>) -> Result<
             "resonance_loop_gain_db": m.resonance_loop_gain_db,
             "design": d,
         });
-        println!("{}", serde_json::to_string_pretty(&v).map_err(RunError::runtime)?);
+        out!("{}", serde_json::to_string_pretty(&v).map_err(RunError::runtime)?);
     } else {
-        print_design(&d, &m);
+        print_design(&d, &m)?;
     }
     Ok(())
 }
@@ -273,27 +321,32 @@ pub(crate) fn plot_design(
 }
 
 /// The text report of `lashctl design`.
-fn print_design(d: &ContactDesign, m: &Margins) {
-    println!("contact controller (Bode design on eq. (7), Tustin at {} s):", d.period_s);
-    println!("  gain K               {:.4} N·m/rad", d.gain);
-    println!("  PI corner ωi         {:.3} rad/s", d.integral_rad_s);
-    println!("  lead zero / pole     {:.3} / {:.3} rad/s", d.lead_zero_rad_s, d.lead_pole_rad_s);
-    println!(
+fn print_design(d: &ContactDesign, m: &Margins) -> Result<(), RunError> {
+    out!("contact controller (Bode design on eq. (7), Tustin at {} s):", d.period_s);
+    out!("  gain K               {:.4} N·m/rad", d.gain);
+    out!("  PI corner ωi         {:.3} rad/s", d.integral_rad_s);
+    out!("  lead zero / pole     {:.3} / {:.3} rad/s", d.lead_zero_rad_s, d.lead_pole_rad_s);
+    out!(
         "  notch                {:.2} rad/s, ζ {} / {}",
-        d.notch_rad_s, d.notch_zeta_zero, d.notch_zeta_pole
+        d.notch_rad_s,
+        d.notch_zeta_zero,
+        d.notch_zeta_pole
     );
-    println!("  low-pass             {:.2} rad/s", d.lowpass_rad_s);
-    println!("margins:");
-    println!("  crossover            {:.3} rad/s", m.crossover_rad_s);
-    println!("  phase margin         {:.2} deg", m.phase_margin_deg);
-    println!(
+    out!("  low-pass             {:.2} rad/s", d.lowpass_rad_s);
+    out!("margins:");
+    out!("  crossover            {:.3} rad/s", m.crossover_rad_s);
+    out!("  phase margin         {:.2} deg", m.phase_margin_deg);
+    out!(
         "  gain margin          {:.2} dB at {:.2} rad/s",
-        m.gain_margin_db, m.phase_crossover_rad_s
+        m.gain_margin_db,
+        m.phase_crossover_rad_s
     );
-    println!(
+    out!(
         "  loop gain at resonance {:.2} dB (peak near {:.1} rad/s)",
-        m.resonance_loop_gain_db, m.resonance_rad_s
+        m.resonance_loop_gain_db,
+        m.resonance_rad_s
     );
+    Ok(())
 }
 
 /// `lashctl scenario`: the resolved configuration as TOML, to a file or stdout.
@@ -327,7 +380,7 @@ fn cmd_record(
 fn cmd_cleanup(namespace: &str) -> Result<(), RunError> {
     lashless::io::topics::validate_namespace(namespace).map_err(RunError::BadInput)?;
     let r = lashless::io::ipc::cleanup_namespace(namespace)?;
-    println!(
+    out!(
         "namespace {namespace}: removed {} dead node(s); {} alive; node counter {}",
         r.dead_removed,
         r.alive,
@@ -341,7 +394,7 @@ fn cmd_metrics(path: &Path, scenario: &ScenarioArgs) -> Result<(), RunError> {
     let cfg = scenario_config(scenario)?;
     let rows = read_trace(path)?;
     let m = sim::metrics(&cfg, &rows);
-    println!("{}", serde_json::to_string_pretty(&m).map_err(RunError::runtime)?);
+    out!("{}", serde_json::to_string_pretty(&m).map_err(RunError::runtime)?);
     Ok(())
 }
 

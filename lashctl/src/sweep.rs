@@ -748,7 +748,7 @@ pub fn command(
     let sweep = run(&grid, &configs, jobs)?;
     let pngs = write(&sweep, out)?;
     if json {
-        println!("{}", to_json(&sweep)?);
+        out!("{}", to_json(&sweep)?);
     }
     eprintln!(
         "sweep: {} cells; sweep.json, sweep.md and {} plots written to {}",

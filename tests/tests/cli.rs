@@ -268,3 +268,27 @@ fn an_mcap_path_that_cannot_be_created_exits_1_and_a_file_that_is_not_mcap_exits
         assert!(err.contains("bad.mcap"), "{cmd}: {err}");
     }
 }
+
+#[test]
+fn a_simulated_mcap_recording_has_the_runs_metrics_and_a_closed_stdout_is_no_panic() {
+    let dir = scratch("simmcap");
+    let mcap = dir.join("run.mcap");
+    let (rc, sim_json, err) = lashctl(&["sim", "--json", "--out", mcap.to_str().unwrap()]);
+    assert_eq!(rc, 0, "{err}");
+    let (rc, from_file, err) = lashctl(&["metrics", mcap.to_str().unwrap()]);
+    assert_eq!(rc, 0, "{err}");
+    assert_eq!(from_file, sim_json, "the recording's /trace is the run's trace");
+    // A reader that stops reading (`| head -1`): the output ends, nothing panics.
+    let mut child = Command::new(bin("lashctl"))
+        .arg("metrics")
+        .arg(&mcap)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(code(&out.status), 0, "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}

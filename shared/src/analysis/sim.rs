@@ -15,7 +15,10 @@ use crate::control::watchdog::{Stage, Watchdog};
 use crate::io::driver::{Driver, SimDriver};
 use crate::model::plant::PlantError;
 use crate::model::reference::Signal;
-use crate::wire::{EventKind, EventSample, FLAG_END_OF_RUN, FLAG_MISSED, ReferenceSample, Slot};
+use crate::wire::{
+    ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN,
+    FLAG_MISSED, ReferenceSample, SensorSample, Slot,
+};
 
 /// Default instance names, as launch.sh starts them.
 pub const DEFAULT_CONTACT_INSTANCE: &str = "contact-a";
@@ -90,6 +93,31 @@ pub fn simulate(cfg: &Config) -> Result<SimOutput, SimError> {
 /// the view a stalled supervisor has when it catches up on the newest sample. Every tick
 /// has a trace row; a missed one carries [`FLAG_MISSED`] and the torque that was applied.
 pub fn simulate_with_misses(cfg: &Config, misses: &MissPattern) -> Result<SimOutput, SimError> {
+    simulate_observed(cfg, misses, &mut |_| {})
+}
+
+/// The samples of one simulated tick, as the loop's topics would carry them.
+#[derive(Debug, Clone, Copy)]
+pub struct TickSamples<'a> {
+    /// `sensor(k)`.
+    pub sensor: &'a SensorSample,
+    /// `reference(k)`.
+    pub reference: &'a ReferenceSample,
+    /// `cycle(k)`; `None` when the loop was stalled and never saw tick k.
+    pub cycle: Option<&'a CycleSample>,
+    /// `control/contact(k)` and `control/backlash(k)`, when the loop saw tick k.
+    pub control: Option<[&'a ControlSample; 2]>,
+    /// `actuator(k)`, when the loop saw tick k.
+    pub actuator: Option<&'a ActuatorSample>,
+}
+
+/// [`simulate_with_misses`], showing `observe` every tick's samples as they are made
+/// (what `lashctl sim --out FILE.mcap` records as the loop's topics).
+pub fn simulate_observed(
+    cfg: &Config,
+    misses: &MissPattern,
+    observe: &mut dyn FnMut(&TickSamples<'_>),
+) -> Result<SimOutput, SimError> {
     crate::control::validate(cfg)?;
     let ticks = cfg.timing.ticks().ok_or(SimError::Endless)?;
     let mut driver = SimDriver::new(cfg)?;
@@ -117,6 +145,13 @@ pub fn simulate_with_misses(cfg: &Config, misses: &MissPattern) -> Result<SimOut
         let torque = if let Some(previous) = stalled {
             // The loop is stalled: it never sees this tick.
             let (torque, stage) = watchdog.miss();
+            observe(&TickSamples {
+                sensor: &sensor,
+                reference: &r,
+                cycle: None,
+                control: None,
+                actuator: None,
+            });
             rows.push(TraceRow::missed(&sensor, r.theta, &previous, torque));
             events.push(miss_event(k, torque, stage));
             torque
@@ -125,6 +160,13 @@ pub fn simulate_with_misses(cfg: &Config, misses: &MissPattern) -> Result<SimOut
             let c = contact.update(&cycle);
             let b = backlash.update(&cycle);
             let (act, ev) = supervisor.finish_tick(&cycle, Some(&c), Some(&b));
+            observe(&TickSamples {
+                sensor: &sensor,
+                reference: &r,
+                cycle: Some(&cycle),
+                control: Some([&c, &b]),
+                actuator: Some(&act),
+            });
             events.extend(ev.iter().copied());
             let mut row = TraceRow::from_parts(&sensor, &cycle, &act);
             if missed {
