@@ -14,6 +14,7 @@ use serde::Serialize;
 
 use crate::plot::{TracePlot, plot_lines, plot_trace};
 use crate::sweep::{self, Axis, Grid, Param, Value};
+use crate::write;
 
 /// One figure of the paper and how we reproduce it.
 #[derive(Debug, Clone, Copy)]
@@ -349,11 +350,6 @@ pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
     write(&dir.join("metrics.json"), &(text + "\n"))?;
     write(&dir.join("metrics.md"), &markdown(&table))?;
     Ok(())
-}
-
-fn write(path: &Path, text: &str) -> Result<(), RunError> {
-    std::fs::write(path, text)
-        .map_err(|e| RunError::Runtime(format!("cannot write {}: {e}", path.display())))
 }
 
 fn markdown(table: &[TableRecord<'_>]) -> String {

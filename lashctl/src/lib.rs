@@ -485,13 +485,11 @@ pub fn scenario_config(a: &ScenarioArgs) -> Result<Config, RunError> {
 }
 
 fn read(path: &Path) -> Result<String, RunError> {
-    std::fs::read_to_string(path)
-        .map_err(|e| RunError::BadInput(format!("cannot read {}: {e}", path.display())))
+    std::fs::read_to_string(path).map_err(|source| RunError::Read { path: path.into(), source })
 }
 
-fn write(path: &Path, text: &str) -> Result<(), RunError> {
-    std::fs::write(path, text)
-        .map_err(|e| RunError::Runtime(format!("cannot write {}: {e}", path.display())))
+pub(crate) fn write(path: &Path, text: &str) -> Result<(), RunError> {
+    std::fs::write(path, text).map_err(|source| RunError::Write { path: path.into(), source })
 }
 
 /// A torque table that cannot be used.

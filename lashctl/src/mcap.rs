@@ -190,11 +190,9 @@ fn trace_schema() -> String {
     .to_string()
 }
 
-/// A trace row as one JSON object keyed by the trace CSV's columns (the CSV writer's
-/// cells: one format, read back through the one trace reader).
-fn trace_json(row: &TraceRow, line: &mut String) -> String {
-    line.clear();
-    row.write_csv(line);
+/// A trace row's CSV `line` as one JSON object keyed by the trace CSV's columns (the CSV
+/// writer's cells: one format, read back through the one trace reader).
+fn trace_json(line: &str) -> String {
     let mut out = String::with_capacity(line.len() * 2);
     out.push('{');
     for (i, (name, cell)) in HEADER.split(',').zip(line.trim_end().split(',')).enumerate() {
@@ -271,7 +269,8 @@ impl Recording {
     }
 
     fn write_json(&mut self, channel: Channel, t_s: f64, json: &str) -> Result<(), McapError> {
-        let id = Channel::ALL.iter().position(|c| *c == channel).map_or(0, |i| self.channel_ids[i]);
+        // `Channel::ALL` is in declaration order, so a channel's index is its discriminant.
+        let id = self.channel_ids[channel as usize];
         let ns = if t_s.is_finite() && t_s > 0.0 { (t_s * 1e9).round() as u64 } else { 0 };
         self.sequence = self.sequence.wrapping_add(1);
         let header = mcap::records::MessageHeader {
@@ -299,9 +298,17 @@ impl Recording {
     /// Writes the joined trace row of a tick.
     pub fn write_row(&mut self, row: &TraceRow) -> Result<(), McapError> {
         let mut line = std::mem::take(&mut self.line);
-        let json = trace_json(row, &mut line);
+        line.clear();
+        row.write_csv(&mut line);
+        let result = self.write_trace_line(row.t, &line);
         self.line = line;
-        self.write_json(Channel::Trace, row.t, &json)
+        result
+    }
+
+    /// Writes a tick's trace row already formatted as its CSV `line` (the recorder has
+    /// it for the CSV trace), at the tick's time `t_s`.
+    pub fn write_trace_line(&mut self, t_s: f64, line: &str) -> Result<(), McapError> {
+        self.write_json(Channel::Trace, t_s, &trace_json(line))
     }
 
     /// Writes the summary and index and closes the file.
@@ -396,6 +403,9 @@ mod tests {
 
     #[test]
     fn every_channel_schema_is_json_naming_every_field() {
+        for (i, ch) in Channel::ALL.iter().enumerate() {
+            assert_eq!(*ch as usize, i, "the channel ids are looked up by discriminant");
+        }
         for ch in Channel::ALL {
             let schema: serde_json::Value = serde_json::from_str(&ch.schema()).unwrap();
             assert_eq!(schema["type"], "object", "{ch:?}");

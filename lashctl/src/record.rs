@@ -73,8 +73,8 @@ impl RecordOptions {
     }
 }
 
-fn io(path: &Path, e: std::io::Error) -> RunError {
-    RunError::Runtime(format!("cannot write {}: {e}", path.display()))
+fn io(path: &Path, source: std::io::Error) -> RunError {
+    RunError::Write { path: path.into(), source }
 }
 
 /// Appends samples newer than the last one queued (repeats from retransmission drop).
@@ -250,7 +250,7 @@ impl<'o> Outputs<'o> {
             w.write_all(line.as_bytes()).map_err(|e| io(p, e))?;
         }
         if let Some(rec) = self.mcap.as_mut() {
-            rec.write_row(row).map_err(RunError::runtime)?;
+            rec.write_trace_line(row.t, line).map_err(RunError::runtime)?;
         }
         Ok(())
     }

@@ -106,7 +106,7 @@ pub enum RunError {
     #[error(transparent)]
     PeerGone(#[from] PeerGone),
     /// A file the user named that cannot be read.
-    #[error("{path}: {source}")]
+    #[error("cannot read {path}: {source}")]
     Read {
         /// The file.
         path: PathBuf,
