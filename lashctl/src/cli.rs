@@ -175,6 +175,9 @@ pub enum Command {
         /// Exit 1 when any tick missed its deadline too (the recording is still complete).
         #[arg(long)]
         strict: bool,
+        /// Read from a `lashctl bridge` at this zenoh endpoint (tcp/HOST:PORT) instead of this machine's shared memory.
+        #[arg(long, value_name = "ENDPOINT")]
+        zenoh: Option<String>,
     },
     /// Remove what crashed processes of a namespace left behind (and, when none of its processes runs, iceoryx2's node counter).
     Cleanup {
@@ -219,6 +222,9 @@ pub enum Command {
         /// One JSON object per line (JSON Lines) instead of `name=value` text.
         #[arg(long)]
         json: bool,
+        /// Read from a `lashctl bridge` at this zenoh endpoint (tcp/HOST:PORT) instead of this machine's shared memory.
+        #[arg(long, value_name = "ENDPOINT")]
+        zenoh: Option<String>,
     },
     /// Live terminal dashboard of a running loop: angles, θd with the ±a band, torque, mode timeline, instances, rates, deadline misses, events. Keys: p or space pause, q, Esc or Ctrl-C quit.
     Monitor {
@@ -228,6 +234,21 @@ pub enum Command {
         /// Seconds of history shown.
         #[arg(long, value_name = "S", default_value_t = 10.0, allow_negative_numbers = true)]
         window: f64,
+        /// Read from a `lashctl bridge` at this zenoh endpoint (tcp/HOST:PORT) instead of this machine's shared memory.
+        #[arg(long, value_name = "ENDPOINT")]
+        zenoh: Option<String>,
+    },
+    /// Forward every topic of a running loop to zenoh (keys `lashless/<namespace>/<topic>`, each sample the wire type's bytes with encoding `application/octet-stream;<type name>`), for `echo`, `record` and `monitor --zenoh` on another machine (a monitor: never holds the loop). With neither flag it listens on tcp/127.0.0.1:7447.
+    Bridge {
+        /// Loop namespace.
+        #[arg(long, default_value = "default")]
+        namespace: String,
+        /// Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable).
+        #[arg(long, value_name = "ENDPOINT")]
+        listen: Vec<String>,
+        /// Zenoh endpoint (a router or the operator's machine) to connect to (repeatable).
+        #[arg(long, value_name = "ENDPOINT")]
+        connect: Vec<String>,
     },
     /// Draw the standard plot (θr/θl, θd with the ±a band, Tm/Ts, mode) of a trace or recording CSV.
     Plot {

@@ -15,15 +15,16 @@ use std::fmt::Write as _;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use iceoryx2::prelude::ZeroCopySend;
-use lashless::io::ipc::{self, Endpoint, RECORDER_BUFFER};
+use lashless::io::ipc::RECORDER_BUFFER;
 use lashless::io::topics;
 use lashless::wire::{
     ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_CREEP,
     FLAG_END_OF_RUN, FLAG_FALLBACK, FLAG_MISSED, FLAG_SATURATED, FLAG_STALLED, FLAG_TRUTH,
-    ModeCode, ReferenceSample, SensorSample, Slot, decode_name,
+    ModeCode, ReferenceSample, SensorSample, Slot, Wire, decode_name,
 };
 use lashless_process::runtime::{RunError, stopped};
+
+use crate::remote::Source;
 
 /// One field value of a sample.
 #[derive(Debug, Clone, PartialEq)]
@@ -328,6 +329,8 @@ pub struct EchoOptions {
     pub count: Option<u64>,
     /// JSON Lines instead of `name=value` text.
     pub json: bool,
+    /// Read from a bridge at this zenoh endpoint instead of shared memory.
+    pub zenoh: Option<String>,
 }
 
 /// Echoes samples until `--count` is reached or `stop`; then removes the iceoryx2 node
@@ -345,40 +348,51 @@ pub fn run(opts: &EchoOptions, stop: &AtomicBool) -> Result<(), RunError> {
     if opts.count == Some(0) {
         return Err(RunError::BadInput("--count 0 is invalid: use 1 or more samples".into()));
     }
-    let result = {
-        let ep = Endpoint::open(&opts.namespace, "lashctl-echo")?;
-        match opts.topic.as_str() {
-            topics::SENSOR => echo::<SensorSample>(&ep, opts, stop),
-            topics::REFERENCE => echo::<ReferenceSample>(&ep, opts, stop),
-            topics::CYCLE => echo::<CycleSample>(&ep, opts, stop),
-            topics::ACTUATOR => echo::<ActuatorSample>(&ep, opts, stop),
-            topics::EVENTS => echo::<EventSample>(&ep, opts, stop),
-            // The two control topics, the only others in `topics::ALL`.
-            _ => echo::<ControlSample>(&ep, opts, stop),
-        }
+    let source = Source::open(&opts.namespace, "lashctl-echo", opts.zenoh.as_deref())?;
+    let result = match opts.topic.as_str() {
+        topics::SENSOR => echo::<SensorSample>(&source, opts, stop),
+        topics::REFERENCE => echo::<ReferenceSample>(&source, opts, stop),
+        topics::CYCLE => echo::<CycleSample>(&source, opts, stop),
+        topics::ACTUATOR => echo::<ActuatorSample>(&source, opts, stop),
+        topics::EVENTS => echo::<EventSample>(&source, opts, stop),
+        // The two control topics, the only others in `topics::ALL`.
+        _ => echo::<ControlSample>(&source, opts, stop),
     };
-    ipc::cleanup_namespace(&opts.namespace)?;
+    source.close()?;
     result
 }
 
-fn echo<T: Named + ZeroCopySend + std::fmt::Debug + Copy + 'static>(
-    ep: &Endpoint,
+/// How long an echo over zenoh waits for its first sample before it says so.
+const QUIET: Duration = Duration::from_secs(2);
+
+fn echo<T: Named + Wire + Copy + 'static>(
+    source: &Source,
     opts: &EchoOptions,
     stop: &AtomicBool,
 ) -> Result<(), RunError> {
-    let topic = ep.topic::<T>(&opts.topic)?;
     // A deep queue rides out a slow terminal; when it overflows anyway the oldest samples
     // are dropped (safe overflow): the loop is never held up by an echo.
     // Polled every POLL (no listener: the loop's publishers wake nobody for an echo).
-    let rx = topic.poller(RECORDER_BUFFER)?;
+    let rx = source.feed::<T>(&opts.topic, RECORDER_BUFFER)?;
     let service = topics::service_name(&opts.namespace, &opts.topic);
-    if topic.publishers() == 0 {
+    if let Source::Shm(ep) = source
+        && ep.topic::<T>(&opts.topic)?.publishers() == 0
+    {
         eprintln!("lashctl echo: nothing publishes {service} yet; waiting (Ctrl-C to stop)");
     }
+    let started = std::time::Instant::now();
+    let mut told = !source.is_remote();
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
     let mut seen = 0u64;
     loop {
+        if !told && seen == 0 && started.elapsed() >= QUIET {
+            told = true;
+            eprintln!(
+                "lashctl echo: no sample on zenoh key {service} from {} yet; waiting (Ctrl-C to stop)",
+                opts.zenoh.as_deref().unwrap_or("?")
+            );
+        }
         let mut wrote = false;
         while let Some(sample) = rx.try_recv()? {
             let fields = sample.fields();

@@ -28,6 +28,7 @@ pub mod mcap;
 pub mod monitor;
 pub mod plot;
 pub mod record;
+pub mod remote;
 pub mod sweep;
 
 use std::path::Path;
@@ -85,6 +86,7 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             max_seconds,
             allow_gaps,
             strict,
+            zenoh,
         } => {
             let opts = record::RecordOptions {
                 namespace,
@@ -97,16 +99,22 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
                 duration_s: scenario.duration.filter(|&d| d != 0.0),
                 allow_gaps,
                 strict,
+                zenoh,
             };
             cmd_record(&scenario, &opts, stop)
         }
         Command::Swap { namespace, slot, to, json } => command::swap(&namespace, &slot, &to, json),
         Command::Status { namespace, json } => command::status(&namespace, json),
         Command::Cleanup { namespace } => cmd_cleanup(&namespace),
-        Command::Echo { topic, namespace, count, json } => {
-            echo::run(&echo::EchoOptions { namespace, topic, count, json }, stop)
+        Command::Echo { topic, namespace, count, json, zenoh } => {
+            echo::run(&echo::EchoOptions { namespace, topic, count, json, zenoh }, stop)
         }
-        Command::Monitor { namespace, window } => monitor::run(&namespace, window, stop),
+        Command::Monitor { namespace, window, zenoh } => {
+            monitor::run(&namespace, window, zenoh.as_deref(), stop)
+        }
+        Command::Bridge { namespace, listen, connect } => {
+            remote::bridge(&remote::BridgeOptions { namespace, listen, connect }, stop)
+        }
         Command::Plot { file, out, config, backlash } => plot_file(&file, &out, config, backlash),
         Command::Metrics { trace: path, scenario } => cmd_metrics(&path, &scenario),
     }
@@ -372,7 +380,9 @@ fn cmd_record(
     let cfg = scenario_config(scenario)?;
     let result = record::run(&cfg, opts, stop);
     // A recorder that waited for a loop that never came leaves no node counter.
-    let _ = lashless::io::ipc::cleanup_namespace(&opts.namespace);
+    if opts.zenoh.is_none() {
+        let _ = lashless::io::ipc::cleanup_namespace(&opts.namespace);
+    }
     result
 }
 

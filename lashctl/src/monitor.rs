@@ -16,16 +16,17 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use iceoryx2::prelude::ZeroCopySend;
-use lashless::io::ipc::{self, Endpoint, Poller};
+use lashless::io::ipc;
 use lashless::io::topics;
 use lashless::wire::{
-    ActuatorSample, COMMAND_STATUS, CommandRequest, CycleSample, EventSample, SensorSample,
+    ActuatorSample, COMMAND_STATUS, CommandReply, CommandRequest, CycleSample, EventSample,
+    SensorSample, Wire,
 };
 use lashless_process::runtime::{RunError, stopped};
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 
 use self::view::{Model, Status};
+use crate::remote::{self, Feed, Source};
 
 /// Frame period: 25 fps.
 const FRAME: Duration = Duration::from_millis(40);
@@ -61,7 +62,14 @@ pub fn action(key: &KeyEvent) -> Option<Action> {
 
 /// Runs the dashboard until a quit key or `stop` (SIGTERM, SIGHUP); then removes the
 /// namespace's iceoryx2 node counter if nothing else of it runs.
-pub fn run(namespace: &str, window_s: f64, stop: &AtomicBool) -> Result<(), RunError> {
+/// With `zenoh`, reads a bridge instead of shared memory, the instance list from the
+/// status the bridge publishes.
+pub fn run(
+    namespace: &str,
+    window_s: f64,
+    zenoh: Option<&str>,
+    stop: &AtomicBool,
+) -> Result<(), RunError> {
     topics::validate_namespace(namespace).map_err(RunError::BadInput)?;
     if !(window_s.is_finite() && (0.1..=3600.0).contains(&window_s)) {
         return Err(RunError::BadInput(format!(
@@ -73,20 +81,35 @@ pub fn run(namespace: &str, window_s: f64, stop: &AtomicBool) -> Result<(), RunE
             "lashctl monitor needs a terminal: stdin and stdout must be a TTY (use `lashctl echo` or `lashctl record` in scripts)".into(),
         ));
     }
-    let result = {
-        let ep = Endpoint::open(namespace, "lashctl-monitor")?;
+    let source = Source::open(namespace, "lashctl-monitor", zenoh)?;
+    let result = if source.is_remote() {
+        source.feed::<CommandReply>(remote::STATUS, 4).and_then(|feed| {
+            dashboard(&source, namespace, window_s, stop, &StatusFeed::Bridge(feed))
+        })
+    } else {
         let quit = AtomicBool::new(false);
         let (tx, rx) = mpsc::channel();
         std::thread::scope(|s| {
             s.spawn(|| poll_status(namespace, &quit, stop, tx));
-            let r = dashboard(&ep, namespace, window_s, stop, &rx);
+            let r = dashboard(&source, namespace, window_s, stop, &StatusFeed::Local(rx));
             quit.store(true, Ordering::Relaxed);
             r
         })
     };
-    ipc::cleanup_namespace(namespace)?;
+    source.close()?;
     result
 }
+
+/// Where the instance list comes from.
+enum StatusFeed {
+    /// This machine's supervisor, asked by [`poll_status`].
+    Local(mpsc::Receiver<Result<Status, String>>),
+    /// The replies a bridge publishes once a second.
+    Bridge(Feed<CommandReply>),
+}
+
+/// How long without a status from the bridge before the panel says so.
+const BRIDGE_STATUS_STALE: Duration = Duration::from_secs(3);
 
 /// Asks the supervisor for its status every [`STATUS_PERIOD`] until `quit` or `stop`.
 fn poll_status(
@@ -120,10 +143,7 @@ impl Drop for TerminalGuard {
     }
 }
 
-fn drain<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
-    rx: &Poller<T>,
-    mut f: impl FnMut(&T),
-) -> Result<(), RunError> {
+fn drain<T: Wire + Copy + 'static>(rx: &Feed<T>, mut f: impl FnMut(&T)) -> Result<(), RunError> {
     // Bounded: a queue that refills faster than we read cannot keep us from drawing.
     for _ in 0..QUEUE {
         match rx.try_recv()? {
@@ -139,16 +159,18 @@ fn tty(e: std::io::Error) -> RunError {
 }
 
 fn dashboard(
-    ep: &Endpoint,
+    source: &Source,
     namespace: &str,
     window_s: f64,
     stop: &AtomicBool,
-    status: &mpsc::Receiver<Result<Status, String>>,
+    status: &StatusFeed,
 ) -> Result<(), RunError> {
-    let sensor = ep.topic::<SensorSample>(topics::SENSOR)?.poller(QUEUE)?;
-    let cycle = ep.topic::<CycleSample>(topics::CYCLE)?.poller(QUEUE)?;
-    let actuator = ep.topic::<ActuatorSample>(topics::ACTUATOR)?.poller(QUEUE)?;
-    let events = ep.topic::<EventSample>(topics::EVENTS)?.poller(QUEUE)?;
+    let sensor = source.feed::<SensorSample>(topics::SENSOR, QUEUE)?;
+    let cycle = source.feed::<CycleSample>(topics::CYCLE, QUEUE)?;
+    let actuator = source.feed::<ActuatorSample>(topics::ACTUATOR, QUEUE)?;
+    let events = source.feed::<EventSample>(topics::EVENTS, QUEUE)?;
+    let mut last_status = Instant::now();
+    let mut stale = false;
 
     let mut model = Model::new(namespace, window_s);
     let _guard = TerminalGuard;
@@ -160,8 +182,22 @@ fn dashboard(
         drain(&cycle, |c| model.push_cycle(c))?;
         drain(&actuator, |a| model.push_actuator(a))?;
         drain(&events, |e| model.push_event(e))?;
-        while let Ok(s) = status.try_recv() {
-            model.set_status(s);
+        match status {
+            StatusFeed::Local(rx) => {
+                while let Ok(s) = rx.try_recv() {
+                    model.set_status(s);
+                }
+            }
+            StatusFeed::Bridge(feed) => {
+                while let Some(r) = feed.try_recv()? {
+                    model.set_status(Ok(Status::from_reply(&r)));
+                    (last_status, stale) = (Instant::now(), false);
+                }
+                if !stale && last_status.elapsed() >= BRIDGE_STATUS_STALE {
+                    stale = true;
+                    model.set_status(Err("no status from the bridge for 3 s".into()));
+                }
+            }
         }
         let since = rates_since.elapsed();
         if since >= Duration::from_secs(1) {

@@ -16,7 +16,7 @@ use lashless::analysis::metrics::MetricsAccumulator;
 use lashless::analysis::sim::{ReferenceSource, metrics_spec};
 use lashless::analysis::trace::{HEADER, TraceRow};
 use lashless::config::Config;
-use lashless::io::ipc::{Endpoint, PeerWatch, Poller, RECORDER_BUFFER, Topic};
+use lashless::io::ipc::{PeerWatch, RECORDER_BUFFER, Topic};
 use lashless::io::topics;
 use lashless::wire::{
     ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN,
@@ -25,10 +25,15 @@ use lashless::wire::{
 
 use crate::echo::Named;
 use crate::mcap::{Channel, Recording, is_mcap};
+use crate::remote::{Feed, Source};
 use lashless_process::runtime::{RunError, stopped};
 
 /// How often the recorder reads its queues.
 const POLL: Duration = Duration::from_millis(5);
+
+/// Over zenoh, how long without a plant sample after the first before the recorder takes
+/// the loop for gone (a bridge forwards no publisher counts).
+const REMOTE_SILENCE: Duration = Duration::from_secs(2);
 
 /// Plant samples queued beyond a tick the loop never completed before the recorder
 /// stops waiting for it (the loop is gone or stalled for good): 1 s at 1 kHz.
@@ -59,6 +64,8 @@ pub struct RecordOptions {
     pub allow_gaps: bool,
     /// Fail (exit 1) when any tick missed its deadline, too.
     pub strict: bool,
+    /// Read from a bridge at this zenoh endpoint instead of shared memory.
+    pub zenoh: Option<String>,
 }
 
 impl RecordOptions {
@@ -90,7 +97,8 @@ fn push_new<T>(q: &mut VecDeque<T>, last: &mut Option<u64>, tick: u64, v: T) {
 pub fn run(cfg: &Config, opts: &RecordOptions, stop: &AtomicBool) -> Result<(), RunError> {
     let limit = time_limit(opts.max_seconds)?;
     let wanted_ticks = wanted_ticks(opts.duration_s, cfg.timing.period_s)?;
-    let subs = Subscriptions::open(&opts.namespace, opts.mcap_file().is_some())?;
+    let subs =
+        Subscriptions::open(&opts.namespace, opts.zenoh.as_deref(), opts.mcap_file().is_some())?;
     let mut out = Outputs::create(opts, cfg)?;
     let mut watch = PeerWatch::new();
     let mut joiner = Joiner::new(cfg, wanted_ticks)?;
@@ -147,54 +155,64 @@ fn wanted_ticks(duration_s: Option<f64>, period_s: f64) -> Result<Option<u64>, R
 }
 
 /// The loop's topics as the recorder polls them. The fields drop in their order: the
-/// ports first, the endpoint they came from last.
+/// ports first, the source they came from last.
 struct Subscriptions {
     /// `control/contact` and `control/backlash`, for an MCAP recording only.
-    control_rx: Option<[Poller<ControlSample>; 2]>,
-    reference_rx: Poller<ReferenceSample>,
-    events_rx: Poller<EventSample>,
-    actuator_rx: Poller<ActuatorSample>,
-    actuator: Topic<ActuatorSample>,
-    cycle_rx: Poller<CycleSample>,
-    sensor_rx: Poller<SensorSample>,
-    sensor: Topic<SensorSample>,
-    ep: Endpoint,
+    control_rx: Option<[Feed<ControlSample>; 2]>,
+    reference_rx: Feed<ReferenceSample>,
+    events_rx: Feed<EventSample>,
+    actuator_rx: Feed<ActuatorSample>,
+    cycle_rx: Feed<CycleSample>,
+    sensor_rx: Feed<SensorSample>,
+    /// The plant's and the actuator's services, to tell when they are gone (shared
+    /// memory; over zenoh the loop is gone when the plant has been silent).
+    producers: Option<(Topic<SensorSample>, Topic<ActuatorSample>)>,
+    source: Source,
 }
 
 impl Subscriptions {
-    fn open(namespace: &str, controls: bool) -> Result<Subscriptions, RunError> {
-        let ep = Endpoint::open(namespace, "recorder")?;
-        let sensor = ep.topic::<SensorSample>(topics::SENSOR)?;
+    fn open(
+        namespace: &str,
+        zenoh: Option<&str>,
+        controls: bool,
+    ) -> Result<Subscriptions, RunError> {
+        let source = Source::open(namespace, "recorder", zenoh)?;
         // Polled (no listeners: the loop's publishers wake nobody for the recorder); every
         // POLL the queues, 2048 deep, hold 5 samples of a 1 kHz loop, 25 of a lockstep one.
-        let sensor_rx = sensor.poller(RECORDER_BUFFER)?;
-        let cycle_rx = ep.topic::<CycleSample>(topics::CYCLE)?.poller(RECORDER_BUFFER)?;
-        let actuator = ep.topic::<ActuatorSample>(topics::ACTUATOR)?;
-        let actuator_rx = actuator.poller(RECORDER_BUFFER)?;
-        let events_rx = ep.topic::<EventSample>(topics::EVENTS)?.poller(RECORDER_BUFFER)?;
-        let reference_rx =
-            ep.topic::<ReferenceSample>(topics::REFERENCE)?.poller(RECORDER_BUFFER)?;
-        let control = |slot| -> Result<Poller<ControlSample>, RunError> {
-            Ok(ep.topic::<ControlSample>(topics::control(slot))?.poller(RECORDER_BUFFER)?)
+        const N: usize = RECORDER_BUFFER;
+        let control_rx = if controls {
+            Some([
+                source.feed(topics::control(Slot::Contact), N)?,
+                source.feed(topics::control(Slot::Backlash), N)?,
+            ])
+        } else {
+            None
         };
-        let control_rx =
-            if controls { Some([control(Slot::Contact)?, control(Slot::Backlash)?]) } else { None };
+        let producers = match &source {
+            Source::Shm(ep) => Some((ep.topic(topics::SENSOR)?, ep.topic(topics::ACTUATOR)?)),
+            Source::Zenoh { .. } => None,
+        };
         Ok(Subscriptions {
             control_rx,
-            reference_rx,
-            events_rx,
-            actuator_rx,
-            actuator,
-            cycle_rx,
-            sensor_rx,
-            sensor,
-            ep,
+            reference_rx: source.feed(topics::REFERENCE, N)?,
+            events_rx: source.feed(topics::EVENTS, N)?,
+            actuator_rx: source.feed(topics::ACTUATOR, N)?,
+            cycle_rx: source.feed(topics::CYCLE, N)?,
+            sensor_rx: source.feed(topics::SENSOR, N)?,
+            producers,
+            source,
         })
     }
 
-    /// True when the plant (as `watch` follows it) and the actuator have no publisher.
+    /// True when the plant (as `watch` follows it) and the actuator have no publisher,
+    /// or, over zenoh, when no plant sample came for [`REMOTE_SILENCE`] after the first.
     fn producers_gone(&self, watch: &mut PeerWatch, now: Duration) -> bool {
-        watch.gone(&self.ep, &self.sensor, now) && self.actuator.publishers() == 0
+        match (&self.producers, &self.source) {
+            (Some((sensor, actuator)), Source::Shm(ep)) => {
+                watch.gone(ep, sensor, now) && actuator.publishers() == 0
+            }
+            _ => watch.silent_for().is_some_and(|quiet| quiet >= REMOTE_SILENCE),
+        }
     }
 }
 

@@ -30,21 +30,13 @@ import sys
 import time
 
 import lashless_wire as wire
+from lashless_wire import Exit
 
 POLL_S = 0.01
 """How often the queue is read, s (10 samples of a 1 kHz loop a read)."""
 BUFFER = 64
 """Subscriber queue depth: 64 ms of a 1 kHz loop of slack for a printing process."""
 NODE_NAME = "echo-py"
-
-
-class Exit(Exception):
-    """Ends the program with `code` after printing `message` to stderr."""
-
-    def __init__(self, code: int, message: str = ""):
-        super().__init__(message)
-        self.code = code
-        self.message = message
 
 
 def parse_args(argv):

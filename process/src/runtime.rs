@@ -204,11 +204,14 @@ pub use lashless::io::ipc::LIVENESS_PERIOD;
 /// again, so start-up order does not matter and a lost wake-up cannot stall the loop.
 pub const RETRANSMIT: Duration = Duration::from_millis(20);
 
-/// Starts `tracing` output on stderr, filtered by `RUST_LOG` (default `info`), with
-/// iceoryx2's own log routed through it at warnings and above.
+/// Starts `tracing` output on stderr, filtered by `RUST_LOG` (default `info`, with the
+/// zenoh crates' session chatter at warnings and above), with iceoryx2's own log routed
+/// through it at warnings and above.
 pub fn init_logging() {
+    const DEFAULT: &str = "info,zenoh=warn,zenoh_transport=warn,zenoh_link_tcp=warn,\
+                           zenoh_config=warn,zenoh_runtime=warn,zenoh_link_commons=warn";
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(DEFAULT));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)

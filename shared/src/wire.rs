@@ -6,7 +6,13 @@
 //! belongs to, and has a versioned `#[type_name]`. Bump the version on every layout
 //! change: a stale peer then fails with `IncompatibleTypes` instead of reading garbage.
 //! The size asserts at the bottom guard against accidental changes.
+//!
+//! Every type is also [`Pod`] (checked at compile time: no implicit padding, every bit
+//! pattern valid), so [`Wire`] can hand its bytes to another transport (the zenoh bridge)
+//! and read them back from an untrusted peer without `unsafe`: little-endian, the layout
+//! as declared, `size_of` bytes.
 
+use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Length of the fixed instance-name field in bytes (UTF-8, zero padded).
@@ -60,7 +66,7 @@ pub fn decode_name(field: &[u8]) -> &str {
 /// Controllers may read only `tick`, `t`, `theta_m`, `theta_l` (what an encoder pair
 /// gives). The `truth_*` fields are simulation truth for monitors and metrics; they are
 /// valid only when [`FLAG_TRUTH`] is set and no control law reads them.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 #[type_name("lashless.SensorSample.v1")]
 pub struct SensorSample {
@@ -89,7 +95,7 @@ pub struct SensorSample {
 }
 
 /// `reference`: the reference signal θr at tick k, with its derivatives.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 #[type_name("lashless.ReferenceSample.v1")]
 pub struct ReferenceSample {
@@ -146,7 +152,7 @@ impl ModeCode {
 /// `cycle`: everything a controller needs for tick k, from the supervisor.
 ///
 /// Built from encoder angles and the reference only (no simulation truth).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 #[type_name("lashless.CycleSample.v3")]
 pub struct CycleSample {
@@ -251,7 +257,7 @@ impl Slot {
 /// `u_contact` is the active contact instance's `u` of the same tick. That is how the
 /// backlash compensator's eq. (11) term U2 = k2·Ul uses the contact controller's real
 /// output without a serial hop between the two controller processes.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 #[type_name("lashless.ControlSample.v1")]
 pub struct ControlSample {
@@ -276,7 +282,7 @@ pub struct ControlSample {
 }
 
 /// `actuator`: the torque the supervisor commands for [t_k, t_{k+1}).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 #[type_name("lashless.ActuatorSample.v2")]
 pub struct ActuatorSample {
@@ -402,7 +408,7 @@ impl EventKind {
 }
 
 /// `events`: something noteworthy happened at a tick.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 #[type_name("lashless.EventSample.v1")]
 pub struct EventSample {
@@ -424,6 +430,35 @@ impl EventSample {
         Self { tick, value, kind: kind as u32, reserved: 0, detail: encode_name(detail) }
     }
 }
+
+/// A wire type as bytes: what crosses a transport other than shared memory.
+pub trait Wire: ZeroCopySend + Pod + std::fmt::Debug {
+    /// The versioned type name, the same as iceoryx2's (`lashless.SensorSample.v1`).
+    fn wire_name() -> &'static str {
+        // SAFETY: reading the name has no precondition; the trait's unsafety is the
+        // implementor's promise about the layout, which the derive and `Pod` keep.
+        unsafe { <Self as ZeroCopySend>::type_name() }
+    }
+
+    /// The sample's bytes, `size_of::<Self>()` of them, in declaration order.
+    fn as_bytes(&self) -> &[u8] {
+        bytemuck::bytes_of(self)
+    }
+
+    /// A sample from a peer's bytes; `None` when their length is not the type's.
+    fn from_bytes(bytes: &[u8]) -> Option<Self> {
+        bytemuck::try_pod_read_unaligned(bytes).ok()
+    }
+}
+
+impl Wire for SensorSample {}
+impl Wire for ReferenceSample {}
+impl Wire for CycleSample {}
+impl Wire for ControlSample {}
+impl Wire for ActuatorSample {}
+impl Wire for EventSample {}
+impl Wire for CommandRequest {}
+impl Wire for CommandReply {}
 
 const _: () = assert!(std::mem::size_of::<SensorSample>() == 80);
 const _: () = assert!(std::mem::size_of::<ReferenceSample>() == 48);
@@ -480,7 +515,7 @@ pub const INSTANCE_WARM: u8 = 1 << 1;
 pub const INSTANCE_ACTIVE: u8 = 1 << 2;
 
 /// `command` (request): an operator request to the supervisor.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 #[type_name("lashless.CommandRequest.v1")]
 pub struct CommandRequest {
@@ -496,7 +531,7 @@ pub struct CommandRequest {
 ///
 /// v2 added the gap estimate (`a_estimate`, `a_sigma`, `a_nominal`) after `swaps`, with
 /// the other 8-byte fields, so the layout has no implicit padding.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 #[type_name("lashless.CommandReply.v2")]
 pub struct CommandReply {

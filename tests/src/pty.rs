@@ -167,3 +167,24 @@ fn read_screen(master: &File, parser: &Mutex<vt100::Parser>, stop: &AtomicBool) 
         }
     }
 }
+
+// What `lashctl monitor`'s screen shows, read off it.
+
+/// The tick in the dashboard's header line (`… tick 12345 …`).
+pub fn header_tick(screen: &str) -> Option<u64> {
+    let head = screen.lines().next()?;
+    let rest = head.split(" tick ").nth(1)?;
+    rest.split_whitespace().next()?.parse().ok()
+}
+
+/// The sensor rate of the "loop" panel (`sen/cyc/act 1000/998/998`), Hz.
+pub fn sensor_rate(screen: &str) -> Option<f64> {
+    let rest = screen.split("sen/cyc/act ").nth(1)?;
+    rest.split('/').next()?.trim().parse().ok()
+}
+
+/// â from the θd panel's title (`â 0.09998±3e-5`), rad.
+pub fn gap_estimate(screen: &str) -> Option<f64> {
+    let rest = screen.split("â ").nth(1)?;
+    rest.split('±').next()?.trim().parse().ok()
+}

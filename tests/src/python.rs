@@ -1,6 +1,7 @@
 //! The Python interpreter for the tests that run Python clients (`monitors/python/`, the
 //! MCAP reader), with the packages pinned in `tests/python-requirements.txt` (the
-//! client's `iceoryx2` of `monitors/python/requirements.txt`, and `mcap`): used from the
+//! client's `iceoryx2` and `eclipse-zenoh` of `monitors/python/requirements.txt`, and
+//! `mcap`): used from the
 //! interpreter when it has them, else installed once into `target/py-iceoryx2`
 //! (`pip install --target`, which a distribution's "externally managed" Python allows)
 //! and put on `PYTHONPATH`. What cannot be provisioned fails the test saying what is
@@ -22,19 +23,24 @@ pub const PINNED: &str = "0.10.0";
 /// The pinned `mcap` package (the MCAP recording test reads recordings with it).
 pub const PINNED_MCAP: &str = "1.6.0";
 
-/// Whether `python()` imports the pinned iceoryx2, with `dir` on its path if given.
+/// The pinned `eclipse-zenoh` package (the zenoh client `monitors/python/zenoh_echo.py`).
+pub const PINNED_ZENOH: &str = "1.10.2";
+
+/// Whether `python()` imports the pinned packages, with `dir` on its path if given.
 pub fn has_pinned(dir: Option<&Path>) -> bool {
     let mut cmd = Command::new(python());
     cmd.args([
         "-c",
-        "import importlib.metadata as m, iceoryx2, mcap; print(m.version('iceoryx2'), m.version('mcap'))",
+        "import importlib.metadata as m, iceoryx2, mcap, zenoh; \
+         print(m.version('iceoryx2'), m.version('mcap'), m.version('eclipse-zenoh'))",
     ]);
     if let Some(d) = dir {
         cmd.env("PYTHONPATH", d);
     }
     cmd.output().is_ok_and(|o| {
         o.status.success()
-            && String::from_utf8_lossy(&o.stdout).trim() == format!("{PINNED} {PINNED_MCAP}")
+            && String::from_utf8_lossy(&o.stdout).trim()
+                == format!("{PINNED} {PINNED_MCAP} {PINNED_ZENOH}")
     })
 }
 
@@ -67,11 +73,15 @@ pub fn site() -> Option<PathBuf> {
             .unwrap_or_else(|e| panic!("cannot run {} -m pip ({e}): install pip", python()));
         assert!(
             out.status.success(),
-            "installing iceoryx2=={PINNED} and mcap=={PINNED_MCAP} into {} failed (pip needs the package registry):\n{}",
+            "installing iceoryx2=={PINNED}, mcap=={PINNED_MCAP} and eclipse-zenoh=={PINNED_ZENOH} into {} failed (pip needs the package registry):\n{}",
             dir.display(),
             String::from_utf8_lossy(&out.stderr)
         );
-        assert!(has_pinned(Some(&dir)), "iceoryx2=={PINNED} or mcap=={PINNED_MCAP} in {} does not import", dir.display());
+        assert!(
+            has_pinned(Some(&dir)),
+            "iceoryx2=={PINNED}, mcap=={PINNED_MCAP} or eclipse-zenoh=={PINNED_ZENOH} in {} does not import",
+            dir.display()
+        );
         Some(dir)
     })
     .clone()
@@ -89,6 +99,6 @@ pub fn require_python_client() {
     let site = site();
     assert!(
         has_pinned(site.as_deref()),
-        "iceoryx2=={PINNED} or mcap=={PINNED_MCAP} is not importable"
+        "iceoryx2=={PINNED}, mcap=={PINNED_MCAP} or eclipse-zenoh=={PINNED_ZENOH} is not importable"
     );
 }

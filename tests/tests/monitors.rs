@@ -4,113 +4,18 @@
 
 #![allow(clippy::unwrap_used)]
 
-use std::os::unix::process::CommandExt;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
-use lashless_tests::pty::Terminal;
+use lashless_tests::live_loop::Loop;
+use lashless_tests::pty::{Terminal, gap_estimate, header_tick, sensor_rate};
 use lashless_tests::{
-    Proc, bin, bin_dir, code, eventually, iceoryx_files, kill_set, namespace, processes_mentioning,
-    root, run, scratch,
+    Proc, bin, code, eventually, iceoryx_files, namespace, processes_mentioning, root, run, scratch,
 };
 use serde_json::Value;
 
 const LONG: Duration = Duration::from_secs(60);
-
-/// Realtime loops must not share the machine with each other: one at a time.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-/// A realtime process set started by launch.sh, killed (and its namespace cleaned) on drop.
-struct Loop {
-    ns: String,
-    dir: PathBuf,
-    launch: Option<Proc>,
-    _serial: std::sync::MutexGuard<'static, ()>,
-}
-
-impl Loop {
-    /// Starts the set; `duration` "0" runs until stopped. The loop is pinned to one core
-    /// (as live.rs does) so the monitors under test have the other.
-    fn start(test: &str, duration: &str, extra: &[&str]) -> Loop {
-        let serial = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-        let ns = namespace(test);
-        let dir = scratch(test);
-        Loop { launch: Some(spawn_launch(&ns, &dir, duration, extra)), ns, dir, _serial: serial }
-    }
-
-    fn lashctl(&self, args: &[&str]) -> Command {
-        let mut c = Command::new(bin("lashctl"));
-        // The subcommand, the namespace, then the rest (which may end in a flag whose
-        // value the caller appends).
-        c.args(&args[..1]).args(["--namespace", &self.ns]).args(&args[1..]);
-        c
-    }
-
-    fn status(&self) -> Value {
-        let out = run("lashctl status", &mut self.lashctl(&["status", "--json"]), LONG);
-        serde_json::from_slice(&out.stdout).unwrap_or_default()
-    }
-
-    /// Waits until the supervisor reports `n` warm instances and the loop has ticked a
-    /// while.
-    fn wait_up(&self, n: usize) {
-        let up = eventually(Duration::from_secs(30), || {
-            let s = self.status();
-            s["tick"].as_u64().is_some_and(|t| t > 300)
-                && s["instances"]
-                    .as_array()
-                    .is_some_and(|v| v.len() == n && v.iter().all(|i| i["warm"] == true))
-        });
-        assert!(up, "the loop did not come up: {}", self.status());
-    }
-
-    /// Stops an endless set with SIGTERM (launch.sh exits 143) and checks that nothing
-    /// of the namespace is left: no process, no iceoryx2 file (the monitors' included).
-    fn stop(mut self) {
-        let p = self.launch.take().unwrap();
-        p.signal(libc::SIGTERM);
-        let out = p.wait(Duration::from_secs(30));
-        assert_eq!(code(&out.status), 143, "{}", String::from_utf8_lossy(&out.stderr));
-        self.assert_clean();
-    }
-
-    /// Waits for a set with a duration to finish by itself (exit 0), then checks.
-    fn finish(mut self) {
-        let out = self.launch.take().unwrap().wait(LONG);
-        assert_eq!(code(&out.status), 0, "launch.sh: {}", String::from_utf8_lossy(&out.stderr));
-        self.assert_clean();
-    }
-
-    fn assert_clean(&self) {
-        assert!(eventually(Duration::from_secs(5), || processes_mentioning(&self.ns).is_empty()));
-        assert!(
-            eventually(Duration::from_secs(5), || iceoryx_files(&self.ns).is_empty()),
-            "left: {:?}",
-            iceoryx_files(&self.ns)
-        );
-    }
-}
-
-impl Drop for Loop {
-    /// A failing test still leaves nothing behind.
-    fn drop(&mut self) {
-        if let Some(p) = self.launch.take() {
-            kill_set(p, &self.ns);
-        }
-    }
-}
-
-fn spawn_launch(ns: &str, dir: &Path, duration: &str, extra: &[&str]) -> Proc {
-    let mut cmd = Command::new(root().join("scripts/launch.sh"));
-    cmd.args(["--clock", "realtime", "--duration", duration, "--cpus", "0", "--namespace", ns])
-        .arg("--out")
-        .arg(dir)
-        .args(extra)
-        .env("LASHLESS_BIN_DIR", bin_dir())
-        .process_group(0);
-    Proc::spawn("launch.sh", &mut cmd)
-}
 
 fn ticks_of(csv: &str) -> Vec<u64> {
     csv.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect()
@@ -194,7 +99,7 @@ fn record_of_a_realtime_1khz_loop_has_every_tick_of_its_window_and_plots() {
 
 #[test]
 fn echo_waits_for_a_loop_then_prints_every_topic_with_all_fields_named() {
-    let _serial = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let serial = Loop::serial();
     let ns = namespace("echo");
     let dir = scratch("echo");
     // No loop yet: echo says once that it waits, and takes the samples when they come.
@@ -202,7 +107,7 @@ fn echo_waits_for_a_loop_then_prints_every_topic_with_all_fields_named() {
     early.args(["echo", "sensor", "--count", "3", "--namespace", &ns]);
     let early = Proc::spawn("lashctl echo (early)", &mut early);
     std::thread::sleep(Duration::from_millis(500));
-    let lp = Loop { launch: Some(spawn_launch(&ns, &dir, "0", &[])), ns, dir, _serial };
+    let lp = Loop::start_serialised(serial, ns, dir, "0", &[]);
     let out = early.wait(LONG);
     assert_eq!(code(&out.status), 0);
     let err = String::from_utf8_lossy(&out.stderr);
@@ -359,24 +264,6 @@ fn echo_of_an_unknown_topic_exits_2_naming_it_and_ctrl_c_while_waiting_exits_0_l
     assert!(String::from_utf8_lossy(&out.stderr).contains("waiting"));
     assert!(out.stdout.is_empty());
     assert!(iceoryx_files(&ns).is_empty(), "left: {:?}", iceoryx_files(&ns));
-}
-
-fn header_tick(screen: &str) -> Option<u64> {
-    let head = screen.lines().next()?;
-    let rest = head.split(" tick ").nth(1)?;
-    rest.split_whitespace().next()?.parse().ok()
-}
-
-/// The sensor rate of the "loop" panel (`sen/cyc/act 1000/998/998`), Hz.
-fn sensor_rate(screen: &str) -> Option<f64> {
-    let rest = screen.split("sen/cyc/act ").nth(1)?;
-    rest.split('/').next()?.trim().parse().ok()
-}
-
-/// â from the θd panel's title (`â 0.09998±3e-5`), rad.
-fn gap_estimate(screen: &str) -> Option<f64> {
-    let rest = screen.split("â ").nth(1)?;
-    rest.split('±').next()?.trim().parse().ok()
 }
 
 #[test]

@@ -663,6 +663,12 @@ impl PeerWatch {
         self.last_data = Some(std::time::Instant::now());
     }
 
+    /// How long since data last arrived (None before the first): the liveness of a
+    /// producer known only by its data (over a bridge).
+    pub fn silent_for(&self) -> Option<Duration> {
+        self.last_data.map(|t| t.elapsed())
+    }
+
     /// Checks at most every [`LIVENESS_PERIOD`]; true when the producer
     /// is gone.
     pub fn gone<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(

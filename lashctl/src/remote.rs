@@ -1,0 +1,513 @@
+//! The loop's topics beyond one machine: `lashctl bridge` forwards them to zenoh, and
+//! `echo`, `record` and `monitor` read them back from a bridge with `--zenoh ENDPOINT`
+//! instead of shared memory (docs/architecture.md §6).
+//!
+//! On zenoh every topic is the key `lashless/<namespace>/<topic>` (the iceoryx2 service
+//! name), and every sample is the wire type's bytes as they are in shared memory:
+//! `size_of` bytes, `#[repr(C)]` layout, little-endian, with the encoding
+//! `application/octet-stream;<type name>` (`lashless.SensorSample.v1`), so a client in
+//! any language decodes it with the layout of docs/architecture.md §2 (Python:
+//! `SensorSample.from_buffer_copy(bytes(sample.payload))` with the ctypes mirrors). The
+//! bridge also publishes the supervisor's status reply once a second on
+//! `lashless/<namespace>/status`; commands (swap) never cross zenoh.
+//!
+//! The bridge is a monitor: it polls the loop's queues (safe overflow) and puts with
+//! congestion control `Drop`, so neither a slow network nor a slow subscriber ever
+//! holds the loop or the bridge. A reader's queues are rings that drop their oldest
+//! sample when full, as the shared-memory ones do. Sessions are zenoh peers with
+//! multicast scouting off: they connect only where they are told to.
+
+use std::cell::Cell;
+use std::marker::PhantomData;
+use std::net::{TcpListener, ToSocketAddrs};
+use std::str::FromStr;
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+use lashless::io::ipc::{self, Endpoint, Poller, RECORDER_BUFFER};
+use lashless::io::topics;
+use lashless::wire::{
+    ActuatorSample, COMMAND_STATUS, CommandReply, CommandRequest, ControlSample, CycleSample,
+    EventSample, ReferenceSample, SensorSample, Slot, Wire,
+};
+use lashless_process::runtime::{RunError, stopped};
+use zenoh::Wait as _;
+use zenoh::bytes::Encoding;
+use zenoh::config::{Config, EndPoint};
+use zenoh::handlers::{RingChannel, RingChannelHandler};
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::sample::Sample;
+
+/// The key the bridge publishes the supervisor's status reply on, under the namespace.
+pub const STATUS: &str = "status";
+/// Where the bridge listens when given neither `--listen` nor `--connect`: loopback only
+/// (exposing the loop on a network is the operator's explicit choice).
+pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
+/// How long a connect may take before the command gives up.
+const CONNECT_TIMEOUT_MS: u64 = 3000;
+/// How often the bridge reads the loop's queues.
+const POLL: Duration = Duration::from_millis(5);
+/// How often the bridge asks the supervisor for its status, and how long one request may take.
+const STATUS_PERIOD: Duration = Duration::from_secs(1);
+const STATUS_TIMEOUT: Duration = Duration::from_millis(500);
+
+/// The zenoh key of `topic` in `namespace`: `lashless/<namespace>/<topic>`.
+pub fn key(namespace: &str, topic: &str) -> String {
+    topics::service_name(namespace, topic)
+}
+
+/// The encoding every sample of `T` carries: `application/octet-stream;<type name>`.
+pub fn encoding<T: Wire>() -> Encoding {
+    Encoding::APPLICATION_OCTET_STREAM.with_schema(T::wire_name())
+}
+
+/// A value as a message quotes it: at most 200 bytes of it.
+fn quoted(s: &str) -> String {
+    let mut end = s.len().min(200);
+    while !s.is_char_boundary(end) {
+        end -= 1;
+    }
+    if end < s.len() { format!("{:?}…", &s[..end]) } else { format!("{s:?}") }
+}
+
+/// Checks endpoints: zenoh's `proto/address` syntax, and TCP (the one transport built in).
+fn endpoints(flag: &str, eps: &[String]) -> Result<Vec<EndPoint>, RunError> {
+    eps.iter()
+        .map(|s| {
+            let ep = EndPoint::from_str(s).map_err(|e| {
+                RunError::BadInput(format!(
+                    "{flag} {} is not a zenoh endpoint ({e}): use tcp/HOST:PORT, e.g. tcp/192.168.1.10:7447",
+                    quoted(s)
+                ))
+            })?;
+            if ep.protocol().as_str() != "tcp" {
+                return Err(RunError::BadInput(format!(
+                    "{flag} {}: lashctl speaks zenoh over TCP only (tcp/HOST:PORT); put a zenoh router in front for other transports",
+                    quoted(s)
+                )));
+            }
+            Ok(ep)
+        })
+        .collect()
+}
+
+/// Which listen endpoint cannot be bound here, and why (to name it in the message).
+fn unbindable(listen: &[EndPoint]) -> Option<(String, std::io::Error)> {
+    listen.iter().find_map(|ep| {
+        let addr = ep.address().as_str().to_string();
+        let addrs = match addr.to_socket_addrs() {
+            Ok(a) => a.collect::<Vec<_>>(),
+            Err(e) => return Some((ep.to_string(), e)),
+        };
+        addrs.iter().find_map(|a| TcpListener::bind(a).err()).map(|e| (ep.to_string(), e))
+    })
+}
+
+/// Opens a zenoh peer session that listens on `listen` and connects to `connect`, with
+/// multicast scouting off. A bad endpoint or a listen address in use is bad input (exit
+/// 2); a connect endpoint that cannot be reached within 3 s is a runtime failure.
+pub fn open(listen: &[String], connect: &[String]) -> Result<zenoh::Session, RunError> {
+    let listen_eps = endpoints("--listen", listen)?;
+    let connect_eps = endpoints(if listen.is_empty() { "--zenoh" } else { "--connect" }, connect)?;
+    let list = |eps: &[EndPoint]| {
+        serde_json::to_string(&eps.iter().map(ToString::to_string).collect::<Vec<_>>())
+            .unwrap_or_else(|_| "[]".into())
+    };
+    let mut cfg = Config::default();
+    let settings = [
+        ("mode", "\"peer\"".to_string()),
+        ("scouting/multicast/enabled", "false".into()),
+        ("listen/endpoints", list(&listen_eps)),
+        ("listen/exit_on_failure", "true".into()),
+        ("connect/endpoints", list(&connect_eps)),
+        ("connect/exit_on_failure", "true".into()),
+        ("connect/timeout_ms", CONNECT_TIMEOUT_MS.to_string()),
+    ];
+    for (k, v) in &settings {
+        cfg.insert_json5(k, v)
+            .map_err(|e| RunError::Runtime(format!("zenoh configuration {k} = {v}: {e}")))?;
+    }
+    zenoh::open(cfg).wait().map_err(|e| {
+        if let Some((ep, io)) = unbindable(&listen_eps) {
+            return RunError::BadInput(format!("--listen {ep}: cannot listen there: {io}"));
+        }
+        let to: Vec<String> = connect_eps.iter().map(ToString::to_string).collect();
+        RunError::Runtime(format!(
+            "zenoh: cannot open a session{}: {e}",
+            if to.is_empty() { String::new() } else { format!(" connected to {}", to.join(", ")) }
+        ))
+    })
+}
+
+fn zenoh_err(what: String) -> impl FnOnce(zenoh::Error) -> RunError {
+    move |e| RunError::Runtime(format!("zenoh: {what}: {e}"))
+}
+
+/// Where a reader takes the loop's topics from: this machine's shared memory, or a
+/// bridge over zenoh.
+#[derive(Debug)]
+pub enum Source {
+    /// The namespace's iceoryx2 services.
+    Shm(Endpoint),
+    /// A bridge's keys.
+    Zenoh {
+        /// The session connected to the bridge.
+        session: zenoh::Session,
+        /// Loop namespace.
+        namespace: String,
+    },
+}
+
+impl Source {
+    /// Shared memory as iceoryx2 node `node`, or a zenoh session connected to `zenoh`.
+    pub fn open(namespace: &str, node: &str, zenoh: Option<&str>) -> Result<Source, RunError> {
+        topics::validate_namespace(namespace).map_err(RunError::BadInput)?;
+        match zenoh {
+            None => Ok(Source::Shm(Endpoint::open(namespace, node)?)),
+            Some(ep) => Ok(Source::Zenoh {
+                session: open(&[], &[ep.to_string()])?,
+                namespace: namespace.into(),
+            }),
+        }
+    }
+
+    /// True for a zenoh source.
+    pub fn is_remote(&self) -> bool {
+        matches!(self, Source::Zenoh { .. })
+    }
+
+    /// A reader of `topic` with a queue `depth` deep (oldest dropped when full).
+    pub fn feed<T: Wire + Copy + 'static>(
+        &self,
+        topic: &str,
+        depth: usize,
+    ) -> Result<Feed<T>, RunError> {
+        match self {
+            Source::Shm(ep) => Ok(Feed::Shm(ep.topic::<T>(topic)?.poller(depth)?)),
+            Source::Zenoh { session, namespace } => {
+                let key = key(namespace, topic);
+                let subscriber = session
+                    .declare_subscriber(key.clone())
+                    .with(RingChannel::new(depth))
+                    .wait()
+                    .map_err(zenoh_err(format!("cannot subscribe to {key}")))?;
+                Ok(Feed::Zenoh(Remote {
+                    subscriber,
+                    expected: encoding::<T>(),
+                    key,
+                    foreign: Cell::new(0),
+                    _type: PhantomData,
+                }))
+            }
+        }
+    }
+
+    /// Ends the source: removes the namespace's node counter when nothing else of it runs
+    /// (shared memory; a zenoh session only closes).
+    pub fn close(self) -> Result<(), RunError> {
+        match self {
+            Source::Shm(ep) => {
+                let ns = ep.namespace().to_string();
+                drop(ep);
+                ipc::cleanup_namespace(&ns)?;
+                Ok(())
+            }
+            Source::Zenoh { session, .. } => {
+                let _ = session.close().wait();
+                Ok(())
+            }
+        }
+    }
+}
+
+/// One topic's samples, from shared memory or zenoh.
+#[derive(Debug)]
+pub enum Feed<T: Wire + Copy + 'static> {
+    /// An iceoryx2 subscriber, polled.
+    Shm(Poller<T>),
+    /// A zenoh subscriber's ring.
+    Zenoh(Remote<T>),
+}
+
+impl<T: Wire + Copy + 'static> Feed<T> {
+    /// The oldest sample queued, if any.
+    pub fn try_recv(&self) -> Result<Option<T>, RunError> {
+        match self {
+            Feed::Shm(p) => Ok(p.try_recv()?),
+            Feed::Zenoh(r) => r.try_recv(),
+        }
+    }
+}
+
+/// A zenoh subscription to one topic, decoding each sample's bytes into `T`.
+#[derive(Debug)]
+pub struct Remote<T> {
+    subscriber: Subscriber<RingChannelHandler<Sample>>,
+    expected: Encoding,
+    key: String,
+    /// Samples on the key that were not a `T` (another encoding or length), skipped.
+    foreign: Cell<u64>,
+    _type: PhantomData<T>,
+}
+
+impl<T: Wire + Copy + 'static> Remote<T> {
+    fn try_recv(&self) -> Result<Option<T>, RunError> {
+        loop {
+            let sample = match self.subscriber.try_recv() {
+                Ok(Some(s)) => s,
+                Ok(None) => return Ok(None),
+                Err(e) => return Err(zenoh_err(format!("subscriber on {}", self.key))(e)),
+            };
+            let bytes = sample.payload().to_bytes();
+            if sample.encoding() == &self.expected
+                && let Some(v) = T::from_bytes(&bytes)
+            {
+                return Ok(Some(v));
+            }
+            // A peer's mistake is skipped and reported once, never a crash.
+            let n = self.foreign.get() + 1;
+            self.foreign.set(n);
+            if n == 1 {
+                tracing::warn!(
+                    "ignoring samples on {} that are not {} ({} bytes, encoding {}); expected {} bytes, encoding {}",
+                    self.key,
+                    T::wire_name(),
+                    bytes.len(),
+                    sample.encoding(),
+                    std::mem::size_of::<T>(),
+                    self.expected
+                );
+            }
+        }
+    }
+}
+
+/// What `lashctl bridge` forwards, and where.
+#[derive(Debug, Clone)]
+pub struct BridgeOptions {
+    /// Loop namespace.
+    pub namespace: String,
+    /// Endpoints to listen on (none with no `connect` either: [`DEFAULT_LISTEN`]).
+    pub listen: Vec<String>,
+    /// Endpoints (a router, the operator's peer) to connect to.
+    pub connect: Vec<String>,
+}
+
+/// One topic's forwarding: its shared-memory queue and its zenoh publisher.
+struct Forward<T: Wire + Copy + 'static> {
+    rx: Poller<T>,
+    tx: Publisher<'static>,
+    sent: u64,
+}
+
+impl<T: Wire + Copy + 'static> Forward<T> {
+    fn new(
+        ep: &Endpoint,
+        session: &zenoh::Session,
+        namespace: &str,
+        topic: &str,
+    ) -> Result<Self, RunError> {
+        let rx = ep.topic::<T>(topic)?.poller(RECORDER_BUFFER)?;
+        let key = key(namespace, topic);
+        // Events are rare and each one matters: sent ahead of the stream.
+        let priority = if topic == topics::EVENTS { Priority::DataHigh } else { Priority::Data };
+        let tx = session
+            .declare_publisher(key.clone())
+            .encoding(encoding::<T>())
+            .congestion_control(CongestionControl::Drop)
+            .priority(priority)
+            .wait()
+            .map_err(zenoh_err(format!("cannot publish {key}")))?;
+        Ok(Forward { rx, tx, sent: 0 })
+    }
+
+    /// Forwards what is queued; true when there was something.
+    fn pump(&mut self) -> Result<bool, RunError> {
+        let mut any = false;
+        while let Some(s) = self.rx.try_recv()? {
+            self.tx
+                .put(s.as_bytes().to_vec())
+                .wait()
+                .map_err(zenoh_err(format!("put on {}", self.tx.key_expr())))?;
+            self.sent += 1;
+            any = true;
+        }
+        Ok(any)
+    }
+}
+
+/// Every topic of the loop, forwarded.
+struct Forwards {
+    sensor: Forward<SensorSample>,
+    reference: Forward<ReferenceSample>,
+    cycle: Forward<CycleSample>,
+    control: [Forward<ControlSample>; 2],
+    actuator: Forward<ActuatorSample>,
+    events: Forward<EventSample>,
+}
+
+impl Forwards {
+    fn pump(&mut self) -> Result<bool, RunError> {
+        let mut any = self.sensor.pump()?;
+        any |= self.reference.pump()?;
+        any |= self.cycle.pump()?;
+        for c in &mut self.control {
+            any |= c.pump()?;
+        }
+        any |= self.actuator.pump()?;
+        any |= self.events.pump()?;
+        Ok(any)
+    }
+
+    fn counts(&self) -> String {
+        let [contact, backlash] = &self.control;
+        format!(
+            "sensor {}, reference {}, cycle {}, control/contact {}, control/backlash {}, actuator {}, events {}",
+            self.sensor.sent,
+            self.reference.sent,
+            self.cycle.sent,
+            contact.sent,
+            backlash.sent,
+            self.actuator.sent,
+            self.events.sent
+        )
+    }
+}
+
+/// `lashctl bridge`: forwards every topic of the namespace to zenoh until `stop`.
+pub fn bridge(opts: &BridgeOptions, stop: &AtomicBool) -> Result<(), RunError> {
+    topics::validate_namespace(&opts.namespace).map_err(RunError::BadInput)?;
+    let listen = if opts.listen.is_empty() && opts.connect.is_empty() {
+        vec![DEFAULT_LISTEN.to_string()]
+    } else {
+        opts.listen.clone()
+    };
+    let session = open(&listen, &opts.connect)?;
+    let ns = opts.namespace.as_str();
+    let result = {
+        let ep = Endpoint::open(ns, "bridge")?;
+        let mut fw = Forwards {
+            sensor: Forward::new(&ep, &session, ns, topics::SENSOR)?,
+            reference: Forward::new(&ep, &session, ns, topics::REFERENCE)?,
+            cycle: Forward::new(&ep, &session, ns, topics::CYCLE)?,
+            control: [
+                Forward::new(&ep, &session, ns, topics::control(Slot::Contact))?,
+                Forward::new(&ep, &session, ns, topics::control(Slot::Backlash))?,
+            ],
+            actuator: Forward::new(&ep, &session, ns, topics::ACTUATOR)?,
+            events: Forward::new(&ep, &session, ns, topics::EVENTS)?,
+        };
+        let status = session
+            .declare_publisher(key(ns, STATUS))
+            .encoding(encoding::<CommandReply>())
+            .congestion_control(CongestionControl::Drop)
+            .wait()
+            .map_err(zenoh_err(format!("cannot publish {}", key(ns, STATUS))))?;
+        let mut where_ = listen.iter().map(|l| format!("listening on {l}")).collect::<Vec<_>>();
+        where_.extend(opts.connect.iter().map(|c| format!("connected to {c}")));
+        eprintln!(
+            "lashctl bridge: forwarding namespace {ns} to zenoh keys lashless/{ns}/** ({}); Ctrl-C stops",
+            where_.join(", ")
+        );
+        let quit = AtomicBool::new(false);
+        let last_data = std::sync::Mutex::new(None::<Instant>);
+        let r = std::thread::scope(|s| {
+            s.spawn(|| publish_status(ns, &status, &last_data, &quit, stop));
+            let r = forward(&mut fw, &last_data, stop);
+            quit.store(true, std::sync::atomic::Ordering::Relaxed);
+            r
+        });
+        eprintln!("lashctl bridge: forwarded {}", fw.counts());
+        r
+    };
+    let _ = session.close().wait();
+    ipc::cleanup_namespace(ns)?;
+    result
+}
+
+fn forward(
+    fw: &mut Forwards,
+    last_data: &std::sync::Mutex<Option<Instant>>,
+    stop: &AtomicBool,
+) -> Result<(), RunError> {
+    while !stopped(stop) {
+        if fw.pump()?
+            && let Ok(mut t) = last_data.lock()
+        {
+            *t = Some(Instant::now());
+        }
+        std::thread::sleep(POLL);
+    }
+    Ok(())
+}
+
+/// Asks the supervisor for its status every second while the loop is running (samples
+/// came within the last two periods) and publishes the reply.
+fn publish_status(
+    namespace: &str,
+    status: &Publisher<'static>,
+    last_data: &std::sync::Mutex<Option<Instant>>,
+    quit: &AtomicBool,
+    stop: &AtomicBool,
+) {
+    let done = || quit.load(std::sync::atomic::Ordering::Relaxed) || stopped(stop);
+    let request = CommandRequest { kind: COMMAND_STATUS, ..CommandRequest::default() };
+    while !done() {
+        let running =
+            last_data.lock().ok().and_then(|t| *t).is_some_and(|t| t.elapsed() < 2 * STATUS_PERIOD);
+        if running {
+            match ipc::send_command(namespace, request, STATUS_TIMEOUT) {
+                Ok(reply) => {
+                    if let Err(e) = status.put(reply.as_bytes().to_vec()).wait() {
+                        tracing::warn!("zenoh: put on {}: {e}", status.key_expr());
+                    }
+                }
+                Err(e) => tracing::debug!("status request: {e}"),
+            }
+        }
+        let next = Instant::now() + STATUS_PERIOD;
+        while Instant::now() < next && !done() {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+
+    #[test]
+    fn a_sample_crosses_zenoh_as_its_wire_bytes_with_its_type_in_the_encoding() {
+        assert_eq!(key("bench", "control/contact"), "lashless/bench/control/contact");
+        assert_eq!(
+            encoding::<SensorSample>().to_string(),
+            "application/octet-stream;lashless.SensorSample.v1"
+        );
+        assert_ne!(encoding::<SensorSample>(), encoding::<ReferenceSample>());
+    }
+
+    #[test]
+    fn endpoints_must_parse_and_be_tcp_and_the_message_names_them() {
+        assert!(endpoints("--zenoh", &["tcp/127.0.0.1:7447".into()]).is_ok());
+        for (bad, says) in [
+            ("127.0.0.1:7447", "is not a zenoh endpoint"),
+            ("udp/127.0.0.1:7447", "over TCP only"),
+            ("quic/example.org:7447", "over TCP only"),
+        ] {
+            let e = endpoints("--zenoh", &[bad.into()]).unwrap_err();
+            assert!(e.is_bad_input());
+            let msg = e.to_string();
+            assert!(msg.contains(bad) && msg.contains(says), "{msg}");
+        }
+    }
+
+    #[test]
+    fn a_long_value_is_quoted_to_200_bytes_on_a_char_boundary() {
+        assert_eq!(quoted("tcp/a:1"), "\"tcp/a:1\"");
+        let q = quoted(&"é".repeat(300));
+        assert!(q.len() <= 205 && q.ends_with('…'), "{}", q.len());
+    }
+}
