@@ -494,6 +494,111 @@ mod tests {
     }
 
     #[test]
+    fn a_sample_is_its_declared_bytes_and_a_wrong_length_is_refused() {
+        let s = SensorSample {
+            tick: 7,
+            t: 0.007,
+            theta_l: -1.5,
+            flags: FLAG_TRUTH,
+            ..SensorSample::default()
+        };
+        let b = s.as_bytes();
+        assert_eq!(b.len(), 80);
+        assert_eq!(b[..8], 7u64.to_ne_bytes(), "tick first, in declaration order");
+        assert_eq!(b[24..32], (-1.5f64).to_ne_bytes(), "theta_l at offset 24");
+        assert_eq!(SensorSample::from_bytes(b), Some(s));
+        assert_eq!(SensorSample::from_bytes(&b[..79]), None);
+        assert_eq!(SensorSample::from_bytes(&[b, &[0]].concat()), None);
+        assert_eq!(SensorSample::wire_name(), "lashless.SensorSample.v1");
+        assert_eq!(CommandReply::wire_name(), "lashless.CommandReply.v2");
+    }
+
+    /// The offset and size of each named field of a wire type, from the compiler.
+    macro_rules! layout {
+        ($t:ty; $($f:ident),+ $(,)?) => {{
+            fn size<T, F>(_: fn(&T) -> &F) -> usize {
+                std::mem::size_of::<F>()
+            }
+            (
+                <$t as Wire>::wire_name(),
+                std::mem::size_of::<$t>(),
+                vec![$((stringify!($f), std::mem::offset_of!($t, $f), size(|s: &$t| &s.$f))),+],
+            )
+        }};
+    }
+
+    /// The size of a `docs/wire-layout.md` type: `f64`, `u8[32]`, `f64[2][8]`.
+    fn doc_size(ty: &str) -> usize {
+        let (scalar, dims) = ty.split_once('[').map_or((ty, ""), |(s, d)| (s, d));
+        let base = match scalar {
+            "u8" | "i8" => 1,
+            "u32" | "i32" => 4,
+            "u64" | "f64" => 8,
+            other => panic!("unknown type {other}"),
+        };
+        dims.split(['[', ']'])
+            .filter(|d| !d.is_empty())
+            .map(|d| d.parse::<usize>().unwrap())
+            .product::<usize>()
+            * base
+    }
+
+    #[test]
+    fn the_published_wire_layout_is_the_compilers() {
+        // docs/wire-layout.md is generated from the Python mirrors; this holds it (and so
+        // them) to the Rust types, field by field: name, offset, size.
+        let doc = include_str!("../../docs/wire-layout.md");
+        // (type name, bytes, [(field, offset, size)]) per section.
+        type Section = (String, usize, Vec<(String, usize, usize)>);
+        let mut documented: Vec<Section> = Vec::new();
+        for line in doc.lines() {
+            if let Some(head) = line.strip_prefix("## ") {
+                let (name, rest) = head.split_once(" (").unwrap();
+                let bytes = rest.trim_end_matches(" bytes)").parse().unwrap();
+                documented.push((name.to_string(), bytes, Vec::new()));
+            } else if let Some(row) = line.strip_prefix("| ").filter(|r| r.contains('`')) {
+                let cells: Vec<&str> = row.split(" | ").map(str::trim).collect();
+                let field = cells[1].trim_matches('`').to_string();
+                let ty = cells[2].trim_end_matches(" |");
+                documented.last_mut().unwrap().2.push((
+                    field,
+                    cells[0].parse().unwrap(),
+                    doc_size(ty),
+                ));
+            }
+        }
+        let actual = [
+            layout!(SensorSample; tick, t, theta_m, theta_l, truth_omega_m, truth_omega_l,
+                truth_shaft_torque, applied_torque, deadline_misses, truth_contact, flags),
+            layout!(ReferenceSample; tick, t, theta, d_theta, dd_theta, flags, reserved),
+            layout!(CycleSample; tick, t, theta_r, delta_theta_r, d_theta_r, dd_theta_r, theta_m,
+                theta_l, omega_m_hat, omega_l_hat, error, theta_d, a_nominal, a_estimate, a_sigma,
+                flank, flank_sigma, entry_theta_m, entry_theta_m_prev, entry_gap, applied_prev,
+                handover_u, handover_state, active, mode, direction, active_law, flags),
+            layout!(ControlSample; tick, u, contact_gain, state, instance, slot, law, reserved,
+                flags),
+            layout!(ActuatorSample; tick, torque, contact_instance, backlash_instance, mode,
+                direction, reserved, flags, horizon_len, reserved2, horizon),
+            layout!(EventSample; tick, value, kind, reserved, detail),
+            layout!(CommandRequest; kind, slot, target),
+            layout!(CommandReply; tick, du, uptime_s, rate_hz, deadline_misses, failovers, swaps,
+                a_estimate, a_sigma, a_nominal, accepted, slot, from, to, reason, active,
+                instances, instance_flags, instance_law),
+        ];
+        assert_eq!(documented.len(), actual.len(), "one section per wire type");
+        for ((doc_name, doc_bytes, doc_fields), (name, bytes, fields)) in
+            documented.iter().zip(&actual)
+        {
+            assert_eq!((doc_name.as_str(), *doc_bytes), (*name, *bytes));
+            let fields: Vec<(String, usize, usize)> =
+                fields.iter().map(|(f, o, s)| ((*f).to_string(), *o, *s)).collect();
+            assert_eq!(doc_fields, &fields, "{name}: (field, offset, size)");
+            // Every byte is some field's: no implicit padding (Pod says so too).
+            assert_eq!(fields.iter().map(|f| f.2).sum::<usize>(), *bytes, "{name}");
+        }
+    }
+
+    #[test]
     fn unknown_wire_codes_decode_to_none() {
         assert_eq!(ModeCode::from_u8(7), None);
         assert_eq!(EventKind::from_u32(0), None);

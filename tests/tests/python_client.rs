@@ -465,4 +465,17 @@ fn the_python_mirrors_spell_every_code_flag_name_and_size_as_the_rust_wire_types
         },
     });
     assert_eq!(got, expected, "the mirrors in monitors/python/lashless_wire.py have drifted");
+    // docs/wire-layout.md is the mirrors' own layout (the core's unit test holds it to the
+    // compiler's offsets), regenerated with `python3 monitors/python/lashless_wire.py`.
+    let out = Command::new(python())
+        .arg(root().join("monitors/python/lashless_wire.py"))
+        .env("PYTHONPATH", python_path(&[]))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let page = std::fs::read_to_string(root().join("docs/wire-layout.md")).unwrap();
+    assert!(
+        String::from_utf8_lossy(&out.stdout) == page,
+        "docs/wire-layout.md is stale: python3 monitors/python/lashless_wire.py > docs/wire-layout.md"
+    );
 }
