@@ -5,6 +5,7 @@
 #                     [--namespace NS] [--out DIR]
 #                     [--compensation adaptive|paper|inverse|pi-p|none] [--backlash RAD]
 #                     [--backlash-drift-to RAD] [--encoder-counts N]
+#                     [--encoder-noise RAD] [--noise-seed N] [--sensor-delay TICKS]
 #                     [--freq HZ] [--amplitude RAD] [--rate HZ]
 #                     [--standbys] [--cpus LIST] [--fifo PRIO|auto|off]
 #                     [--wait event|spin|spin-then-block] [--spin-us US]
@@ -51,7 +52,7 @@ while [ $# -gt 0 ]; do
     --misses) need "$@"; misses=$2; shift 2 ;;
     --fifo) need "$@"; fifo=$2; shift 2 ;;
     --wait|--spin-us) need "$@"; wait_args+=("$1" "$2"); shift 2 ;;
-    --scenario|--duration|--compensation|--backlash|--backlash-drift-to|--encoder-counts|--freq|--amplitude|--rate)
+    --scenario|--duration|--compensation|--backlash|--backlash-drift-to|--encoder-counts|--encoder-noise|--noise-seed|--sensor-delay|--freq|--amplitude|--rate)
       need "$@"; scenario_args+=("$1" "$2"); shift 2 ;;
     -h|--help) usage; exit 0 ;;
     *) echo "launch.sh: unknown option $1 (see --help)" >&2; exit 2 ;;

@@ -35,6 +35,15 @@ pub struct ScenarioArgs {
     /// Encoder resolution of both encoders, counts per revolution (0 = ideal; 131072 is 17 bit).
     #[arg(long, value_name = "N")]
     pub encoder_counts: Option<u64>,
+    /// White noise on both encoder readings, RMS, rad (0 to 0.01; added before quantisation).
+    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
+    pub encoder_noise: Option<f64>,
+    /// Seed of the encoder noise (the same seed, the same readings).
+    #[arg(long, value_name = "N")]
+    pub noise_seed: Option<u64>,
+    /// The encoder sample of tick k reports the angles of tick k − d, as a drive bus does (0 to 1000 ticks).
+    #[arg(long, value_name = "TICKS")]
+    pub sensor_delay: Option<u32>,
     /// Reference frequency, Hz.
     #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
     pub freq: Option<f64>,
@@ -91,7 +100,7 @@ pub enum Command {
         .value_name("KIND,...")
         .help("Compensations to run every parameter combination with, comma-separated: none, pi-p, inverse, paper, adaptive [default: all]")))]
     Sweep {
-        /// A scenario option and its values, `NAME=V1,V2,...`; NAME is backlash, backlash-drift-to, encoder-counts, freq, amplitude, duration or rate. Repeat for more dimensions.
+        /// A scenario option and its values, `NAME=V1,V2,...`; NAME is backlash, backlash-drift-to, encoder-counts, encoder-noise, sensor-delay, freq, amplitude, duration or rate. Repeat for more dimensions.
         #[arg(long = "param", value_name = "NAME=V1,V2,...", required = true)]
         params: Vec<String>,
         #[command(flatten)]

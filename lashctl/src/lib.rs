@@ -422,6 +422,9 @@ fn plot_file(
         backlash,
         backlash_drift_to: None,
         encoder_counts: None,
+        encoder_noise: None,
+        noise_seed: None,
+        sensor_delay: None,
         freq: None,
         amplitude: None,
         duration: None,
@@ -481,6 +484,9 @@ pub fn scenario_config(a: &ScenarioArgs) -> Result<Config, RunError> {
         period_s: None,
         backlash_drift_to_rad: a.backlash_drift_to,
         encoder_counts: a.encoder_counts,
+        encoder_noise_rad: a.encoder_noise,
+        noise_seed: a.noise_seed,
+        sensor_delay_ticks: a.sensor_delay,
     };
     if let Some(r) = a.rate {
         if !(r.is_finite() && r > 0.0) {

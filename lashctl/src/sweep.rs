@@ -38,6 +38,10 @@ pub enum Param {
     BacklashDriftTo,
     /// `--encoder-counts`: counts per revolution of both encoders (0 = ideal).
     EncoderCounts,
+    /// `--encoder-noise`: white noise on both encoders, RMS, rad.
+    EncoderNoise,
+    /// `--sensor-delay`: ticks the encoder readings arrive late.
+    SensorDelay,
     /// `--freq`: reference frequency, Hz.
     Freq,
     /// `--amplitude`: reference amplitude, rad.
@@ -50,10 +54,12 @@ pub enum Param {
 
 impl Param {
     /// Every parameter, in the order messages list them.
-    pub const ALL: [Param; 7] = [
+    pub const ALL: [Param; 9] = [
         Param::Backlash,
         Param::BacklashDriftTo,
         Param::EncoderCounts,
+        Param::EncoderNoise,
+        Param::SensorDelay,
         Param::Freq,
         Param::Amplitude,
         Param::Duration,
@@ -61,8 +67,7 @@ impl Param {
     ];
 
     /// The names [`Param::parse`] accepts, for messages.
-    pub const NAMES: &'static str =
-        "backlash, backlash-drift-to, encoder-counts, freq, amplitude, duration, rate";
+    pub const NAMES: &'static str = "backlash, backlash-drift-to, encoder-counts, encoder-noise, sensor-delay, freq, amplitude, duration, rate";
 
     /// Parses a name of [`Param::NAMES`].
     pub fn parse(s: &str) -> Option<Param> {
@@ -75,6 +80,8 @@ impl Param {
             Param::Backlash => "backlash",
             Param::BacklashDriftTo => "backlash-drift-to",
             Param::EncoderCounts => "encoder-counts",
+            Param::EncoderNoise => "encoder-noise",
+            Param::SensorDelay => "sensor-delay",
             Param::Freq => "freq",
             Param::Amplitude => "amplitude",
             Param::Duration => "duration",
@@ -86,7 +93,9 @@ impl Param {
     pub fn unit(self) -> &'static str {
         match self {
             Param::Backlash | Param::BacklashDriftTo | Param::Amplitude => "rad",
+            Param::EncoderNoise => "rad rms",
             Param::EncoderCounts => "counts/rev",
+            Param::SensorDelay => "ticks",
             Param::Freq | Param::Rate => "Hz",
             Param::Duration => "s",
         }
@@ -109,6 +118,10 @@ impl Param {
                 .parse::<u64>()
                 .map(Value::Count)
                 .map_err(|_| bad("not a whole number of counts per revolution".into())),
+            Param::SensorDelay => text
+                .parse::<u32>()
+                .map(|n| Value::Count(n.into()))
+                .map_err(|_| bad("not a whole number of ticks".into())),
             _ => text
                 .parse::<f64>()
                 .map(Value::Real)
@@ -126,6 +139,13 @@ impl Param {
                 o.encoder_counts = Some(match v {
                     Value::Count(n) => n,
                     Value::Real(_) => x as u64,
+                });
+            }
+            Param::EncoderNoise => o.encoder_noise_rad = Some(x),
+            Param::SensorDelay => {
+                o.sensor_delay_ticks = Some(match v {
+                    Value::Count(n) => u32::try_from(n).unwrap_or(u32::MAX),
+                    Value::Real(_) => x as u32,
                 });
             }
             Param::Freq => o.frequency_hz = Some(x),

@@ -316,6 +316,15 @@ pub struct Args {
     /// Encoder resolution of both encoders, counts per revolution (0 = ideal; 131072 is 17 bit).
     #[arg(long, value_name = "N")]
     pub encoder_counts: Option<u64>,
+    /// White noise on both encoder readings, RMS, rad (0 to 0.01; added before quantisation).
+    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
+    pub encoder_noise: Option<f64>,
+    /// Seed of the encoder noise.
+    #[arg(long, value_name = "N")]
+    pub noise_seed: Option<u64>,
+    /// The encoder sample of tick k reports the angles of tick k − d (0 to 1000 ticks).
+    #[arg(long, value_name = "TICKS")]
+    pub sensor_delay: Option<u32>,
     /// Run length, s (0 = until stopped).
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
     pub duration: Option<f64>,
@@ -330,26 +339,27 @@ pub struct Args {
 /// Resolves the command line and runs on the wall clock.
 pub fn main_with(args: Args, stop: &AtomicBool) -> Result<PlantSummary, RunError> {
     let mut cfg = args.common.load()?;
-    if let Some(r) = args.rate {
-        if !(r.is_finite() && r > 0.0) {
+    let period_s = match args.rate {
+        Some(r) if !(r.is_finite() && r > 0.0) => {
             return Err(RunError::BadInput(format!(
                 "--rate {r} is invalid: must be a finite number of Hz > 0"
             )));
         }
-        cfg.timing.period_s = 1.0 / r;
+        r => r.map(|r| 1.0 / r),
+    };
+    // The plant's own flags, applied as `lashctl`'s scenario options are.
+    lashless::config::Overrides {
+        period_s,
+        backlash_rad: args.backlash,
+        backlash_drift_to_rad: args.backlash_drift_to,
+        encoder_counts: args.encoder_counts,
+        encoder_noise_rad: args.encoder_noise,
+        noise_seed: args.noise_seed,
+        sensor_delay_ticks: args.sensor_delay,
+        duration_s: args.duration,
+        ..lashless::config::Overrides::default()
     }
-    if let Some(a) = args.backlash {
-        cfg.plant.backlash_rad = a;
-    }
-    if let Some(to) = args.backlash_drift_to {
-        cfg.plant.backlash_drift_to_rad = Some(to);
-    }
-    if let Some(n) = args.encoder_counts {
-        cfg.plant.encoder_counts_per_rev = n;
-    }
-    if let Some(d) = args.duration {
-        cfg.timing.duration_s = d;
-    }
+    .apply(&mut cfg);
     lashless::control::validate(&cfg)?;
     let clock = args.clock;
     let misses = match &args.misses {

@@ -86,12 +86,30 @@ impl Default for Timing {
     }
 }
 
+impl PlantSection {
+    /// How the simulated drive's encoders read the plant.
+    pub fn sensing(&self) -> crate::model::sensing::SensingSpec {
+        crate::model::sensing::SensingSpec {
+            counts_per_rev: self.encoder_counts_per_rev,
+            noise_rms_rad: self.encoder_noise_rad,
+            noise_seed: self.encoder_noise_seed,
+            delay_ticks: self.sensor_delay_ticks,
+        }
+    }
+}
+
 impl Timing {
     /// Number of ticks in the run (`None` for an endless run).
     pub fn ticks(&self) -> Option<u64> {
         (self.duration_s > 0.0).then(|| (self.duration_s / self.period_s).round() as u64)
     }
 }
+
+/// The largest encoder noise a configuration may ask for, rad RMS: 0.01 rad is a tenth
+/// of the nominal gap, far past any encoder worth the name.
+pub const MAX_ENCODER_NOISE_RAD: f64 = 0.01;
+/// The longest sensor delay a configuration may ask for, ticks (1 s at 1 kHz).
+pub const MAX_SENSOR_DELAY_TICKS: u32 = 1000;
 
 /// `[plant]`: the true drive.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -115,6 +133,12 @@ pub struct PlantSection {
     pub substeps: u32,
     /// Encoder resolution, counts per revolution; 0 = ideal (no quantisation).
     pub encoder_counts_per_rev: u64,
+    /// White noise on each encoder reading, RMS, rad (0 = none); added before quantisation.
+    pub encoder_noise_rad: f64,
+    /// Seed of the encoder noise.
+    pub encoder_noise_seed: u64,
+    /// The encoder sample of tick k reports the angles of tick k − d, as a drive bus does.
+    pub sensor_delay_ticks: u32,
     /// Wear or temperature: the true half gap moves linearly from `backlash_rad` at the
     /// start to this value at the end of the run, rad (absent = constant).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -134,6 +158,9 @@ impl Default for PlantSection {
             backlash_rad: p.a,
             substeps: IntegratorSettings::default().substeps,
             encoder_counts_per_rev: 0,
+            encoder_noise_rad: 0.0,
+            encoder_noise_seed: 0,
+            sensor_delay_ticks: 0,
             backlash_drift_to_rad: None,
         }
     }
@@ -922,6 +949,22 @@ impl Config {
                 "must be 0 (ideal) or at least 2",
             ));
         }
+        if !(p.encoder_noise_rad.is_finite()
+            && (0.0..=MAX_ENCODER_NOISE_RAD).contains(&p.encoder_noise_rad))
+        {
+            return Err(ConfigError::value(
+                "plant.encoder_noise_rad",
+                p.encoder_noise_rad,
+                &format!("must be a finite RMS from 0 to {MAX_ENCODER_NOISE_RAD} rad"),
+            ));
+        }
+        if p.sensor_delay_ticks > MAX_SENSOR_DELAY_TICKS {
+            return Err(ConfigError::value(
+                "plant.sensor_delay_ticks",
+                p.sensor_delay_ticks,
+                &format!("must be 0 to {MAX_SENSOR_DELAY_TICKS} ticks"),
+            ));
+        }
         if p.backlash_rad <= 0.0 {
             return Err(ConfigError::value(
                 "plant.backlash_rad",
@@ -1122,6 +1165,12 @@ pub struct Overrides {
     pub backlash_drift_to_rad: Option<f64>,
     /// `--encoder-counts`: counts per revolution of both encoders (0 = ideal).
     pub encoder_counts: Option<u64>,
+    /// `--encoder-noise`: white noise on both encoders, RMS, rad.
+    pub encoder_noise_rad: Option<f64>,
+    /// `--noise-seed`: seed of the encoder noise.
+    pub noise_seed: Option<u64>,
+    /// `--sensor-delay`: ticks the encoder readings arrive late.
+    pub sensor_delay_ticks: Option<u32>,
 }
 
 impl Overrides {
@@ -1150,6 +1199,15 @@ impl Overrides {
         }
         if let Some(v) = self.encoder_counts {
             cfg.plant.encoder_counts_per_rev = v;
+        }
+        if let Some(v) = self.encoder_noise_rad {
+            cfg.plant.encoder_noise_rad = v;
+        }
+        if let Some(v) = self.noise_seed {
+            cfg.plant.encoder_noise_seed = v;
+        }
+        if let Some(v) = self.sensor_delay_ticks {
+            cfg.plant.sensor_delay_ticks = v;
         }
     }
 }

@@ -25,7 +25,9 @@ pub fn bin_dir() -> &'static Path {
             return PathBuf::from(dir);
         }
         let status = Command::new(env!("CARGO"))
-            .args(["build", "--release", "--workspace", "--bins", "-q"])
+            // `--tests` too: the same targets and features as `cargo test --workspace --release`,
+            // so nothing the test build compiled is compiled again with other features.
+            .args(["build", "--release", "--workspace", "--bins", "--tests", "-q"])
             .current_dir(root())
             .status()
             .expect("cargo runs");

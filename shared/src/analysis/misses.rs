@@ -4,6 +4,8 @@
 
 use std::collections::BTreeSet;
 
+use crate::model::sensing::SplitMix64;
+
 /// How an injected miss at a tick plays out (the plant's realtime semantics).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Miss {
@@ -105,7 +107,7 @@ impl MissPattern {
         // Stationary miss fraction s/(s + 1/burst) = rate with s the start probability.
         let go_on = 1.0 - 1.0 / burst;
         let start = rate / (burst * (1.0 - rate));
-        let mut rng = SplitMix64(seed);
+        let mut rng = SplitMix64::new(seed);
         let mut missing = false;
         let mut out = BTreeSet::new();
         for k in 1..ticks {
@@ -154,20 +156,6 @@ impl MissPattern {
             prev = Some(k);
         }
         best
-    }
-}
-
-/// SplitMix64: a small, well-mixed generator; enough for reproducible miss patterns.
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn unit(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
     }
 }
 

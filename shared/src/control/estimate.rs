@@ -57,14 +57,8 @@ impl SpeedEstimator {
     }
 }
 
-/// Quantises an angle to an encoder with `counts_per_rev` counts (0 = ideal).
-pub fn quantise(theta: f64, counts_per_rev: u64) -> f64 {
-    if counts_per_rev == 0 {
-        return theta;
-    }
-    let step = 2.0 * PI / counts_per_rev as f64;
-    (theta / step).floor() * step
-}
+/// Encoder quantisation, where the encoders are modelled.
+pub use crate::model::sensing::quantise;
 
 #[cfg(test)]
 mod tests {

@@ -4,8 +4,8 @@
 //! that publishes `sensor` and consumes `actuator` with the same wire types).
 
 use crate::config::Config;
-use crate::control::estimate::quantise;
 use crate::model::plant::{ContactMode, Plant, PlantError};
+use crate::model::sensing::SensorModel;
 use crate::wire::{FLAG_TRUTH, SensorSample};
 
 /// What plant-proc needs from a drive: sample the encoders at a tick, apply a torque
@@ -17,11 +17,12 @@ pub trait Driver {
     fn actuate(&mut self, torque_nm: f64);
 }
 
-/// The two-mass backlash model of eqs. (1)–(5), with encoder quantisation.
+/// The two-mass backlash model of eqs. (1)–(5), read through its encoders (counts,
+/// noise, bus delay: `model::sensing`).
 #[derive(Debug, Clone)]
 pub struct SimDriver {
     plant: Plant,
-    counts_per_rev: u64,
+    encoders: SensorModel,
     period_s: f64,
     applied: f64,
     /// (start, end, ticks) of a linear drift of the true half gap over the run.
@@ -34,7 +35,7 @@ impl SimDriver {
         let plant = Plant::new(cfg.plant.params(), cfg.plant.integrator(), cfg.timing.period_s)?;
         Ok(Self {
             plant,
-            counts_per_rev: cfg.plant.encoder_counts_per_rev,
+            encoders: SensorModel::new(cfg.plant.sensing()),
             period_s: cfg.timing.period_s,
             applied: 0.0,
             drift: cfg
@@ -59,11 +60,13 @@ impl Driver for SimDriver {
             self.plant.set_backlash(from + (to - from) * fraction);
         }
         let s = self.plant.state();
+        // Once per tick, in tick order (the noise and the delay line advance with it).
+        let [theta_m, theta_l] = self.encoders.read(s.theta_m, s.theta_l);
         SensorSample {
             tick,
             t: tick as f64 * self.period_s,
-            theta_m: quantise(s.theta_m, self.counts_per_rev),
-            theta_l: quantise(s.theta_l, self.counts_per_rev),
+            theta_m,
+            theta_l,
             truth_omega_m: s.omega_m,
             truth_omega_l: s.omega_l,
             truth_shaft_torque: self.plant.shaft_torque(),

@@ -1,0 +1,93 @@
+//! Realistic sensing on the simulated drive: encoder quantisation, white noise and a
+//! drive bus's delay, in the simulator and in plant-proc alike.
+
+#![allow(clippy::unwrap_used)]
+
+use std::process::Command;
+use std::time::Duration;
+
+use lashless_tests::{bin, code, lockstep_matches_sim, namespace, number, run, sim_json};
+
+const LONG: Duration = Duration::from_secs(120);
+
+/// Noise and delay reach plant-proc through launch.sh's run.toml, and the seeded noise
+/// makes the lockstep process set the simulator bit for bit; the noise shows in the
+/// recorded angles (not on the count grid any more), the delay in the first ticks.
+#[test]
+fn a_noisy_delayed_encoder_pair_in_lockstep_matches_in_process_simulation_bit_for_bit() {
+    let dir = lockstep_matches_sim(
+        "sensing",
+        &[
+            "--encoder-counts",
+            "131072",
+            "--encoder-noise",
+            "2e-5",
+            "--noise-seed",
+            "11",
+            "--sensor-delay",
+            "2",
+            "--compensation",
+            "paper",
+            "--duration",
+            "2",
+        ],
+    );
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    assert_eq!(trace.lines().count(), 2001);
+    // The sim with another seed gives other readings.
+    let other = dir.join("other.csv");
+    let out = run(
+        "lashctl sim",
+        Command::new(bin("lashctl"))
+            .arg("sim")
+            .args(["--encoder-counts", "131072", "--encoder-noise", "2e-5", "--noise-seed", "12"])
+            .args(["--sensor-delay", "2", "--compensation", "paper", "--duration", "2", "--out"])
+            .arg(&other),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
+    assert_ne!(std::fs::read_to_string(&other).unwrap(), trace, "the seed changes the noise");
+}
+
+/// The target: 17-bit encoders with 2e-5 rad of noise, the nominal scenario and
+/// the default compensation: mean impact at most 0.1 rad/s, rms error at most 0.01 rad.
+#[test]
+fn the_default_compensation_on_noisy_17_bit_encoders_lands_softly_and_tracks() {
+    let m = sim_json(&["--encoder-counts", "131072", "--encoder-noise", "2e-5"]);
+    let (impact, rms) = (number(&m, "mean_impact_velocity"), number(&m, "rms_error"));
+    assert!(impact <= 0.1, "mean impact {impact} rad/s");
+    assert!(rms <= 0.01, "rms error {rms} rad");
+}
+
+#[test]
+fn noise_or_delay_out_of_range_exits_2_naming_the_value() {
+    for (args, named) in [
+        (&["--encoder-noise", "-0.00001"][..], "-0.00001"),
+        (&["--encoder-noise", "NaN"][..], "NaN"),
+        (&["--encoder-noise", "inf"][..], "inf"),
+        (&["--encoder-noise", "0.5"][..], "encoder_noise_rad"),
+        (&["--sensor-delay", "5000"][..], "sensor_delay_ticks"),
+        (&["--sensor-delay", "-1"][..], "-1"),
+        (&["--sensor-delay", "1.5"][..], "1.5"),
+        (&["--noise-seed", "-3"][..], "-3"),
+    ] {
+        let out = run("lashctl sim", Command::new(bin("lashctl")).arg("sim").args(args), LONG);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(code(&out.status), 2, "{args:?}: {stderr}");
+        assert!(stderr.contains(named), "{args:?}: the message does not name {named}: {stderr}");
+    }
+    // The plant process checks the same values itself.
+    let out = run(
+        "plant-proc",
+        Command::new(bin("plant-proc")).args([
+            "--namespace",
+            &namespace("sensing-bad"),
+            "--encoder-noise",
+            "-2",
+        ]),
+        LONG,
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(code(&out.status), 2, "{stderr}");
+    assert!(stderr.contains("-2"), "{stderr}");
+}
