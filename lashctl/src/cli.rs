@@ -247,6 +247,30 @@ pub enum Command {
         #[arg(long, value_name = "ENDPOINT")]
         zenoh: Option<String>,
     },
+    /// Check a running plant process (plant-proc or a hardware driver) against the plant's contract, clause by clause, standing in for the rest of the loop: answers `sensor` with a scripted torque on `actuator` (+τ, −τ, τ/2, then 0), withholds answers where a clause needs it, prints PASS/FAIL and the measured value per clause. Start the plant first or after, with the same --duration and clock. Exit 0 when every clause passes, 1 when one fails.
+    CheckDriver {
+        /// Namespace the plant runs in.
+        #[arg(long, default_value = "default")]
+        namespace: String,
+        /// The clock the plant was started with.
+        #[arg(long, value_enum, default_value_t = lashless_process::args::ClockMode::Lockstep)]
+        clock: lashless_process::args::ClockMode,
+        /// The rate the plant must run at, Hz (default: the configuration's, 1000).
+        #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+        rate: Option<f64>,
+        /// The plant's run length (its --duration), s; at least 1000 ticks.
+        #[arg(long, value_name = "S", default_value_t = 3.0, allow_negative_numbers = true)]
+        duration: f64,
+        /// Test torque τ, N·m (keep it small on real hardware).
+        #[arg(long, value_name = "NM", default_value_t = 1.0, allow_negative_numbers = true)]
+        torque: f64,
+        /// The run configuration the plant was given (its [timing] and [watchdog] are expected).
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// Print the clauses as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Forward every topic of a running loop to zenoh (keys `lashless/<namespace>/<topic>`, each sample the wire type's bytes with encoding `application/octet-stream;<type name>`), for `echo`, `record` and `monitor --zenoh` on another machine (a monitor: never holds the loop). With neither flag it listens on tcp/127.0.0.1:7447.
     Bridge {
         /// Loop namespace.

@@ -19,6 +19,7 @@ pub(crate) fn write_stdout(args: std::fmt::Arguments<'_>) -> Result<(), RunError
     }
 }
 
+pub mod check_driver;
 pub mod cli;
 pub mod command;
 pub mod echo;
@@ -111,6 +112,18 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
         }
         Command::Monitor { namespace, window, zenoh } => {
             monitor::run(&namespace, window, zenoh.as_deref(), stop)
+        }
+        Command::CheckDriver { namespace, clock, rate, duration, torque, config, json } => {
+            cmd_check_driver(
+                namespace,
+                clock,
+                rate,
+                duration,
+                torque,
+                config.as_deref(),
+                json,
+                stop,
+            )
         }
         Command::Bridge { namespace, listen, connect } => {
             remote::bridge(&remote::BridgeOptions { namespace, listen, connect }, stop)
@@ -384,6 +397,54 @@ fn cmd_record(
         let _ = lashless::io::ipc::cleanup_namespace(&opts.namespace);
     }
     result
+}
+
+/// `lashctl check-driver`: the contract clauses of the plant in `namespace`, printed; exit
+/// 1 when one fails.
+#[allow(clippy::too_many_arguments)]
+fn cmd_check_driver(
+    namespace: String,
+    clock: lashless_process::args::ClockMode,
+    rate: Option<f64>,
+    duration_s: f64,
+    torque_nm: f64,
+    config: Option<&Path>,
+    json: bool,
+    stop: &AtomicBool,
+) -> Result<(), RunError> {
+    let cfg = match config {
+        Some(p) => Config::from_file(p)?,
+        None => Config::default(),
+    };
+    let period_s = match rate {
+        Some(r) if r.is_finite() && r > 0.0 => 1.0 / r,
+        Some(r) => {
+            return Err(RunError::BadInput(format!(
+                "--rate {r} is invalid: must be a finite number of Hz > 0"
+            )));
+        }
+        None => cfg.timing.period_s,
+    };
+    let opts = check_driver::CheckOptions {
+        namespace,
+        clock,
+        period_s,
+        duration_s,
+        torque_nm,
+        watchdog: cfg.watchdog,
+    };
+    let clauses = check_driver::run(&opts, stop)?;
+    if json {
+        out!("{}", check_driver::report_json(&clauses));
+    } else {
+        out!("{}", check_driver::report(&clauses).trim_end());
+    }
+    let failed: Vec<&str> = clauses.iter().filter(|c| !c.pass).map(|c| c.name).collect();
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(RunError::Runtime(format!("the plant fails: {}", failed.join(", "))))
+    }
 }
 
 /// `lashctl cleanup`: removes what crashed processes of a namespace left behind.

@@ -1,0 +1,167 @@
+//! `lashctl check-driver` against real plant processes: plant-proc passes on both clocks;
+//! a plant at another rate and a plant without a watchdog fail, naming the clause.
+
+#![allow(clippy::unwrap_used)]
+
+use std::process::{Command, Output};
+use std::time::Duration;
+
+use lashless_tests::{Proc, bin, code, eventually, iceoryx_files, namespace, run, scratch};
+use serde_json::Value;
+
+const LONG: Duration = Duration::from_secs(60);
+
+/// Realtime plants must not share the machine with each other: one at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Runs `plant-proc` with `plant_args` and `check-driver` with `check_args` in a fresh
+/// namespace; the checker's output, once both have ended and left nothing behind.
+fn check(test: &str, plant_args: &[&str], check_args: &[&str]) -> Output {
+    let _serial = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let ns = namespace(test);
+    let mut plant = Command::new(bin("plant-proc"));
+    plant.args(["--namespace", &ns, "--duration", "3"]).args(plant_args);
+    let plant = Proc::spawn("plant-proc", &mut plant);
+    let mut checker = Command::new(bin("lashctl"));
+    checker.args(["check-driver", "--namespace", &ns, "--duration", "3"]).args(check_args);
+    let out = run("lashctl check-driver", &mut checker, LONG);
+    let plant_out = plant.wait(LONG);
+    assert!(
+        plant_out.status.success(),
+        "plant-proc: {}",
+        String::from_utf8_lossy(&plant_out.stderr)
+    );
+    assert!(
+        eventually(Duration::from_secs(5), || iceoryx_files(&ns).is_empty()),
+        "left: {:?}",
+        iceoryx_files(&ns)
+    );
+    out
+}
+
+fn lines(out: &Output) -> Vec<String> {
+    String::from_utf8_lossy(&out.stdout).lines().map(str::to_string).collect()
+}
+
+/// Every clause line starts with PASS; there are nine, the summary says so.
+fn assert_all_pass(out: &Output, clauses: &[&str]) {
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert_eq!(code(&out.status), 0, "{text}{}", String::from_utf8_lossy(&out.stderr));
+    for name in clauses {
+        assert!(
+            lines(out).iter().any(|l| l.starts_with("PASS") && l.contains(name)),
+            "{name} does not pass:\n{text}"
+        );
+    }
+    assert!(!text.contains("FAIL"), "{text}");
+    assert!(text.ends_with("check-driver: 9 of 9 clauses pass\n"), "{text}");
+}
+
+#[test]
+fn plant_proc_in_lockstep_passes_every_clause() {
+    let out = check("check-lockstep", &["--clock", "lockstep"], &["--clock", "lockstep"]);
+    assert_all_pass(
+        &out,
+        &[
+            "wire types",
+            "ticks",
+            "cadence",
+            "finite",
+            "torque echo",
+            "encoders move",
+            "waits for commands",
+            "end of run",
+            "truth fields",
+        ],
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("0..2999 consecutive"), "{text}");
+    assert!(text.contains("repeated sensor samples, 0 samples of a later tick"), "{text}");
+}
+
+#[test]
+fn plant_proc_on_the_wall_clock_passes_every_clause_with_its_watchdog_measured() {
+    let out = check("check-realtime", &["--clock", "realtime"], &["--clock", "realtime", "--json"]);
+    assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stdout));
+    let clauses: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let clauses = clauses.as_array().unwrap();
+    assert_eq!(clauses.len(), 9);
+    assert!(clauses.iter().all(|c| c["pass"] == true), "{clauses:?}");
+    let watchdog = clauses.iter().find(|c| c["clause"] == "watchdog").unwrap();
+    let said = watchdog["measured"].as_str().unwrap();
+    // 50 ms hold, 50 ms ramp at 1 kHz: the project's own watchdog, tick for tick.
+    assert!(said.contains("held 0.5 N·m for 50 ticks"), "{said}");
+    assert!(said.contains("exactly the project's hold-then-ramp"), "{said}");
+    let cadence = clauses.iter().find(|c| c["clause"] == "cadence").unwrap();
+    let p50: f64 = cadence["measured"].as_str().unwrap()["period p50 ".len()..]
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((p50 - 1.0).abs() <= 0.05, "{cadence}");
+}
+
+#[test]
+fn a_500_hz_plant_fails_when_1_khz_is_expected() {
+    let out =
+        check("check-500hz", &["--clock", "realtime", "--rate", "500"], &["--clock", "realtime"]);
+    assert_eq!(code(&out.status), 1);
+    let text = String::from_utf8_lossy(&out.stdout);
+    for failing in ["FAIL  ticks", "FAIL  cadence"] {
+        assert!(text.contains(failing), "{failing}:\n{text}");
+    }
+    assert!(text.contains("does not run at 1000 Hz") && text.contains("p50 2.0"), "{text}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("the plant fails: ticks, cadence"), "{err}");
+}
+
+#[test]
+fn a_plant_whose_watchdog_is_off_fails_the_watchdog_clause() {
+    // A hold of 1000 s: the plant keeps applying the last command when commands stop.
+    let cfg = scratch("check-nowatchdog").join("hold.toml");
+    std::fs::write(&cfg, "[watchdog]\nhold_s = 1000.0\n").unwrap();
+    let cfg = cfg.to_str().unwrap().to_string();
+    let out = check(
+        "check-nowatchdog",
+        &["--clock", "realtime", "--config", &cfg],
+        &["--clock", "realtime"],
+    );
+    assert_eq!(code(&out.status), 1);
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = lines(&out).into_iter().find(|l| l.contains("watchdog")).unwrap();
+    assert!(line.starts_with("FAIL") && line.contains("never zero (still 0.5 N·m)"), "{text}");
+    assert!(text.contains("PASS  ticks"), "{text}");
+}
+
+#[test]
+fn bad_options_exit_2_naming_them_and_no_plant_exits_1_saying_so() {
+    for (args, named) in [
+        (&["--duration", "-1"][..], "--duration -1"),
+        (&["--duration", "0.5"][..], "--duration 0.5"),
+        (&["--torque", "NaN"][..], "--torque NaN"),
+        (&["--torque", "0"][..], "--torque 0"),
+        (&["--rate", "0"][..], "--rate 0"),
+        (&["--clock", "wall"][..], "wall"),
+        (&["--namespace", "a b"][..], "a b"),
+    ] {
+        let out = run(
+            "lashctl check-driver",
+            Command::new(bin("lashctl")).arg("check-driver").args(args),
+            LONG,
+        );
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(code(&out.status), 2, "{args:?}: {err}");
+        assert!(err.contains(named), "{args:?}: {err}");
+    }
+    let ns = namespace("check-none");
+    let out = run(
+        "lashctl check-driver",
+        Command::new(bin("lashctl")).args(["check-driver", "--namespace", &ns]),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 1);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("FAIL  samples") && text.contains("is a plant running"), "{text}");
+    assert!(iceoryx_files(&ns).is_empty(), "left: {:?}", iceoryx_files(&ns));
+}
