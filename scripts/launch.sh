@@ -9,7 +9,7 @@
 #                     [--freq HZ] [--amplitude RAD] [--rate HZ]
 #                     [--standbys] [--cpus LIST] [--fifo PRIO|auto|off]
 #                     [--wait event|spin|spin-then-block] [--spin-us US]
-#                     [--misses EVENTS.csv] [--mcap]
+#                     [--misses EVENTS.csv] [--mcap] [--plant "CMD"]
 #
 # Default: the nominal scenario on the wall clock at 1 kHz, with controller instances
 # contact-a (linear) and backlash-a (adaptive: the online gap estimate and soft landing;
@@ -23,6 +23,9 @@
 # table compares them); the reference and the recorder always sleep until notified.
 # --misses injects the deadline misses of a recorded run's events.csv into the plant
 # (lockstep replays it bit for bit like `lashctl sim --misses`).
+# --plant "CMD" runs CMD in place of plant-proc (a hardware driver, or the Python
+# template drivers/python/plant.py), with the arguments every plant gets appended:
+# --namespace NS --config DIR/run.toml --clock CLOCK.
 #
 # Writes DIR/trace.csv (one row per tick), DIR/metrics.json (docs/architecture.md §5), DIR/events.csv,
 # DIR/run.toml (the resolved configuration every process ran) and DIR/logs/*.log; with
@@ -34,12 +37,12 @@
 set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-clock=realtime namespace=default out="$root/out/latest" standbys=0 cpus="" fifo=auto misses="" mcap=0
+clock=realtime namespace=default out="$root/out/latest" standbys=0 cpus="" fifo=auto misses="" mcap=0 plant_cmd=""
 
 wait_args=()
 scenario_args=()
 
-usage() { sed -n '2,30p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,33p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; }
 need() { [ $# -ge 2 ] || { echo "launch.sh: $1 needs a value" >&2; exit 2; }; }
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -50,6 +53,7 @@ while [ $# -gt 0 ]; do
     --mcap) mcap=1; shift ;;
     --cpus) need "$@"; cpus=$2; shift 2 ;;
     --misses) need "$@"; misses=$2; shift 2 ;;
+    --plant) need "$@"; plant_cmd=$2; shift 2 ;;
     --fifo) need "$@"; fifo=$2; shift 2 ;;
     --wait|--spin-us) need "$@"; wait_args+=("$1" "$2"); shift 2 ;;
     --scenario|--duration|--compensation|--backlash|--backlash-drift-to|--encoder-counts|--encoder-noise|--noise-seed|--sensor-delay|--freq|--amplitude|--rate)
@@ -64,6 +68,14 @@ if ! [[ "$namespace" =~ ^[A-Za-z0-9_-]{1,64}$ ]]; then
   exit 2
 fi
 
+if [ -n "$plant_cmd" ]; then
+  read -r -a plant_words <<< "$plant_cmd"
+  if [ "${#plant_words[@]}" -eq 0 ] || ! command -v "${plant_words[0]}" >/dev/null 2>&1; then
+    echo "launch.sh: --plant \"$plant_cmd\": cannot run \"${plant_words[0]:-}\" (not found or not executable); nothing was started" >&2
+    exit 1
+  fi
+  [ -n "$misses" ] && { echo "launch.sh: --misses is plant-proc's; it cannot be given with --plant" >&2; exit 2; }
+fi
 if [ -n "$misses" ]; then
   [ -f "$misses" ] && [ -r "$misses" ] || { echo "launch.sh: --misses $misses: no such readable file" >&2; exit 2; }
   misses="$(cd "$(dirname "$misses")" && pwd)/$(basename "$misses")"
@@ -150,7 +162,24 @@ start reference "$bin/reference-proc" "${cfg[@]}" "${ref[@]}"
 start supervisor "$bin/supervisor-proc" "${cfg[@]}" "${clk[@]}"
 plant_args=()
 [ -n "$misses" ] && plant_args=(--misses "$misses")
-start plant "$bin/plant-proc" "${cfg[@]}" "${clk[@]}" ${plant_args[@]+"${plant_args[@]}"}
+if [ -n "$plant_cmd" ]; then
+  # The command's own words, then what every plant is given (not --wait: a driver of
+  # another kind need not know plant-proc's wait strategies).
+  start plant "${plant_words[@]}" "${cfg[@]}" --clock "$clock"
+  # A command that exits at once (a bad interpreter, a missing module) never started.
+  for i in $(seq 10); do kill -0 "${pids[-1]}" 2>/dev/null || break; sleep 0.1; done
+  if ! kill -0 "${pids[-1]}" 2>/dev/null; then
+    code=0; wait "${pids[-1]}" 2>/dev/null || code=$?
+    if [ "$code" -ne 0 ]; then
+      echo "launch.sh: the plant command \"$plant_cmd\" did not start (exit $code):" >&2
+      tail -5 "$out/logs/plant.log" >&2
+      teardown
+      exit 1
+    fi
+  fi
+else
+  start plant "$bin/plant-proc" "${cfg[@]}" "${clk[@]}" ${plant_args[@]+"${plant_args[@]}"}
+fi
 
 began=$(date +%s.%N)
 # Watch every process: the run ends when the recorder has the last tick. A failing

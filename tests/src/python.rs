@@ -1,7 +1,7 @@
 //! The Python interpreter for the tests that run Python clients (`monitors/python/`, the
 //! MCAP reader), with the packages pinned in `tests/python-requirements.txt` (the
-//! client's `iceoryx2` and `eclipse-zenoh` of `monitors/python/requirements.txt`, and
-//! `mcap`): used from the
+//! client's `iceoryx2` and `eclipse-zenoh` of `monitors/python/requirements.txt`, the
+//! plant driver's `numpy` of `drivers/python/requirements.txt`, and `mcap`): used from the
 //! interpreter when it has them, else installed once into `target/py-iceoryx2`
 //! (`pip install --target`, which a distribution's "externally managed" Python allows)
 //! and put on `PYTHONPATH`. What cannot be provisioned fails the test saying what is
@@ -26,13 +26,17 @@ pub const PINNED_MCAP: &str = "1.6.0";
 /// The pinned `eclipse-zenoh` package (the zenoh client `monitors/python/zenoh_echo.py`).
 pub const PINNED_ZENOH: &str = "1.10.2";
 
+/// The pinned `numpy` package (the Python plant driver `drivers/python/plant.py`).
+pub const PINNED_NUMPY: &str = "2.2.6";
+
 /// Whether `python()` imports the pinned packages, with `dir` on its path if given.
 pub fn has_pinned(dir: Option<&Path>) -> bool {
     let mut cmd = Command::new(python());
     cmd.args([
         "-c",
-        "import importlib.metadata as m, iceoryx2, mcap, zenoh; \
-         print(m.version('iceoryx2'), m.version('mcap'), m.version('eclipse-zenoh'))",
+        "import importlib.metadata as m, iceoryx2, mcap, zenoh, numpy; \
+         print(m.version('iceoryx2'), m.version('mcap'), m.version('eclipse-zenoh'), \
+         m.version('numpy'))",
     ]);
     if let Some(d) = dir {
         cmd.env("PYTHONPATH", d);
@@ -40,7 +44,7 @@ pub fn has_pinned(dir: Option<&Path>) -> bool {
     cmd.output().is_ok_and(|o| {
         o.status.success()
             && String::from_utf8_lossy(&o.stdout).trim()
-                == format!("{PINNED} {PINNED_MCAP} {PINNED_ZENOH}")
+                == format!("{PINNED} {PINNED_MCAP} {PINNED_ZENOH} {PINNED_NUMPY}")
     })
 }
 
@@ -73,13 +77,13 @@ pub fn site() -> Option<PathBuf> {
             .unwrap_or_else(|e| panic!("cannot run {} -m pip ({e}): install pip", python()));
         assert!(
             out.status.success(),
-            "installing iceoryx2=={PINNED}, mcap=={PINNED_MCAP} and eclipse-zenoh=={PINNED_ZENOH} into {} failed (pip needs the package registry):\n{}",
+            "installing iceoryx2=={PINNED}, mcap=={PINNED_MCAP}, eclipse-zenoh=={PINNED_ZENOH} and numpy=={PINNED_NUMPY} into {} failed (pip needs the package registry):\n{}",
             dir.display(),
             String::from_utf8_lossy(&out.stderr)
         );
         assert!(
             has_pinned(Some(&dir)),
-            "iceoryx2=={PINNED}, mcap=={PINNED_MCAP} or eclipse-zenoh=={PINNED_ZENOH} in {} does not import",
+            "iceoryx2=={PINNED}, mcap=={PINNED_MCAP}, eclipse-zenoh=={PINNED_ZENOH} or numpy=={PINNED_NUMPY} in {} does not import",
             dir.display()
         );
         Some(dir)
@@ -99,6 +103,6 @@ pub fn require_python_client() {
     let site = site();
     assert!(
         has_pinned(site.as_deref()),
-        "iceoryx2=={PINNED}, mcap=={PINNED_MCAP} or eclipse-zenoh=={PINNED_ZENOH} is not importable"
+        "iceoryx2=={PINNED}, mcap=={PINNED_MCAP}, eclipse-zenoh=={PINNED_ZENOH} or numpy=={PINNED_NUMPY} is not importable"
     );
 }

@@ -165,3 +165,107 @@ fn bad_options_exit_2_naming_them_and_no_plant_exits_1_saying_so() {
     assert!(text.contains("FAIL  samples") && text.contains("is a plant running"), "{text}");
     assert!(iceoryx_files(&ns).is_empty(), "left: {:?}", iceoryx_files(&ns));
 }
+
+/// `drivers/python/plant.py` as a command line, for check() and launch.sh --plant.
+fn python_plant() -> Vec<String> {
+    vec![
+        lashless_tests::python::python(),
+        lashless_tests::root().join("drivers/python/plant.py").to_string_lossy().to_string(),
+    ]
+}
+
+/// Runs the Python plant with `plant_args` and check-driver with `check_args`.
+fn check_python(test: &str, plant_args: &[&str], check_args: &[&str]) -> Output {
+    lashless_tests::python::require_python_client();
+    let _serial = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let ns = namespace(test);
+    let cmd = python_plant();
+    let mut plant = Command::new(&cmd[0]);
+    plant
+        .arg(&cmd[1])
+        .args(["--namespace", &ns, "--duration", "3"])
+        .args(plant_args)
+        .env("PYTHONPATH", lashless_tests::python::python_path(&[]));
+    let plant = Proc::spawn("plant.py", &mut plant);
+    let mut checker = Command::new(bin("lashctl"));
+    checker.args(["check-driver", "--namespace", &ns, "--duration", "3"]).args(check_args);
+    let out = run("lashctl check-driver", &mut checker, LONG);
+    let plant_out = plant.wait(LONG);
+    assert!(plant_out.status.success(), "plant.py: {}", String::from_utf8_lossy(&plant_out.stderr));
+    assert!(
+        eventually(Duration::from_secs(5), || iceoryx_files(&ns).is_empty()),
+        "left: {:?}",
+        iceoryx_files(&ns)
+    );
+    out
+}
+
+#[test]
+fn the_python_driver_passes_every_clause_on_both_clocks() {
+    let out = check_python("check-py-lockstep", &["--clock", "lockstep"], &["--clock", "lockstep"]);
+    assert_all_pass(
+        &out,
+        &["ticks", "torque echo", "encoders move", "waits for commands", "end of run"],
+    );
+    let out = check_python("check-py-realtime", &["--clock", "realtime"], &["--clock", "realtime"]);
+    assert_all_pass(&out, &["cadence", "torque echo", "watchdog", "end of run"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("exactly the project's hold-then-ramp"), "{text}");
+}
+
+/// The template a hardware integrator copies runs the whole nominal lockstep scenario
+/// through launch.sh --plant, with the rms error of plant-proc's run (== the simulator's)
+/// within 10 %.
+#[test]
+fn the_python_driver_runs_the_nominal_scenario_within_10_percent_of_plant_proc() {
+    lashless_tests::python::require_python_client();
+    let ns = namespace("py-nominal");
+    let dir = scratch("py-nominal");
+    let plant = python_plant().join(" ");
+    let out = run(
+        "launch.sh --plant",
+        Command::new(lashless_tests::root().join("scripts/launch.sh"))
+            .args(["--clock", "lockstep", "--namespace", &ns, "--plant", &plant, "--out"])
+            .arg(&dir)
+            .env("LASHLESS_BIN_DIR", lashless_tests::bin_dir())
+            .env("PYTHONPATH", lashless_tests::python::python_path(&[])),
+        Duration::from_secs(120),
+    );
+    assert_eq!(code(&out.status), 0, "launch.sh: {}", String::from_utf8_lossy(&out.stderr));
+    let py: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
+    let rust = lashless_tests::sim_json(&[]);
+    let (a, b) = (py["rms_error"].as_f64().unwrap(), lashless_tests::number(&rust, "rms_error"));
+    assert!((a / b - 1.0).abs() <= 0.10, "rms error: Python plant {a}, plant-proc {b}");
+    let log = std::fs::read_to_string(dir.join("logs/plant.log")).unwrap();
+    assert!(log.contains("plant.py: 12500 ticks"), "{log}");
+    assert!(iceoryx_files(&ns).is_empty(), "left: {:?}", iceoryx_files(&ns));
+}
+
+#[test]
+fn a_plant_command_that_does_not_start_fails_the_launch_and_leaves_nothing_running() {
+    for (plant, says) in [
+        ("no-such-driver --fast", "cannot run \"no-such-driver\""),
+        ("false", "did not start (exit 1)"),
+    ] {
+        let ns = namespace("py-nostart");
+        let out = run(
+            "launch.sh --plant",
+            Command::new(lashless_tests::root().join("scripts/launch.sh"))
+                .args(["--clock", "lockstep", "--namespace", &ns, "--plant", plant, "--out"])
+                .arg(scratch("py-nostart"))
+                .env("LASHLESS_BIN_DIR", lashless_tests::bin_dir()),
+            LONG,
+        );
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(code(&out.status), 1, "{plant}: {err}");
+        assert!(err.contains(says), "{plant}: {err}");
+        assert!(
+            eventually(Duration::from_secs(5), || lashless_tests::processes_mentioning(&ns)
+                .is_empty()),
+            "{plant}: processes left: {:?}",
+            lashless_tests::processes_mentioning(&ns)
+        );
+        assert!(iceoryx_files(&ns).is_empty(), "{plant}: left {:?}", iceoryx_files(&ns));
+    }
+}

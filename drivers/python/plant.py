@@ -1,0 +1,445 @@
+#!/usr/bin/env python3
+"""A Lashless plant driver in Python: the template a hardware integrator copies.
+
+    python3 drivers/python/plant.py [--namespace NS] [--config run.toml]
+                                    [--clock lockstep|realtime] [--duration S] [--rate HZ]
+
+It speaks the plant's side of the loop exactly as plant-proc does (docs/driver-guide.md):
+per tick k it publishes `sensor` (the encoder angles at t_k = k·Ts, the torque applied
+over the last period, the deadline-miss count, the end-of-run flag on the last tick) and
+applies the `actuator` command of tick k over [t_k, t_{k+1}).
+
+- lockstep: it waits for the command of tick k, re-sending `sensor` every 20 ms, and
+  only then advances (deterministic; as fast as the loop answers).
+- realtime: tick 0 waits for its answer (the whole loop is there), then the wall clock
+  rules: a command that has not come by the end of its tick is a deadline miss, and the
+  watchdog holds the last command, then ramps it to zero (a command given in a traversal
+  is held briefly, then dropped; a traversal's planned torques are followed first).
+
+The "hardware" here is the two-mass drive with a dead zone of eqs. (1)-(2) of Ling et
+al., integrated per mode with the exact flow (matrix exponential, numpy), the mode
+changes located to a sixteenth of a substep. To drive real hardware, replace `Drive`
+(sense: read both encoders; actuate: write the torque) and keep the rest.
+
+Exit codes: 0 run finished (or Ctrl-C, SIGTERM); 1 runtime failure (the supervisor gone,
+iceoryx2 failed); 2 bad input (the message names the value).
+"""
+
+import argparse
+import collections
+import math
+import os
+import signal
+import sys
+import time
+import tomllib
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(os.path.dirname(HERE))
+sys.path.insert(0, os.path.join(ROOT, "monitors", "python"))
+
+import lashless_wire as wire  # noqa: E402  (the ctypes mirrors of the wire types)
+from lashless_wire import Exit  # noqa: E402
+
+RETRANSMIT_S = 0.020
+"""Lockstep: an unanswered sensor sample is sent again after this long."""
+LIVENESS_S = 0.2
+"""How often the supervisor's presence is checked while waiting."""
+MODE_CONTACT = 0
+"""`ModeCode::Contact`: a command given in contact (held, then ramped)."""
+
+# The services' QoS: the same numbers the Rust side creates them with (`io::ipc`), so
+# whichever process comes first, the others can open what it created.
+QOS = dict(
+    max_publishers=8,
+    max_subscribers=16,
+    max_nodes=32,
+    subscriber_max_buffer_size=2048,
+    subscriber_max_borrowed_samples=2,
+)
+DATA_READY = 1
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(prog="plant.py", description=__doc__.split("\n\n")[0])
+    p.add_argument("--namespace", default="default", help="loop namespace (default: default)")
+    p.add_argument("--config", help="run configuration (TOML), e.g. launch.sh's run.toml")
+    p.add_argument("--clock", default="lockstep", help="lockstep (default) or realtime")
+    p.add_argument("--duration", type=float, help="run length, s (0: until stopped)")
+    p.add_argument("--rate", type=float, help="control rate, Hz")
+    args = p.parse_args(argv)
+    try:
+        wire.validate_namespace(args.namespace)
+    except ValueError as e:
+        raise Exit(2, f"plant.py: {e}")
+    if args.clock not in ("lockstep", "realtime"):
+        raise Exit(2, f"plant.py: --clock {args.clock[:200]!r} is invalid: use lockstep or realtime")
+    return args
+
+
+def load_config(args) -> dict:
+    """The run configuration: config/default.toml under the file given, then the flags."""
+    def read(path):
+        try:
+            with open(path, "rb") as f:
+                return tomllib.load(f)
+        except OSError as e:
+            raise Exit(2, f"plant.py: --config {path}: {e.strerror}")
+        except tomllib.TOMLDecodeError as e:
+            raise Exit(2, f"plant.py: --config {path}: {e}")
+
+    cfg = read(os.path.join(ROOT, "config", "default.toml"))
+    if args.config:
+        for section, values in read(args.config).items():
+            if isinstance(values, dict):
+                cfg.setdefault(section, {}).update(values)
+    t = cfg["timing"]
+    if args.rate is not None:
+        if not (math.isfinite(args.rate) and 1.0 <= args.rate <= 1e6):
+            raise Exit(2, f"plant.py: --rate {args.rate} is invalid: use 1 to 1e6 Hz")
+        t["period_s"] = 1.0 / args.rate
+    if args.duration is not None:
+        if not (math.isfinite(args.duration) and args.duration >= 0):
+            raise Exit(2, f"plant.py: --duration {args.duration} is invalid: use seconds >= 0")
+        t["duration_s"] = args.duration
+    plant = cfg["plant"]
+    for key in ("inertia_motor_kgm2", "inertia_load_kgm2", "stiffness_nm_per_rad", "backlash_rad"):
+        v = plant.get(key)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise Exit(2, f"plant.py: plant.{key} = {v!r} is invalid: must be a finite number > 0")
+    noise = plant.get("encoder_noise_rad", 0.0)
+    if not (isinstance(noise, (int, float)) and math.isfinite(noise) and 0 <= noise <= 0.01):
+        raise Exit(2, f"plant.py: plant.encoder_noise_rad = {noise!r} is invalid: use 0 to 0.01 rad")
+    return cfg
+
+
+def expm(m):
+    """exp(m) by scaling and squaring with a Taylor series (m small and well-scaled)."""
+    import numpy as np
+
+    norm = float(np.abs(m).sum(axis=1).max())
+    s = max(0, int(math.ceil(math.log2(norm))) + 1) if norm > 0.5 else 0
+    a = m / (2.0 ** s)
+    out = np.eye(m.shape[0])
+    term = np.eye(m.shape[0])
+    for n in range(1, 20):
+        term = term @ a / n
+        out = out + term
+    for _ in range(s):
+        out = out @ out
+    return out
+
+
+class Drive:
+    """The simulated drive: x = [θm, θl, ωm, ωl] of eqs. (3)-(5), the motor torque held
+    over each control period. `sense` and `actuate` are what a hardware driver
+    replaces."""
+
+    def __init__(self, cfg: dict):
+        import numpy as np
+
+        self.np = np
+        p, t = cfg["plant"], cfg["timing"]
+        jm, jl = p["inertia_motor_kgm2"], p["inertia_load_kgm2"]
+        cm, cl = p["friction_motor_nms_per_rad"], p["friction_load_nms_per_rad"]
+        k, c = p["stiffness_nm_per_rad"], p["damping_nms_per_rad"]
+        self.a = p["backlash_rad"]
+        self.k, self.c = k, c
+        self.period = t["period_s"]
+        self.substeps = int(p.get("substeps", 8))
+        self.counts = int(p.get("encoder_counts_per_rev", 0))
+        self.noise = float(p.get("encoder_noise_rad", 0.0))
+        self.rng = np.random.default_rng(int(p.get("encoder_noise_seed", 0)))
+        self.delay = collections.deque(maxlen=int(p.get("sensor_delay_ticks", 0)) + 1)
+        gap = np.array([[0, 0, 1, 0], [0, 0, 0, 1], [0, 0, -cm / jm, 0], [0, 0, 0, -cl / jl]], float)
+        contact = np.array(
+            [
+                [0, 0, 1, 0],
+                [0, 0, 0, 1],
+                [-k / jm, k / jm, -(cm + c) / jm, c / jm],
+                [k / jl, -k / jl, c / jl, -(cl + c) / jl],
+            ],
+            float,
+        )
+        b = np.array([0, 0, 1 / jm, 0], float)
+        e = np.array([0, 0, k / jm, -k / jl], float)  # times the mode's offset ±a
+        h = self.period / self.substeps
+        # flows[fine][mode]: (Φ, Γt, Γc) over a substep (fine: a sixteenth of one).
+        self.flows = [
+            [self._flow(gap, b, 0 * e, tau), self._flow(contact, b, e, tau)]
+            for tau in (h, h / 16)
+        ]
+        self.x = np.zeros(4)
+        self.applied = 0.0
+
+    def _flow(self, a, b, e, tau):
+        np = self.np
+        m = np.zeros((6, 6))
+        m[:4, :4] = a * tau
+        m[:4, 4] = b * tau
+        m[:4, 5] = e * tau
+        f = expm(m)
+        return f[:4, :4].copy(), f[:4, 4].copy(), f[:4, 5].copy()
+
+    def _offset(self, x) -> float:
+        """The mode at x: 0 in the gap, +a / -a in positive / negative contact."""
+        d = x[0] - x[1]
+        return self.a if d > self.a else -self.a if d < -self.a else 0.0
+
+    def _advance(self, x, torque, fine):
+        off = self._offset(x)
+        phi, gt, gc = self.flows[fine][off != 0.0]
+        return phi @ x + gt * torque + gc * off
+
+    def actuate(self, torque: float) -> None:
+        """Applies `torque` over one period; a substep whose mode changes is redone in
+        sixteenths, each in the mode it starts in."""
+        x = self.x
+        for _ in range(self.substeps):
+            nxt = self._advance(x, torque, 0)
+            if self._offset(nxt) != self._offset(x):
+                for _ in range(16):
+                    x = self._advance(x, torque, 1)
+                nxt = x
+            x = nxt
+        self.x = x
+        self.applied = torque
+
+    def _encoder(self, theta: float) -> float:
+        if self.noise > 0:
+            theta += self.noise * float(self.rng.standard_normal())
+        if self.counts:
+            step = 2 * math.pi / self.counts
+            theta = math.floor(theta / step) * step
+        return theta
+
+    def sense(self, tick: int) -> "wire.SensorSample":
+        x = self.x
+        self.delay.append((self._encoder(x[0]), self._encoder(x[1])))
+        theta_m, theta_l = self.delay[0]
+        d, dw = x[0] - x[1], x[2] - x[3]
+        off = self._offset(x)
+        shaft = self.k * (d - off) + self.c * dw if off else 0.0
+        return wire.SensorSample(
+            tick=tick,
+            t=tick * self.period,
+            theta_m=theta_m,
+            theta_l=theta_l,
+            truth_omega_m=float(x[2]),
+            truth_omega_l=float(x[3]),
+            truth_shaft_torque=shaft,
+            applied_torque=self.applied,
+            truth_contact=1 if off > 0 else -1 if off < 0 else 0,
+            flags=wire.FLAG_TRUTH,
+        )
+
+
+class Watchdog:
+    """What reaches the motor when no command came by the deadline (realtime): the last
+    command's plan first, then a contact command held for `hold` ticks and ramped to
+    zero over `ramp`; a traversal command held `traversal_hold` ticks, then zero."""
+
+    def __init__(self, cfg: dict):
+        w, ts = cfg["watchdog"], cfg["timing"]["period_s"]
+        ticks = lambda s: max(0, round(s / ts))  # noqa: E731
+        self.hold, self.ramp = ticks(w["hold_s"]), ticks(w["ramp_s"])
+        self.traversal_hold = ticks(w["traversal_hold_s"])
+        self.last, self.in_contact, self.plan, self.missed = 0.0, True, [], 0
+
+    def command(self, a) -> float:
+        self.missed = 0
+        self.last, self.in_contact = a.torque, a.mode == MODE_CONTACT
+        plan = list(a.horizon[: min(a.horizon_len, wire.HORIZON)])
+        self.plan = plan if all(math.isfinite(t) for t in plan) else []
+        return a.torque
+
+    def miss(self) -> float:
+        self.missed += 1
+        if self.missed <= len(self.plan):
+            return self.plan[self.missed - 1]
+        last, in_contact = (self.plan[-1], True) if self.plan else (self.last, self.in_contact)
+        n = self.missed - len(self.plan)
+        hold = self.hold if in_contact else self.traversal_hold
+        if n <= hold:
+            return last
+        into = n - hold
+        if in_contact and into < self.ramp:
+            return last * (1.0 - into / self.ramp)
+        return 0.0
+
+
+class Loop:
+    """The plant's two topics: `sensor` out (with its wake-up notifier), `actuator` in
+    (with a listener in a WaitSet)."""
+
+    def __init__(self, iox2, namespace: str):
+        self.iox2 = iox2
+        cfg = iox2.config.default()
+        cfg.global_cfg.prefix = iox2.FileName.new(wire.prefix(namespace))
+        self.node = (
+            iox2.NodeBuilder.new()
+            .name(iox2.NodeName.new("plant-py"))
+            .config(cfg)
+            .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+            .create(iox2.ServiceType.Ipc)
+        )
+        self.sensor, self.sensor_wake = self._topic(namespace, "sensor", wire.SensorSample)
+        self.actuator, actuator_wake = self._topic(namespace, "actuator", wire.ActuatorSample)
+        self.publisher = self.sensor.publisher_builder().create()
+        self.notifier = (
+            self.sensor_wake.notifier_builder().default_event_id(iox2.EventId.new(DATA_READY)).create()
+        )
+        self.subscriber = self.actuator.subscriber_builder().buffer_size(16).create()
+        self.listener = actuator_wake.listener_builder().create()
+        self.waitset = iox2.WaitSetBuilder.new().create(iox2.ServiceType.Ipc)
+        self.guard = self.waitset.attach_notification(self.listener)
+
+    def _topic(self, namespace, topic, payload):
+        iox2 = self.iox2
+        name = iox2.ServiceName.new(wire.service_name(namespace, topic))
+        q = QOS
+        data = (
+            self.node.service_builder(name)
+            .publish_subscribe(payload)
+            .max_publishers(q["max_publishers"])
+            .max_subscribers(q["max_subscribers"])
+            .max_nodes(q["max_nodes"])
+            .subscriber_max_buffer_size(q["subscriber_max_buffer_size"])
+            .subscriber_max_borrowed_samples(q["subscriber_max_borrowed_samples"])
+            .history_size(0)
+            .enable_safe_overflow(True)
+            .open_or_create()
+        )
+        wake = (
+            self.node.service_builder(name)
+            .event()
+            .max_notifiers(q["max_publishers"])
+            .max_listeners(q["max_subscribers"])
+            .max_nodes(q["max_nodes"])
+            .open_or_create()
+        )
+        return data, wake
+
+    def send(self, sample) -> None:
+        self.publisher.send_copy(sample)
+        self.notifier.notify()
+
+    def commands(self):
+        """Every actuator command queued, oldest first."""
+        while (s := self.subscriber.receive()) is not None:
+            a = wire.ActuatorSample.from_buffer_copy(s.payload().contents)
+            s.delete()
+            yield a
+
+    def wait(self, timeout_s: float) -> None:
+        """Sleeps until a command is announced or `timeout_s` passes."""
+        if timeout_s > 0:
+            self.waitset.wait_and_process_with_timeout(self.iox2.Duration.from_secs_f64(timeout_s))
+        while self.listener.try_wait():
+            pass
+
+    def supervisor_present(self) -> bool:
+        return self.actuator.dynamic_config.number_of_publishers > 0
+
+    def close(self) -> None:
+        for port in (self.guard, self.waitset, self.listener, self.subscriber, self.notifier, self.publisher):
+            try:
+                port.delete()
+            except Exception:
+                pass
+
+
+def run(args, stop) -> int:
+    cfg = load_config(args)
+    try:
+        import iceoryx2 as iox2
+        import numpy  # noqa: F401
+    except ImportError as e:
+        raise Exit(1, f"plant.py: {e.name} is missing: python3 -m pip install -r drivers/python/requirements.txt")
+    iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
+    period = cfg["timing"]["period_s"]
+    duration = cfg["timing"]["duration_s"]
+    ticks = round(duration / period) if duration > 0 else None
+    drive, watchdog = Drive(cfg), Watchdog(cfg)
+    realtime = args.clock == "realtime"
+    loop = Loop(iox2, args.namespace)
+    misses = retransmissions = k = 0
+    seen_supervisor = False
+    t0 = time.monotonic()
+    started = time.monotonic()
+    try:
+        while (ticks is None or k < ticks) and not stop:
+            sample = drive.sense(k)
+            sample.deadline_misses = misses
+            if ticks is not None and k + 1 == ticks:
+                sample.flags |= wire.FLAG_END_OF_RUN
+            loop.send(sample)
+            answer = None
+            if realtime and k > 0:
+                deadline = t0 + (k + 1) * period
+                while answer is None and not stop:
+                    answer = next((a for a in loop.commands() if a.tick == k), None)
+                    left = deadline - time.monotonic()
+                    if answer is not None or left <= 0:
+                        break
+                    loop.wait(left)
+            else:
+                sent = time.monotonic()
+                checked = sent
+                while answer is None and not stop:
+                    answer = next((a for a in loop.commands() if a.tick == k), None)
+                    if answer is not None:
+                        break
+                    loop.wait(RETRANSMIT_S)
+                    now = time.monotonic()
+                    if now - sent >= RETRANSMIT_S:
+                        loop.send(sample)
+                        retransmissions += 1
+                        sent = now
+                    if now - checked >= LIVENESS_S:
+                        checked = now
+                        present = loop.supervisor_present()
+                        seen_supervisor |= present
+                        if seen_supervisor and not present:
+                            raise Exit(1, f"plant.py: the supervisor of namespace {args.namespace!r} is gone (waiting for tick {k})")
+            if stop:
+                break
+            if answer is not None:
+                seen_supervisor = True
+                torque = watchdog.command(answer)
+                if realtime and k == 0:
+                    t0 = time.monotonic()  # the clock starts when the whole loop is there
+            else:
+                misses += 1
+                torque = watchdog.miss()
+            drive.actuate(torque)
+            if realtime:
+                wake = t0 + (k + 1) * period
+                while (left := wake - time.monotonic()) > 0:
+                    time.sleep(min(left, 0.0005) if left < 0.002 else left - 0.001)
+            k += 1
+    finally:
+        loop.close()
+    elapsed = time.monotonic() - started
+    print(
+        f"plant.py: {k} ticks in {elapsed:.3f} s ({k / max(elapsed, 1e-9):.0f} ticks/s), "
+        f"{misses} deadline misses, {retransmissions} retransmissions",
+        file=sys.stderr,
+    )
+    return 0
+
+
+def main(argv) -> int:
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    try:
+        return run(parse_args(argv), stop)
+    except Exit as e:
+        if e.message:
+            print(e.message, file=sys.stderr)
+        return e.code
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
