@@ -708,8 +708,10 @@ mod tests {
         assert_eq!(s.command(1499), 0.5);
         assert!(!s.answered(1500) && !s.answered(1619) && s.answered(1620));
         assert_eq!(s.command(1700), 0.0);
+        // Lockstep withholds one answer, for a time (the plant must wait for it).
         let l = Script::new(&opts(ClockMode::Lockstep), 3000);
-        assert!(l.answered(1500), "lockstep withholds by time, not by tick");
+        assert_eq!(l.withheld, 1);
+        assert!(!l.answered(1500) && l.answered(1501));
     }
 
     #[test]
