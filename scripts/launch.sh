@@ -68,6 +68,20 @@ if ! [[ "$namespace" =~ ^[A-Za-z0-9_-]{1,64}$ ]]; then
   exit 2
 fi
 
+set -- ${wait_args[@]+"${wait_args[@]}"}
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --wait) case "$2" in event|spin|spin-then-block) ;; *)
+      echo "launch.sh: --wait ${2:0:200} is invalid: use event, spin or spin-then-block" >&2; exit 2 ;; esac ;;
+    --spin-us) if ! [[ "$2" =~ ^[0-9]+([.][0-9]+)?$ ]]; then
+      echo "launch.sh: --spin-us ${2:0:200} is invalid: use a number of microseconds >= 0" >&2; exit 2; fi ;;
+  esac
+  shift 2
+done
+if [ -n "$cpus" ] && ! taskset -c "$cpus" true 2>/dev/null; then
+  echo "launch.sh: --cpus ${cpus:0:200} is invalid: this machine has CPUs $(cat /sys/devices/system/cpu/online 2>/dev/null || echo "0-$(( $(nproc) - 1 ))")" >&2
+  exit 2
+fi
 if [ -n "$plant_cmd" ]; then
   read -r -a plant_words <<< "$plant_cmd"
   if [ "${#plant_words[@]}" -eq 0 ] || ! command -v "${plant_words[0]}" >/dev/null 2>&1; then
@@ -99,12 +113,48 @@ else
   bin="$root/target/release"
 fi
 
-mkdir -p "$out/logs"
-rm -f "$out/trace.csv" "$out/metrics.json" "$out/events.csv" "$out/run.mcap" "$out/.recorder-ready"
 # Every process runs this one resolved configuration, so the run can be reproduced
-# bit for bit with `lashctl sim --config run.toml`.
-"$bin/lashctl" scenario ${scenario_args[@]+"${scenario_args[@]}"} --out "$out/run.toml"
+# bit for bit with `lashctl sim --config run.toml`. Resolved (and so validated) before
+# anything in DIR is touched: bad input leaves DIR as it was.
+resolved=$(mktemp "${TMPDIR:-/tmp}/lashless-run.XXXXXX.toml")
+if ! "$bin/lashctl" scenario ${scenario_args[@]+"${scenario_args[@]}"} --out "$resolved"; then
+  rm -f "$resolved"
+  exit 2
+fi
+# A previous run's results are set aside, not deleted: if this run fails to start they
+# come back (and this start's logs go to DIR/failed-start/); once its first tick is
+# recorded they are dropped.
+results=(trace.csv metrics.json events.csv run.mcap run.toml logs)
+aside="$out/.previous-run"
+mkdir -p "$out"
+rm -rf "$aside" "$out/.recorder-ready"
+for f in "${results[@]}"; do
+  if [ -e "$out/$f" ]; then mkdir -p "$aside"; mv "$out/$f" "$aside/"; fi
+done
+started=0
+mkdir -p "$out/logs"
+mv "$resolved" "$out/run.toml"
 cfg=(--namespace "$namespace" --config "$out/run.toml")
+# Called on every way out: a start that never recorded a tick gives DIR back.
+settle_results() {
+  [ "$started" = 1 ] && { rm -rf "$aside"; return; }
+  rm -rf "$out/failed-start"
+  mkdir -p "$out/failed-start"
+  for f in "${results[@]}"; do [ -e "$out/$f" ] && mv "$out/$f" "$out/failed-start/"; done
+  if [ -d "$aside" ]; then
+    mv "$aside"/* "$out/" 2>/dev/null || true
+    rmdir "$aside" 2>/dev/null || true
+    echo "launch.sh: the run did not start; the previous results in $out are kept, this start's logs are in $out/failed-start/logs" >&2
+  fi
+}
+# The run has started once the recorder wrote its first row.
+check_started() {
+  [ "$started" = 1 ] && return
+  if [ "$(head -c 4096 "$out/trace.csv" 2>/dev/null | wc -l)" -ge 2 ]; then
+    started=1
+    rm -rf "$aside"
+  fi
+}
 
 pids=()
 names=()
@@ -134,7 +184,9 @@ interrupted() {
   trap '' INT TERM
   echo "launch.sh: interrupted; stopping the process set" >&2
   teardown
-  echo "launch.sh: partial trace in $out/trace.csv" >&2
+  check_started
+  settle_results
+  [ "$started" = 1 ] && echo "launch.sh: partial trace in $out/trace.csv" >&2
   exit "$1"
 }
 trap 'interrupted 130' INT
@@ -147,7 +199,7 @@ gaps=()
 start recorder "$bin/lashctl" record "${cfg[@]}" ${gaps[@]+"${gaps[@]}"} --out "$out/trace.csv" --metrics "$out/metrics.json" \
   --events "$out/events.csv" --ready-file "$out/.recorder-ready"
 for i in $(seq 100); do [ -e "$out/.recorder-ready" ] && break; sleep 0.05; done
-[ -e "$out/.recorder-ready" ] || { echo "launch.sh: the recorder did not start (see $out/logs/recorder.log)" >&2; teardown; exit 1; }
+[ -e "$out/.recorder-ready" ] || { echo "launch.sh: the recorder did not start (see $out/failed-start/logs/recorder.log)" >&2; teardown; settle_results; exit 1; }
 rm -f "$out/.recorder-ready"
 
 clk=(--clock "$clock" ${wait_args[@]+"${wait_args[@]}"})
@@ -174,6 +226,7 @@ if [ -n "$plant_cmd" ]; then
       echo "launch.sh: the plant command \"$plant_cmd\" did not start (exit $code):" >&2
       tail -5 "$out/logs/plant.log" >&2
       teardown
+      settle_results
       exit 1
     fi
   fi
@@ -206,6 +259,7 @@ collect() { # note the exit code of every process that has ended; the first fail
 }
 while :; do
   collect
+  check_started
   [ -n "${status[0]:-}" ] && break                       # the recorder finished
   [ "$fatal" -ne 0 ] && break                            # the loop itself failed
   sleep 0.05
@@ -216,14 +270,18 @@ for i in $(seq 50); do [ "$(alive)" -eq 0 ] && break; sleep 0.1; done
 collect
 teardown
 trap - INT TERM
+check_started
+settle_results
 
 if [ "$rc" -ne 0 ]; then
   failed=()
   for idx in "${!pids[@]}"; do
     if [ "${status[$idx]:-0}" -ne 0 ]; then failed+=("${names[$idx]} (exit ${status[$idx]})"); fi
   done
-  echo "launch.sh: the run failed: ${failed[*]:-unknown}; logs in $out/logs" >&2
-  for f in "$out"/logs/*.log; do grep -h "error" "$f" >&2 || true; done
+  logdir="$out/logs"
+  [ "$started" = 1 ] || logdir="$out/failed-start/logs"
+  echo "launch.sh: the run failed: ${failed[*]:-unknown}; logs in $logdir" >&2
+  for f in "$logdir"/*.log; do grep -h "error" "$f" >&2 || true; done
   [ "$rc" -eq 2 ] && exit 2
   exit 1
 fi

@@ -26,7 +26,7 @@ pub struct ScenarioArgs {
     /// Compensation: `none` (contact controller in every mode), `pi-p` (PI in contact, P in the gap), `inverse` (the machine-tool baseline: the set-point shifted by ±a at each reversal of the command), `paper` (the paper's strategy on the fixed nominal gap) or `adaptive` (the project's own: online gap estimate, soft landing).
     #[arg(long, value_name = "KIND")]
     pub compensation: Option<String>,
-    /// True half gap of the plant, rad (the controllers keep assuming the nominal 0.1).
+    /// True half gap of the plant, rad, 0 (exclusive) to 1 (the controllers keep assuming the nominal 0.1).
     #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
     pub backlash: Option<f64>,
     /// The true half gap drifts linearly from --backlash to this value over the run, rad (wear, temperature).
@@ -47,7 +47,7 @@ pub struct ScenarioArgs {
     /// Reference frequency, Hz.
     #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
     pub freq: Option<f64>,
-    /// Reference amplitude, rad.
+    /// Reference amplitude, rad (within ±1000).
     #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
     pub amplitude: Option<f64>,
     /// Run length, s (0 = endless, for process sets stopped by Ctrl-C).
@@ -126,7 +126,7 @@ pub enum Command {
         /// True half gap, rad (default: eq. (28)'s 0.1 or the config's).
         #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
         backlash: Option<f64>,
-        /// Integrator substeps per row (default 8; edge crossings are located exactly either way).
+        /// Integrator substeps per row, 1 to 4096 (default 8; edge crossings are located exactly either way).
         #[arg(long, value_name = "N")]
         substeps: Option<u32>,
         /// Run configuration for the plant parameters.

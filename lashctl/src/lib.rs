@@ -74,7 +74,7 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
                 max_rate_hz: max_rate,
                 period_s: cfg.timing.period_s,
             };
-            foxglove::run(&opts, stop)
+            tidy(&opts.namespace, foxglove::run(&opts, stop))
         }
         Command::Record {
             namespace,
@@ -104,8 +104,11 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             };
             cmd_record(&scenario, &opts, stop)
         }
-        Command::Swap { namespace, slot, to, json } => command::swap(&namespace, &slot, &to, json),
-        Command::Status { namespace, json } => command::status(&namespace, json),
+        // With no loop running, a command leaves no iceoryx2 node counter behind.
+        Command::Swap { namespace, slot, to, json } => {
+            tidy(&namespace, command::swap(&namespace, &slot, &to, json))
+        }
+        Command::Status { namespace, json } => tidy(&namespace, command::status(&namespace, json)),
         Command::Cleanup { namespace } => cmd_cleanup(&namespace),
         Command::Echo { topic, namespace, count, json, zenoh } => {
             echo::run(&echo::EchoOptions { namespace, topic, count, json, zenoh }, stop)
@@ -288,6 +291,8 @@ fn cmd_replay_plant(
     if let Some(n) = substeps {
         cfg.plant.substeps = n;
     }
+    // The flags get the configuration's bounds (substeps 1..=4096, the gap's range).
+    cfg.validate()?;
     let text = read(torque)?;
     let rows = parse_torque_csv(&text)
         .map_err(|e| RunError::BadInput(format!("{}: {e}", torque.display())))?;
@@ -395,6 +400,15 @@ fn cmd_record(
     // A recorder that waited for a loop that never came leaves no node counter.
     if opts.zenoh.is_none() {
         let _ = lashless::io::ipc::cleanup_namespace(&opts.namespace);
+    }
+    result
+}
+
+/// `result`, after removing the namespace's iceoryx2 node counter when nothing of it
+/// runs (a command against no loop must leave no file).
+fn tidy<T>(namespace: &str, result: Result<T, RunError>) -> Result<T, RunError> {
+    if lashless::io::topics::validate_namespace(namespace).is_ok() {
+        let _ = lashless::io::ipc::cleanup_namespace(namespace);
     }
     result
 }
@@ -561,8 +575,10 @@ pub fn scenario_config(a: &ScenarioArgs) -> Result<Config, RunError> {
         .map_err(|e: ConfigError| e.into())
 }
 
+/// A table the user named (at most `files::MAX_TABLE_BYTES`).
 fn read(path: &Path) -> Result<String, RunError> {
-    std::fs::read_to_string(path).map_err(|source| RunError::Read { path: path.into(), source })
+    lashless::files::read_limited(path, lashless::files::MAX_TABLE_BYTES)
+        .map_err(|source| RunError::Read { path: path.into(), source })
 }
 
 pub(crate) fn write(path: &Path, text: &str) -> Result<(), RunError> {
@@ -650,7 +666,7 @@ pub fn replay(cfg: &Config, table: &TorqueTable) -> Result<String, RunError> {
 /// The miss pattern `lashctl sim` injects: replayed from a file, generated, or none.
 fn miss_pattern(args: &cli::MissArgs, ticks: u64) -> Result<MissPattern, RunError> {
     if let Some(path) = &args.misses {
-        let text = std::fs::read_to_string(path)
+        let text = lashless::files::read_limited(path, lashless::files::MAX_TABLE_BYTES)
             .map_err(|e| RunError::BadInput(format!("--misses {}: {e}", path.display())))?;
         return Ok(MissPattern::from_events_csv(&text, &path.display().to_string())?);
     }

@@ -364,7 +364,7 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<PlantSummary, RunError
     let clock = args.clock;
     let misses = match &args.misses {
         Some(path) => {
-            let text = std::fs::read_to_string(path)
+            let text = lashless::files::read_limited(path, lashless::files::MAX_TABLE_BYTES)
                 .map_err(|e| RunError::BadInput(format!("--misses {}: {e}", path.display())))?;
             MissPattern::from_events_csv(&text, &path.display().to_string())?
         }

@@ -61,7 +61,8 @@ impl ConfigError {
     /// A [`ConfigError::Value`]: `key` (a config key or a flag such as `--rate`) had
     /// `value`, and `reason` says what a valid one looks like.
     pub fn value(key: &str, value: impl std::fmt::Display, reason: &str) -> Self {
-        ConfigError::Value { key: key.into(), value: value.to_string(), reason: reason.into() }
+        let value = crate::files::clipped(&value.to_string());
+        ConfigError::Value { key: key.into(), value, reason: reason.into() }
     }
 }
 
@@ -102,6 +103,22 @@ impl Timing {
     /// Number of ticks in the run (`None` for an endless run).
     pub fn ticks(&self) -> Option<u64> {
         (self.duration_s > 0.0).then(|| (self.duration_s / self.period_s).round() as u64)
+    }
+}
+
+/// The largest half gap a configuration may give, rad: 1 rad (57°) is far past any gear.
+pub const MAX_HALF_GAP_RAD: f64 = 1.0;
+/// The largest reference angle (amplitude, offset), rad: 1000 rad, 160 turns.
+pub const MAX_REFERENCE_RAD: f64 = 1000.0;
+/// The largest torque limit, N·m.
+pub const MAX_TORQUE_LIMIT_NM: f64 = 1e5;
+
+/// `v` must be at most `max` in magnitude (physically plausible), the unit for the message.
+fn at_most(key: &str, v: f64, max: f64, unit: &str) -> Result<(), ConfigError> {
+    if v.abs() <= max {
+        Ok(())
+    } else {
+        Err(ConfigError::value(key, v, &format!("must be within ±{max} {unit}")))
     }
 }
 
@@ -307,7 +324,7 @@ impl ReferenceSection {
                         "signal = \"file\" needs a CSV path",
                     )
                 })?;
-                let text = std::fs::read_to_string(path)
+                let text = crate::files::read_limited(path, crate::files::MAX_TABLE_BYTES)
                     .map_err(|source| ConfigError::Read { path: path.clone(), source })?;
                 let table = parse_table_csv(&text).map_err(|e| {
                     ConfigError::value("reference.file", path.display(), &e.to_string())
@@ -896,13 +913,21 @@ fn non_negative(key: &str, v: f64) -> Result<(), ConfigError> {
 impl Config {
     /// Parses TOML text; `origin` names the source in error messages.
     pub fn from_toml(text: &str, origin: &str) -> Result<Config, ConfigError> {
-        toml::from_str(text)
-            .map_err(|e| ConfigError::Parse { path: origin.into(), message: e.to_string() })
+        // toml's message quotes the offending line: each of its lines is clipped.
+        toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: origin.into(),
+            message: e
+                .to_string()
+                .lines()
+                .map(crate::files::clipped)
+                .collect::<Vec<_>>()
+                .join("\n"),
+        })
     }
 
     /// Reads and parses a TOML file (not yet validated: flags may still override it).
     pub fn from_file(path: &Path) -> Result<Config, ConfigError> {
-        let text = std::fs::read_to_string(path)
+        let text = crate::files::read_limited(path, crate::files::MAX_CONFIG_BYTES)
             .map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
         Self::from_toml(&text, &path.display().to_string())
     }
@@ -983,6 +1008,13 @@ impl Config {
             }
         }
         positive("model.backlash_rad", self.model.backlash_rad)?;
+        for (k, v) in [
+            ("plant.backlash_rad", p.backlash_rad),
+            ("plant.backlash_drift_to_rad", p.backlash_drift_to_rad.unwrap_or(0.0)),
+            ("model.backlash_rad", self.model.backlash_rad),
+        ] {
+            at_most(k, v, MAX_HALF_GAP_RAD, "rad")?;
+        }
         let r = &self.reference;
         for (k, v) in [
             ("reference.amplitude_rad", r.amplitude_rad),
@@ -992,6 +1024,8 @@ impl Config {
         ] {
             finite(k, v)?;
         }
+        at_most("reference.amplitude_rad", r.amplitude_rad, MAX_REFERENCE_RAD, "rad")?;
+        at_most("reference.offset_rad", r.offset_rad, MAX_REFERENCE_RAD, "rad")?;
         match r.signal {
             SignalKind::Sine | SignalKind::Square | SignalKind::Triangle => {
                 positive("reference.frequency_hz", r.frequency_hz)?
@@ -1039,6 +1073,7 @@ impl Config {
         }
         positive("supervisor.mu_nm", s.mu_nm)?;
         positive("supervisor.torque_limit_nm", s.torque_limit_nm)?;
+        at_most("supervisor.torque_limit_nm", s.torque_limit_nm, MAX_TORQUE_LIMIT_NM, "N·m")?;
         non_negative("supervisor.direction_hysteresis", s.direction_hysteresis)?;
         non_negative("supervisor.velocity_filter_hz", s.velocity_filter_hz)?;
         if !matches!(self.laws.contact, LawKind::Linear | LawKind::PiP | LawKind::Inverse) {

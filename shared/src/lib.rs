@@ -30,6 +30,7 @@
 pub mod analysis;
 pub mod config;
 pub mod control;
+pub mod files;
 pub mod io;
 pub mod model;
 pub mod wire;

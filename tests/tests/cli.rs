@@ -292,3 +292,74 @@ fn a_simulated_mcap_recording_has_the_runs_metrics_and_a_closed_stdout_is_no_pan
     assert_eq!(code(&out.status), 0, "{err}");
     assert!(!err.contains("panicked"), "{err}");
 }
+
+/// Issue 15's table: inputs without bounds. An endless torque file, a substep count
+/// four billion, gaps, amplitudes and torque limits of 1e300, a config of one 2 MB line:
+/// each exits 2 naming the value or the limit, quickly and without echoing the input.
+#[test]
+fn unbounded_inputs_exit_2_naming_the_limit_without_echoing_them() {
+    let dir = scratch("bounded");
+    let out = run(
+        "lashctl replay-plant",
+        Command::new(bin("lashctl"))
+            .args(["replay-plant", "--torque", "/dev/zero", "--out"])
+            .arg(dir.join("out.csv")),
+        LONG,
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(code(&out.status), 2, "{err}");
+    assert!(err.contains("/dev/zero") && err.contains("64 MiB"), "{err}");
+    let torque = dir.join("torque.csv");
+    std::fs::write(&torque, "t,torque\n0,1\n0.001,1\n").unwrap();
+    let out = run(
+        "lashctl replay-plant",
+        Command::new(bin("lashctl"))
+            .args(["replay-plant", "--substeps", "4000000000", "--torque"])
+            .arg(&torque)
+            .arg("--out")
+            .arg(dir.join("out.csv")),
+        LONG,
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(code(&out.status), 2, "{err}");
+    assert!(err.contains("4000000000") && err.contains("4096"), "{err}");
+    for (args, named) in [
+        (&["--amplitude", "1e300"][..], "amplitude_rad"),
+        (&["--backlash", "1e300"][..], "backlash_rad"),
+        (&["--backlash", "2"][..], "±1 rad"),
+    ] {
+        let (c, _, err) = lashctl(&[&["sim"][..], args].concat());
+        assert_eq!(c, 2, "{args:?}: {err}");
+        assert!(err.contains(named), "{args:?}: {err}");
+    }
+    let cfg = dir.join("limit.toml");
+    std::fs::write(&cfg, "[supervisor]\ntorque_limit_nm = 1e300\n").unwrap();
+    let (c, _, err) = lashctl(&["sim", "--config", cfg.to_str().unwrap()]);
+    assert_eq!(c, 2, "{err}");
+    assert!(err.contains("torque_limit_nm"), "{err}");
+    // One long line: the message quotes at most ~200 bytes of it.
+    std::fs::write(&cfg, format!("[plant]\nbacklash_rad = \"{}\"\n", "x".repeat(900_000))).unwrap();
+    let (c, _, err) = lashctl(&["sim", "--config", cfg.to_str().unwrap()]);
+    assert_eq!(c, 2, "{err}");
+    assert!(err.len() < 2000, "{} bytes of message", err.len());
+    std::fs::write(&cfg, "#".repeat(2 << 20)).unwrap();
+    let (c, _, err) = lashctl(&["sim", "--config", cfg.to_str().unwrap()]);
+    assert_eq!(c, 2, "{err}");
+    assert!(err.contains("1 MiB") && err.len() < 2000, "{err}");
+}
+
+/// Issue 15's table: `swap` and `status` with no loop running left iceoryx2's node
+/// counter behind. They exit 1 saying no loop answers, and leave nothing.
+#[test]
+fn swap_and_status_against_no_loop_exit_1_and_leave_no_file() {
+    let ns = lashless_tests::namespace("noloop");
+    for args in [&["status"][..], &["swap", "--slot", "contact", "--to", "contact-b"][..]] {
+        let (c, _, err) = lashctl(&[args, &["--namespace", &ns][..]].concat());
+        assert_eq!(c, 1, "{args:?}: {err}");
+        assert!(
+            lashless_tests::iceoryx_files(&ns).is_empty(),
+            "{args:?} left {:?}",
+            lashless_tests::iceoryx_files(&ns)
+        );
+    }
+}

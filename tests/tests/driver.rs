@@ -39,6 +39,12 @@ fn check(test: &str, plant_args: &[&str], check_args: &[&str]) -> Output {
     out
 }
 
+/// The median period the cadence clause measured, ms (`period p50 1.000 ms, …`).
+fn p50_ms(text: &str) -> f64 {
+    let rest = text.split("period p50 ").nth(1).unwrap();
+    rest.split(' ').next().unwrap().parse().unwrap()
+}
+
 fn lines(out: &Output) -> Vec<String> {
     String::from_utf8_lossy(&out.stdout).lines().map(str::to_string).collect()
 }
@@ -93,12 +99,7 @@ fn plant_proc_on_the_wall_clock_passes_every_clause_with_its_watchdog_measured()
     assert!(said.contains("held 0.5 N·m for 50 ticks"), "{said}");
     assert!(said.contains("exactly the project's hold-then-ramp"), "{said}");
     let cadence = clauses.iter().find(|c| c["clause"] == "cadence").unwrap();
-    let p50: f64 = cadence["measured"].as_str().unwrap()["period p50 ".len()..]
-        .split(' ')
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
+    let p50 = p50_ms(cadence["measured"].as_str().unwrap());
     assert!((p50 - 1.0).abs() <= 0.05, "{cadence}");
 }
 
@@ -111,7 +112,8 @@ fn a_500_hz_plant_fails_when_1_khz_is_expected() {
     for failing in ["FAIL  ticks", "FAIL  cadence"] {
         assert!(text.contains(failing), "{failing}:\n{text}");
     }
-    assert!(text.contains("does not run at 1000 Hz") && text.contains("p50 2.0"), "{text}");
+    assert!(text.contains("does not run at 1000 Hz"), "{text}");
+    assert!((p50_ms(&text) - 2.0).abs() <= 0.1, "{text}");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("the plant fails: ticks, cadence"), "{err}");
 }

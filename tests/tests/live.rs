@@ -309,6 +309,14 @@ fn killing_the_plant_leaves_the_others_waiting_with_a_message() {
             .is_ok_and(|t| t.contains("the plant is gone; waiting"))
     }));
     assert!(live.status()["tick"].is_u64(), "the supervisor still answers");
+    // Once per transition: two seconds (ten liveness periods) later the plant is still
+    // reported gone once, never back (it used to flap gone/back every 200 ms).
+    std::thread::sleep(Duration::from_secs(2));
+    for name in ["supervisor", "reference"] {
+        let text = std::fs::read_to_string(live.dir.join(format!("logs/{name}.log"))).unwrap();
+        assert_eq!(text.matches("the plant is gone").count(), 1, "{name}:\n{text}");
+        assert!(!text.contains("back"), "{name}:\n{text}");
+    }
     let mut p = live;
     let launch = p.launch.take().unwrap();
     launch.signal(libc::SIGTERM);

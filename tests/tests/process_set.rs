@@ -317,3 +317,59 @@ fn launch_reports_bad_input_with_exit_2_and_a_process_that_fails_at_start() {
     assert_eq!(code(&out.status), 2);
     assert!(processes_mentioning(&ns).is_empty());
 }
+
+/// Issue 15's table: a bad flag used to delete the results already in --out. Every flag
+/// is checked before DIR is touched, and a start that fails before its first tick gives
+/// the previous results back, its own logs in DIR/failed-start/.
+#[test]
+fn a_bad_flag_or_a_failed_start_never_deletes_the_results_already_in_out() {
+    let ns = namespace("keepresults");
+    let dir = scratch("keepresults");
+    let out =
+        run("launch.sh", &mut launch(&ns, &dir, &["--clock", "lockstep", "--duration", "1"]), LONG);
+    assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
+    let files = ["trace.csv", "metrics.json", "events.csv", "run.toml", "logs/plant.log"];
+    let snapshot =
+        || -> Vec<Vec<u8>> { files.iter().map(|f| std::fs::read(dir.join(f)).unwrap()).collect() };
+    let before = snapshot();
+    for (args, named) in [
+        (&["--duration", "-1"][..], "duration"),
+        (&["--rate", "abc"][..], "abc"),
+        (&["--fifo", "200"][..], "200"),
+        (&["--wait", "sometimes"][..], "sometimes"),
+        (&["--spin-us", "-3"][..], "-3"),
+        (&["--cpus", "99"][..], "99"),
+        (&["--no-such-flag"][..], "--no-such-flag"),
+    ] {
+        let out = run("launch.sh", &mut launch(&ns, &dir, args), LONG);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(code(&out.status), 2, "{args:?}: {err}");
+        assert!(err.contains(named), "{args:?}: {err}");
+        assert_eq!(snapshot(), before, "{args:?} changed the results in --out");
+    }
+    // --cpus names the CPUs that exist.
+    let out = run("launch.sh", &mut launch(&ns, &dir, &["--cpus", "99"]), LONG);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("this machine has CPUs"));
+    // A start that fails (the plant exits at once): exit 1, the results back, this start's
+    // logs beside them.
+    let out = run(
+        "launch.sh",
+        &mut launch(&ns, &dir, &["--clock", "lockstep", "--plant", "false"]),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 1, "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(snapshot(), before, "a failed start changed the results in --out");
+    assert!(dir.join("failed-start/logs/plant.log").exists());
+    assert!(!dir.join(".previous-run").exists());
+    assert!(processes_mentioning(&ns).is_empty());
+    // A run that starts replaces them.
+    let out = run(
+        "launch.sh",
+        &mut launch(&ns, &dir, &["--clock", "lockstep", "--duration", "1", "--freq", "0.5"]),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
+    assert_ne!(snapshot()[0], before[0], "the new run's trace");
+    assert!(!dir.join(".previous-run").exists());
+    assert!(iceoryx_files(&ns).is_empty(), "left: {:?}", iceoryx_files(&ns));
+}

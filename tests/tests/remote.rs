@@ -285,6 +285,14 @@ fn bad_endpoints_and_a_port_in_use_exit_2_and_an_unreachable_bridge_exits_1_nami
     cmd.args(["bridge", "--namespace", &ns, "--listen", &format!("tcp/127.0.0.1:{}", free_port())]);
     let bridge = Proc::spawn("lashctl bridge (no loop)", &mut cmd);
     std::thread::sleep(Duration::from_millis(1500));
+    // While it runs, iceoryx2's node counter (created world-writable) is owner-only.
+    let counter = iceoryx_files(&ns)
+        .into_iter()
+        .find(|f| f.to_string_lossy().ends_with("global_mgmt"))
+        .expect("the bridge's node counter");
+    use std::os::unix::fs::PermissionsExt as _;
+    let mode = std::fs::metadata(&counter).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode, 0o600, "{} is {mode:o}", counter.display());
     bridge.signal(libc::SIGINT);
     let out = bridge.wait(Duration::from_secs(10));
     assert_eq!(code(&out.status), 0, "{}", said(&out));

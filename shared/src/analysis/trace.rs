@@ -208,7 +208,7 @@ pub fn to_csv(rows: &[TraceRow]) -> String {
 /// Reads the trace CSV at `path` (see [`parse_csv`]).
 pub fn read_csv(path: &std::path::Path) -> Result<Vec<TraceRow>, TraceError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path)
+    let text = crate::files::read_limited(path, crate::files::MAX_TRACE_BYTES)
         .map_err(|e| TraceError::Read { file: file.clone(), message: e.to_string() })?;
     parse_csv(&text, &file)
 }

@@ -153,6 +153,7 @@ impl Endpoint {
             .map_err(|e| err(format!("creating node {name:?}"), e))?;
         let ep = Self { node, namespace: namespace.into(), max_subscribers };
         ep.cleanup_dead_peers();
+        restrict_node_counter(namespace);
         Ok(ep)
     }
 
@@ -596,6 +597,23 @@ pub fn waitset() -> Result<WaitSet<Svc>, IpcError> {
         .map_err(|e| err("creating a WaitSet", e))
 }
 
+/// iceoryx2 0.10 creates the per-prefix node counter (`…global_mgmt` in /dev/shm) with
+/// read and write for everyone: `GlobalManagementSegment::open_or_create` asks for global
+/// access unconditionally, and no configuration changes it. A namespace's counter is made
+/// owner-only once it exists, so another user can neither read nor corrupt it (a file of
+/// another owner is left as it is: chmod is refused anyway). The other files of a loop
+/// are iceoryx2's own, created owner-only.
+fn restrict_node_counter(namespace: &str) {
+    use std::os::unix::fs::PermissionsExt as _;
+    for f in leftover_files(namespace) {
+        if f.to_string_lossy().ends_with("global_mgmt")
+            && std::fs::metadata(&f).is_ok_and(|m| m.permissions().mode() & 0o077 != 0)
+        {
+            let _ = std::fs::set_permissions(&f, std::fs::Permissions::from_mode(0o600));
+        }
+    }
+}
+
 /// Files iceoryx2 keeps for `namespace` in `/dev/shm` and under its root directory
 /// (for leak checks in tests and launch.sh). The 16-byte `…global_mgmt` node counter
 /// that iceoryx2 keeps on purpose is listed too.
@@ -626,6 +644,8 @@ pub struct PeerWatch {
     last_data: Option<std::time::Instant>,
     next_check: Duration,
     waiting: bool,
+    /// The verdict of the last check, which stands until the next one.
+    gone: bool,
 }
 
 /// What [`PeerWatch::follow`] found out about the producer.
@@ -654,7 +674,13 @@ impl Default for PeerWatch {
 impl PeerWatch {
     /// A watch that has not seen its producer yet.
     pub fn new() -> Self {
-        Self { seen: false, last_data: None, next_check: Duration::ZERO, waiting: false }
+        Self {
+            seen: false,
+            last_data: None,
+            next_check: Duration::ZERO,
+            waiting: false,
+            gone: false,
+        }
     }
 
     /// Notes that data arrived (the producer exists).
@@ -669,8 +695,9 @@ impl PeerWatch {
         self.last_data.map(|t| t.elapsed())
     }
 
-    /// Checks at most every [`LIVENESS_PERIOD`]; true when the producer
-    /// is gone.
+    /// True when the producer is gone. Checks at most every [`LIVENESS_PERIOD`]; between
+    /// checks the last verdict stands (a rate-limited check is not news that the producer
+    /// is back, so a follower reports each transition once).
     pub fn gone<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
         &mut self,
         ep: &Endpoint,
@@ -680,8 +707,12 @@ impl PeerWatch {
         // While data flows the producer is alive: skip the check, whose dead-node scan
         // (a directory walk) would otherwise cost every process milliseconds per second
         // and show up as deadline misses.
-        if now < self.next_check || self.last_data.is_some_and(|t| t.elapsed() < LIVENESS_PERIOD) {
+        if self.last_data.is_some_and(|t| t.elapsed() < LIVENESS_PERIOD) {
+            self.gone = false;
             return false;
+        }
+        if now < self.next_check {
+            return self.gone;
         }
         self.next_check = now + LIVENESS_PERIOD;
         ep.cleanup_dead_peers();
@@ -689,7 +720,8 @@ impl PeerWatch {
         if alive {
             self.seen = true;
         }
-        self.seen && !alive
+        self.gone = self.seen && !alive;
+        self.gone
     }
 }
 
