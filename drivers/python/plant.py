@@ -285,6 +285,9 @@ class Loop:
         )
         self.sensor, self.sensor_wake = self._topic(namespace, "sensor", wire.SensorSample)
         self.actuator, actuator_wake = self._topic(namespace, "actuator", wire.ActuatorSample)
+        # One plant per namespace: a second one would feed the loop a second drive.
+        if self.sensor.dynamic_config.number_of_publishers > 0:
+            raise Exit(1, f"plant.py: another plant already runs in namespace {namespace!r} (it publishes sensor); stop it first")
         self.publisher = self.sensor.publisher_builder().create()
         self.notifier = (
             self.sensor_wake.notifier_builder().default_event_id(iox2.EventId.new(DATA_READY)).create()

@@ -102,7 +102,8 @@ pub fn run_driver(
     stop: &AtomicBool,
 ) -> Result<PlantSummary, RunError> {
     let ep = Endpoint::open(&opts.namespace, "plant")?;
-    let sensor_tx = ep.topic::<SensorSample>(topics::SENSOR)?.sender()?;
+    // One plant per namespace: a second one is refused here, naming the first.
+    let sensor_tx = ep.topic::<SensorSample>(topics::SENSOR)?.sole_sender("plant")?;
     let actuator = ep.topic::<ActuatorSample>(topics::ACTUATOR)?;
     let actuator_rx = actuator.receiver(LOOP_BUFFER)?;
     let events_tx = ep.topic::<EventSample>(topics::EVENTS)?.sender()?;
@@ -115,6 +116,8 @@ pub fn run_driver(
         rx: &actuator_rx,
         waiter: &waiter,
         watch: PeerWatch::new(),
+        supervisor: None,
+        foreign: 0,
     };
     let mut pacer = Pacer::new(cfg, opts, clock.now());
     let mut summary = PlantSummary::default();
@@ -152,6 +155,9 @@ pub fn run_driver(
                 Some(a) => pacer.answered(k, &a, now),
                 None => {
                     let gone = !pacer.supervisor_lost() && io.watch.gone(&ep, &actuator, now);
+                    if gone {
+                        io.supervisor = None; // the next supervisor handshakes anew
+                    }
                     pacer.missed(k, gone)
                 }
             }
@@ -220,9 +226,40 @@ struct Io<'a> {
     rx: &'a ipc::Receiver<ActuatorSample>,
     waiter: &'a ipc::Waiter,
     watch: PeerWatch,
+    /// The supervisor the plant takes commands from: the publisher of the first command
+    /// it applied (again after that supervisor was gone). Commands of any other
+    /// publisher are ignored.
+    supervisor: Option<ipc::Origin>,
+    /// Commands ignored for coming from another publisher.
+    foreign: u64,
 }
 
 impl Io<'_> {
+    /// The next command of the supervisor the plant handshook with (the first publisher
+    /// whose command for `k` it applies); others' are counted and dropped.
+    fn next_command(&mut self, k: u64) -> Result<Option<ActuatorSample>, RunError> {
+        while let Some((a, from)) = self.rx.try_recv_from()? {
+            match self.supervisor {
+                Some(s) if s != from => {
+                    self.foreign += 1;
+                    if self.foreign == 1 || self.foreign.is_multiple_of(1000) {
+                        tracing::warn!(
+                            ignored = self.foreign,
+                            "an actuator command from a publisher other than the supervisor the plant handshook with; ignored"
+                        );
+                    }
+                }
+                _ if a.tick == k => {
+                    self.supervisor = Some(from);
+                    return Ok(Some(a));
+                }
+                // Another tick (late, dropped, never applied), or a repeat.
+                _ => {}
+            }
+        }
+        Ok(None)
+    }
+
     /// Waits for `actuator(k)`, re-sending `sensor` every [`RETRANSMIT`] while none
     /// comes. `None` if stopped.
     fn await_answer(
@@ -235,11 +272,9 @@ impl Io<'_> {
     ) -> Result<Option<ActuatorSample>, RunError> {
         let mut last_send = clock.now();
         loop {
-            while let Some(a) = self.rx.try_recv()? {
+            if let Some(a) = self.next_command(k)? {
                 self.watch.saw_data();
-                if a.tick == k {
-                    return Ok(Some(a));
-                }
+                return Ok(Some(a));
             }
             if stopped(stop) {
                 return Ok(None);
@@ -272,12 +307,9 @@ impl Io<'_> {
         deadline: Duration,
     ) -> Result<Option<ActuatorSample>, RunError> {
         loop {
-            while let Some(a) = self.rx.try_recv()? {
-                if a.tick == k {
-                    self.watch.saw_data();
-                    return Ok(Some(a));
-                }
-                // a.tick < k: late, dropped, never applied.
+            if let Some(a) = self.next_command(k)? {
+                self.watch.saw_data();
+                return Ok(Some(a));
             }
             let now = clock.now();
             if now >= deadline {

@@ -40,6 +40,8 @@ pub struct PlantEvent {
 #[derive(Debug)]
 pub struct Pacer {
     clock: ClockMode,
+    /// The plant's own torque limit, N·m (defence in depth: the supervisor limits too).
+    limit: f64,
     ticks: Option<u64>,
     period: Duration,
     watchdog: Watchdog,
@@ -63,6 +65,7 @@ impl Pacer {
         }
         Pacer {
             clock: opts.clock,
+            limit: cfg.supervisor.torque_limit_nm,
             ticks: cfg.timing.ticks(),
             period: Duration::from_secs_f64(cfg.timing.period_s),
             watchdog: Watchdog::from_settings(&settings, cfg.timing.period_s),
@@ -145,7 +148,18 @@ impl Pacer {
             }
             self.supervisor_lost = false;
         }
-        self.watchdog.command_sample(a)
+        // Every torque the plant applies is within its own limit, the plan's too; a
+        // non-finite command is no command (the watchdog's case).
+        if !a.torque.is_finite() {
+            return self.missed(k, false);
+        }
+        let mut a = *a;
+        let l = self.limit;
+        a.torque = a.torque.clamp(-l, l);
+        for t in a.horizon.iter_mut() {
+            *t = t.clamp(-l, l);
+        }
+        self.watchdog.command_sample(&a)
     }
 
     /// The torque for tick `k`, whose command did not come by its deadline;
@@ -233,6 +247,19 @@ mod tests {
         p.events()
             .map(|e| (e.sample.tick, EventKind::from_u32(e.sample.kind).unwrap(), e.notable))
             .collect()
+    }
+
+    #[test]
+    fn a_command_beyond_the_plants_limit_is_clamped_and_a_non_finite_one_is_no_command() {
+        let mut p = pacer(ClockMode::Realtime, 10, None, "");
+        p.answered(0, &command(0, 0.0), Duration::ZERO);
+        // The default torque limit is 100 N·m.
+        assert_eq!(p.answered(1, &command(1, 1e6), MS), 100.0);
+        assert_eq!(p.answered(2, &command(2, -250.0), 2 * MS), -100.0);
+        let misses = p.deadline_misses();
+        // NaN: the watchdog holds the last (clamped) command, and it counts as a miss.
+        assert_eq!(p.answered(3, &command(3, f64::NAN), 3 * MS), -100.0);
+        assert_eq!(p.deadline_misses(), misses + 1);
     }
 
     #[test]

@@ -37,7 +37,7 @@ pub fn run(
     let ep = Endpoint::open(&opts.namespace, "reference")?;
     let sensor = ep.topic::<SensorSample>(topics::SENSOR)?;
     let sensor_rx = sensor.receiver(LOOP_BUFFER)?;
-    let reference_tx = ep.topic::<ReferenceSample>(topics::REFERENCE)?.sender()?;
+    let reference_tx = ep.topic::<ReferenceSample>(topics::REFERENCE)?.sole_sender("reference")?;
     let waiter = ipc::Waiter::new(opts.wait)?;
     let _g = [waiter.attach(sensor_rx.listener())?, waiter.attach_timer()?];
     let mut ahead: Option<u64> = None; // highest tick published

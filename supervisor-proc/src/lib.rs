@@ -101,8 +101,9 @@ pub fn run(
         ep.topic::<ControlSample>(topics::control(Slot::Contact))?.receiver(LOOP_BUFFER)?,
         ep.topic::<ControlSample>(topics::control(Slot::Backlash))?.receiver(LOOP_BUFFER)?,
     ];
-    let cycle_tx = ep.topic::<CycleSample>(topics::CYCLE)?.sender()?;
-    let actuator_tx = ep.topic::<ActuatorSample>(topics::ACTUATOR)?.sender()?;
+    // One supervisor per namespace: the motor's commands have one writer.
+    let actuator_tx = ep.topic::<ActuatorSample>(topics::ACTUATOR)?.sole_sender("supervisor")?;
+    let cycle_tx = ep.topic::<CycleSample>(topics::CYCLE)?.sole_sender("supervisor")?;
     let events_tx = ep.topic::<EventSample>(topics::EVENTS)?.sender()?;
     let commands = ep.command_service()?;
     let server = commands.server_builder().create().map_err(|e| {

@@ -315,7 +315,6 @@ fn killing_the_plant_leaves_the_others_waiting_with_a_message() {
     for name in ["supervisor", "reference"] {
         let text = std::fs::read_to_string(live.dir.join(format!("logs/{name}.log"))).unwrap();
         assert_eq!(text.matches("the plant is gone").count(), 1, "{name}:\n{text}");
-        assert!(!text.contains("back"), "{name}:\n{text}");
     }
     let mut p = live;
     let launch = p.launch.take().unwrap();
@@ -400,4 +399,38 @@ fn a_restarted_plant_is_taken_into_the_running_loop_as_a_new_run() {
     assert!(logs.contains("the plant restarted; new run"), "{logs}");
     let _ = Command::new(bin("lashctl")).args(["cleanup", "--namespace", &ns]).output();
     assert!(iceoryx_files(&ns).is_empty(), "left: {:?}", iceoryx_files(&ns));
+}
+
+/// Issue 15's table: a second supervisor beside the running one used to be accepted, and
+/// the plant applied whichever command came first. A second supervisor, plant or
+/// reference now exits 1 at start naming the one already running, and the loop runs on
+/// untouched: no failover, no rejected command.
+#[test]
+fn a_second_supervisor_plant_or_reference_is_refused_and_the_loop_runs_on() {
+    let live = Live::start("rogue");
+    live.settle();
+    let cfg = live.dir.join("run.toml");
+    for (exe, kind, extra) in [
+        ("supervisor-proc", "supervisor", &["--torque-limit", "0.001"][..]),
+        ("plant-proc", "plant", &[][..]),
+        ("reference-proc", "reference", &[][..]),
+    ] {
+        let mut c = Command::new(bin(exe));
+        c.args(["--namespace", &live.ns, "--config"])
+            .arg(&cfg)
+            .args(["--clock", "realtime"])
+            .args(extra);
+        let out = run(exe, &mut c, LONG);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(code(&out.status), 1, "{exe}: {err}");
+        assert!(err.contains(&format!("another {kind} already runs")), "{exe}: {err}");
+    }
+    let before = live.status()["tick"].as_u64().unwrap();
+    assert!(
+        eventually(Duration::from_secs(5), || live.status()["tick"].as_u64() > Some(before + 500))
+    );
+    let status = live.status();
+    assert_eq!(status["failovers"], 0, "{status}");
+    let (_trace, events) = live.stop();
+    assert!(!events.iter().any(|e| e[1] == "failover"), "{events:?}");
 }

@@ -91,6 +91,10 @@ pub enum IpcCause {
     /// The supervisor did not answer a command in time.
     #[error("the supervisor did not answer within {0:?}")]
     NoReply(Duration),
+    /// A single-writer topic already has its writer: another process of the same kind
+    /// runs in the namespace.
+    #[error("another {0} already runs in this namespace (it publishes this topic); stop it first")]
+    Occupied(&'static str),
 }
 
 impl IpcError {
@@ -273,6 +277,25 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Topic<T> {
         Ok(Sender { publisher, notifier, topic: self.name.clone() })
     }
 
+    /// The publisher of a single-writer topic (`sensor`, `reference`, `cycle`, `actuator`):
+    /// refused when another `writer` (a process of that kind) publishes it already. Dead
+    /// peers were cleaned when the endpoint opened, so a crashed writer's restart is not
+    /// refused; two started at the same instant may both be (both see two publishers).
+    pub fn sole_sender(&self, writer: &'static str) -> Result<Sender<T>, IpcError> {
+        let occupied = || IpcError {
+            context: format!("publishing {:?}", self.name),
+            cause: IpcCause::Occupied(writer),
+        };
+        if self.publishers() > 0 {
+            return Err(occupied());
+        }
+        let sender = self.sender()?;
+        if self.publishers() > 1 {
+            return Err(occupied());
+        }
+        Ok(sender)
+    }
+
     /// A subscriber with its listener; `buffer` is the queue depth (≤ [`RECORDER_BUFFER`]).
     pub fn receiver(&self, buffer: usize) -> Result<Receiver<T>, IpcError> {
         let subscriber = self.subscriber(buffer)?;
@@ -368,12 +391,26 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Receiver<T> {
 }
 
 impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Receiver<T> {
+    /// [`Receiver::try_recv`] with the publisher the sample came from.
+    pub fn try_recv_from(&self) -> Result<Option<(T, Origin)>, IpcError> {
+        let _ = self.listener.try_wait(|_| {});
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some((*sample.payload(), Origin(sample.origin())))),
+            Ok(None) => Ok(None),
+            Err(e) => Err(err(format!("receiving on {:?}", self.topic), e)),
+        }
+    }
+
     /// Whether a sample is queued (cheap: no syscall; what a spinning wait polls).
     pub fn has_samples(&self) -> bool {
         // A broken connection reads as "ready", so the caller's `try_recv` reports it.
         self.subscriber.has_samples().unwrap_or(true)
     }
 }
+
+/// Which publisher a sample came from (iceoryx2's unique publisher id).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Origin(iceoryx2::identifiers::UniquePublisherId);
 
 /// How a loop process waits for its next sample.
 ///
