@@ -23,8 +23,8 @@ if [ $# -lt 1 ] || [ "$1" = -h ] || [ "$1" = --help ]; then
 fi
 ns=$1
 shift
-if ! [[ "$ns" =~ ^[A-Za-z0-9_-]{1,64}$ ]]; then
-  echo "iox2-config.sh: namespace \"$ns\" is invalid: use 1-64 characters from A-Z, a-z, 0-9, '-' and '_'" >&2
+if ! [[ "$ns" =~ ^[A-Za-z0-9_-]{1,38}$ ]]; then
+  echo "iox2-config.sh: namespace \"$ns\" is invalid: use 1-38 characters from A-Z, a-z, 0-9, '-' and '_'" >&2
   exit 2
 fi
 

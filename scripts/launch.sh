@@ -63,8 +63,8 @@ while [ $# -gt 0 ]; do
   esac
 done
 case "$clock" in lockstep|realtime) ;; *) echo "launch.sh: --clock $clock is invalid: use lockstep or realtime" >&2; exit 2 ;; esac
-if ! [[ "$namespace" =~ ^[A-Za-z0-9_-]{1,64}$ ]]; then
-  echo "launch.sh: --namespace \"$namespace\" is invalid: use 1-64 characters from A-Z, a-z, 0-9, '-' and '_'" >&2
+if ! [[ "$namespace" =~ ^[A-Za-z0-9_-]{1,38}$ ]]; then
+  echo "launch.sh: --namespace \"$namespace\" is invalid: use 1-38 characters from A-Z, a-z, 0-9, '-' and '_'" >&2
   exit 2
 fi
 

@@ -329,15 +329,17 @@ TOPICS = {
 COMMAND = "command"
 """The request-response command channel (`CommandRequest` → `CommandReply`)."""
 
-_NAMESPACE = re.compile(r"[A-Za-z0-9_-]{1,64}")
+MAX_NAMESPACE_LEN = 38
+"""The longest namespace (`topics::MAX_NAMESPACE_LEN`: iceoryx2's socket paths must fit)."""
+_NAMESPACE = re.compile(r"[A-Za-z0-9_-]{1,%d}" % MAX_NAMESPACE_LEN)
 
 
 def validate_namespace(ns: str) -> None:
-    """Raises `ValueError` naming the value unless `ns` is 1–64 characters of
+    """Raises `ValueError` naming the value unless `ns` is 1–38 characters of
     `[A-Za-z0-9_-]` (the rule of `topics::validate_namespace`)."""
     if not _NAMESPACE.fullmatch(ns):
         raise ValueError(
-            f"namespace {ns!r} is invalid: use 1-64 characters from A-Z, a-z, 0-9, '-' and '_'"
+            f"namespace {ns!r} is invalid: use 1-38 characters from A-Z, a-z, 0-9, '-' and '_'"
         )
 
 

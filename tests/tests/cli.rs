@@ -363,3 +363,49 @@ fn swap_and_status_against_no_loop_exit_1_and_leave_no_file() {
         );
     }
 }
+
+/// Issue 15's table: a namespace of 50–64 characters passed the check and then failed
+/// deep in iceoryx2 (`listener on "sensor": ResourceCreationFailed`). The limit is now the
+/// one iceoryx2's socket paths leave, 38: one more exits 2 everywhere; 38 runs.
+#[test]
+fn a_namespace_longer_than_the_socket_paths_allow_exits_2_and_the_longest_runs() {
+    let long = "n".repeat(39);
+    for (exe, args) in [
+        ("lashctl", vec!["status", "--namespace", &long]),
+        ("lashctl", vec!["echo", "sensor", "--namespace", &long]),
+        ("plant-proc", vec!["--namespace", &long]),
+        ("supervisor-proc", vec!["--namespace", &long]),
+    ] {
+        let out = run(exe, Command::new(bin(exe)).args(&args), LONG);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(code(&out.status), 2, "{exe} {args:?}: {err}");
+        assert!(err.contains("1-38 characters"), "{exe}: {err}");
+    }
+    let out = run(
+        "launch.sh",
+        Command::new(lashless_tests::root().join("scripts/launch.sh")).args(["--namespace", &long]),
+        LONG,
+    );
+    assert_eq!(code(&out.status), 2, "{}", String::from_utf8_lossy(&out.stderr));
+    // 38 bytes: the supervisor's longest-named listener (control/backlash) is created.
+    let ns = format!("{}{}", lashless_tests::namespace("ns"), "x".repeat(38))
+        .chars()
+        .take(38)
+        .collect::<String>();
+    let mut c = Command::new(bin("supervisor-proc"));
+    c.args(["--namespace", &ns, "--clock", "lockstep"]);
+    let p = lashless_tests::Proc::spawn("supervisor-proc", &mut c);
+    std::thread::sleep(Duration::from_millis(800));
+    p.signal(libc::SIGINT);
+    let out = p.wait(LONG);
+    assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
+    // A bare process keeps iceoryx2's node counter (launch.sh's teardown removes it).
+    let (c, _, err) = lashctl(&["cleanup", "--namespace", &ns]);
+    assert_eq!(c, 0, "{err}");
+    assert!(
+        lashless_tests::eventually(Duration::from_secs(5), || lashless_tests::iceoryx_files(&ns)
+            .is_empty()),
+        "left: {:?}",
+        lashless_tests::iceoryx_files(&ns)
+    );
+}

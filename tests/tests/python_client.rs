@@ -409,7 +409,7 @@ const MIRROR_PY: &str = r#"
 import ctypes, json, lashless_wire as w
 consts = ["NAME_LEN", "STATE_LEN", "HORIZON", "DETAIL_LEN", "REPLY_INSTANCES",
           "COMMAND_SWAP", "COMMAND_STATUS", "INSTANCE_BACKLASH", "INSTANCE_WARM",
-          "INSTANCE_ACTIVE"] + sorted(n for n in dir(w) if n.startswith("FLAG_"))
+          "INSTANCE_ACTIVE", "MAX_NAMESPACE_LEN"] + sorted(n for n in dir(w) if n.startswith("FLAG_"))
 print(json.dumps({
     "consts": {n: getattr(w, n) for n in consts},
     "modes": w.MODES, "slots": w.SLOTS, "laws": w.LAWS, "event_kinds": w.EVENT_KINDS,
@@ -444,6 +444,7 @@ fn the_python_mirrors_spell_every_code_flag_name_and_size_as_the_rust_wire_types
             "COMMAND_SWAP": wire::COMMAND_SWAP, "COMMAND_STATUS": wire::COMMAND_STATUS,
             "INSTANCE_BACKLASH": wire::INSTANCE_BACKLASH, "INSTANCE_WARM": wire::INSTANCE_WARM,
             "INSTANCE_ACTIVE": wire::INSTANCE_ACTIVE,
+            "MAX_NAMESPACE_LEN": lashless::io::topics::MAX_NAMESPACE_LEN,
             "FLAG_END_OF_RUN": wire::FLAG_END_OF_RUN, "FLAG_FALLBACK": wire::FLAG_FALLBACK,
             "FLAG_SATURATED": wire::FLAG_SATURATED, "FLAG_TRUTH": wire::FLAG_TRUTH,
             "FLAG_CREEP": wire::FLAG_CREEP, "FLAG_MISSED": wire::FLAG_MISSED,

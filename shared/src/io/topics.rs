@@ -42,17 +42,26 @@ pub fn service_name(namespace: &str, topic: &str) -> String {
     format!("lashless/{namespace}/{topic}")
 }
 
-/// Checks a namespace: 1–64 characters of `[A-Za-z0-9_-]`, so it is safe both in
-/// service names and in file-name prefixes.
+/// The longest namespace, bytes. iceoryx2 0.10 wakes listeners through Unix datagram
+/// sockets named `<root>/<prefix><listener id>.event`: root `/tmp/iceoryx2/` (14 bytes),
+/// prefix `lashless_<ns>_` (10 + ns), a listener id printed in decimal (a u128: up to 39
+/// digits) and `.event` (6), and a socket path must fit `sun_path`, 108 bytes with its
+/// NUL: 14 + 10 + ns + 39 + 6 ≤ 107 leaves 38. (Longer ones worked or failed by the luck
+/// of the id's digits: 48 bytes failed on `control/backlash` with ResourceCreationFailed.)
+pub const MAX_NAMESPACE_LEN: usize = 38;
+
+/// Checks a namespace: 1–[`MAX_NAMESPACE_LEN`] characters of `[A-Za-z0-9_-]`, so it is
+/// safe in service names, in file-name prefixes and in iceoryx2's socket paths.
 pub fn validate_namespace(ns: &str) -> Result<(), String> {
     let ok = !ns.is_empty()
-        && ns.len() <= 64
+        && ns.len() <= MAX_NAMESPACE_LEN
         && ns.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
     if ok {
         Ok(())
     } else {
         Err(format!(
-            "namespace {ns:?} is invalid: use 1-64 characters from A-Z, a-z, 0-9, '-' and '_'"
+            "namespace {:?} is invalid: use 1-{MAX_NAMESPACE_LEN} characters from A-Z, a-z, 0-9, '-' and '_'",
+            crate::files::clipped(ns)
         ))
     }
 }
