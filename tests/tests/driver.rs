@@ -271,3 +271,39 @@ fn a_plant_command_that_does_not_start_fails_the_launch_and_leaves_nothing_runni
         assert!(iceoryx_files(&ns).is_empty(), "{plant}: left {:?}", iceoryx_files(&ns));
     }
 }
+
+/// One plant per namespace holds for the Python template too: a second plant.py beside a
+/// running plant-proc exits 1 naming it, and the first runs on.
+#[test]
+fn a_second_python_plant_beside_a_running_plant_is_refused() {
+    lashless_tests::python::require_python_client();
+    let _serial = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let ns = namespace("py-second");
+    let mut first = Command::new(bin("plant-proc"));
+    first.args(["--namespace", &ns, "--clock", "lockstep", "--duration", "3"]);
+    let first = Proc::spawn("plant-proc", &mut first);
+    std::thread::sleep(Duration::from_millis(500));
+    let cmd = python_plant();
+    let out = run(
+        "plant.py",
+        Command::new(&cmd[0])
+            .arg(&cmd[1])
+            .args(["--namespace", &ns, "--clock", "lockstep", "--duration", "3"])
+            .env("PYTHONPATH", lashless_tests::python::python_path(&[])),
+        LONG,
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(code(&out.status), 1, "{err}");
+    assert!(err.contains("another plant already runs"), "{err}");
+    // The first plant still serves its run: check-driver passes it.
+    let mut checker = Command::new(bin("lashctl"));
+    checker.args(["check-driver", "--namespace", &ns, "--duration", "3"]);
+    let out = run("lashctl check-driver", &mut checker, LONG);
+    assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stdout));
+    assert!(first.wait(LONG).status.success());
+    assert!(
+        eventually(Duration::from_secs(5), || iceoryx_files(&ns).is_empty()),
+        "left: {:?}",
+        iceoryx_files(&ns)
+    );
+}
