@@ -295,3 +295,29 @@ pub const FIFO_PRIORITY: &str = "50";
 pub fn fifo_permitted() -> bool {
     Command::new("chrt").args(["-f", FIFO_PRIORITY, "true"]).status().is_ok_and(|s| s.success())
 }
+
+/// Each `lashctl sim ARGS` of `cases` exits 2 with a message naming its value; then
+/// plant-proc in namespace `ns` with `plant_args` does too, naming `plant_named` (the
+/// plant process checks the same values itself).
+pub fn assert_bad_scenario_values(
+    cases: &[(&[&str], &str)],
+    ns: &str,
+    plant_args: &[&str],
+    plant_named: &str,
+) {
+    let long = Duration::from_secs(120);
+    for (args, named) in cases {
+        let out = run("lashctl sim", Command::new(bin("lashctl")).arg("sim").args(*args), long);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(code(&out.status), 2, "{args:?}: {stderr}");
+        assert!(stderr.contains(named), "{args:?}: the message does not name {named}: {stderr}");
+    }
+    let out = run(
+        "plant-proc",
+        Command::new(bin("plant-proc")).args(["--namespace", ns]).args(plant_args),
+        long,
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(code(&out.status), 2, "{stderr}");
+    assert!(stderr.contains(plant_named), "{stderr}");
+}

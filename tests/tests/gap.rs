@@ -3,12 +3,7 @@
 
 #![allow(clippy::unwrap_used)]
 
-use std::process::Command;
-use std::time::Duration;
-
-use lashless_tests::{bin, code, lockstep_matches_sim, namespace, run, sim_json};
-
-const LONG: Duration = Duration::from_secs(120);
+use lashless_tests::{lockstep_matches_sim, namespace, sim_json};
 
 /// A gap 20 % smaller than the controllers assume, drifting wider over the run, on
 /// 17-bit encoders: every option of the gap reaches plant-proc and the supervisor through
@@ -94,7 +89,7 @@ fn adaptive_lands_softly_on_the_gaps_of_figs_7_and_8_where_paper_does_not() {
 
 #[test]
 fn a_gap_drift_target_or_encoder_resolution_that_makes_no_sense_exits_2_naming_it() {
-    for (args, named) in [
+    let cases = [
         (&["--backlash", "-0.1"][..], "-0.1"),
         (&["--backlash", "0"][..], "backlash_rad"),
         (&["--backlash", "NaN"][..], "NaN"),
@@ -106,24 +101,11 @@ fn a_gap_drift_target_or_encoder_resolution_that_makes_no_sense_exits_2_naming_i
         (&["--encoder-counts", "1"][..], "encoder_counts_per_rev"),
         (&["--encoder-counts", "2.5"][..], "2.5"),
         (&["--compensation", "adaptiv"][..], "adaptive"),
-    ] {
-        let out = run("lashctl sim", Command::new(bin("lashctl")).arg("sim").args(args), LONG);
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(code(&out.status), 2, "{args:?}: {stderr}");
-        assert!(stderr.contains(named), "{args:?}: the message does not name {named}: {stderr}");
-    }
-    // The plant process checks the same values itself.
-    let out = run(
-        "plant-proc",
-        Command::new(bin("plant-proc")).args([
-            "--namespace",
-            &namespace("gap-bad"),
-            "--backlash-drift-to",
-            "-1",
-        ]),
-        LONG,
+    ];
+    lashless_tests::assert_bad_scenario_values(
+        &cases,
+        &namespace("gap-bad"),
+        &["--backlash-drift-to", "-1"],
+        "-1",
     );
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(code(&out.status), 2, "{stderr}");
-    assert!(stderr.contains("-1"), "{stderr}");
 }

@@ -61,7 +61,7 @@ fn the_default_compensation_on_noisy_17_bit_encoders_lands_softly_and_tracks() {
 
 #[test]
 fn noise_or_delay_out_of_range_exits_2_naming_the_value() {
-    for (args, named) in [
+    let cases = [
         (&["--encoder-noise", "-0.00001"][..], "-0.00001"),
         (&["--encoder-noise", "NaN"][..], "NaN"),
         (&["--encoder-noise", "inf"][..], "inf"),
@@ -70,24 +70,11 @@ fn noise_or_delay_out_of_range_exits_2_naming_the_value() {
         (&["--sensor-delay", "-1"][..], "-1"),
         (&["--sensor-delay", "1.5"][..], "1.5"),
         (&["--noise-seed", "-3"][..], "-3"),
-    ] {
-        let out = run("lashctl sim", Command::new(bin("lashctl")).arg("sim").args(args), LONG);
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(code(&out.status), 2, "{args:?}: {stderr}");
-        assert!(stderr.contains(named), "{args:?}: the message does not name {named}: {stderr}");
-    }
-    // The plant process checks the same values itself.
-    let out = run(
-        "plant-proc",
-        Command::new(bin("plant-proc")).args([
-            "--namespace",
-            &namespace("sensing-bad"),
-            "--encoder-noise",
-            "-2",
-        ]),
-        LONG,
+    ];
+    lashless_tests::assert_bad_scenario_values(
+        &cases,
+        &namespace("sensing-bad"),
+        &["--encoder-noise", "-2"],
+        "-2",
     );
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(code(&out.status), 2, "{stderr}");
-    assert!(stderr.contains("-2"), "{stderr}");
 }
