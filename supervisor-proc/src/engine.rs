@@ -245,6 +245,11 @@ impl Engine {
         }
     }
 
+    /// The contact output of this tick if resolved, else of the last one.
+    fn contact_u(&self, resolved: Option<ControlSample>) -> f64 {
+        resolved.or_else(|| self.arbiters[0].last_output()).map_or(0.0, |c| c.u)
+    }
+
     fn event(&mut self, tick: u64, kind: EventKind, value: f64, detail: &str) {
         self.out.push(Output::Event(EventSample::new(tick, kind, value, detail)));
     }
@@ -309,8 +314,11 @@ impl Engine {
         if self.late(&p, now) {
             for slot in Slot::ALL {
                 let i = slot as usize;
+                // The contact output the backlash slot's step composes with (resolved first).
+                let contact_u = self.contact_u(outputs[0]);
                 if outputs[i].is_none()
-                    && let Some((out, switch)) = self.arbiters[i].missed(tick)
+                    && let Some((out, switch)) =
+                        self.arbiters[i].missed(tick, self.max_step, contact_u)
                 {
                     outputs[i] = Some(out);
                     if let Some(s) = switch.filter(|s| s.from != s.to) {
@@ -352,7 +360,9 @@ impl Engine {
         self.last_done = Some(act);
         self.last_tick = Some(tick);
         for slot in Slot::ALL {
-            if let Some(s) = self.arbiters[slot as usize].promote_from_fallback(tick) {
+            let promoted =
+                self.arbiters[slot as usize].promote_from_fallback(tick, self.max_step, c.u);
+            if let Some(s) = promoted {
                 self.summary.failovers += 1;
                 self.switched(tick + 1, slot, EventKind::Failover, &s);
             }
@@ -472,10 +482,12 @@ mod tests {
     use lashless::analysis::sim::{
         DEFAULT_BACKLASH_INSTANCE, DEFAULT_CONTACT_INSTANCE, ReferenceSource,
     };
+    use lashless::config::{LawKind, LawsSection};
     use lashless::control::arbiter::FALLBACK;
     use lashless::control::laws::Controller;
     use lashless::io::driver::{Driver, SimDriver};
     use lashless::io::ipc::WaitStrategy;
+    use lashless::wire::ModeCode;
 
     const MS: Duration = Duration::from_millis(1);
 
@@ -491,7 +503,10 @@ mod tests {
 
     impl Rig {
         fn new(realtime: bool) -> Rig {
-            let cfg = Config::default();
+            Rig::with(realtime, Config::default())
+        }
+
+        fn with(realtime: bool, cfg: Config) -> Rig {
             let opts = SupervisorOptions {
                 namespace: "test".into(),
                 contact_instance: DEFAULT_CONTACT_INSTANCE.into(),
@@ -703,6 +718,144 @@ mod tests {
         fresh.samples(0);
         assert_eq!(cycle, only_cycle(&fresh.poll(MS)));
         assert_eq!(rig.engine.last_tick(), None);
+    }
+
+    /// A 1 Hz sine: a traversal of the gap every half second.
+    fn fast_config(contact: LawKind, backlash: LawKind) -> Config {
+        let mut cfg = Config::default();
+        cfg.reference.frequency_hz = 1.0;
+        cfg.laws = LawsSection { contact, backlash };
+        cfg
+    }
+
+    const LAW_PAIRS: [(LawKind, LawKind); 7] = [
+        (LawKind::Linear, LawKind::Adaptive),
+        (LawKind::Linear, LawKind::Paper),
+        (LawKind::Linear, LawKind::None),
+        (LawKind::PiP, LawKind::PiP),
+        (LawKind::Inverse, LawKind::None),
+        (LawKind::Linear, LawKind::PiP),
+        (LawKind::Inverse, LawKind::Paper),
+    ];
+
+    /// What makes every failover bumpless: the built-in fallback runs the active's law
+    /// from its handover state, so its output is the active's, bit for bit, on every tick
+    /// of every mode, for every law.
+    #[test]
+    fn the_fallback_predicts_the_active_output_bit_for_bit_for_every_law_through_traversals() {
+        for (contact, backlash) in LAW_PAIRS {
+            let mut rig = Rig::with(false, fast_config(contact, backlash));
+            let mut traversal_ticks = 0;
+            for k in 0..2500 {
+                rig.samples(k);
+                let cycle = only_cycle(&rig.poll(Duration::ZERO));
+                let c = rig.contact.update(&cycle);
+                let b = rig.backlash.update(&cycle);
+                if k > 0 {
+                    for (slot, out) in [(Slot::Contact, c), (Slot::Backlash, b)] {
+                        let arb = &rig.engine.arbiters[slot as usize];
+                        let p = arb.prediction().unwrap();
+                        assert!(arb.in_step(), "{contact:?}/{backlash:?} tick {k}");
+                        assert_eq!(
+                            (p.tick, p.u.to_bits(), p.contact_gain.to_bits(), p.law),
+                            (k, out.u.to_bits(), out.contact_gain.to_bits(), out.law),
+                            "{contact:?}/{backlash:?} {} at tick {k}",
+                            slot.name()
+                        );
+                    }
+                }
+                rig.engine.on_control(Slot::Contact, &c);
+                rig.engine.on_control(Slot::Backlash, &b);
+                let act = actuator(&rig.poll(Duration::ZERO)).unwrap();
+                traversal_ticks += u32::from(act.mode != ModeCode::Contact as u8);
+                rig.driver.actuate(act.torque);
+            }
+            assert!(
+                traversal_ticks > 50,
+                "{contact:?}/{backlash:?}: {traversal_ticks} ticks off contact"
+            );
+        }
+    }
+
+    /// A realtime run in which the active backlash instance falls silent at `silent_from`
+    /// (for good), with a standby `standby` beside it; returns the torques applied and the
+    /// failover events.
+    fn run_with_a_silent_backlash_instance(
+        cfg: &Config,
+        standby: Option<LawKind>,
+        silent_from: u64,
+        ticks: u64,
+    ) -> (Vec<f64>, Vec<EventSample>) {
+        let mut rig = Rig::with(true, cfg.clone());
+        let mut b2 =
+            standby.map(|law| Controller::new(cfg, Slot::Backlash, law, "backlash-b").unwrap());
+        let (mut torques, mut failovers) = (Vec::new(), Vec::new());
+        for k in 0..ticks {
+            let t = k as u32 * MS;
+            rig.samples(k);
+            let cycle = only_cycle(&rig.poll(t));
+            let c = rig.contact.update(&cycle);
+            let b = rig.backlash.update(&cycle);
+            rig.engine.on_control(Slot::Contact, &c);
+            if k < silent_from {
+                rig.engine.on_control(Slot::Backlash, &b);
+            }
+            if let Some(b2) = b2.as_mut() {
+                rig.engine.on_control(Slot::Backlash, &b2.update(&cycle));
+            }
+            let mut out = rig.poll(t);
+            if actuator(&out).is_none() {
+                out = rig.poll(t + Duration::from_secs_f64(REALTIME_FAILOVER * 1e-3));
+            }
+            failovers.extend(events(&out, EventKind::Failover));
+            let act = actuator(&out).unwrap();
+            rig.driver.actuate(act.torque);
+            torques.push(act.torque);
+        }
+        (torques, failovers)
+    }
+
+    /// Issue 15's stall: a failover must not step the torque. The standby of the same
+    /// law takes over with the very torques the silent instance would have applied; one
+    /// of another law, out of step mid-traversal, is passed over for the fallback, which
+    /// is in step; either way the run is the undisturbed one, bit for bit.
+    #[test]
+    fn a_failover_mid_traversal_applies_the_torques_of_the_undisturbed_run_bit_for_bit() {
+        for backlash in [LawKind::Paper, LawKind::Adaptive] {
+            let cfg = fast_config(LawKind::Linear, backlash);
+            let (undisturbed, none) =
+                run_with_a_silent_backlash_instance(&cfg, None, u64::MAX, 1500);
+            assert!(none.is_empty());
+            // The first tick off contact after 0.4 s: the silence begins two ticks later.
+            let mut rig = Rig::with(true, cfg.clone());
+            let first = (0..1500u64)
+                .find(|&k| {
+                    let act = rig.tick(k, k as u32 * MS);
+                    k > 400 && act.mode != ModeCode::Contact as u8
+                })
+                .unwrap();
+            for (standby, to) in
+                [(Some(backlash), "backlash-b"), (Some(LawKind::None), FALLBACK), (None, FALLBACK)]
+            {
+                let (torques, failovers) =
+                    run_with_a_silent_backlash_instance(&cfg, standby, first + 2, 1500);
+                let detail = decode_name(&failovers[0].detail).to_string();
+                assert_eq!(failovers[0].tick, first + 3, "{detail}");
+                assert!(detail.contains(&format!("-> {to} (du 0.0000")), "{detail}");
+                // A standby of another law is promoted later, once its composed torque is
+                // within the bound of the fallback's; until then the run is undisturbed.
+                let same = failovers.get(1).map_or(torques.len(), |p| p.tick as usize);
+                assert!(standby != Some(backlash) || same == torques.len(), "{failovers:?}");
+                assert!(same > first as usize + 3);
+                assert!(failovers.iter().all(|f| f.value.abs() <= 0.5), "{failovers:?}");
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(&torques[..same]),
+                    bits(&undisturbed[..same]),
+                    "{backlash:?} → {standby:?}"
+                );
+            }
+        }
     }
 
     #[test]

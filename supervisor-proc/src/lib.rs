@@ -14,8 +14,10 @@
 //!   sensor sample ends the wait for an older tick at once.
 //!
 //! Failover takes a warm standby of the slot (one that answered each of the last W
-//! ticks), else the supervisor's built-in fallback (the contact controller alone), which
-//! runs in shadow every tick and is therefore always warm.
+//! ticks) whose composed torque is within `--max-swap-step` of the prediction, else the
+//! supervisor's built-in fallback: its own copy of the active law, run in shadow every
+//! tick from the active's handover state, therefore always warm and in step — the
+//! prediction itself (`lashless::control::arbiter`).
 
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;

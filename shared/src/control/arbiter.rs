@@ -1,6 +1,15 @@
 //! Which controller instance of a slot is in charge: the registry of instances seen on
 //! `control/<slot>`, their warmth, operator swaps, failover to a warm standby or to
 //! the supervisor's built-in fallback law. Pure state machine; supervisor-proc feeds it.
+//!
+//! The fallback is the supervisor's own copy of the law in charge: every tick it loads
+//! the active instance's handover state from the cycle and computes the same law on the
+//! same input, so its output is the active's bit for bit — the prediction of what the
+//! active instance would have answered (docs/architecture.md §3). Every switch is
+//! measured against it: a standby whose composed torque differs from the prediction by
+//! more than the swap bound is not in step and never takes over; the fallback, which is,
+//! does. Before any active law is known (start-up) it runs the slot's safe law, the
+//! contact controller alone (the paper's "without compensation").
 
 use crate::config::{Config, LawKind};
 use crate::control::laws::{ConfigureError, Controller};
@@ -80,9 +89,18 @@ pub struct SlotArbiter {
     slot: Slot,
     active: [u8; NAME_LEN],
     instances: [Option<Instance>; MAX_INSTANCES],
-    fallback: Controller,
-    /// The fallback as built, for a new run.
-    fallback_initial: Controller,
+    /// The built-in copy of every law the slot takes, under the name `fallback`, built
+    /// once (no design computation on the tick path).
+    laws: Vec<Controller>,
+    /// The laws as built, for a new run.
+    laws_initial: Vec<Controller>,
+    /// Which of `laws` the fallback runs: the active instance's law, else `safe`.
+    law: usize,
+    /// The slot's safe law, run until an active law is known.
+    safe: usize,
+    /// Whether the fallback's output of the last shadowed tick is the active law's
+    /// prediction (it ran the active instance's law from its handover state).
+    in_step: bool,
     fallback_out: Option<ControlSample>,
     warm_ticks: u32,
     /// Consecutive ticks the active instance missed.
@@ -105,17 +123,28 @@ impl SlotArbiter {
     ) -> Result<Self, ConfigureError> {
         // Fallback: the contact controller alone, in every mode (safe without any
         // knowledge of the gap: the paper's "without compensation").
-        let law = match slot {
+        let safe_law = match slot {
             Slot::Contact => LawKind::Linear,
             Slot::Backlash => LawKind::None,
         };
-        let fallback = Controller::new(cfg, slot, law, FALLBACK)?;
+        let mut laws = Vec::new();
+        for law in LawKind::ALL {
+            match Controller::new(cfg, slot, law, FALLBACK) {
+                Ok(c) => laws.push(c),
+                Err(ConfigureError::Slot(_)) => {} // not a law of this slot
+                Err(e) => return Err(e),
+            }
+        }
+        let safe = laws.iter().position(|c| c.kind() == safe_law).unwrap_or(0);
         Ok(Self {
             slot,
             active: encode_name(active),
             instances: [None; MAX_INSTANCES],
-            fallback_initial: fallback.clone(),
-            fallback,
+            laws_initial: laws.clone(),
+            laws,
+            law: safe,
+            safe,
+            in_step: false,
             fallback_out: None,
             warm_ticks: warm_ticks.max(1),
             misses: 0,
@@ -129,7 +158,9 @@ impl SlotArbiter {
     /// and restart the fallback law. The instance in charge stays in charge.
     pub fn new_run(&mut self) {
         self.instances = [None; MAX_INSTANCES];
-        self.fallback = self.fallback_initial.clone();
+        self.laws.clone_from(&self.laws_initial);
+        self.law = self.safe;
+        self.in_step = false;
         self.fallback_out = None;
         self.misses = 0;
         self.published = [None; PUBLISHED];
@@ -191,14 +222,49 @@ impl SlotArbiter {
         self.instances[idx] = Some(Instance { name: c.instance, streak, last: *c });
     }
 
-    /// Runs the fallback law in shadow on this tick's input, so it is always warm.
+    /// Runs the fallback in shadow on this tick's input, so it is always warm: the law
+    /// the cycle says the active instance ran at the last tick, from its handover state
+    /// (the same computation as the active's, hence its prediction), else the law it
+    /// ran before.
     pub fn shadow(&mut self, cycle: &CycleSample) {
         let last = self.published[(self.next_published + PUBLISHED - 1) % PUBLISHED];
         if last != Some(cycle.tick) {
             self.published[self.next_published] = Some(cycle.tick);
             self.next_published = (self.next_published + 1) % PUBLISHED;
         }
-        self.fallback_out = Some(self.fallback.update(cycle));
+        let i = self.slot as usize;
+        let handed_over = cycle.active[i][0] != 0;
+        if handed_over
+            && let Some(law) = self.laws.iter().position(|c| c.kind().code() == cycle.active_law[i])
+        {
+            self.law = law;
+        }
+        // In step: the law is the active's and its state is the active's (handed over
+        // now, or its own continued from a tick that was).
+        self.in_step = handed_over && self.laws[self.law].kind().code() == cycle.active_law[i]
+            || !handed_over && self.in_step;
+        self.fallback_out = Some(self.laws[self.law].update(cycle));
+    }
+
+    /// The composed-torque step from `from` to `to` at one tick: u + contact_gain·u_c is
+    /// what reaches the motor, so a backlash law's contact share counts too.
+    fn step(to: &ControlSample, from: &ControlSample, contact_u: f64) -> f64 {
+        (to.u - from.u) + (to.contact_gain - from.contact_gain) * contact_u
+    }
+
+    /// The warmest standby that answered `tick` and is in step: its composed torque
+    /// within `max_du` of the fallback's prediction for `tick` (when there is one).
+    fn in_step_standby(&self, tick: u64, max_du: f64, contact_u: f64) -> Option<Instance> {
+        let prediction = self.fallback_out.filter(|c| c.tick == tick);
+        self.instances
+            .iter()
+            .flatten()
+            .filter(|i| i.name != self.active && self.warm_at(i, tick))
+            .filter(|i| {
+                prediction.is_none_or(|f| Self::step(&i.last, &f, contact_u).abs() <= max_du)
+            })
+            .max_by_key(|i| i.streak)
+            .copied()
     }
 
     fn find(&self, name: &[u8; NAME_LEN]) -> Option<&Instance> {
@@ -233,24 +299,31 @@ impl SlotArbiter {
     /// The active instance missed `tick`. A first miss is bridged: the output of a warm
     /// standby, else of the fallback, is applied for this tick only and nothing switches
     /// (one late wake-up on a busy machine is not a failure). A second miss in a row
-    /// fails over for good. Returns the output to apply and the switch, if any.
-    pub fn missed(&mut self, tick: u64) -> Option<(ControlSample, Option<Switch>)> {
+    /// fails over for good. Either way the output is that of a standby in step (within
+    /// `max_du` of the prediction, composed with the contact output `contact_u`), else the
+    /// fallback's. Returns the output to apply and the switch, if any.
+    pub fn missed(
+        &mut self,
+        tick: u64,
+        max_du: f64,
+        contact_u: f64,
+    ) -> Option<(ControlSample, Option<Switch>)> {
         self.misses = self.misses.saturating_add(1);
         if self.misses >= 2 || self.on_fallback() {
-            return self.failover(tick).map(|(c, s)| (c, Some(s)));
+            return self.failover(tick, max_du, contact_u).map(|(c, s)| (c, Some(s)));
         }
-        let standby = self
-            .instances
-            .iter()
-            .flatten()
-            .filter(|i| i.name != self.active && self.warm_at(i, tick))
-            .max_by_key(|i| i.streak);
+        let standby = self.in_step_standby(tick, max_du, contact_u);
         standby.map(|i| i.last).or(self.fallback_out.filter(|c| c.tick == tick)).map(|c| (c, None))
     }
 
-    /// Takes a warm standby that answered `tick`, else the fallback, for good. Returns
-    /// the output to apply and what switched.
-    pub fn failover(&mut self, tick: u64) -> Option<(ControlSample, Switch)> {
+    /// Takes a standby in step that answered `tick`, else the fallback, for good. Returns
+    /// the output to apply and what switched; `du` is the step from the prediction.
+    pub fn failover(
+        &mut self,
+        tick: u64,
+        max_du: f64,
+        contact_u: f64,
+    ) -> Option<(ControlSample, Switch)> {
         self.misses = 0;
         if self.on_fallback() {
             return self
@@ -259,13 +332,7 @@ impl SlotArbiter {
                 .map(|c| (c, Switch { from: FALLBACK.into(), to: FALLBACK.into(), du: 0.0 }));
         }
         let from = self.active_name().to_string();
-        let standby = self
-            .instances
-            .iter()
-            .flatten()
-            .filter(|i| i.name != self.active && self.warm_at(i, tick))
-            .max_by_key(|i| i.streak)
-            .copied();
+        let standby = self.in_step_standby(tick, max_du, contact_u);
         let fallback = self.fallback_out.filter(|c| c.tick == tick);
         let (out, to) = match standby {
             Some(i) => {
@@ -278,8 +345,19 @@ impl SlotArbiter {
                 (out, FALLBACK.to_string())
             }
         };
-        let du = fallback.map_or(0.0, |f| out.u - f.u);
+        let du = fallback.map_or(0.0, |f| Self::step(&out, &f, contact_u));
         Some((out, Switch { from, to, du }))
+    }
+
+    /// The fallback's output of the last shadowed tick: while [`in_step`](Self::in_step),
+    /// what the active instance computes for that tick.
+    pub fn prediction(&self) -> Option<ControlSample> {
+        self.fallback_out
+    }
+
+    /// Whether the fallback's last output is the prediction of the active law.
+    pub fn in_step(&self) -> bool {
+        self.in_step
     }
 
     /// The output in charge at the last tick it answered (for the composed swap step).
@@ -288,19 +366,19 @@ impl SlotArbiter {
     }
 
     /// While the fallback is in charge, hands the slot to the warmest standby as soon as
-    /// one is warm at the boundary after `tick` (the fallback is a stop-gap, not a choice).
-    pub fn promote_from_fallback(&mut self, tick: u64) -> Option<Switch> {
+    /// one answered `tick` warm and in step — within `max_du` of the fallback's output —
+    /// for the boundary after it (the fallback is a stop-gap, not a choice).
+    pub fn promote_from_fallback(
+        &mut self,
+        tick: u64,
+        max_du: f64,
+        contact_u: f64,
+    ) -> Option<Switch> {
         if !self.on_fallback() {
             return None;
         }
-        let best = self
-            .instances
-            .iter()
-            .flatten()
-            .filter(|i| self.warm(i, tick))
-            .max_by_key(|i| i.streak)
-            .copied()?;
-        let du = self.fallback_out.map_or(0.0, |f| best.last.u - f.u);
+        let best = self.in_step_standby(tick, max_du, contact_u)?;
+        let du = self.fallback_out.map_or(0.0, |f| Self::step(&best.last, &f, contact_u));
         self.active = best.name;
         self.misses = 0;
         Some(Switch { from: FALLBACK.into(), to: decode_name(&best.name).into(), du })
@@ -426,15 +504,48 @@ mod tests {
         arb.observe(&sample("b", 10, 1.5));
         arb.shadow(&CycleSample { tick: 10, ..cycle });
         assert_eq!(arb.output_for(10), None, "the active has not answered tick 10");
-        let (out, sw) = arb.failover(10).unwrap();
+        let (out, sw) = arb.failover(10, f64::INFINITY, 0.0).unwrap();
         assert_eq!((out.u, sw.to.as_str()), (1.5, "b"));
         // b dies too: the fallback takes over.
         arb.shadow(&CycleSample { tick: 11, ..cycle });
-        let (out, sw) = arb.failover(11).unwrap();
+        let (out, sw) = arb.failover(11, f64::INFINITY, 0.0).unwrap();
         assert_eq!(sw.to, FALLBACK);
         assert_eq!(decode_name(&out.instance), FALLBACK);
         assert!(arb.on_fallback());
         assert!(arb.output_for(11).is_some());
+    }
+
+    #[test]
+    fn a_standby_out_of_step_with_the_prediction_is_never_taken_and_the_fallback_is() {
+        let mut arb = arbiter();
+        let cycle = CycleSample { error: 0.01, ..CycleSample::default() };
+        for k in 0..10 {
+            arb.shadow(&CycleSample { tick: k, ..cycle });
+            let predicted = arb.fallback_out.unwrap().u;
+            arb.observe(&sample("a", k, predicted));
+            arb.observe(&sample("b", k, predicted + 0.3));
+        }
+        arb.shadow(&CycleSample { tick: 10, ..cycle });
+        let predicted = arb.fallback_out.unwrap().u;
+        arb.observe(&sample("b", 10, predicted + 0.3));
+        // b is warm but 0.3 N·m off the prediction: within a 0.5 bound it takes over with
+        // that step, outside a 0.2 bound the fallback does, with none.
+        let (out, sw) = arb.clone().failover(10, 0.5, 0.0).unwrap();
+        assert_eq!(sw.to, "b");
+        assert!((sw.du - 0.3).abs() < 1e-12 && (out.u - predicted - 0.3).abs() < 1e-12);
+        let (out, sw) = arb.failover(10, 0.2, 0.0).unwrap();
+        assert_eq!((sw.to.as_str(), sw.du, out.u), (FALLBACK, 0.0, predicted));
+        // Nor is it promoted from the fallback while it stays out of step.
+        arb.shadow(&CycleSample { tick: 11, ..cycle });
+        let predicted = arb.fallback_out.unwrap().u;
+        arb.observe(&sample("b", 11, predicted + 0.3));
+        assert_eq!(arb.promote_from_fallback(11, 0.2, 0.0), None);
+        arb.shadow(&CycleSample { tick: 12, ..cycle });
+        let predicted = arb.fallback_out.unwrap().u;
+        arb.observe(&sample("b", 12, predicted + 0.1));
+        let sw = arb.promote_from_fallback(12, 0.2, 0.0).unwrap();
+        assert_eq!(sw.to, "b");
+        assert!((sw.du - 0.1).abs() < 1e-12);
     }
 
     #[test]
