@@ -9,13 +9,13 @@
 use std::time::Duration;
 
 use lashless::config::Config;
-use lashless::control::arbiter::{SlotArbiter, Switch};
+use lashless::control::arbiter::{Ignored, SlotArbiter, Switch};
 use lashless::control::laws::ConfigureError;
 use lashless::control::supervisor::SupervisorCore;
 use lashless::wire::{
     ActuatorSample, COMMAND_STATUS, COMMAND_SWAP, CommandReply, CommandRequest, ControlSample,
     CycleSample, EventKind, EventSample, FLAG_END_OF_RUN, FLAG_FALLBACK, FLAG_STALLED,
-    INSTANCE_ACTIVE, INSTANCE_BACKLASH, INSTANCE_WARM, REPLY_INSTANCES, ReferenceSample,
+    INSTANCE_ACTIVE, INSTANCE_BACKLASH, INSTANCE_WARM, NAME_LEN, REPLY_INSTANCES, ReferenceSample,
     SensorSample, Slot, decode_name, encode_name,
 };
 use lashless_process::runtime::RETRANSMIT;
@@ -27,6 +27,10 @@ use crate::{
 /// Reference samples kept by tick (the reference runs one tick ahead; a ring this deep
 /// absorbs any start-up order).
 const REF_RING: usize = 64;
+
+/// Ignored controller outputs reported (once per slot, name and reason): a bound on
+/// what a flood of invented names can make the supervisor log.
+const MAX_IGNORED_REPORTS: usize = 64;
 
 /// Shortest realtime wait: below it a wake-up costs more than it saves.
 const MIN_WAIT: Duration = Duration::from_micros(20);
@@ -106,6 +110,8 @@ pub struct Engine {
     last_done: Option<ActuatorSample>,
     ended: bool,
     out: Vec<Output>,
+    /// The ignored outputs already reported.
+    ignored: Vec<(Slot, [u8; NAME_LEN], Ignored)>,
 }
 
 impl Engine {
@@ -141,6 +147,7 @@ impl Engine {
             last_done: None,
             ended: false,
             out: Vec::with_capacity(16),
+            ignored: Vec::new(),
         })
     }
 
@@ -212,9 +219,22 @@ impl Engine {
         self.refs[(r.tick % REF_RING as u64) as usize] = Some(r);
     }
 
-    /// Takes up a controller output (of any instance of `slot`, active or standby).
-    pub fn on_control(&mut self, slot: Slot, c: &ControlSample) {
-        self.arbiters[slot as usize].observe(c);
+    /// Takes up a controller output (of any instance of `slot`, active or standby) from
+    /// the publisher `origin`. One the arbiter does not know (a second process under a
+    /// live instance's name, a wrong slot, a reserved name, a full registry) is ignored,
+    /// with a `rejected` event the first time for each name and reason.
+    pub fn on_control(&mut self, slot: Slot, c: &ControlSample, origin: u128) {
+        let Err(why) = self.arbiters[slot as usize].observe(c, origin) else { return };
+        let key = (slot, c.instance, why);
+        if self.ignored.contains(&key) || self.ignored.len() >= MAX_IGNORED_REPORTS {
+            return;
+        }
+        self.ignored.push(key);
+        let name = decode_name(&c.instance);
+        let detail = format!("control/{}: output of {name:?} ignored: {why}", slot.name());
+        tracing::warn!(tick = c.tick, %detail, "unknown controller output");
+        let tick = self.last_tick.map_or(0, |t| t + 1);
+        self.event(tick, EventKind::RejectedValue, c.u, &detail);
     }
 
     /// Advances the schedule to `now` and returns what to publish, in order: a tick
@@ -542,9 +562,9 @@ mod tests {
             let c = self.contact.update(cycle);
             let b = self.backlash.update(cycle);
             if contact {
-                self.engine.on_control(Slot::Contact, &c);
+                self.engine.on_control(Slot::Contact, &c, 0);
             }
-            self.engine.on_control(Slot::Backlash, &b);
+            self.engine.on_control(Slot::Backlash, &b, 0);
         }
 
         /// One whole tick at `now`, every peer answering; returns the actuator sample.
@@ -590,10 +610,10 @@ mod tests {
         let cycle = only_cycle(&rig.poll(MS));
         assert_eq!(cycle.tick, 0);
         let c = rig.contact.update(&cycle);
-        rig.engine.on_control(Slot::Contact, &c);
+        rig.engine.on_control(Slot::Contact, &c, 0);
         assert!(rig.poll(MS).is_empty(), "the backlash slot has not answered");
         let b = rig.backlash.update(&cycle);
-        rig.engine.on_control(Slot::Backlash, &b);
+        rig.engine.on_control(Slot::Backlash, &b, 0);
         let act = actuator(&rig.poll(MS)).unwrap();
         assert_eq!(act.tick, 0);
         assert_eq!(act.flags & FLAG_FALLBACK, 0);
@@ -764,8 +784,8 @@ mod tests {
                         );
                     }
                 }
-                rig.engine.on_control(Slot::Contact, &c);
-                rig.engine.on_control(Slot::Backlash, &b);
+                rig.engine.on_control(Slot::Contact, &c, 0);
+                rig.engine.on_control(Slot::Backlash, &b, 0);
                 let act = actuator(&rig.poll(Duration::ZERO)).unwrap();
                 traversal_ticks += u32::from(act.mode != ModeCode::Contact as u8);
                 rig.driver.actuate(act.torque);
@@ -796,12 +816,12 @@ mod tests {
             let cycle = only_cycle(&rig.poll(t));
             let c = rig.contact.update(&cycle);
             let b = rig.backlash.update(&cycle);
-            rig.engine.on_control(Slot::Contact, &c);
+            rig.engine.on_control(Slot::Contact, &c, 0);
             if k < silent_from {
-                rig.engine.on_control(Slot::Backlash, &b);
+                rig.engine.on_control(Slot::Backlash, &b, 0);
             }
             if let Some(b2) = b2.as_mut() {
-                rig.engine.on_control(Slot::Backlash, &b2.update(&cycle));
+                rig.engine.on_control(Slot::Backlash, &b2.update(&cycle), 0);
             }
             let mut out = rig.poll(t);
             if actuator(&out).is_none() {

@@ -136,8 +136,8 @@ pub fn run(
         // (the arbiter fails that instance over) and carry on.
         for (slot, rx) in Slot::ALL.into_iter().zip(&control_rx) {
             loop {
-                match rx.try_recv() {
-                    Ok(Some(c)) => engine.on_control(slot, &c),
+                match rx.try_recv_from() {
+                    Ok(Some((c, from))) => engine.on_control(slot, &c, from.key()),
                     Ok(None) => break,
                     Err(e) => {
                         tracing::warn!(%e, "receiving controller outputs failed");

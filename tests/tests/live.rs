@@ -434,3 +434,56 @@ fn a_second_supervisor_plant_or_reference_is_refused_and_the_loop_runs_on() {
     let (_trace, events) = live.stop();
     assert!(!events.iter().any(|e| e[1] == "failover"), "{events:?}");
 }
+
+/// Issue 15: a controller output from an instance the supervisor does not know is
+/// ignored with an event. Here a second publisher, in this very test process, answers
+/// every `cycle` under the active contact instance's name with 90 N·m; before, the
+/// arbiter took whichever answer came first. The supervisor binds the name to the
+/// publisher that first used it: one `rejected` event names the impostor, and no
+/// applied torque comes near its 90 N·m.
+#[test]
+fn a_second_publisher_under_the_active_instance_name_is_ignored_with_one_event() {
+    use lashless::io::{ipc, topics};
+    use lashless::wire::{ControlSample, CycleSample, Slot, encode_name};
+    let live = Live::start("impostor");
+    live.settle();
+    let ep = ipc::Endpoint::open(&live.ns, "impostor").unwrap();
+    let cycle_rx =
+        ep.topic::<CycleSample>(topics::CYCLE).unwrap().receiver(ipc::LOOP_BUFFER).unwrap();
+    let tx = ep.topic::<ControlSample>(topics::control(Slot::Contact)).unwrap().sender().unwrap();
+    let (mut sent, until) = (0u32, std::time::Instant::now() + Duration::from_millis(1500));
+    while std::time::Instant::now() < until {
+        while let Some(c) = cycle_rx.try_recv().unwrap() {
+            let rogue = ControlSample {
+                tick: c.tick,
+                u: 90.0,
+                instance: encode_name("contact-a"),
+                ..ControlSample::default()
+            };
+            tx.send(rogue).unwrap();
+            sent += 1;
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+    drop((tx, cycle_rx, ep));
+    assert!(sent > 500, "the impostor answered {sent} cycles");
+    let status = live.status();
+    assert_eq!(status["active"]["contact"], "contact-a", "{status}");
+    let (trace, events) = live.stop();
+    let ignored: Vec<_> = events.iter().filter(|e| e[1] == "rejected").collect();
+    assert_eq!(ignored.len(), 1, "{ignored:?}");
+    assert!(
+        ignored[0][2]
+            .contains("control/contact: output of \"contact-a\" ignored: another publisher"),
+        "{ignored:?}"
+    );
+    // trace.csv: tick,t,theta_r,theta_m,theta_l,omega_m,omega_l,shaft_torque,torque,mode, …
+    // In contact (mode 0) only the contact slot's output reaches the motor: at most about
+    // 12 N·m in this scenario (a landing), against the impostor's 90.
+    let worst = trace
+        .iter()
+        .filter(|r| r[9] == "0")
+        .map(|r| r[8].parse::<f64>().unwrap().abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 50.0, "a contact torque of {worst} N·m: the impostor got through");
+}

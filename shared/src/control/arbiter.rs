@@ -26,8 +26,27 @@ pub const FALLBACK: &str = "fallback";
 #[derive(Debug, Clone, Copy)]
 struct Instance {
     name: [u8; NAME_LEN],
+    /// The publisher the name is bound to (its transport id).
+    origin: u128,
     streak: u32,
     last: ControlSample,
+}
+
+/// Why a controller output was ignored: it is not from an instance the arbiter knows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum Ignored {
+    /// The sample names another slot than the topic it came on.
+    #[error("it names slot {0}, not this topic's")]
+    WrongSlot(u8),
+    /// An empty name, or the built-in law's reserved `fallback`.
+    #[error("the name is empty or reserved")]
+    Reserved,
+    /// Every place of the registry is taken by a live instance.
+    #[error("{MAX_INSTANCES} instances already publish in this slot")]
+    Full,
+    /// Another publisher holds the name and still answers: two processes claim it.
+    #[error("another publisher holds that instance name and still answers")]
+    Impostor,
 }
 
 /// Why a swap was refused.
@@ -186,19 +205,43 @@ impl SlotArbiter {
         self.active[0] == 0
     }
 
-    /// Records an instance's output. Real-time path.
-    pub fn observe(&mut self, c: &ControlSample) {
+    /// Records an instance's output, published by `origin` (the transport's publisher
+    /// id). A name is bound to the publisher that first used it; a restarted instance
+    /// (a new publisher) takes its name over once the old one has missed
+    /// [`MAX_TICK_GAP`] published cycles, and until then its outputs are refused as an
+    /// impostor's. Real-time path.
+    ///
+    /// # Errors
+    /// [`Ignored`]: the output is not taken up (repeats and stale ticks are, silently).
+    pub fn observe(&mut self, c: &ControlSample, origin: u128) -> Result<(), Ignored> {
+        if c.slot != self.slot as u8 {
+            return Err(Ignored::WrongSlot(c.slot));
+        }
         // The built-in law's name is reserved: a peer calling itself `fallback` is ignored.
-        if c.slot != self.slot as u8
-            || c.instance[0] == 0
-            || c.instance == encode_name::<NAME_LEN>(FALLBACK)
+        if c.instance[0] == 0 || c.instance == encode_name::<NAME_LEN>(FALLBACK) {
+            return Err(Ignored::Reserved);
+        }
+        let latest = self.published[(self.next_published + PUBLISHED - 1) % PUBLISHED];
+        let expired = |i: &Instance| latest.is_some_and(|t| t > i.last.tick + MAX_TICK_GAP);
+        let known = self.instances.iter().position(|i| i.is_some_and(|i| i.name == c.instance));
+        if let Some(i) = known.and_then(|at| self.instances[at])
+            && i.origin != origin
+            && !expired(&i)
         {
-            return;
+            return Err(Ignored::Impostor);
         }
         let finite = c.u.is_finite() && c.contact_gain.is_finite();
-        let slot = self.instances.iter().position(|i| i.is_some_and(|i| i.name == c.instance));
-        let slot = slot.or_else(|| self.instances.iter().position(Option::is_none));
-        let Some(idx) = slot else { return };
+        // A new name takes a free place, else that of an instance long silent.
+        let slot =
+            known.or_else(|| self.instances.iter().position(Option::is_none)).or_else(|| {
+                self.instances
+                    .iter()
+                    .position(|i| i.is_some_and(|i| expired(&i) && i.name != self.active))
+            });
+        let Some(idx) = slot else { return Err(Ignored::Full) };
+        if known != Some(idx) {
+            self.instances[idx] = None;
+        }
         // Warmth counts answered *published* cycles: a realtime supervisor skips a cycle
         // now and then (a late sensor sample), which must not cool anyone down. The
         // streak goes on when the previous answer was for the cycle published just before
@@ -208,7 +251,8 @@ impl SlotArbiter {
             self.published[before].filter(|&t| t < c.tick)
         });
         let streak = match self.instances[idx] {
-            Some(i) if c.tick <= i.last.tick => return, // a repeat, or stale
+            Some(i) if i.origin != origin => u32::from(finite), // a restart takes the name over
+            Some(i) if c.tick <= i.last.tick => return Ok(()),  // a repeat, or stale
             Some(i)
                 if finite
                     && (Some(i.last.tick) == predecessor
@@ -219,7 +263,8 @@ impl SlotArbiter {
             _ if finite => 1,
             _ => 0,
         };
-        self.instances[idx] = Some(Instance { name: c.instance, streak, last: *c });
+        self.instances[idx] = Some(Instance { name: c.instance, origin, streak, last: *c });
+        Ok(())
     }
 
     /// Runs the fallback in shadow on this tick's input, so it is always warm: the law
@@ -469,10 +514,10 @@ mod tests {
     fn swap_refuses_an_unknown_instance_and_one_that_is_not_warm() {
         let mut arb = arbiter();
         for k in 0..10 {
-            arb.observe(&sample("a", k, 1.0));
+            arb.observe(&sample("a", k, 1.0), 0).unwrap();
         }
-        arb.observe(&sample("b", 8, 1.0));
-        arb.observe(&sample("b", 9, 1.0));
+        arb.observe(&sample("b", 8, 1.0), 0).unwrap();
+        arb.observe(&sample("b", 9, 1.0), 0).unwrap();
         assert!(matches!(arb.swap("zz", 9, 1.0, 0.0), Err(SwapRefused::Unknown(..))));
         assert!(matches!(arb.swap("b", 9, 1.0, 0.0), Err(SwapRefused::NotWarm { streak: 2, .. })));
     }
@@ -481,15 +526,15 @@ mod tests {
     fn swap_to_a_warm_close_standby_switches_and_reports_the_step() {
         let mut arb = arbiter();
         for k in 0..10 {
-            arb.observe(&sample("a", k, 1.0));
-            arb.observe(&sample("b", k, 1.01));
+            arb.observe(&sample("a", k, 1.0), 0).unwrap();
+            arb.observe(&sample("b", k, 1.01), 0).unwrap();
         }
         assert!(matches!(arb.swap("b", 9, 0.001, 0.0), Err(SwapRefused::StepTooLarge { .. })));
         let s = arb.swap("b", 9, 0.1, 0.0).unwrap();
         assert_eq!((s.from.as_str(), s.to.as_str()), ("a", "b"));
         assert!((s.du - 0.01).abs() < 1e-12);
         assert_eq!(arb.active_name(), "b");
-        arb.observe(&sample("b", 10, 2.0));
+        arb.observe(&sample("b", 10, 2.0), 0).unwrap();
         assert_eq!(arb.output_for(10).map(|c| c.u), Some(2.0));
     }
 
@@ -498,10 +543,10 @@ mod tests {
         let mut arb = arbiter();
         let cycle = CycleSample::default();
         for k in 0..10 {
-            arb.observe(&sample("a", k, 1.0));
-            arb.observe(&sample("b", k, 1.0));
+            arb.observe(&sample("a", k, 1.0), 0).unwrap();
+            arb.observe(&sample("b", k, 1.0), 0).unwrap();
         }
-        arb.observe(&sample("b", 10, 1.5));
+        arb.observe(&sample("b", 10, 1.5), 0).unwrap();
         arb.shadow(&CycleSample { tick: 10, ..cycle });
         assert_eq!(arb.output_for(10), None, "the active has not answered tick 10");
         let (out, sw) = arb.failover(10, f64::INFINITY, 0.0).unwrap();
@@ -522,12 +567,12 @@ mod tests {
         for k in 0..10 {
             arb.shadow(&CycleSample { tick: k, ..cycle });
             let predicted = arb.fallback_out.unwrap().u;
-            arb.observe(&sample("a", k, predicted));
-            arb.observe(&sample("b", k, predicted + 0.3));
+            arb.observe(&sample("a", k, predicted), 0).unwrap();
+            arb.observe(&sample("b", k, predicted + 0.3), 0).unwrap();
         }
         arb.shadow(&CycleSample { tick: 10, ..cycle });
         let predicted = arb.fallback_out.unwrap().u;
-        arb.observe(&sample("b", 10, predicted + 0.3));
+        arb.observe(&sample("b", 10, predicted + 0.3), 0).unwrap();
         // b is warm but 0.3 N·m off the prediction: within a 0.5 bound it takes over with
         // that step, outside a 0.2 bound the fallback does, with none.
         let (out, sw) = arb.clone().failover(10, 0.5, 0.0).unwrap();
@@ -538,28 +583,62 @@ mod tests {
         // Nor is it promoted from the fallback while it stays out of step.
         arb.shadow(&CycleSample { tick: 11, ..cycle });
         let predicted = arb.fallback_out.unwrap().u;
-        arb.observe(&sample("b", 11, predicted + 0.3));
+        arb.observe(&sample("b", 11, predicted + 0.3), 0).unwrap();
         assert_eq!(arb.promote_from_fallback(11, 0.2, 0.0), None);
         arb.shadow(&CycleSample { tick: 12, ..cycle });
         let predicted = arb.fallback_out.unwrap().u;
-        arb.observe(&sample("b", 12, predicted + 0.1));
+        arb.observe(&sample("b", 12, predicted + 0.1), 0).unwrap();
         let sw = arb.promote_from_fallback(12, 0.2, 0.0).unwrap();
         assert_eq!(sw.to, "b");
         assert!((sw.du - 0.1).abs() < 1e-12);
     }
 
     #[test]
+    fn outputs_of_an_unknown_or_second_publisher_a_wrong_slot_or_a_reserved_name_are_ignored() {
+        let mut arb = arbiter();
+        let cycle = CycleSample::default();
+        for k in 0..10 {
+            arb.shadow(&CycleSample { tick: k, ..cycle });
+            arb.observe(&sample("a", k, 1.0), 7).unwrap();
+            // A second process calling itself "a" while the first still answers.
+            assert_eq!(arb.observe(&sample("a", k, 50.0), 8), Err(Ignored::Impostor));
+        }
+        assert_eq!(arb.output_for(9).map(|c| c.u), Some(1.0));
+        let mut wrong = sample("b", 9, 1.0);
+        wrong.slot = Slot::Backlash as u8;
+        assert_eq!(arb.observe(&wrong, 9), Err(Ignored::WrongSlot(1)));
+        assert_eq!(arb.observe(&sample(FALLBACK, 9, 1.0), 9), Err(Ignored::Reserved));
+        assert_eq!(arb.observe(&sample("", 9, 1.0), 9), Err(Ignored::Reserved));
+        for (n, name) in ["b", "c", "d", "e", "f", "g", "h"].into_iter().enumerate() {
+            arb.observe(&sample(name, 9, 1.0), 10 + n as u128).unwrap();
+        }
+        assert_eq!(arb.observe(&sample("i", 9, 1.0), 20), Err(Ignored::Full));
+        // "a" restarted: a new publisher takes the name over once the old one has been
+        // silent for more than MAX_TICK_GAP published cycles.
+        for k in 10..10 + MAX_TICK_GAP {
+            arb.shadow(&CycleSample { tick: k, ..cycle });
+            assert_eq!(arb.observe(&sample("a", k, 2.0), 30), Err(Ignored::Impostor), "{k}");
+        }
+        let k = 10 + MAX_TICK_GAP;
+        arb.shadow(&CycleSample { tick: k, ..cycle });
+        arb.observe(&sample("a", k, 2.0), 30).unwrap();
+        assert_eq!(arb.output_for(k).map(|c| c.u), Some(2.0));
+        // And a long-silent standby's place goes to a newcomer.
+        arb.observe(&sample("i", k, 1.0), 20).unwrap();
+    }
+
+    #[test]
     fn a_new_run_takes_outputs_from_tick_0_again_and_warms_up_afresh() {
         let mut arb = arbiter();
         for k in 0..10 {
-            arb.observe(&sample("a", k, 1.0));
-            arb.observe(&sample("b", k, 1.0));
+            arb.observe(&sample("a", k, 1.0), 0).unwrap();
+            arb.observe(&sample("b", k, 1.0), 0).unwrap();
         }
-        arb.observe(&sample("a", 0, 3.0));
+        arb.observe(&sample("a", 0, 3.0), 0).unwrap();
         assert_eq!(arb.output_for(0), None, "without a new run tick 0 is stale");
         arb.new_run();
-        arb.observe(&sample("a", 0, 3.0));
-        arb.observe(&sample("b", 0, 3.0));
+        arb.observe(&sample("a", 0, 3.0), 0).unwrap();
+        arb.observe(&sample("b", 0, 3.0), 0).unwrap();
         assert_eq!(arb.output_for(0).map(|c| c.u), Some(3.0));
         assert_eq!(arb.active_name(), "a");
         assert!(matches!(arb.swap("b", 0, 1.0, 0.0), Err(SwapRefused::NotWarm { streak: 1, .. })));
@@ -575,8 +654,8 @@ mod tests {
             let mut n = sample("n", k, 1.0);
             n.slot = Slot::Backlash as u8;
             n.contact_gain = 1.0;
-            arb.observe(&p);
-            arb.observe(&n);
+            arb.observe(&p, 0).unwrap();
+            arb.observe(&n, 0).unwrap();
         }
         // Same u, but the contact share grows from 0.5 to 1.0 of a 4 N·m contact output.
         assert!(matches!(arb.swap("n", 9, 1.0, 4.0), Err(SwapRefused::StepTooLarge { .. })));
@@ -588,8 +667,8 @@ mod tests {
     fn a_non_finite_output_resets_warmth() {
         let mut arb = arbiter();
         for k in 0..10 {
-            arb.observe(&sample("a", k, 1.0));
-            arb.observe(&sample("b", k, if k == 7 { f64::NAN } else { 1.0 }));
+            arb.observe(&sample("a", k, 1.0), 0).unwrap();
+            arb.observe(&sample("b", k, if k == 7 { f64::NAN } else { 1.0 }), 0).unwrap();
         }
         assert!(matches!(arb.swap("b", 9, 1.0, 0.0), Err(SwapRefused::NotWarm { streak: 2, .. })));
     }

@@ -412,6 +412,13 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Receiver<T> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Origin(iceoryx2::identifiers::UniquePublisherId);
 
+impl Origin {
+    /// The publisher id's raw value, unique among the publishers that ever ran.
+    pub fn key(&self) -> u128 {
+        self.0.value()
+    }
+}
+
 /// How a loop process waits for its next sample.
 ///
 /// On the 2-core VM of the README an event wake-up costs ~4 µs when producer and consumer
