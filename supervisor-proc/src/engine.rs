@@ -387,6 +387,22 @@ impl Engine {
                 self.switched(tick + 1, slot, EventKind::Failover, &s);
             }
         }
+        for slot in Slot::ALL {
+            for (name, stopped) in self.arbiters[slot as usize].liveness(tick).into_iter().flatten()
+            {
+                let name = decode_name(&name);
+                let (kind, detail) = if stopped {
+                    (
+                        EventKind::PeerLost,
+                        format!("control/{}: {name} stopped answering", slot.name()),
+                    )
+                } else {
+                    (EventKind::Rejoined, format!("control/{}: {name} answers again", slot.name()))
+                };
+                tracing::info!(tick, %detail, "{}", kind.name());
+                self.event(tick, kind, 0.0, &detail);
+            }
+        }
         self.summary.ticks += 1;
         if now.saturating_sub(self.rate.since) >= Duration::from_secs(1) {
             let ticks = self.summary.ticks - self.rate.ticks;

@@ -2,6 +2,7 @@
 //! gives every test its own loop namespace, kills child processes on drop, and checks
 //! for leftover processes and iceoryx2 files.
 
+pub mod chaos;
 pub mod live_loop;
 pub mod pty;
 pub mod python;

@@ -28,6 +28,8 @@ struct Instance {
     name: [u8; NAME_LEN],
     /// The publisher the name is bound to (its transport id).
     origin: u128,
+    /// Reported as no longer answering (by [`SlotArbiter::liveness`]).
+    silent: bool,
     streak: u32,
     last: ControlSample,
 }
@@ -263,8 +265,24 @@ impl SlotArbiter {
             _ if finite => 1,
             _ => 0,
         };
-        self.instances[idx] = Some(Instance { name: c.instance, origin, streak, last: *c });
+        let silent = self.instances[idx].is_some_and(|i| i.silent);
+        self.instances[idx] = Some(Instance { name: c.instance, origin, silent, streak, last: *c });
         Ok(())
+    }
+
+    /// The instances that stopped answering (no answer for more than [`MAX_TICK_GAP`]
+    /// ticks up to `tick`: true) or answer again (false) since the last call, each
+    /// transition once. Real-time path: no allocation.
+    pub fn liveness(&mut self, tick: u64) -> [Option<([u8; NAME_LEN], bool)>; MAX_INSTANCES] {
+        let mut out = [None; MAX_INSTANCES];
+        for (slot, i) in out.iter_mut().zip(self.instances.iter_mut().flatten()) {
+            let silent = tick > i.last.tick + MAX_TICK_GAP;
+            if silent != i.silent {
+                i.silent = silent;
+                *slot = Some((i.name, silent));
+            }
+        }
+        out
     }
 
     /// Runs the fallback in shadow on this tick's input, so it is always warm: the law
@@ -625,6 +643,29 @@ mod tests {
         assert_eq!(arb.output_for(k).map(|c| c.u), Some(2.0));
         // And a long-silent standby's place goes to a newcomer.
         arb.observe(&sample("i", k, 1.0), 20).unwrap();
+    }
+
+    #[test]
+    fn an_instance_that_stops_answering_and_one_that_answers_again_are_reported_once() {
+        let mut arb = arbiter();
+        for k in 0..=10 {
+            arb.shadow(&CycleSample { tick: k, ..CycleSample::default() });
+            if k == 10 {
+                break;
+            }
+            arb.observe(&sample("a", k, 1.0), 1).unwrap();
+            if k < 5 {
+                arb.observe(&sample("b", k, 1.0), 2).unwrap();
+            }
+            let changes: Vec<_> = arb.liveness(k).into_iter().flatten().collect();
+            let expect =
+                if k == 5 + MAX_TICK_GAP { vec![(encode_name("b"), true)] } else { vec![] };
+            assert_eq!(changes, expect, "tick {k}");
+        }
+        arb.observe(&sample("b", 10, 1.0), 3).unwrap(); // restarted: a new publisher
+        let changes: Vec<_> = arb.liveness(10).into_iter().flatten().collect();
+        assert_eq!(changes, vec![(encode_name("b"), false)]);
+        assert!(arb.liveness(10).iter().all(Option::is_none));
     }
 
     #[test]
