@@ -257,6 +257,10 @@ pub struct Report {
     pub max_switch_du: f64,
     /// The largest |applied torque|, N·m.
     pub max_torque: f64,
+    /// Where the soak's record is: `faults.csv` (what was injected when, and how it
+    /// ended), `sensor.csv` (every plant sample seen: tick, applied torque) and
+    /// `events.csv`.
+    pub dir: PathBuf,
 }
 
 impl Report {
@@ -293,6 +297,7 @@ impl std::fmt::Display for Report {
             self.max_switch_du,
             self.max_torque
         )?;
+        writeln!(f, "record: {}/{{faults,sensor,events}}.csv", self.dir.display())?;
         for v in &self.violations {
             writeln!(f, "VIOLATION: {v}")?;
         }
@@ -472,6 +477,7 @@ pub fn soak(opts: Options) -> Report {
     let mut rng = SplitMix64::new(opts.seed);
     let start = Instant::now();
     let mut n = 0u32;
+    let mut log = String::from("fault,at_s,what,survived\n");
     while start.elapsed() < opts.duration {
         let fault = Fault::draw(&mut rng);
         n += 1;
@@ -494,6 +500,9 @@ pub fn soak(opts: Options) -> Report {
         if !answered {
             violations.push(format!("fault {n} ({fault:?}): no event answers it"));
         }
+        let what = format!("{fault:?}").replace(',', ";");
+        let at_s = at.duration_since(start).as_secs_f64();
+        log += &format!("{n},{at_s:.3},{what},{}\n", ok && alive && answered);
         let row = rows.get_mut(&fault.label()).unwrap();
         if ok && alive && answered {
             row.survived += 1;
@@ -526,6 +535,21 @@ pub fn soak(opts: Options) -> Report {
         remove_iceoryx_files(&ns);
     }
     let seen = std::mem::take(&mut *seen.lock().unwrap());
+    let mut sensor_csv = String::from("tick,applied_torque\n");
+    for (_, tick, torque) in &seen.sensor {
+        sensor_csv += &format!("{tick},{torque}\n");
+    }
+    let mut events_csv = String::from("tick,kind,value,detail\n");
+    for (_, e) in &seen.events {
+        let kind = EventKind::from_u32(e.kind).map_or("?", EventKind::name);
+        let detail = decode_name(&e.detail).replace([',', '\n'], ";");
+        events_csv += &format!("{},{kind},{},{detail}\n", e.tick, e.value);
+    }
+    for (name, text) in
+        [("faults.csv", log), ("sensor.csv", sensor_csv), ("events.csv", events_csv)]
+    {
+        std::fs::write(dir.join(name), text).unwrap();
+    }
     let mut report = Report {
         seed: opts.seed,
         duration: opts.duration,
@@ -537,6 +561,7 @@ pub fn soak(opts: Options) -> Report {
         switches_checked: 0,
         max_switch_du: 0.0,
         max_torque: 0.0,
+        dir,
     };
     check_plant_side(&seen, limit, &mut report);
     report
@@ -660,6 +685,7 @@ mod tests {
             switches_checked: 0,
             max_switch_du: 0.0,
             max_torque: 0.0,
+            dir: PathBuf::new(),
         }
     }
 
