@@ -310,6 +310,8 @@ struct Soak {
     cfg: PathBuf,
     procs: BTreeMap<Role, Proc>,
     seen: Arc<Mutex<Seen>>,
+    /// The last swap accepted, as its event begins ("contact: contact-a -> contact-b").
+    swapped: Option<String>,
 }
 
 impl Soak {
@@ -369,7 +371,12 @@ impl Soak {
                         || k == Some(EventKind::Rejoined) && d.contains("plant restarted")
                 }),
             },
-            Fault::Swap(_) | Fault::SecondSupervisor | Fault::Monitor(_) => true,
+            // An accepted swap is a swap event naming both instances.
+            Fault::Swap(_) => self.swapped.as_ref().is_none_or(|what| {
+                evs.any(|(k, d)| k == Some(EventKind::Swap) && d.starts_with(what.as_str()))
+            }),
+            // Refused at start (checked by `inject`), or a reader the loop never waits for.
+            Fault::SecondSupervisor | Fault::Monitor(_) => true,
         }
     }
 
@@ -409,6 +416,8 @@ impl Soak {
                 let to =
                     if active.ends_with("-a") { format!("{slot}-b") } else { format!("{slot}-a") };
                 let out = self.lashctl(&["swap", "--slot", slot, "--to", &to, "--json"]);
+                self.swapped =
+                    (code(&out.status) == 0).then(|| format!("{slot}: {active} -> {to}"));
                 // Accepted (0) or refused with a reason (1, e.g. not warm yet after a
                 // restart): either is the swap working.
                 if !matches!(code(&out.status), 0 | 1) {
@@ -464,7 +473,8 @@ pub fn soak(opts: Options) -> Report {
         std::thread::spawn(move || observe(ns, seen, stop, up))
     };
     assert!(eventually(Duration::from_secs(10), || up.load(Ordering::SeqCst)));
-    let mut soak = Soak { ns: ns.clone(), cfg, procs: BTreeMap::new(), seen: seen.clone() };
+    let mut soak =
+        Soak { ns: ns.clone(), cfg, procs: BTreeMap::new(), seen: seen.clone(), swapped: None };
     for role in Role::ALL {
         soak.spawn(role);
     }
