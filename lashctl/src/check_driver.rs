@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use lashless::config::WatchdogSection;
 use lashless::control::watchdog::Watchdog;
-use lashless::io::ipc::{self, Endpoint, LOOP_BUFFER, WaitStrategy, Waiter};
+use lashless::io::ipc::{self, Endpoint, RECORDER_BUFFER, WaitStrategy, Waiter};
 use lashless::io::topics;
 use lashless::wire::{
     ActuatorSample, FLAG_END_OF_RUN, FLAG_TRUTH, SensorSample, Wire, encode_name,
@@ -177,6 +177,19 @@ struct Record {
     cut_short: Option<String>,
 }
 
+impl Record {
+    /// Takes up a new `tick`: records a jump when it is not the one due (the one after
+    /// the last seen, so a gap counts once, not on every tick after it); false for an
+    /// old tick.
+    fn due(&mut self, tick: u64) -> bool {
+        let next = self.seen.last().map_or(0, |l| l.sample.tick + 1);
+        if tick != next {
+            self.jumps.push((next, tick));
+        }
+        tick >= next
+    }
+}
+
 /// Runs the check against the plant in `opts.namespace`; the clauses, in order.
 pub fn run(opts: &CheckOptions, stop: &AtomicBool) -> Result<Vec<Clause>, RunError> {
     let ticks = ticks_of(opts)?;
@@ -209,7 +222,9 @@ pub fn run(opts: &CheckOptions, stop: &AtomicBool) -> Result<Vec<Clause>, RunErr
         ),
     ));
     let record = {
-        let rx = sensor.receiver(LOOP_BUFFER)?;
+        // A recorder's queue: the checker, descheduled for a while on a busy machine,
+        // must lose none of the driver's samples and blame the driver for it.
+        let rx = sensor.receiver(RECORDER_BUFFER)?;
         let tx = actuator.sender()?;
         let waiter = Waiter::new(WaitStrategy::Event)?;
         let _guard = waiter.attach(rx.listener())?;
@@ -248,7 +263,6 @@ fn drive(
         waiter.wait(Duration::from_millis(2), || rx.has_samples())?;
         let now = Instant::now();
         while let Some(s) = rx.try_recv()? {
-            let next = rec.seen.len() as u64;
             if ended_at.is_some() {
                 rec.after_end += 1;
                 continue;
@@ -266,11 +280,8 @@ fn drive(
             {
                 rec.advanced_while_withheld += 1;
             }
-            if s.tick != next {
-                rec.jumps.push((next, s.tick));
-                if s.tick < next {
-                    continue; // an old sample: nothing to answer
-                }
+            if !rec.due(s.tick) {
+                continue; // an old sample: nothing to answer
             }
             last_new = now;
             let k = s.tick;
@@ -722,6 +733,23 @@ mod tests {
         o.duration_s = 3.0;
         o.torque_nm = f64::NAN;
         assert!(ticks_of(&o).unwrap_err().is_bad_input());
+    }
+
+    #[test]
+    fn a_gap_in_the_ticks_is_one_jump_and_an_old_tick_is_not_taken() {
+        let mut rec = Record::default();
+        let seen = |tick| Seen {
+            sample: SensorSample { tick, ..SensorSample::default() },
+            arrived: Instant::now(),
+            repeats: 0,
+            command: None,
+        };
+        for tick in [0, 1, 2, 5, 6, 7] {
+            assert!(rec.due(tick), "{tick}");
+            rec.seen.push(seen(tick));
+        }
+        assert!(!rec.due(4), "an old tick");
+        assert_eq!(rec.jumps, vec![(3, 5), (8, 4)]);
     }
 
     #[test]
