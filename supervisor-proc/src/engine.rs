@@ -15,8 +15,8 @@ use lashless::control::supervisor::SupervisorCore;
 use lashless::wire::{
     ActuatorSample, COMMAND_STATUS, COMMAND_SWAP, CommandReply, CommandRequest, ControlSample,
     CycleSample, EventKind, EventSample, FLAG_END_OF_RUN, FLAG_FALLBACK, FLAG_STALLED,
-    INSTANCE_ACTIVE, INSTANCE_BACKLASH, INSTANCE_WARM, NAME_LEN, REPLY_INSTANCES, ReferenceSample,
-    SensorSample, Slot, decode_name, encode_name,
+    INSTANCE_ACTIVE, INSTANCE_BACKLASH, INSTANCE_WARM, ModeCode, NAME_LEN, REPLY_INSTANCES,
+    ReferenceSample, SensorSample, Slot, decode_name, encode_name,
 };
 use lashless_process::runtime::RETRANSMIT;
 
@@ -331,11 +331,14 @@ impl Engine {
         let Some(p) = self.pending else { return false };
         let tick = p.cycle.tick;
         let mut outputs = [self.arbiters[0].output_for(tick), self.arbiters[1].output_for(tick)];
+        // What a switch's step is measured on: in contact the motor gets the contact
+        // output alone; off contact the backlash output composed with it.
+        let in_contact = p.cycle.mode == ModeCode::Contact as u8;
         if self.late(&p, now) {
             for slot in Slot::ALL {
                 let i = slot as usize;
                 // The contact output the backlash slot's step composes with (resolved first).
-                let contact_u = self.contact_u(outputs[0]);
+                let contact_u = (!in_contact).then(|| self.contact_u(outputs[0]));
                 if outputs[i].is_none()
                     && let Some((out, switch)) =
                         self.arbiters[i].missed(tick, self.max_step, contact_u)
@@ -380,8 +383,9 @@ impl Engine {
         self.last_done = Some(act);
         self.last_tick = Some(tick);
         for slot in Slot::ALL {
+            let contact_u = (!in_contact).then_some(c.u);
             let promoted =
-                self.arbiters[slot as usize].promote_from_fallback(tick, self.max_step, c.u);
+                self.arbiters[slot as usize].promote_from_fallback(tick, self.max_step, contact_u);
             if let Some(s) = promoted {
                 self.summary.failovers += 1;
                 self.switched(tick + 1, slot, EventKind::Failover, &s);
@@ -523,7 +527,6 @@ mod tests {
     use lashless::control::laws::Controller;
     use lashless::io::driver::{Driver, SimDriver};
     use lashless::io::ipc::WaitStrategy;
-    use lashless::wire::ModeCode;
 
     const MS: Duration = Duration::from_millis(1);
 
@@ -892,6 +895,38 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// Found by the CI: a slot on the fallback's safe law (here: the backlash instance
+    /// came late, after the start-up grace) must be handed back in contact, where its
+    /// output does not reach the motor, however far the laws' outputs differ.
+    #[test]
+    fn a_late_backlash_instance_takes_the_slot_from_the_safe_fallback_in_contact() {
+        let mut rig = Rig::new(false);
+        // Ticks 0 and 1 without it: bridged, then failed over to the fallback.
+        for (k, begin, end) in [
+            (0u64, Duration::ZERO, STARTUP_GRACE),
+            (1, STARTUP_GRACE, STARTUP_GRACE + LOCKSTEP_FAILOVER),
+        ] {
+            rig.samples(k);
+            let cycle = only_cycle(&rig.poll(begin));
+            let c = rig.contact.update(&cycle);
+            rig.engine.on_control(Slot::Contact, &c, 0);
+            let act = actuator(&rig.poll(end)).unwrap();
+            rig.driver.actuate(act.torque);
+        }
+        assert!(rig.engine.arbiters[1].on_fallback());
+        let mut promoted = None;
+        for k in 2..3000u64 {
+            let act = rig.tick(k, Duration::ZERO);
+            if promoted.is_none() && !rig.engine.arbiters[1].on_fallback() {
+                promoted = Some((k, act.mode));
+            }
+        }
+        let (k, mode) = promoted.expect("backlash-a never took the slot back");
+        assert_eq!(mode, ModeCode::Contact as u8);
+        assert!(k < 1000, "only at tick {k}");
+        assert_eq!(decode_name(&rig.engine.status(Duration::ZERO).active[1]), "backlash-a");
     }
 
     #[test]

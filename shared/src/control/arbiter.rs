@@ -123,6 +123,8 @@ pub struct SlotArbiter {
     /// prediction (it ran the active instance's law from its handover state).
     in_step: bool,
     fallback_out: Option<ControlSample>,
+    /// The fallback's output of the tick before `fallback_out`'s.
+    fallback_prev: Option<ControlSample>,
     warm_ticks: u32,
     /// Consecutive ticks the active instance missed.
     misses: u32,
@@ -167,6 +169,7 @@ impl SlotArbiter {
             safe,
             in_step: false,
             fallback_out: None,
+            fallback_prev: None,
             warm_ticks: warm_ticks.max(1),
             misses: 0,
             published: [None; PUBLISHED],
@@ -183,6 +186,7 @@ impl SlotArbiter {
         self.law = self.safe;
         self.in_step = false;
         self.fallback_out = None;
+        self.fallback_prev = None;
         self.misses = 0;
         self.published = [None; PUBLISHED];
         self.next_published = 0;
@@ -306,25 +310,40 @@ impl SlotArbiter {
         // now, or its own continued from a tick that was).
         self.in_step = handed_over && self.laws[self.law].kind().code() == cycle.active_law[i]
             || !handed_over && self.in_step;
+        if self.fallback_out.is_some_and(|c| c.tick != cycle.tick) {
+            self.fallback_prev = self.fallback_out;
+        }
         self.fallback_out = Some(self.laws[self.law].update(cycle));
     }
 
-    /// The composed-torque step from `from` to `to` at one tick: u + contact_gain·u_c is
-    /// what reaches the motor, so a backlash law's contact share counts too.
-    fn step(to: &ControlSample, from: &ControlSample, contact_u: f64) -> f64 {
-        (to.u - from.u) + (to.contact_gain - from.contact_gain) * contact_u
+    /// The fallback's output for `tick`, if it is one of the last two.
+    fn fallback_at(&self, tick: u64) -> Option<ControlSample> {
+        [self.fallback_out, self.fallback_prev].into_iter().flatten().find(|c| c.tick == tick)
+    }
+
+    /// The step of what reaches the motor from `from` to `to` at one tick. Off contact
+    /// (`contact_u` the contact slot's output) the motor gets u + contact_gain·u_c, so a
+    /// backlash law's contact share counts too; in contact (`None`) it gets the contact
+    /// output alone, and a backlash output changes nothing.
+    fn step(&self, to: &ControlSample, from: &ControlSample, contact_u: Option<f64>) -> f64 {
+        match (self.slot, contact_u) {
+            (Slot::Backlash, None) => 0.0,
+            (_, u_c) => {
+                (to.u - from.u) + (to.contact_gain - from.contact_gain) * u_c.unwrap_or(0.0)
+            }
+        }
     }
 
     /// The warmest standby that answered `tick` and is in step: its composed torque
     /// within `max_du` of the fallback's prediction for `tick` (when there is one).
-    fn in_step_standby(&self, tick: u64, max_du: f64, contact_u: f64) -> Option<Instance> {
+    fn in_step_standby(&self, tick: u64, max_du: f64, contact_u: Option<f64>) -> Option<Instance> {
         let prediction = self.fallback_out.filter(|c| c.tick == tick);
         self.instances
             .iter()
             .flatten()
             .filter(|i| i.name != self.active && self.warm_at(i, tick))
             .filter(|i| {
-                prediction.is_none_or(|f| Self::step(&i.last, &f, contact_u).abs() <= max_du)
+                prediction.is_none_or(|f| self.step(&i.last, &f, contact_u).abs() <= max_du)
             })
             .max_by_key(|i| i.streak)
             .copied()
@@ -369,7 +388,7 @@ impl SlotArbiter {
         &mut self,
         tick: u64,
         max_du: f64,
-        contact_u: f64,
+        contact_u: Option<f64>,
     ) -> Option<(ControlSample, Option<Switch>)> {
         self.misses = self.misses.saturating_add(1);
         if self.misses >= 2 || self.on_fallback() {
@@ -385,7 +404,7 @@ impl SlotArbiter {
         &mut self,
         tick: u64,
         max_du: f64,
-        contact_u: f64,
+        contact_u: Option<f64>,
     ) -> Option<(ControlSample, Switch)> {
         self.misses = 0;
         if self.on_fallback() {
@@ -408,7 +427,7 @@ impl SlotArbiter {
                 (out, FALLBACK.to_string())
             }
         };
-        let du = fallback.map_or(0.0, |f| Self::step(&out, &f, contact_u));
+        let du = fallback.map_or(0.0, |f| self.step(&out, &f, contact_u));
         Some((out, Switch { from, to, du }))
     }
 
@@ -429,19 +448,30 @@ impl SlotArbiter {
     }
 
     /// While the fallback is in charge, hands the slot to the warmest standby as soon as
-    /// one answered `tick` warm and in step — within `max_du` of the fallback's output —
-    /// for the boundary after it (the fallback is a stop-gap, not a choice).
+    /// one is warm at the boundary after `tick` and in step — its last answer within
+    /// `max_du` of the fallback's output for the same tick (the fallback is a stop-gap,
+    /// not a choice).
     pub fn promote_from_fallback(
         &mut self,
         tick: u64,
         max_du: f64,
-        contact_u: f64,
+        contact_u: Option<f64>,
     ) -> Option<Switch> {
         if !self.on_fallback() {
             return None;
         }
-        let best = self.in_step_standby(tick, max_du, contact_u)?;
-        let du = self.fallback_out.map_or(0.0, |f| Self::step(&best.last, &f, contact_u));
+        // A standby's answer may still be on its way when the fallback completes a tick
+        // at once: it is compared with the fallback's output of the tick it answered.
+        let step =
+            |i: &Instance| self.fallback_at(i.last.tick).map(|f| self.step(&i.last, &f, contact_u));
+        let best = self
+            .instances
+            .iter()
+            .flatten()
+            .filter(|i| self.warm(i, tick) && step(i).is_some_and(|du| du.abs() <= max_du))
+            .max_by_key(|i| i.streak)
+            .copied()?;
+        let du = step(&best).unwrap_or(0.0);
         self.active = best.name;
         self.misses = 0;
         Some(Switch { from: FALLBACK.into(), to: decode_name(&best.name).into(), du })
@@ -567,11 +597,11 @@ mod tests {
         arb.observe(&sample("b", 10, 1.5), 0).unwrap();
         arb.shadow(&CycleSample { tick: 10, ..cycle });
         assert_eq!(arb.output_for(10), None, "the active has not answered tick 10");
-        let (out, sw) = arb.failover(10, f64::INFINITY, 0.0).unwrap();
+        let (out, sw) = arb.failover(10, f64::INFINITY, Some(0.0)).unwrap();
         assert_eq!((out.u, sw.to.as_str()), (1.5, "b"));
         // b dies too: the fallback takes over.
         arb.shadow(&CycleSample { tick: 11, ..cycle });
-        let (out, sw) = arb.failover(11, f64::INFINITY, 0.0).unwrap();
+        let (out, sw) = arb.failover(11, f64::INFINITY, Some(0.0)).unwrap();
         assert_eq!(sw.to, FALLBACK);
         assert_eq!(decode_name(&out.instance), FALLBACK);
         assert!(arb.on_fallback());
@@ -593,20 +623,20 @@ mod tests {
         arb.observe(&sample("b", 10, predicted + 0.3), 0).unwrap();
         // b is warm but 0.3 N·m off the prediction: within a 0.5 bound it takes over with
         // that step, outside a 0.2 bound the fallback does, with none.
-        let (out, sw) = arb.clone().failover(10, 0.5, 0.0).unwrap();
+        let (out, sw) = arb.clone().failover(10, 0.5, Some(0.0)).unwrap();
         assert_eq!(sw.to, "b");
         assert!((sw.du - 0.3).abs() < 1e-12 && (out.u - predicted - 0.3).abs() < 1e-12);
-        let (out, sw) = arb.failover(10, 0.2, 0.0).unwrap();
+        let (out, sw) = arb.failover(10, 0.2, Some(0.0)).unwrap();
         assert_eq!((sw.to.as_str(), sw.du, out.u), (FALLBACK, 0.0, predicted));
         // Nor is it promoted from the fallback while it stays out of step.
         arb.shadow(&CycleSample { tick: 11, ..cycle });
         let predicted = arb.fallback_out.unwrap().u;
         arb.observe(&sample("b", 11, predicted + 0.3), 0).unwrap();
-        assert_eq!(arb.promote_from_fallback(11, 0.2, 0.0), None);
+        assert_eq!(arb.promote_from_fallback(11, 0.2, Some(0.0)), None);
         arb.shadow(&CycleSample { tick: 12, ..cycle });
         let predicted = arb.fallback_out.unwrap().u;
         arb.observe(&sample("b", 12, predicted + 0.1), 0).unwrap();
-        let sw = arb.promote_from_fallback(12, 0.2, 0.0).unwrap();
+        let sw = arb.promote_from_fallback(12, 0.2, Some(0.0)).unwrap();
         assert_eq!(sw.to, "b");
         assert!((sw.du - 0.1).abs() < 1e-12);
     }
