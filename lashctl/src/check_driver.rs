@@ -445,15 +445,30 @@ fn cadence_clause(opts: &CheckOptions, rec: &Record) -> Clause {
         .map(|w| w[1].arrived.duration_since(w[0].arrived).as_secs_f64())
         .collect();
     periods.sort_by(f64::total_cmp);
+    // The median over spans of SPAN ticks: a checker woken late reads several samples at
+    // once, which splits single periods into ~0 and ~2 Ts on a busy machine and drags
+    // their median, while a plant's own rate shows over any span.
+    const SPAN: usize = 20;
+    let mut spans: Vec<f64> = rec
+        .seen
+        .get(1..)
+        .unwrap_or_default()
+        .windows(SPAN + 1)
+        .map(|w| {
+            let ticks = w[SPAN].sample.tick.saturating_sub(w[0].sample.tick).max(1) as f64;
+            w[SPAN].arrived.duration_since(w[0].arrived).as_secs_f64() / ticks
+        })
+        .collect();
+    spans.sort_by(f64::total_cmp);
     let (p50, p99, max) =
-        (percentile(&periods, 0.5), percentile(&periods, 0.99), percentile(&periods, 1.0));
+        (percentile(&spans, 0.5), percentile(&periods, 0.99), percentile(&periods, 1.0));
     let ts = opts.period_s;
     let pass = (p50 / ts - 1.0).abs() <= 0.05;
     clause(
         "cadence",
         pass,
         format!(
-            "period p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; expected {:.3} ms ± 5 % at p50",
+            "period p50 {:.3} ms (over {SPAN}-tick spans), p99 {:.3} ms, max {:.3} ms; expected {:.3} ms ± 5 % at p50",
             p50 * 1e3,
             p99 * 1e3,
             max * 1e3,
