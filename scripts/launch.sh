@@ -137,7 +137,7 @@ mv "$resolved" "$out/run.toml"
 cfg=(--namespace "$namespace" --config "$out/run.toml")
 # Called on every way out: a start that never recorded a tick gives DIR back.
 settle_results() {
-  [ "$started" = 1 ] && { rm -rf "$aside"; return; }
+  [ "$started" = 1 ] && { rm -rf "$aside"; return 0; }
   rm -rf "$out/failed-start"
   mkdir -p "$out/failed-start"
   for f in "${results[@]}"; do [ -e "$out/$f" ] && mv "$out/$f" "$out/failed-start/"; done
@@ -149,7 +149,7 @@ settle_results() {
 }
 # The run has started once the recorder wrote its first row.
 check_started() {
-  [ "$started" = 1 ] && return
+  [ "$started" = 1 ] && return 0
   if [ "$(head -c 4096 "$out/trace.csv" 2>/dev/null | wc -l)" -ge 2 ]; then
     started=1
     rm -rf "$aside"

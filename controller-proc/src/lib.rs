@@ -10,7 +10,7 @@ use lashless::config::{Config, LawKind};
 use lashless::control::laws::Controller;
 use lashless::io::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch, Upstream};
 use lashless::io::topics;
-use lashless::wire::{ControlSample, CycleSample, FLAG_END_OF_RUN, Slot};
+use lashless::wire::{ControlSample, FLAG_END_OF_RUN, Slot};
 use lashless_process::args::ClockMode;
 use lashless_process::runtime::{Clock, PeerGone, RETRANSMIT, RunError, stopped};
 
@@ -55,9 +55,9 @@ pub fn run(
     let mut controller = Controller::new(cfg, opts.slot, law, &opts.instance)?;
     let node_name = format!("controller-{}-{}", opts.slot.name(), opts.instance);
     let ep = Endpoint::open(&opts.namespace, &node_name)?;
-    let cycle = ep.topic::<CycleSample>(topics::CYCLE)?;
+    let cycle = ep.topic::<topics::Cycle>()?;
     let cycle_rx = cycle.receiver(LOOP_BUFFER)?;
-    let control_tx = ep.topic::<ControlSample>(topics::control(opts.slot))?.sender()?;
+    let control_tx = ep.control_topic(opts.slot)?.sender()?;
     let waiter = ipc::Waiter::new(opts.wait)?;
     let _g = [waiter.attach(cycle_rx.listener())?, waiter.attach_timer()?];
     let mut last: Option<ControlSample> = None;
@@ -104,7 +104,7 @@ pub fn run(
                 return Err(PeerGone {
                     process: format!("controller-proc {}", opts.instance),
                     peer: "supervisor",
-                    topic: topics::CYCLE,
+                    topic: topics::TopicId::Cycle.name(),
                     namespace: ep.namespace().into(),
                     waiting_for: None,
                 }

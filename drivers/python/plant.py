@@ -48,16 +48,10 @@ LIVENESS_S = 0.2
 MODE_CONTACT = 0
 """`ModeCode::Contact`: a command given in contact (held, then ramped)."""
 
-# The services' QoS: the same numbers the Rust side creates them with (`io::ipc`), so
-# whichever process comes first, the others can open what it created.
-QOS = dict(
-    max_publishers=8,
-    max_subscribers=16,
-    max_nodes=32,
-    subscriber_max_buffer_size=2048,
-    subscriber_max_borrowed_samples=2,
-)
-DATA_READY = 1
+QOS = wire.QOS
+"""The services' QoS, as the Rust side creates them (whichever process comes first, the
+others can open what it created)."""
+DATA_READY = wire.DATA_READY
 
 
 def parse_args(argv):

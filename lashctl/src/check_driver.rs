@@ -198,9 +198,8 @@ pub fn run(opts: &CheckOptions, stop: &AtomicBool) -> Result<Vec<Clause>, RunErr
     let mut clauses = Vec::new();
     // iceoryx2 compares the type name, size and alignment when a service is opened: a
     // plant that created `sensor` or `actuator` with another type is refused here.
-    let topics = ep
-        .topic::<SensorSample>(topics::SENSOR)
-        .and_then(|s| Ok((s, ep.topic::<ActuatorSample>(topics::ACTUATOR)?)));
+    let topics =
+        ep.topic::<topics::Sensor>().and_then(|s| Ok((s, ep.topic::<topics::Actuator>()?)));
     let (sensor, actuator) = match topics {
         Ok(t) => t,
         Err(e) => {

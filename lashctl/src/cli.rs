@@ -220,8 +220,8 @@ pub enum Command {
     },
     /// Print every sample of one loop topic, one line each with every field named (waits for the loop if none runs; Ctrl-C ends).
     Echo {
-        /// Topic: sensor, reference, cycle, control/contact, control/backlash, actuator or events.
-        topic: String,
+        /// The topic.
+        topic: lashless::io::topics::TopicId,
         /// Loop namespace.
         #[arg(long, default_value = "default")]
         namespace: String,
@@ -314,6 +314,8 @@ pub enum Command {
         #[command(flatten)]
         scenario: ScenarioArgs,
     },
+    /// Print the byte layout of every wire type as Markdown, from the wire types' field tables (offset, field, type, unit, meaning): the page docs/wire-layout.md.
+    WireLayout,
     /// Compute the docs/architecture.md §5 metrics of a trace CSV.
     Metrics {
         /// Trace CSV or MCAP recording (`.mcap`).

@@ -13,15 +13,13 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
-use lashless::io::ipc::{Endpoint, Poller, RECORDER_BUFFER};
-use lashless::io::topics;
-use lashless::wire::{
-    ActuatorSample, ControlSample, CycleSample, EventSample, ReferenceSample, SensorSample, Slot,
-};
+use lashless::io::ipc::RECORDER_BUFFER;
+use lashless::io::topics::{self, TopicId};
+use lashless::wire::fields::{Value, to_json};
 use lashless_process::runtime::{RunError, stopped};
 
-use crate::echo::{Named, to_json};
 use crate::mcap::Channel;
+use crate::remote::Source;
 
 /// How often the server reads the loop's queues.
 const POLL: Duration = Duration::from_millis(5);
@@ -48,23 +46,23 @@ struct Served {
 }
 
 struct Server {
-    served: Vec<(Channel, Served)>,
+    served: Vec<(TopicId, Served)>,
     min_interval_ns: u64,
     period_s: f64,
 }
 
 impl Server {
-    fn send<T: Named>(&mut self, channel: Channel, tick: u64, sample: &T) {
+    fn send(&mut self, topic: TopicId, tick: u64, fields: &[(&'static str, Value)]) {
         let ns = (tick as f64 * self.period_s * 1e9).round() as u64;
-        let Some((_, s)) = self.served.iter_mut().find(|(c, _)| *c == channel) else { return };
+        let Some((_, s)) = self.served.iter_mut().find(|(c, _)| *c == topic) else { return };
         // Events are rare and each one matters: never decimated.
-        if channel != Channel::Events
+        if topic != TopicId::Events
             && s.last_ns.is_some_and(|last| ns < last.saturating_add(self.min_interval_ns))
         {
             return;
         }
         s.last_ns = Some(ns);
-        let json = to_json(&sample.fields());
+        let json = to_json(fields);
         s.channel.log_with_meta(json.as_bytes(), PartialMetadata { log_time: Some(ns) });
     }
 }
@@ -83,7 +81,8 @@ pub fn run(opts: &FoxgloveOptions, stop: &AtomicBool) -> Result<(), RunError> {
     };
     let ctx = Context::new();
     let mut served = Vec::new();
-    for ch in Channel::ALL.iter().copied().filter(|c| *c != Channel::Trace) {
+    for id in TopicId::ALL.iter().copied() {
+        let ch = Channel::Topic(id);
         let schema = Schema::new(ch.schema_name(), "jsonschema", ch.schema().into_bytes());
         let channel = ChannelBuilder::new(ch.topic())
             .message_encoding("json")
@@ -91,7 +90,7 @@ pub fn run(opts: &FoxgloveOptions, stop: &AtomicBool) -> Result<(), RunError> {
             .context(&ctx)
             .build_raw()
             .map_err(RunError::runtime)?;
-        served.push((ch, Served { channel, last_ns: None }));
+        served.push((id, Served { channel, last_ns: None }));
     }
     let handle = WebSocketServer::new()
         .name(format!("lashless {}", opts.namespace))
@@ -117,53 +116,20 @@ pub fn run(opts: &FoxgloveOptions, stop: &AtomicBool) -> Result<(), RunError> {
     result
 }
 
-/// The loop's topics as the server polls them (ports first, the endpoint last).
-struct Subscriptions {
-    sensor: Poller<SensorSample>,
-    reference: Poller<ReferenceSample>,
-    cycle: Poller<CycleSample>,
-    control: [Poller<ControlSample>; 2],
-    actuator: Poller<ActuatorSample>,
-    events: Poller<EventSample>,
-    _ep: Endpoint,
-}
-
 fn serve(opts: &FoxgloveOptions, server: &mut Server, stop: &AtomicBool) -> Result<(), RunError> {
-    let ep = Endpoint::open(&opts.namespace, "foxglove")?;
-    let subs = Subscriptions {
-        sensor: ep.topic::<SensorSample>(topics::SENSOR)?.poller(RECORDER_BUFFER)?,
-        reference: ep.topic::<ReferenceSample>(topics::REFERENCE)?.poller(RECORDER_BUFFER)?,
-        cycle: ep.topic::<CycleSample>(topics::CYCLE)?.poller(RECORDER_BUFFER)?,
-        control: [
-            ep.topic::<ControlSample>(topics::control(Slot::Contact))?.poller(RECORDER_BUFFER)?,
-            ep.topic::<ControlSample>(topics::control(Slot::Backlash))?.poller(RECORDER_BUFFER)?,
-        ],
-        actuator: ep.topic::<ActuatorSample>(topics::ACTUATOR)?.poller(RECORDER_BUFFER)?,
-        events: ep.topic::<EventSample>(topics::EVENTS)?.poller(RECORDER_BUFFER)?,
-        _ep: ep,
-    };
+    let source = Source::open(&opts.namespace, "foxglove", None)?;
+    let feeds = TopicId::ALL
+        .iter()
+        .map(|id| source.feed_fields(*id, RECORDER_BUFFER))
+        .collect::<Result<Vec<_>, _>>()?;
     while !stopped(stop) {
-        while let Some(s) = subs.sensor.try_recv()? {
-            server.send(Channel::Sensor, s.tick, &s);
-        }
-        while let Some(r) = subs.reference.try_recv()? {
-            server.send(Channel::Reference, r.tick, &r);
-        }
-        while let Some(c) = subs.cycle.try_recv()? {
-            server.send(Channel::Cycle, c.tick, &c);
-        }
-        for (slot, rx) in Slot::ALL.into_iter().zip(&subs.control) {
-            while let Some(c) = rx.try_recv()? {
-                server.send(Channel::control(slot), c.tick, &c);
+        for feed in &feeds {
+            while let Some((tick, fields)) = feed.try_recv()? {
+                server.send(feed.id(), tick, &fields);
             }
-        }
-        while let Some(a) = subs.actuator.try_recv()? {
-            server.send(Channel::Actuator, a.tick, &a);
-        }
-        while let Some(e) = subs.events.try_recv()? {
-            server.send(Channel::Events, e.tick, &e);
         }
         std::thread::sleep(POLL);
     }
-    Ok(())
+    drop(feeds);
+    source.close()
 }

@@ -110,6 +110,10 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
         }
         Command::Status { namespace, json } => tidy(&namespace, command::status(&namespace, json)),
         Command::Cleanup { namespace } => cmd_cleanup(&namespace),
+        Command::WireLayout => {
+            print!("{}", lashless::io::topics::layout_markdown());
+            Ok(())
+        }
         Command::Echo { topic, namespace, count, json, zenoh } => {
             echo::run(&echo::EchoOptions { namespace, topic, count, json, zenoh }, stop)
         }
@@ -222,7 +226,7 @@ fn sim_to_mcap(
     cfg: &Config,
     pattern: &MissPattern,
 ) -> Result<sim::SimOutput, RunError> {
-    use mcap::Channel;
+    use lashless::io::topics::TopicId;
     let period = cfg.timing.period_s;
     let meta = [("source", "lashctl sim".to_string()), ("period_s", period.to_string())];
     let mut rec = mcap::Recording::create(path, &meta).map_err(RunError::runtime)?;
@@ -233,17 +237,17 @@ fn sim_to_mcap(
         }
         let t = s.sensor.tick as f64 * period;
         let mut write = || -> Result<(), mcap::McapError> {
-            rec.write_sample(Channel::Sensor, t, s.sensor)?;
-            rec.write_sample(Channel::Reference, t, s.reference)?;
+            rec.write_sample(TopicId::Sensor, t, s.sensor)?;
+            rec.write_sample(TopicId::Reference, t, s.reference)?;
             if let Some(c) = s.cycle {
-                rec.write_sample(Channel::Cycle, t, c)?;
+                rec.write_sample(TopicId::Cycle, t, c)?;
             }
             if let Some([c, b]) = s.control {
-                rec.write_sample(Channel::ControlContact, t, c)?;
-                rec.write_sample(Channel::ControlBacklash, t, b)?;
+                rec.write_sample(TopicId::ControlContact, t, c)?;
+                rec.write_sample(TopicId::ControlBacklash, t, b)?;
             }
             if let Some(a) = s.actuator {
-                rec.write_sample(Channel::Actuator, t, a)?;
+                rec.write_sample(TopicId::Actuator, t, a)?;
             }
             Ok(())
         };
@@ -255,7 +259,7 @@ fn sim_to_mcap(
         return Err(RunError::runtime(e));
     }
     for e in &result.events {
-        rec.write_sample(Channel::Events, e.tick as f64 * period, e).map_err(RunError::runtime)?;
+        rec.write_sample(TopicId::Events, e.tick as f64 * period, e).map_err(RunError::runtime)?;
     }
     for row in &result.rows {
         rec.write_row(row).map_err(RunError::runtime)?;

@@ -17,11 +17,9 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use lashless::analysis::trace::{self, HEADER, TraceRow};
-use lashless::wire::{
-    ActuatorSample, ControlSample, CycleSample, EventSample, ReferenceSample, SensorSample, Slot,
-};
-
-use crate::echo::{Named, Value, to_json};
+use lashless::io::topics::{Topic, TopicId, Visitor};
+use lashless::wire::Sample;
+use lashless::wire::fields::{Value, json_schema, to_json};
 
 /// The trace channel's topic.
 pub const TRACE_TOPIC: &str = "/trace";
@@ -57,117 +55,62 @@ pub enum McapError {
     },
 }
 
-/// The channels of a recording, in the order they are declared.
+/// A channel of a recording: a loop topic, or the joined trace row of each tick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Channel {
-    /// `sensor`.
-    Sensor,
-    /// `reference`.
-    Reference,
-    /// `cycle`.
-    Cycle,
-    /// `control/contact`.
-    ControlContact,
-    /// `control/backlash`.
-    ControlBacklash,
-    /// `actuator`.
-    Actuator,
-    /// `events`.
-    Events,
+    /// A loop topic's samples.
+    Topic(TopicId),
     /// The joined trace row of each tick.
     Trace,
 }
 
 impl Channel {
-    /// Every channel.
-    pub const ALL: [Channel; 8] = [
-        Channel::Sensor,
-        Channel::Reference,
-        Channel::Cycle,
-        Channel::ControlContact,
-        Channel::ControlBacklash,
-        Channel::Actuator,
-        Channel::Events,
-        Channel::Trace,
-    ];
+    /// Every channel, in the order they are declared: the topics, then the trace.
+    pub fn all() -> impl Iterator<Item = Channel> {
+        TopicId::ALL.iter().map(|t| Channel::Topic(*t)).chain([Channel::Trace])
+    }
 
-    /// The MCAP topic.
-    pub fn topic(self) -> &'static str {
+    /// The MCAP topic: `/sensor`, `/control/contact`, …, `/trace`.
+    pub fn topic(self) -> String {
         match self {
-            Channel::Sensor => "/sensor",
-            Channel::Reference => "/reference",
-            Channel::Cycle => "/cycle",
-            Channel::ControlContact => "/control/contact",
-            Channel::ControlBacklash => "/control/backlash",
-            Channel::Actuator => "/actuator",
-            Channel::Events => "/events",
-            Channel::Trace => TRACE_TOPIC,
+            Channel::Topic(id) => format!("/{}", id.name()),
+            Channel::Trace => TRACE_TOPIC.into(),
         }
     }
 
-    /// The control channel of `slot`.
-    pub fn control(slot: Slot) -> Channel {
-        match slot {
-            Slot::Contact => Channel::ControlContact,
-            Slot::Backlash => Channel::ControlBacklash,
+    /// Its position in [`Channel::all`].
+    fn index(self) -> usize {
+        match self {
+            Channel::Topic(id) => TopicId::ALL.iter().position(|t| *t == id).unwrap_or(0),
+            Channel::Trace => TopicId::ALL.len(),
         }
     }
 
-    /// The schema's name: the wire type's (iceoryx2) name, or the trace row's.
+    /// The schema's name: the wire type's name without its version, or the trace row's.
     pub(crate) fn schema_name(self) -> &'static str {
         match self {
-            Channel::Sensor => "lashless.SensorSample",
-            Channel::Reference => "lashless.ReferenceSample",
-            Channel::Cycle => "lashless.CycleSample",
-            Channel::ControlContact | Channel::ControlBacklash => "lashless.ControlSample",
-            Channel::Actuator => "lashless.ActuatorSample",
-            Channel::Events => "lashless.EventSample",
+            Channel::Topic(id) => {
+                let name = id.sample_name();
+                name.rsplit_once('.').map_or(name, |(base, _)| base)
+            }
             Channel::Trace => "lashless.TraceRow",
         }
     }
 
-    /// The JSON schema of its messages.
+    /// The JSON schema of its messages: the wire type's field table.
     pub(crate) fn schema(self) -> String {
-        match self {
-            Channel::Sensor => schema_of(self, &SensorSample::default().fields()),
-            Channel::Reference => schema_of(self, &ReferenceSample::default().fields()),
-            Channel::Cycle => schema_of(self, &CycleSample::default().fields()),
-            Channel::ControlContact | Channel::ControlBacklash => {
-                schema_of(self, &ControlSample::default().fields())
+        struct Schema(&'static str);
+        impl Visitor for Schema {
+            type Output = String;
+            fn visit<T: Topic>(&mut self) -> String {
+                json_schema::<T::Sample>(self.0)
             }
-            Channel::Actuator => schema_of(self, &ActuatorSample::default().fields()),
-            Channel::Events => schema_of(
-                self,
-                &EventSample::new(0, lashless::wire::EventKind::ModeChange, 0.0, "").fields(),
-            ),
+        }
+        match self {
+            Channel::Topic(id) => id.accept(&mut Schema(self.schema_name())),
             Channel::Trace => trace_schema(),
         }
     }
-}
-
-/// The JSON schema of a sample with these fields (a float may be `null`: non-finite).
-fn schema_of(channel: Channel, fields: &[(&'static str, Value)]) -> String {
-    let mut props = serde_json::Map::new();
-    for (name, v) in fields {
-        let t = match v {
-            Value::U(_) | Value::I(_) | Value::Flags(_) => serde_json::json!({"type": "integer"}),
-            Value::F(_) => serde_json::json!({"type": ["number", "null"]}),
-            // A code decoded to its name, or the raw number a peer sent.
-            Value::S(_) => serde_json::json!({"type": ["string", "integer"]}),
-            Value::List(_) => {
-                serde_json::json!({"type": "array", "items": {"type": ["number", "null"]}})
-            }
-        };
-        props.insert((*name).to_string(), t);
-    }
-    let required: Vec<&str> = fields.iter().map(|(n, _)| *n).collect();
-    serde_json::json!({
-        "title": channel.schema_name(),
-        "type": "object",
-        "properties": props,
-        "required": required,
-    })
-    .to_string()
 }
 
 /// Which trace columns hold text (the instance names); the others are numbers.
@@ -219,7 +162,7 @@ fn trace_json(line: &str) -> String {
 pub struct Recording {
     path: PathBuf,
     writer: mcap::Writer<BufWriter<File>>,
-    channel_ids: [u16; Channel::ALL.len()],
+    channel_ids: Vec<u16>,
     sequence: u32,
     line: String,
 }
@@ -242,17 +185,17 @@ impl Recording {
             .profile("")
             .library(concat!("lashless ", env!("CARGO_PKG_VERSION")));
         let mut writer = options.create(BufWriter::new(file)).map_err(write_err)?;
-        let mut channel_ids = [0u16; Channel::ALL.len()];
-        for (i, ch) in Channel::ALL.iter().enumerate() {
+        let mut channel_ids = Vec::new();
+        for ch in Channel::all() {
             let schema = writer
                 .add_schema(ch.schema_name(), "jsonschema", ch.schema().as_bytes())
                 .map_err(write_err)?;
             let mut meta = BTreeMap::new();
-            if *ch == Channel::Trace {
+            if ch == Channel::Trace {
                 meta.insert("columns".to_string(), HEADER.to_string());
             }
-            channel_ids[i] =
-                writer.add_channel(schema, ch.topic(), "json", &meta).map_err(write_err)?;
+            channel_ids
+                .push(writer.add_channel(schema, &ch.topic(), "json", &meta).map_err(write_err)?);
         }
         let meta: BTreeMap<String, String> =
             metadata.iter().map(|(k, v)| ((*k).to_string(), v.clone())).collect();
@@ -269,8 +212,7 @@ impl Recording {
     }
 
     fn write_json(&mut self, channel: Channel, t_s: f64, json: &str) -> Result<(), McapError> {
-        // `Channel::ALL` is in declaration order, so a channel's index is its discriminant.
-        let id = self.channel_ids[channel as usize];
+        let id = self.channel_ids[channel.index()];
         let ns = if t_s.is_finite() && t_s > 0.0 { (t_s * 1e9).round() as u64 } else { 0 };
         self.sequence = self.sequence.wrapping_add(1);
         let header = mcap::records::MessageHeader {
@@ -284,15 +226,25 @@ impl Recording {
             .map_err(|source| McapError::Write { path: self.path.clone(), source })
     }
 
-    /// Writes a loop sample on `channel` at time `t_s` (its tick's time).
-    pub fn write_sample<T: Named>(
+    /// Writes a sample of topic `id` at time `t_s` (its tick's time).
+    pub fn write_sample<S: Sample>(
         &mut self,
-        channel: Channel,
+        id: TopicId,
         t_s: f64,
-        sample: &T,
+        sample: &S,
     ) -> Result<(), McapError> {
-        let json = to_json(&sample.fields());
-        self.write_json(channel, t_s, &json)
+        debug_assert_eq!(S::wire_name(), id.sample_name(), "a sample on another topic's channel");
+        self.write_fields(id, t_s, &sample.fields())
+    }
+
+    /// Writes a sample of topic `id`, given as its named fields, at time `t_s`.
+    pub fn write_fields(
+        &mut self,
+        id: TopicId,
+        t_s: f64,
+        fields: &[(&'static str, Value)],
+    ) -> Result<(), McapError> {
+        self.write_json(Channel::Topic(id), t_s, &to_json(fields))
     }
 
     /// Writes the joined trace row of a tick.
@@ -403,10 +355,10 @@ mod tests {
 
     #[test]
     fn every_channel_schema_is_json_naming_every_field() {
-        for (i, ch) in Channel::ALL.iter().enumerate() {
-            assert_eq!(*ch as usize, i, "the channel ids are looked up by discriminant");
+        for (i, ch) in Channel::all().enumerate() {
+            assert_eq!(ch.index(), i, "the channel ids are looked up by position");
         }
-        for ch in Channel::ALL {
+        for ch in Channel::all() {
             let schema: serde_json::Value = serde_json::from_str(&ch.schema()).unwrap();
             assert_eq!(schema["type"], "object", "{ch:?}");
             let props = schema["properties"].as_object().unwrap();

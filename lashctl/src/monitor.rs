@@ -18,15 +18,12 @@ use std::time::{Duration, Instant};
 
 use lashless::io::ipc;
 use lashless::io::topics;
-use lashless::wire::{
-    ActuatorSample, COMMAND_STATUS, CommandReply, CommandRequest, CycleSample, EventSample,
-    SensorSample, Wire,
-};
+use lashless::wire::{COMMAND_STATUS, CommandReply, CommandRequest, Wire};
 use lashless_process::runtime::{RunError, stopped};
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 
 use self::view::{Model, Status};
-use crate::remote::{self, Feed, Source};
+use crate::remote::{Feed, Source};
 
 /// Frame period: 25 fps.
 const FRAME: Duration = Duration::from_millis(40);
@@ -83,7 +80,7 @@ pub fn run(
     }
     let source = Source::open(namespace, "lashctl-monitor", zenoh)?;
     let result = if source.is_remote() {
-        source.feed::<CommandReply>(remote::STATUS, 4).and_then(|feed| {
+        source.bridge_status(4).and_then(|feed| {
             dashboard(&source, namespace, window_s, stop, &StatusFeed::Bridge(feed))
         })
     } else {
@@ -165,10 +162,10 @@ fn dashboard(
     stop: &AtomicBool,
     status: &StatusFeed,
 ) -> Result<(), RunError> {
-    let sensor = source.feed::<SensorSample>(topics::SENSOR, QUEUE)?;
-    let cycle = source.feed::<CycleSample>(topics::CYCLE, QUEUE)?;
-    let actuator = source.feed::<ActuatorSample>(topics::ACTUATOR, QUEUE)?;
-    let events = source.feed::<EventSample>(topics::EVENTS, QUEUE)?;
+    let sensor = source.feed::<topics::Sensor>(QUEUE)?;
+    let cycle = source.feed::<topics::Cycle>(QUEUE)?;
+    let actuator = source.feed::<topics::Actuator>(QUEUE)?;
+    let events = source.feed::<topics::Events>(QUEUE)?;
     let mut last_status = Instant::now();
     let mut stale = false;
 

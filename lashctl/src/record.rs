@@ -16,15 +16,14 @@ use lashless::analysis::metrics::MetricsAccumulator;
 use lashless::analysis::sim::{ReferenceSource, metrics_spec};
 use lashless::analysis::trace::{HEADER, TraceRow};
 use lashless::config::Config;
-use lashless::io::ipc::{PeerWatch, RECORDER_BUFFER, Topic};
-use lashless::io::topics;
+use lashless::io::ipc::{PeerWatch, RECORDER_BUFFER, TopicPorts};
+use lashless::io::topics::{self, TopicId};
 use lashless::wire::{
     ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_END_OF_RUN,
-    FLAG_MISSED, ReferenceSample, SensorSample, Slot, decode_name,
+    FLAG_MISSED, ReferenceSample, Sample, SensorSample, Slot, decode_name,
 };
 
-use crate::echo::Named;
-use crate::mcap::{Channel, Recording, is_mcap};
+use crate::mcap::{Recording, is_mcap};
 use crate::remote::{Feed, Source};
 use lashless_process::runtime::{RunError, stopped};
 
@@ -166,7 +165,7 @@ struct Subscriptions {
     sensor_rx: Feed<SensorSample>,
     /// The plant's and the actuator's services, to tell when they are gone (shared
     /// memory; over zenoh the loop is gone when the plant has been silent).
-    producers: Option<(Topic<SensorSample>, Topic<ActuatorSample>)>,
+    producers: Option<(TopicPorts<SensorSample>, TopicPorts<ActuatorSample>)>,
     source: Source,
 }
 
@@ -182,23 +181,25 @@ impl Subscriptions {
         const N: usize = RECORDER_BUFFER;
         let control_rx = if controls {
             Some([
-                source.feed(topics::control(Slot::Contact), N)?,
-                source.feed(topics::control(Slot::Backlash), N)?,
+                source.feed::<topics::ControlContact>(N)?,
+                source.feed::<topics::ControlBacklash>(N)?,
             ])
         } else {
             None
         };
         let producers = match &source {
-            Source::Shm(ep) => Some((ep.topic(topics::SENSOR)?, ep.topic(topics::ACTUATOR)?)),
+            Source::Shm(ep) => {
+                Some((ep.topic::<topics::Sensor>()?, ep.topic::<topics::Actuator>()?))
+            }
             Source::Zenoh { .. } => None,
         };
         Ok(Subscriptions {
             control_rx,
-            reference_rx: source.feed(topics::REFERENCE, N)?,
-            events_rx: source.feed(topics::EVENTS, N)?,
-            actuator_rx: source.feed(topics::ACTUATOR, N)?,
-            cycle_rx: source.feed(topics::CYCLE, N)?,
-            sensor_rx: source.feed(topics::SENSOR, N)?,
+            reference_rx: source.feed::<topics::Reference>(N)?,
+            events_rx: source.feed::<topics::Events>(N)?,
+            actuator_rx: source.feed::<topics::Actuator>(N)?,
+            cycle_rx: source.feed::<topics::Cycle>(N)?,
+            sensor_rx: source.feed::<topics::Sensor>(N)?,
             producers,
             source,
         })
@@ -274,9 +275,10 @@ impl<'o> Outputs<'o> {
     }
 
     /// A loop sample of `tick`, to the recording if there is one.
-    fn sample<T: Named>(&mut self, channel: Channel, tick: u64, v: &T) -> Result<(), RunError> {
+    fn sample<S: Sample>(&mut self, topic: TopicId, v: &S) -> Result<(), RunError> {
         if let Some(rec) = self.mcap.as_mut() {
-            rec.write_sample(channel, tick as f64 * self.period_s, v).map_err(RunError::runtime)?;
+            let t = v.tick() as f64 * self.period_s;
+            rec.write_sample(topic, t, v).map_err(RunError::runtime)?;
         }
         Ok(())
     }
@@ -288,7 +290,7 @@ impl<'o> Outputs<'o> {
             let detail = decode_name(&e.detail).replace([',', '\n'], ";");
             writeln!(w, "{},{kind},{detail}", e.tick).map_err(|err| io(p, err))?;
         }
-        self.sample(Channel::Events, e.tick, e)
+        self.sample(TopicId::Events, e)
     }
 
     /// Flushes and closes the trace, the recording and the events.
@@ -384,25 +386,25 @@ impl Joiner {
     ) -> Result<(), RunError> {
         while let Some(s) = subs.sensor_rx.try_recv()? {
             watch.saw_data();
-            out.sample(Channel::Sensor, s.tick, &s)?;
+            out.sample(TopicId::Sensor, &s)?;
             self.tally.deadline_misses = self.tally.deadline_misses.max(s.deadline_misses);
             push_new(&mut self.qs, &mut self.ls, s.tick, s);
         }
         while let Some(c) = subs.cycle_rx.try_recv()? {
-            out.sample(Channel::Cycle, c.tick, &c)?;
+            out.sample(TopicId::Cycle, &c)?;
             push_new(&mut self.qc, &mut self.lc, c.tick, c);
         }
         while let Some(a) = subs.actuator_rx.try_recv()? {
-            out.sample(Channel::Actuator, a.tick, &a)?;
+            out.sample(TopicId::Actuator, &a)?;
             push_new(&mut self.qa, &mut self.la, a.tick, a);
         }
         while let Some(r) = subs.reference_rx.try_recv()? {
-            out.sample(Channel::Reference, r.tick, &r)?;
+            out.sample(TopicId::Reference, &r)?;
             self.refs.insert(r.tick, r.theta);
         }
         for (slot, rx) in Slot::ALL.into_iter().zip(subs.control_rx.iter().flatten()) {
             while let Some(c) = rx.try_recv()? {
-                out.sample(Channel::control(slot), c.tick, &c)?;
+                out.sample(TopicId::control(slot), &c)?;
             }
         }
         while let Some(e) = subs.events_rx.try_recv()? {

@@ -25,11 +25,9 @@ use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use lashless::io::ipc::{self, Endpoint, Poller, RECORDER_BUFFER};
-use lashless::io::topics;
-use lashless::wire::{
-    ActuatorSample, COMMAND_STATUS, CommandReply, CommandRequest, ControlSample, CycleSample,
-    EventSample, ReferenceSample, SensorSample, Slot, Wire,
-};
+use lashless::io::topics::{self, Topic, TopicId, Visitor};
+use lashless::wire::fields::FieldValues;
+use lashless::wire::{COMMAND_STATUS, CommandReply, CommandRequest, Sample as LoopSample, Wire};
 use lashless_process::runtime::{RunError, stopped};
 use zenoh::Wait as _;
 use zenoh::bytes::Encoding;
@@ -177,30 +175,54 @@ impl Source {
         matches!(self, Source::Zenoh { .. })
     }
 
-    /// A reader of `topic` with a queue `depth` deep (oldest dropped when full).
-    pub fn feed<T: Wire + Copy + 'static>(
-        &self,
-        topic: &str,
-        depth: usize,
-    ) -> Result<Feed<T>, RunError> {
+    /// A reader of topic `T` with a queue `depth` deep (oldest dropped when full).
+    pub fn feed<T: Topic>(&self, depth: usize) -> Result<Feed<T::Sample>, RunError> {
         match self {
-            Source::Shm(ep) => Ok(Feed::Shm(ep.topic::<T>(topic)?.poller(depth)?)),
-            Source::Zenoh { session, namespace } => {
-                let key = key(namespace, topic);
-                let subscriber = session
-                    .declare_subscriber(key.clone())
-                    .with(RingChannel::new(depth))
-                    .wait()
-                    .map_err(zenoh_err(format!("cannot subscribe to {key}")))?;
-                Ok(Feed::Zenoh(Remote {
-                    subscriber,
-                    expected: encoding::<T>(),
-                    key,
-                    foreign: Cell::new(0),
-                    _type: PhantomData,
-                }))
+            Source::Shm(ep) => Ok(Feed::Shm(ep.topic::<T>()?.poller(depth)?)),
+            Source::Zenoh { .. } => self.remote_feed(T::ID.name(), depth),
+        }
+    }
+
+    /// The supervisor's status replies the bridge publishes (zenoh only: locally the
+    /// command channel answers).
+    pub fn bridge_status(&self, depth: usize) -> Result<Feed<CommandReply>, RunError> {
+        self.remote_feed(STATUS, depth)
+    }
+
+    fn remote_feed<S: Wire + Copy + 'static>(
+        &self,
+        name: &str,
+        depth: usize,
+    ) -> Result<Feed<S>, RunError> {
+        let Source::Zenoh { session, namespace } = self else {
+            return Err(RunError::Runtime(format!("{name} is read over zenoh only")));
+        };
+        let key = key(namespace, name);
+        let subscriber = session
+            .declare_subscriber(key.clone())
+            .with(RingChannel::new(depth))
+            .wait()
+            .map_err(zenoh_err(format!("cannot subscribe to {key}")))?;
+        Ok(Feed::Zenoh(Remote {
+            subscriber,
+            expected: encoding::<S>(),
+            key,
+            foreign: Cell::new(0),
+            _type: PhantomData,
+        }))
+    }
+
+    /// A reader of topic `id` that gives each sample as its tick and named fields, for
+    /// consumers that treat every topic alike (echo, Foxglove).
+    pub fn feed_fields(&self, id: TopicId, depth: usize) -> Result<FieldFeed, RunError> {
+        struct Open<'a>(&'a Source, usize);
+        impl Visitor for Open<'_> {
+            type Output = Result<FieldFeed, RunError>;
+            fn visit<T: Topic>(&mut self) -> Self::Output {
+                Ok(FieldFeed { id: T::ID, feed: Box::new(self.0.feed::<T>(self.1)?) })
             }
         }
+        id.accept(&mut Open(self, depth))
     }
 
     /// Ends the source: removes the namespace's node counter when nothing else of it runs
@@ -237,6 +259,41 @@ impl<T: Wire + Copy + 'static> Feed<T> {
             Feed::Shm(p) => Ok(p.try_recv()?),
             Feed::Zenoh(r) => r.try_recv(),
         }
+    }
+}
+
+/// One topic's samples as named fields, whatever the topic ([`Source::feed_fields`]).
+pub struct FieldFeed {
+    id: TopicId,
+    feed: Box<dyn ErasedFeed>,
+}
+
+impl std::fmt::Debug for FieldFeed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FieldFeed").field("id", &self.id).finish_non_exhaustive()
+    }
+}
+
+impl FieldFeed {
+    /// The topic.
+    pub fn id(&self) -> TopicId {
+        self.id
+    }
+
+    /// The oldest sample queued, as its tick and fields, if any.
+    pub fn try_recv(&self) -> Result<Option<(u64, FieldValues)>, RunError> {
+        self.feed.next()
+    }
+}
+
+/// A [`Feed`] with its sample type erased.
+trait ErasedFeed {
+    fn next(&self) -> Result<Option<(u64, FieldValues)>, RunError>;
+}
+
+impl<T: LoopSample> ErasedFeed for Feed<T> {
+    fn next(&self) -> Result<Option<(u64, FieldValues)>, RunError> {
+        Ok(self.try_recv()?.map(|s| (s.tick(), s.fields())))
     }
 }
 
@@ -302,16 +359,15 @@ struct Forward<T: Wire + Copy + 'static> {
 }
 
 impl<T: Wire + Copy + 'static> Forward<T> {
-    fn new(
+    fn new<P: Topic<Sample = T>>(
         ep: &Endpoint,
         session: &zenoh::Session,
         namespace: &str,
-        topic: &str,
     ) -> Result<Self, RunError> {
-        let rx = ep.topic::<T>(topic)?.poller(RECORDER_BUFFER)?;
-        let key = key(namespace, topic);
+        let rx = ep.topic::<P>()?.poller(RECORDER_BUFFER)?;
+        let key = key(namespace, P::ID.name());
         // Events are rare and each one matters: sent ahead of the stream.
-        let priority = if topic == topics::EVENTS { Priority::DataHigh } else { Priority::Data };
+        let priority = if P::ID == TopicId::Events { Priority::DataHigh } else { Priority::Data };
         let tx = session
             .declare_publisher(key.clone())
             .encoding(encoding::<T>())
@@ -337,41 +393,53 @@ impl<T: Wire + Copy + 'static> Forward<T> {
     }
 }
 
-/// Every topic of the loop, forwarded.
-struct Forwards {
-    sensor: Forward<SensorSample>,
-    reference: Forward<ReferenceSample>,
-    cycle: Forward<CycleSample>,
-    control: [Forward<ControlSample>; 2],
-    actuator: Forward<ActuatorSample>,
-    events: Forward<EventSample>,
+/// One topic's forwarding, whatever its sample type.
+trait Pump {
+    /// Forwards what is queued; true when there was something.
+    fn pump(&mut self) -> Result<bool, RunError>;
+    /// Samples forwarded so far.
+    fn sent(&self) -> u64;
 }
 
-impl Forwards {
+impl<T: Wire + Copy + 'static> Pump for Forward<T> {
     fn pump(&mut self) -> Result<bool, RunError> {
-        let mut any = self.sensor.pump()?;
-        any |= self.reference.pump()?;
-        any |= self.cycle.pump()?;
-        for c in &mut self.control {
-            any |= c.pump()?;
+        Forward::pump(self)
+    }
+
+    fn sent(&self) -> u64 {
+        self.sent
+    }
+}
+
+/// Every topic of the loop, forwarded, in data-flow order.
+struct Forwards(Vec<(TopicId, Box<dyn Pump>)>);
+
+impl Forwards {
+    fn open(ep: &Endpoint, session: &zenoh::Session, namespace: &str) -> Result<Self, RunError> {
+        struct Open<'a>(&'a Endpoint, &'a zenoh::Session, &'a str);
+        impl Visitor for Open<'_> {
+            type Output = Result<(TopicId, Box<dyn Pump>), RunError>;
+            fn visit<T: Topic>(&mut self) -> Self::Output {
+                let fw = Forward::<T::Sample>::new::<T>(self.0, self.1, self.2)?;
+                Ok((T::ID, Box::new(fw)))
+            }
         }
-        any |= self.actuator.pump()?;
-        any |= self.events.pump()?;
+        let all = topics::visit_all(&mut Open(ep, session, namespace));
+        Ok(Forwards(all.into_iter().collect::<Result<_, _>>()?))
+    }
+
+    fn pump(&mut self) -> Result<bool, RunError> {
+        let mut any = false;
+        for (_, fw) in &mut self.0 {
+            any |= fw.pump()?;
+        }
         Ok(any)
     }
 
     fn counts(&self) -> String {
-        let [contact, backlash] = &self.control;
-        format!(
-            "sensor {}, reference {}, cycle {}, control/contact {}, control/backlash {}, actuator {}, events {}",
-            self.sensor.sent,
-            self.reference.sent,
-            self.cycle.sent,
-            contact.sent,
-            backlash.sent,
-            self.actuator.sent,
-            self.events.sent
-        )
+        let counts: Vec<String> =
+            self.0.iter().map(|(id, fw)| format!("{} {}", id.name(), fw.sent())).collect();
+        counts.join(", ")
     }
 }
 
@@ -387,17 +455,7 @@ pub fn bridge(opts: &BridgeOptions, stop: &AtomicBool) -> Result<(), RunError> {
     let ns = opts.namespace.as_str();
     let result = {
         let ep = Endpoint::open(ns, "bridge")?;
-        let mut fw = Forwards {
-            sensor: Forward::new(&ep, &session, ns, topics::SENSOR)?,
-            reference: Forward::new(&ep, &session, ns, topics::REFERENCE)?,
-            cycle: Forward::new(&ep, &session, ns, topics::CYCLE)?,
-            control: [
-                Forward::new(&ep, &session, ns, topics::control(Slot::Contact))?,
-                Forward::new(&ep, &session, ns, topics::control(Slot::Backlash))?,
-            ],
-            actuator: Forward::new(&ep, &session, ns, topics::ACTUATOR)?,
-            events: Forward::new(&ep, &session, ns, topics::EVENTS)?,
-        };
+        let mut fw = Forwards::open(&ep, &session, ns)?;
         let status = session
             .declare_publisher(key(ns, STATUS))
             .encoding(encoding::<CommandReply>())
@@ -478,6 +536,7 @@ mod tests {
     #![allow(clippy::unwrap_used)]
 
     use super::*;
+    use lashless::wire::{ReferenceSample, SensorSample};
 
     #[test]
     fn a_sample_crosses_zenoh_as_its_wire_bytes_with_its_type_in_the_encoding() {

@@ -103,10 +103,10 @@ pub fn run_driver(
 ) -> Result<PlantSummary, RunError> {
     let ep = Endpoint::open(&opts.namespace, "plant")?;
     // One plant per namespace: a second one is refused here, naming the first.
-    let sensor_tx = ep.topic::<SensorSample>(topics::SENSOR)?.sole_sender("plant")?;
-    let actuator = ep.topic::<ActuatorSample>(topics::ACTUATOR)?;
+    let sensor_tx = ep.topic::<topics::Sensor>()?.sender()?;
+    let actuator = ep.topic::<topics::Actuator>()?;
     let actuator_rx = actuator.receiver(LOOP_BUFFER)?;
-    let events_tx = ep.topic::<EventSample>(topics::EVENTS)?.sender()?;
+    let events_tx = ep.topic::<topics::Events>()?.sender()?;
     let waiter = ipc::Waiter::new(opts.wait)?;
     let _guards = [waiter.attach(actuator_rx.listener())?, waiter.attach_timer()?];
     let mut io = Io {
@@ -222,7 +222,7 @@ const MAX_LATENCY_SAMPLES: usize = 10_000_000;
 struct Io<'a> {
     ep: &'a Endpoint,
     sensor_tx: &'a ipc::Sender<SensorSample>,
-    actuator: &'a ipc::Topic<ActuatorSample>,
+    actuator: &'a ipc::TopicPorts<ActuatorSample>,
     rx: &'a ipc::Receiver<ActuatorSample>,
     waiter: &'a ipc::Waiter,
     watch: PeerWatch,
@@ -289,7 +289,7 @@ impl Io<'_> {
                     return Err(PeerGone {
                         process: "plant-proc".into(),
                         peer: "supervisor",
-                        topic: topics::ACTUATOR,
+                        topic: topics::TopicId::Actuator.name(),
                         namespace: self.ep.namespace().into(),
                         waiting_for: Some(k),
                     }

@@ -10,7 +10,7 @@ use lashless::analysis::sim::ReferenceSource;
 use lashless::config::Config;
 use lashless::io::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch, Upstream};
 use lashless::io::topics;
-use lashless::wire::{FLAG_END_OF_RUN, ReferenceSample, SensorSample};
+use lashless::wire::FLAG_END_OF_RUN;
 use lashless_process::args::ClockMode;
 use lashless_process::runtime::{Clock, PeerGone, RETRANSMIT, RunError, stopped};
 
@@ -35,9 +35,9 @@ pub fn run(
     lashless::control::validate(cfg)?;
     let source = ReferenceSource::new(cfg.reference.signal()?, cfg.timing.period_s);
     let ep = Endpoint::open(&opts.namespace, "reference")?;
-    let sensor = ep.topic::<SensorSample>(topics::SENSOR)?;
+    let sensor = ep.topic::<topics::Sensor>()?;
     let sensor_rx = sensor.receiver(LOOP_BUFFER)?;
-    let reference_tx = ep.topic::<ReferenceSample>(topics::REFERENCE)?.sole_sender("reference")?;
+    let reference_tx = ep.topic::<topics::Reference>()?.sender()?;
     let waiter = ipc::Waiter::new(opts.wait)?;
     let _g = [waiter.attach(sensor_rx.listener())?, waiter.attach_timer()?];
     let mut ahead: Option<u64> = None; // highest tick published
@@ -85,7 +85,7 @@ pub fn run(
                 return Err(PeerGone {
                     process: "reference-proc".into(),
                     peer: "plant",
-                    topic: topics::SENSOR,
+                    topic: topics::TopicId::Sensor.name(),
                     namespace: ep.namespace().into(),
                     waiting_for: None,
                 }

@@ -793,6 +793,15 @@ pub enum LawKind {
     Inverse,
 }
 
+impl crate::wire::fields::WireCode for crate::wire::LawCode {
+    fn code_name(raw: u64) -> Option<&'static str> {
+        if raw == 0 {
+            return Some("none-yet");
+        }
+        LawKind::ALL.into_iter().find(|l| u64::from(l.code()) == raw).map(LawKind::name)
+    }
+}
+
 impl LawKind {
     /// Every law, in wire-code order.
     pub const ALL: [LawKind; 6] = [

@@ -27,6 +27,9 @@
 //! are the `lashless-process` crate (`process/`), above this one. With the `clap`
 //! feature, [`wire::Slot`] and [`config::LawKind`] are clap value enums.
 
+// The field-table derive names this crate `::lashless`, inside it as well as outside.
+extern crate self as lashless;
+
 pub mod analysis;
 pub mod config;
 pub mod control;

@@ -25,9 +25,7 @@ use std::time::Duration;
 use lashless::config::Config;
 use lashless::io::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch, Upstream};
 use lashless::io::topics;
-use lashless::wire::{
-    ActuatorSample, ControlSample, CycleSample, EventSample, ReferenceSample, SensorSample, Slot,
-};
+use lashless::wire::Slot;
 use lashless_process::args::ClockMode;
 use lashless_process::runtime::{Clock, PeerGone, RunError, stopped};
 
@@ -96,17 +94,17 @@ pub fn run(
     lashless::control::validate(cfg)?;
     let mut engine = Engine::new(cfg, opts, clock.now())?;
     let ep = Endpoint::open(&opts.namespace, "supervisor")?;
-    let sensor = ep.topic::<SensorSample>(topics::SENSOR)?;
+    let sensor = ep.topic::<topics::Sensor>()?;
     let sensor_rx = sensor.receiver(LOOP_BUFFER)?;
-    let reference_rx = ep.topic::<ReferenceSample>(topics::REFERENCE)?.receiver(LOOP_BUFFER)?;
+    let reference_rx = ep.topic::<topics::Reference>()?.receiver(LOOP_BUFFER)?;
     let control_rx = [
-        ep.topic::<ControlSample>(topics::control(Slot::Contact))?.receiver(LOOP_BUFFER)?,
-        ep.topic::<ControlSample>(topics::control(Slot::Backlash))?.receiver(LOOP_BUFFER)?,
+        ep.control_topic(Slot::Contact)?.receiver(LOOP_BUFFER)?,
+        ep.control_topic(Slot::Backlash)?.receiver(LOOP_BUFFER)?,
     ];
     // One supervisor per namespace: the motor's commands have one writer.
-    let actuator_tx = ep.topic::<ActuatorSample>(topics::ACTUATOR)?.sole_sender("supervisor")?;
-    let cycle_tx = ep.topic::<CycleSample>(topics::CYCLE)?.sole_sender("supervisor")?;
-    let events_tx = ep.topic::<EventSample>(topics::EVENTS)?.sender()?;
+    let actuator_tx = ep.topic::<topics::Actuator>()?.sender()?;
+    let cycle_tx = ep.topic::<topics::Cycle>()?.sender()?;
+    let events_tx = ep.topic::<topics::Events>()?.sender()?;
     let commands = ep.command_service()?;
     let server = commands.server_builder().create().map_err(|e| {
         RunError::Runtime(format!(
@@ -182,7 +180,7 @@ pub fn run(
                 return Err(PeerGone {
                     process: "supervisor-proc".into(),
                     peer: "plant",
-                    topic: topics::SENSOR,
+                    topic: topics::TopicId::Sensor.name(),
                     namespace: ep.namespace().into(),
                     waiting_for: None,
                 }

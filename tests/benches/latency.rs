@@ -107,9 +107,8 @@ fn role_args() -> RoleArgs {
 /// handshake that waits for the whole chain), timing sensor → actuator.
 fn chain_plant(a: &RoleArgs) {
     let ep = Endpoint::open(&a.namespace, "chain-plant").unwrap();
-    let sensor_tx = ep.topic::<SensorSample>(topics::SENSOR).unwrap().sender().unwrap();
-    let actuator_rx =
-        ep.topic::<ActuatorSample>(topics::ACTUATOR).unwrap().receiver(LOOP_BUFFER).unwrap();
+    let sensor_tx = ep.topic::<topics::Sensor>().unwrap().sender().unwrap();
+    let actuator_rx = ep.topic::<topics::Actuator>().unwrap().receiver(LOOP_BUFFER).unwrap();
     let waiter = ipc::Waiter::new(a.wait).unwrap();
     let _g = [waiter.attach(actuator_rx.listener()).unwrap(), waiter.attach_timer().unwrap()];
     let clock = SystemClock::default();
@@ -161,13 +160,10 @@ fn chain_plant(a: &RoleArgs) {
 /// The chain's supervisor: sensor(k) → cycle(k); control(k) of both slots → actuator(k).
 fn chain_supervisor(a: &RoleArgs) {
     let ep = Endpoint::open(&a.namespace, "chain-supervisor").unwrap();
-    let sensor_rx =
-        ep.topic::<SensorSample>(topics::SENSOR).unwrap().receiver(LOOP_BUFFER).unwrap();
-    let control_rx = Slot::ALL.map(|s| {
-        ep.topic::<ControlSample>(topics::control(s)).unwrap().receiver(LOOP_BUFFER).unwrap()
-    });
-    let cycle_tx = ep.topic::<CycleSample>(topics::CYCLE).unwrap().sender().unwrap();
-    let actuator_tx = ep.topic::<ActuatorSample>(topics::ACTUATOR).unwrap().sender().unwrap();
+    let sensor_rx = ep.topic::<topics::Sensor>().unwrap().receiver(LOOP_BUFFER).unwrap();
+    let control_rx = Slot::ALL.map(|s| ep.control_topic(s).unwrap().receiver(LOOP_BUFFER).unwrap());
+    let cycle_tx = ep.topic::<topics::Cycle>().unwrap().sender().unwrap();
+    let actuator_tx = ep.topic::<topics::Actuator>().unwrap().sender().unwrap();
     let waiter = ipc::Waiter::new(a.wait).unwrap();
     let _g = [
         waiter.attach(sensor_rx.listener()).unwrap(),
@@ -211,8 +207,8 @@ fn chain_supervisor(a: &RoleArgs) {
 /// The chain's controller: cycle(k) → control/<slot>(k).
 fn chain_controller(a: &RoleArgs, slot: Slot) {
     let ep = Endpoint::open(&a.namespace, &format!("chain-{}", slot.name())).unwrap();
-    let cycle_rx = ep.topic::<CycleSample>(topics::CYCLE).unwrap().receiver(LOOP_BUFFER).unwrap();
-    let control_tx = ep.topic::<ControlSample>(topics::control(slot)).unwrap().sender().unwrap();
+    let cycle_rx = ep.topic::<topics::Cycle>().unwrap().receiver(LOOP_BUFFER).unwrap();
+    let control_tx = ep.control_topic(slot).unwrap().sender().unwrap();
     let waiter = ipc::Waiter::new(a.wait).unwrap();
     let _g = [waiter.attach(cycle_rx.listener()).unwrap(), waiter.attach_timer().unwrap()];
     loop {

@@ -33,7 +33,7 @@ use std::time::{Duration, Instant};
 
 use lashless::io::{ipc, topics};
 use lashless::model::sensing::SplitMix64;
-use lashless::wire::{ActuatorSample, EventKind, EventSample, SensorSample, decode_name};
+use lashless::wire::{EventKind, EventSample, decode_name};
 
 use crate::{
     FIFO_PRIORITY, Proc, bin, code, eventually, fifo_permitted, iceoryx_files, namespace,
@@ -160,15 +160,11 @@ struct Seen {
 /// Reads `sensor`, `actuator` and `events` of the namespace in full until `stop`.
 fn observe(ns: String, seen: Arc<Mutex<Seen>>, stop: Arc<AtomicBool>, up: Arc<AtomicBool>) {
     let ep = ipc::Endpoint::open(&ns, "chaos-observer").unwrap();
-    let sensor = ep.topic::<SensorSample>(topics::SENSOR).unwrap();
+    let sensor = ep.topic::<topics::Sensor>().unwrap();
     let sensor_rx = sensor.receiver(ipc::RECORDER_BUFFER).unwrap();
-    let actuator_rx = ep
-        .topic::<ActuatorSample>(topics::ACTUATOR)
-        .unwrap()
-        .receiver(ipc::RECORDER_BUFFER)
-        .unwrap();
-    let events_rx =
-        ep.topic::<EventSample>(topics::EVENTS).unwrap().receiver(ipc::RECORDER_BUFFER).unwrap();
+    let actuator_rx =
+        ep.topic::<topics::Actuator>().unwrap().receiver(ipc::RECORDER_BUFFER).unwrap();
+    let events_rx = ep.topic::<topics::Events>().unwrap().receiver(ipc::RECORDER_BUFFER).unwrap();
     up.store(true, Ordering::SeqCst);
     while !stop.load(Ordering::SeqCst) {
         {

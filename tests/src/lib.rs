@@ -22,6 +22,7 @@ pub fn root() -> PathBuf {
 pub fn bin_dir() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
+        default_signal_dispositions();
         if let Some(dir) = std::env::var_os("LASHLESS_BIN_DIR") {
             return PathBuf::from(dir);
         }
@@ -38,6 +39,21 @@ pub fn bin_dir() -> &'static Path {
             .unwrap_or_else(|| root().join("target"));
         target.join("release")
     })
+}
+
+/// Gives this test process the default disposition of the signals a test sends its
+/// children, which inherit it through `exec`. A test binary started from a background job
+/// of a non-interactive shell has SIGINT and SIGQUIT ignored, and an ignored signal stays
+/// ignored in every child (bash cannot even trap it): a Ctrl-C test would then see the
+/// process run on instead of stopping with 130.
+pub fn default_signal_dispositions() {
+    for sig in [libc::SIGINT, libc::SIGTERM, libc::SIGQUIT, libc::SIGHUP] {
+        // SAFETY: setting a signal to its default action has no memory effects; the
+        // test harness installs no handler of its own for these signals.
+        unsafe {
+            libc::signal(sig, libc::SIG_DFL);
+        }
+    }
 }
 
 /// A binary of the workspace.

@@ -444,13 +444,12 @@ fn a_second_supervisor_plant_or_reference_is_refused_and_the_loop_runs_on() {
 #[test]
 fn a_second_publisher_under_the_active_instance_name_is_ignored_with_one_event() {
     use lashless::io::{ipc, topics};
-    use lashless::wire::{ControlSample, CycleSample, Slot, encode_name};
+    use lashless::wire::{ControlSample, Slot, encode_name};
     let live = Live::start("impostor");
     live.settle();
     let ep = ipc::Endpoint::open(&live.ns, "impostor").unwrap();
-    let cycle_rx =
-        ep.topic::<CycleSample>(topics::CYCLE).unwrap().receiver(ipc::LOOP_BUFFER).unwrap();
-    let tx = ep.topic::<ControlSample>(topics::control(Slot::Contact)).unwrap().sender().unwrap();
+    let cycle_rx = ep.topic::<topics::Cycle>().unwrap().receiver(ipc::LOOP_BUFFER).unwrap();
+    let tx = ep.control_topic(Slot::Contact).unwrap().sender().unwrap();
     let (mut sent, until) = (0u32, std::time::Instant::now() + Duration::from_millis(1500));
     while std::time::Instant::now() < until {
         while let Some(c) = cycle_rx.try_recv().unwrap() {

@@ -250,7 +250,7 @@ fn echo_of_an_unknown_topic_exits_2_naming_it_and_ctrl_c_while_waiting_exits_0_l
     );
     assert_eq!(code(&out.status), 2);
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("\"sensors\"") && err.contains("control/backlash"), "{err}");
+    assert!(err.contains("'sensors'") && err.contains("control/backlash"), "{err}");
 
     let ns = namespace("echo-wait");
     let mut c = Command::new(bin("lashctl"));

@@ -409,21 +409,34 @@ const MIRROR_PY: &str = r#"
 import ctypes, json, lashless_wire as w
 consts = ["NAME_LEN", "STATE_LEN", "HORIZON", "DETAIL_LEN", "REPLY_INSTANCES",
           "COMMAND_SWAP", "COMMAND_STATUS", "INSTANCE_BACKLASH", "INSTANCE_WARM",
-          "INSTANCE_ACTIVE", "MAX_NAMESPACE_LEN"] + sorted(n for n in dir(w) if n.startswith("FLAG_"))
+          "INSTANCE_ACTIVE", "MAX_NAMESPACE_LEN", "LOOP_BUFFER", "DATA_READY"] + sorted(n for n in dir(w) if n.startswith("FLAG_"))
 print(json.dumps({
     "consts": {n: getattr(w, n) for n in consts},
     "modes": w.MODES, "slots": w.SLOTS, "laws": w.LAWS, "event_kinds": w.EVENT_KINDS,
-    "sizes": {t: ctypes.sizeof(getattr(w, t)) for t in [
-        "SensorSample", "ReferenceSample", "CycleSample", "ControlSample",
-        "ActuatorSample", "EventSample", "CommandRequest", "CommandReply"]},
+    "qos": w.QOS,
+    "topics": {t: c.type_name() for t, c in w.TOPICS.items()},
+    "layout": w.layout(),
 }))
 "#;
 
 #[test]
 fn the_python_mirrors_spell_every_code_flag_name_and_size_as_the_rust_wire_types_do() {
     use lashless::config::LawKind;
+    use lashless::io::ipc;
+    use lashless::io::topics::TopicId;
     use lashless::wire::{self, EventKind, ModeCode, Slot};
     use serde_json::json;
+    // The Rust field tables, in the mirrors' shape: size and [name, offset, type].
+    let layout = || -> serde_json::Map<String, Value> {
+        lashless::io::topics::wire_tables()
+            .into_iter()
+            .map(|t| {
+                let fields: Vec<Value> =
+                    t.fields.iter().map(|f| json!([f.name, f.offset, f.ty])).collect();
+                (t.name.to_string(), json!({"size": t.size, "fields": fields}))
+            })
+            .collect()
+    };
     require_python_client();
     let out = Command::new(python())
         .args(["-c", MIRROR_PY])
@@ -439,6 +452,7 @@ fn the_python_mirrors_spell_every_code_flag_name_and_size_as_the_rust_wire_types
     let kinds = (0..=u32::from(u8::MAX)).filter_map(EventKind::from_u32);
     let expected = json!({
         "consts": {
+            "LOOP_BUFFER": ipc::LOOP_BUFFER, "DATA_READY": ipc::DATA_READY.as_value(),
             "NAME_LEN": wire::NAME_LEN, "STATE_LEN": wire::STATE_LEN, "HORIZON": wire::HORIZON,
             "DETAIL_LEN": wire::DETAIL_LEN, "REPLY_INSTANCES": wire::REPLY_INSTANCES,
             "COMMAND_SWAP": wire::COMMAND_SWAP, "COMMAND_STATUS": wire::COMMAND_STATUS,
@@ -454,29 +468,14 @@ fn the_python_mirrors_spell_every_code_flag_name_and_size_as_the_rust_wire_types
         "slots": names(Slot::ALL.iter().map(|s| (*s as u64, s.name())).collect()),
         "laws": names(LawKind::ALL.iter().map(|l| (u64::from(l.code()), l.name())).collect()),
         "event_kinds": names(kinds.map(|k| (k as u64, k.name())).collect()),
-        "sizes": {
-            "SensorSample": size_of::<wire::SensorSample>(),
-            "ReferenceSample": size_of::<wire::ReferenceSample>(),
-            "CycleSample": size_of::<wire::CycleSample>(),
-            "ControlSample": size_of::<wire::ControlSample>(),
-            "ActuatorSample": size_of::<wire::ActuatorSample>(),
-            "EventSample": size_of::<wire::EventSample>(),
-            "CommandRequest": size_of::<wire::CommandRequest>(),
-            "CommandReply": size_of::<wire::CommandReply>(),
+        "qos": {
+            "max_publishers": ipc::MAX_PUBLISHERS, "max_subscribers": ipc::MAX_SUBSCRIBERS,
+            "max_nodes": ipc::MAX_NODES, "subscriber_max_buffer_size": ipc::RECORDER_BUFFER,
+            "subscriber_max_borrowed_samples": ipc::MAX_BORROWED_SAMPLES,
         },
+        "topics": TopicId::ALL.iter().map(|t| (t.name().to_string(), json!(t.sample_name())))
+            .collect::<serde_json::Map<_, _>>(),
+        "layout": layout(),
     });
     assert_eq!(got, expected, "the mirrors in monitors/python/lashless_wire.py have drifted");
-    // docs/wire-layout.md is the mirrors' own layout (the core's unit test holds it to the
-    // compiler's offsets), regenerated with `python3 monitors/python/lashless_wire.py`.
-    let out = Command::new(python())
-        .arg(root().join("monitors/python/lashless_wire.py"))
-        .env("PYTHONPATH", python_path(&[]))
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let page = std::fs::read_to_string(root().join("docs/wire-layout.md")).unwrap();
-    assert!(
-        String::from_utf8_lossy(&out.stdout) == page,
-        "docs/wire-layout.md is stale: python3 monitors/python/lashless_wire.py > docs/wire-layout.md"
-    );
 }

@@ -17,7 +17,8 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
-use crate::io::topics;
+use crate::io::topics::{self, TopicId, Writers};
+use crate::wire::{ControlSample, Slot};
 
 /// The iceoryx2 service type of every loop port (inter-process, single-threaded ports).
 pub type Svc = ipc::Service;
@@ -50,6 +51,9 @@ pub fn max_subscribers() -> Result<usize, IpcError> {
         }
     }
 }
+/// Samples a subscriber may hold at once: every consumer copies a sample out and lets it
+/// go, so two is room to spare.
+pub const MAX_BORROWED_SAMPLES: usize = 2;
 /// Publishers per topic: several controller instances share a `control/<slot>` topic.
 pub const MAX_PUBLISHERS: usize = 8;
 
@@ -193,12 +197,37 @@ impl Endpoint {
         full.as_str().try_into().map_err(|e| err(format!("service name {full:?}"), e))
     }
 
-    /// Opens (or creates) the pub-sub topic and its wake-up event service with the
-    /// project's QoS. Every process calls this one function, so the QoS always agree.
-    pub fn topic<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
+    /// Opens (or creates) topic `T` and its wake-up event service with the project's QoS.
+    /// Every process calls this one function, so the QoS always agree.
+    pub fn topic<T: topics::Topic>(&self) -> Result<TopicPorts<T::Sample>, IpcError> {
+        self.topic_id(T::ID)
+    }
+
+    /// The `control/<slot>` topic of `slot` (a slot chosen at run time).
+    pub fn control_topic(&self, slot: Slot) -> Result<TopicPorts<ControlSample>, IpcError> {
+        // Both control topics carry `ControlSample`; the compiler checks it here.
+        let _: fn() -> <topics::ControlContact as topics::Topic>::Sample = ControlSample::default;
+        let _: fn() -> <topics::ControlBacklash as topics::Topic>::Sample = ControlSample::default;
+        self.topic_id(TopicId::control(slot))
+    }
+
+    /// Publishers attached to topic `id` now (opening it if no process has yet).
+    pub fn publishers(&self, id: TopicId) -> Result<usize, IpcError> {
+        struct Count<'a>(&'a Endpoint);
+        impl topics::Visitor for Count<'_> {
+            type Output = Result<usize, IpcError>;
+            fn visit<T: topics::Topic>(&mut self) -> Self::Output {
+                Ok(self.0.topic::<T>()?.publishers())
+            }
+        }
+        id.accept(&mut Count(self))
+    }
+
+    fn topic_id<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
         &self,
-        topic: &str,
-    ) -> Result<Topic<T>, IpcError> {
+        id: TopicId,
+    ) -> Result<TopicPorts<T>, IpcError> {
+        let topic = id.name();
         let name = self.service_name(topic)?;
         // An existing service is taken with whatever room for subscribers it was created
         // with (a monitor must not fail on a loop started with another
@@ -211,7 +240,7 @@ impl Endpoint {
                 .max_subscribers(subscribers)
                 .max_nodes(MAX_NODES)
                 .subscriber_max_buffer_size(RECORDER_BUFFER)
-                .subscriber_max_borrowed_samples(2)
+                .subscriber_max_borrowed_samples(MAX_BORROWED_SAMPLES)
                 .history_size(0)
                 .enable_safe_overflow(true)
         };
@@ -233,22 +262,22 @@ impl Endpoint {
             .open()
             .or_else(|_| wake(self.max_subscribers).open_or_create())
             .map_err(|e| err(format!("opening event service of {topic:?}"), e))?;
-        Ok(Topic { name: topic.to_string(), data, wake })
+        Ok(TopicPorts { id, data, wake })
     }
 }
 
 /// A pub-sub topic with its wake-up event service.
 #[derive(Debug)]
-pub struct Topic<T: ZeroCopySend + std::fmt::Debug + 'static> {
-    name: String,
+pub struct TopicPorts<T: ZeroCopySend + std::fmt::Debug + 'static> {
+    id: TopicId,
     data: publish_subscribe::PortFactory<Svc, T, ()>,
     wake: event::PortFactory<Svc>,
 }
 
-impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Topic<T> {
+impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> TopicPorts<T> {
     /// The topic's short name.
-    pub fn name(&self) -> &str {
-        &self.name
+    pub fn name(&self) -> &'static str {
+        self.id.name()
     }
 
     /// Publishers currently attached (0 once the producer left or was cleaned up).
@@ -261,39 +290,42 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Topic<T> {
         self.data.dynamic_config().number_of_subscribers()
     }
 
-    /// A publisher that notifies listeners after every sample.
+    /// A publisher that notifies listeners after every sample. On a single-writer topic
+    /// (`sensor`, `reference`, `cycle`, `actuator`: [`Writers::Sole`]) it is refused when
+    /// another process of that kind publishes it already. Dead peers were cleaned when the
+    /// endpoint opened, so a crashed writer's restart is not refused; two started at the
+    /// same instant may both be (both see two publishers).
     pub fn sender(&self) -> Result<Sender<T>, IpcError> {
-        let publisher = self
-            .data
-            .publisher_builder()
-            .create()
-            .map_err(|e| err(format!("publisher on {:?}", self.name), e))?;
-        let notifier = self
-            .wake
-            .notifier_builder()
-            .default_event_id(DATA_READY)
-            .create()
-            .map_err(|e| err(format!("notifier on {:?}", self.name), e))?;
-        Ok(Sender { publisher, notifier, topic: self.name.clone() })
-    }
-
-    /// The publisher of a single-writer topic (`sensor`, `reference`, `cycle`, `actuator`):
-    /// refused when another `writer` (a process of that kind) publishes it already. Dead
-    /// peers were cleaned when the endpoint opened, so a crashed writer's restart is not
-    /// refused; two started at the same instant may both be (both see two publishers).
-    pub fn sole_sender(&self, writer: &'static str) -> Result<Sender<T>, IpcError> {
+        let Writers::Sole(writer) = self.id.writers() else {
+            return self.any_sender();
+        };
         let occupied = || IpcError {
-            context: format!("publishing {:?}", self.name),
+            context: format!("publishing {:?}", self.name()),
             cause: IpcCause::Occupied(writer),
         };
         if self.publishers() > 0 {
             return Err(occupied());
         }
-        let sender = self.sender()?;
+        let sender = self.any_sender()?;
         if self.publishers() > 1 {
             return Err(occupied());
         }
         Ok(sender)
+    }
+
+    fn any_sender(&self) -> Result<Sender<T>, IpcError> {
+        let publisher = self
+            .data
+            .publisher_builder()
+            .create()
+            .map_err(|e| err(format!("publisher on {:?}", self.name()), e))?;
+        let notifier = self
+            .wake
+            .notifier_builder()
+            .default_event_id(DATA_READY)
+            .create()
+            .map_err(|e| err(format!("notifier on {:?}", self.name()), e))?;
+        Ok(Sender { publisher, notifier, topic: self.name() })
     }
 
     /// A subscriber with its listener; `buffer` is the queue depth (≤ [`RECORDER_BUFFER`]).
@@ -303,18 +335,18 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Topic<T> {
             .wake
             .listener_builder()
             .create()
-            .map_err(|e| err(format!("listener on {:?}", self.name), e))?;
-        Ok(Receiver { subscriber, listener, topic: self.name.clone() })
+            .map_err(|e| err(format!("listener on {:?}", self.name()), e))?;
+        Ok(Receiver { subscriber, listener, topic: self.name() })
     }
 }
 
-impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Topic<T> {
+impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> TopicPorts<T> {
     /// A subscriber without a listener, for monitors that read at their own pace (a
     /// recorder, an echo, a dashboard): the loop's publishers notify listeners after every
     /// sample, one wake-up per listener on the loop's critical path, and a monitor that
-    /// polls its queue has none. `buffer` as for [`Topic::receiver`].
+    /// polls its queue has none. `buffer` as for [`TopicPorts::receiver`].
     pub fn poller(&self, buffer: usize) -> Result<Poller<T>, IpcError> {
-        Ok(Poller { subscriber: self.subscriber(buffer)?, topic: self.name.clone() })
+        Ok(Poller { subscriber: self.subscriber(buffer)?, topic: self.name() })
     }
 
     fn subscriber(&self, buffer: usize) -> Result<Subscriber<Svc, T, ()>, IpcError> {
@@ -322,7 +354,7 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Topic<T> {
             .subscriber_builder()
             .buffer_size(buffer.clamp(1, RECORDER_BUFFER))
             .create()
-            .map_err(|e| err(format!("subscriber on {:?}", self.name), e))
+            .map_err(|e| err(format!("subscriber on {:?}", self.name()), e))
     }
 }
 
@@ -331,7 +363,7 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Topic<T> {
 #[derive(Debug)]
 pub struct Poller<T: ZeroCopySend + std::fmt::Debug + 'static> {
     subscriber: Subscriber<Svc, T, ()>,
-    topic: String,
+    topic: &'static str,
 }
 
 impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Poller<T> {
@@ -350,7 +382,7 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Poller<T> {
 pub struct Sender<T: ZeroCopySend + std::fmt::Debug + 'static> {
     publisher: Publisher<Svc, T, ()>,
     notifier: Notifier<Svc>,
-    topic: String,
+    topic: &'static str,
 }
 
 impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Sender<T> {
@@ -369,7 +401,7 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Sender<T> {
 pub struct Receiver<T: ZeroCopySend + std::fmt::Debug + 'static> {
     subscriber: Subscriber<Svc, T, ()>,
     listener: Listener<Svc>,
-    topic: String,
+    topic: &'static str,
 }
 
 impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Receiver<T> {
@@ -745,7 +777,7 @@ impl PeerWatch {
     pub fn gone<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
         &mut self,
         ep: &Endpoint,
-        topic: &Topic<T>,
+        topic: &TopicPorts<T>,
         now: Duration,
     ) -> bool {
         // While data flows the producer is alive: skip the check, whose dead-node scan
@@ -776,7 +808,7 @@ impl PeerWatch {
     pub fn follow<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
         &mut self,
         ep: &Endpoint,
-        topic: &Topic<T>,
+        topic: &TopicPorts<T>,
         now: Duration,
         ended: bool,
         wait_for_peers: bool,

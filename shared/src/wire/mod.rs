@@ -15,6 +15,11 @@
 use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
 
+pub mod fields;
+
+pub use fields::Fields;
+use fields::WireCode;
+
 /// Length of the fixed instance-name field in bytes (UTF-8, zero padded).
 pub const NAME_LEN: usize = 32;
 /// Floats a controller may publish as its internal state, for bumpless handover.
@@ -66,52 +71,66 @@ pub fn decode_name(field: &[u8]) -> &str {
 /// Controllers may read only `tick`, `t`, `theta_m`, `theta_l` (what an encoder pair
 /// gives). The `truth_*` fields are simulation truth for monitors and metrics; they are
 /// valid only when [`FLAG_TRUTH`] is set and no control law reads them.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable, Fields)]
 #[repr(C)]
 #[type_name("lashless.SensorSample.v1")]
 pub struct SensorSample {
     /// Control tick k.
     pub tick: u64,
     /// Time t_k = k·Ts, s.
+    #[field(unit = "s")]
     pub t: f64,
     /// Motor-side encoder angle θm, rad.
+    #[field(unit = "rad")]
     pub theta_m: f64,
     /// Load-side encoder angle θl, rad.
+    #[field(unit = "rad")]
     pub theta_l: f64,
     /// Truth: motor speed ωm, rad/s.
+    #[field(unit = "rad/s")]
     pub truth_omega_m: f64,
     /// Truth: load speed ωl, rad/s.
+    #[field(unit = "rad/s")]
     pub truth_omega_l: f64,
     /// Truth: transmitted shaft torque Ts of eq. (2), N·m.
+    #[field(unit = "N·m")]
     pub truth_shaft_torque: f64,
     /// Torque the plant applied over [t_{k−1}, t_k), N·m (what actually reached it).
+    #[field(unit = "N·m")]
     pub applied_torque: f64,
     /// Deadline misses counted by the plant so far (realtime clock).
     pub deadline_misses: u64,
     /// Truth: contact side, −1 negative contact, 0 in the gap, +1 positive contact.
     pub truth_contact: i32,
     /// `FLAG_*` bits.
+    #[field(flags)]
     pub flags: u32,
 }
 
 /// `reference`: the reference signal θr at tick k, with its derivatives.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable, Fields)]
 #[repr(C)]
 #[type_name("lashless.ReferenceSample.v1")]
 pub struct ReferenceSample {
     /// Control tick k.
     pub tick: u64,
     /// Time t_k, s.
+    #[field(unit = "s")]
     pub t: f64,
     /// θr, rad.
+    #[field(unit = "rad")]
     pub theta: f64,
     /// θ̇r, rad/s (0 where the signal has no derivative).
+    #[field(unit = "rad/s")]
     pub d_theta: f64,
     /// θ̈r, rad/s².
+    #[field(unit = "rad/s²")]
     pub dd_theta: f64,
     /// `FLAG_*` bits.
+    #[field(flags)]
     pub flags: u32,
     /// Padding, always zero.
+    #[field(skip)]
     pub reserved: u32,
 }
 
@@ -152,70 +171,96 @@ impl ModeCode {
 /// `cycle`: everything a controller needs for tick k, from the supervisor.
 ///
 /// Built from encoder angles and the reference only (no simulation truth).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable, Fields)]
 #[repr(C)]
 #[type_name("lashless.CycleSample.v3")]
 pub struct CycleSample {
     /// Control tick k.
     pub tick: u64,
     /// Time t_k, s.
+    #[field(unit = "s")]
     pub t: f64,
     /// θr(k), rad.
+    #[field(unit = "rad")]
     pub theta_r: f64,
     /// Δθr = θr(k) − θr(k−1), rad (eq. 15).
+    #[field(unit = "rad")]
     pub delta_theta_r: f64,
     /// θ̇r(k), rad/s (0 where the signal has no derivative).
+    #[field(unit = "rad/s")]
     pub d_theta_r: f64,
     /// θ̈r(k), rad/s².
+    #[field(unit = "rad/s²")]
     pub dd_theta_r: f64,
     /// Encoder θm(k), rad.
+    #[field(unit = "rad")]
     pub theta_m: f64,
     /// Encoder θl(k), rad.
+    #[field(unit = "rad")]
     pub theta_l: f64,
     /// Estimated motor speed ω̂m, rad/s.
+    #[field(unit = "rad/s")]
     pub omega_m_hat: f64,
     /// Estimated load speed ω̂l, rad/s.
+    #[field(unit = "rad/s")]
     pub omega_l_hat: f64,
     /// Tracking error e = θr − θl, rad.
+    #[field(unit = "rad")]
     pub error: f64,
     /// θd = θm − θl, rad.
+    #[field(unit = "rad")]
     pub theta_d: f64,
     /// Nominal half gap a the controllers assume, rad.
+    #[field(unit = "rad")]
     pub a_nominal: f64,
     /// â: the online estimate of the half gap, rad (module `gap`).
+    #[field(unit = "rad")]
     pub a_estimate: f64,
     /// σ of â, rad.
+    #[field(unit = "rad")]
     pub a_sigma: f64,
     /// θd at the (negative, positive) flank as estimated, rad; their mean is the
     /// encoder offset δ̂0.
+    #[field(unit = "rad", each("negative", "positive"))]
     pub flank: [f64; 2],
     /// σ of each flank position, rad (negative, positive).
+    #[field(unit = "rad", each("negative", "positive"))]
     pub flank_sigma: [f64; 2],
     /// θm at the tick the current backlash episode began, rad (eq. 10).
+    #[field(unit = "rad")]
     pub entry_theta_m: f64,
     /// θ′m, θm one sample before that tick, rad (eq. 10).
+    #[field(unit = "rad")]
     pub entry_theta_m_prev: f64,
     /// s, the gap to cross measured at entry, rad (eq. 24).
+    #[field(unit = "rad")]
     pub entry_gap: f64,
     /// Torque applied at tick k−1, N·m (for anti-windup and bumpless handover).
+    #[field(unit = "N·m")]
     pub applied_prev: f64,
     /// Per slot (contact, backlash): the active instance's output u at tick k−1.
+    #[field(unit = "N·m", each("contact", "backlash"))]
     pub handover_u: [f64; 2],
     /// Per slot: the active instance's state snapshot after tick k−1. A hot standby of
     /// the same law loads it before computing tick k, so it produces exactly what the
     /// active produces and a swap is bumpless.
+    #[field(each("contact", "backlash"))]
     pub handover_state: [[f64; STATE_LEN]; 2],
     /// Per slot: the name of the instance whose output was applied at tick k−1 (empty
     /// before the first output; `fallback` while the supervisor's built-in law is in
     /// charge, so standbys of its law follow it too).
+    #[field(text, each("contact", "backlash"))]
     pub active: [[u8; NAME_LEN]; 2],
     /// [`ModeCode`] as `u8`.
+    #[field(code = ModeCode)]
     pub mode: u8,
     /// Direction of the movement through the gap: +1 positive, −1 negative, 0 in contact.
     pub direction: i8,
     /// Per slot: the active instance's law code (0 = none yet).
+    #[field(code = LawCode, each("contact", "backlash"))]
     pub active_law: [u8; 2],
     /// `FLAG_*` bits.
+    #[field(flags)]
     pub flags: u32,
 }
 
@@ -257,57 +302,72 @@ impl Slot {
 /// `u_contact` is the active contact instance's `u` of the same tick. That is how the
 /// backlash compensator's eq. (11) term U2 = k2·Ul uses the contact controller's real
 /// output without a serial hop between the two controller processes.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable, Fields)]
 #[repr(C)]
 #[type_name("lashless.ControlSample.v1")]
 pub struct ControlSample {
     /// Control tick k this output answers.
     pub tick: u64,
     /// Torque contribution u, N·m.
+    #[field(unit = "N·m")]
     pub u: f64,
     /// Factor on the contact slot's output added by the supervisor (k2 of eq. 11).
     pub contact_gain: f64,
     /// Internal state snapshot for bumpless handover (law-specific).
     pub state: [f64; STATE_LEN],
     /// Instance name, zero padded.
+    #[field(text)]
     pub instance: [u8; NAME_LEN],
     /// [`Slot`] as `u8`.
+    #[field(code = Slot)]
     pub slot: u8,
     /// Law code (see `control::LawKind`).
+    #[field(code = LawCode)]
     pub law: u8,
     /// Padding, always zero.
+    #[field(skip)]
     pub reserved: [u8; 2],
     /// `FLAG_*` bits.
+    #[field(flags)]
     pub flags: u32,
 }
 
 /// `actuator`: the torque the supervisor commands for [t_k, t_{k+1}).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable, Fields)]
 #[repr(C)]
 #[type_name("lashless.ActuatorSample.v2")]
 pub struct ActuatorSample {
     /// Control tick k.
     pub tick: u64,
     /// Motor torque Tm, N·m, finite and within the limit.
+    #[field(unit = "N·m")]
     pub torque: f64,
     /// Active contact instance name.
+    #[field(text)]
     pub contact_instance: [u8; NAME_LEN],
     /// Active backlash instance name.
+    #[field(text)]
     pub backlash_instance: [u8; NAME_LEN],
     /// [`ModeCode`] in force for this tick (after eq. 25).
+    #[field(code = ModeCode)]
     pub mode: u8,
     /// Direction through the gap, as in [`CycleSample::direction`].
     pub direction: i8,
     /// Padding, always zero.
+    #[field(skip)]
     pub reserved: [u8; 2],
     /// `FLAG_*` bits (fallback, saturated, end of run).
+    #[field(flags)]
     pub flags: u32,
     /// How many entries of `horizon` are planned (0: none; the plant's watchdog rules).
+    #[field(skip)]
     pub horizon_len: u32,
     /// Padding, always zero.
+    #[field(skip)]
     pub reserved2: u32,
     /// The torques planned for ticks k+1, k+2, … should their commands miss the deadline,
     /// N·m: a traversal continued open loop through a stall (module `watchdog`).
+    #[field(unit = "N·m", with = ActuatorSample::plan)]
     pub horizon: [f64; HORIZON],
 }
 
@@ -408,7 +468,7 @@ impl EventKind {
 }
 
 /// `events`: something noteworthy happened at a tick.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable, Fields)]
 #[repr(C)]
 #[type_name("lashless.EventSample.v1")]
 pub struct EventSample {
@@ -417,10 +477,13 @@ pub struct EventSample {
     /// A number that goes with the event (e.g. the rejected value), or NaN.
     pub value: f64,
     /// [`EventKind`] as `u32`.
+    #[field(code = EventKind)]
     pub kind: u32,
     /// Padding, always zero.
+    #[field(skip)]
     pub reserved: u32,
     /// Human-readable detail, UTF-8, zero padded.
+    #[field(text)]
     pub detail: [u8; DETAIL_LEN],
 }
 
@@ -430,6 +493,30 @@ impl EventSample {
         Self { tick, value, kind: kind as u32, reserved: 0, detail: encode_name(detail) }
     }
 }
+
+impl WireCode for ModeCode {
+    fn code_name(raw: u64) -> Option<&'static str> {
+        u8::try_from(raw).ok().and_then(ModeCode::from_u8).map(ModeCode::name)
+    }
+}
+
+impl WireCode for Slot {
+    fn code_name(raw: u64) -> Option<&'static str> {
+        Slot::ALL.into_iter().find(|s| *s as u64 == raw).map(Slot::name)
+    }
+}
+
+impl WireCode for EventKind {
+    fn code_name(raw: u64) -> Option<&'static str> {
+        u32::try_from(raw).ok().and_then(EventKind::from_u32).map(EventKind::name)
+    }
+}
+
+/// The law code of a controller output or an active slot (`ControlSample::law`,
+/// `CycleSample::active_law`): 0 before any law answered, else `config::LawKind`'s code.
+/// Its names are the laws' (the `WireCode` impl is beside `LawKind`).
+#[derive(Debug, Clone, Copy)]
+pub struct LawCode;
 
 /// A wire type as bytes: what crosses a transport other than shared memory.
 pub trait Wire: ZeroCopySend + Pod + std::fmt::Debug {
@@ -457,6 +544,23 @@ impl Wire for CycleSample {}
 impl Wire for ControlSample {}
 impl Wire for ActuatorSample {}
 impl Wire for EventSample {}
+
+/// A sample of a loop topic: wire bytes, a field table and the tick it belongs to.
+pub trait Sample: Wire + Fields + Copy + 'static {
+    /// The control tick k the sample belongs to.
+    fn tick(&self) -> u64;
+}
+
+macro_rules! sample {
+    ($($t:ty),*) => {$(
+        impl Sample for $t {
+            fn tick(&self) -> u64 {
+                self.tick
+            }
+        }
+    )*};
+}
+sample!(SensorSample, ReferenceSample, CycleSample, ControlSample, ActuatorSample, EventSample);
 impl Wire for CommandRequest {}
 impl Wire for CommandReply {}
 
@@ -513,89 +617,47 @@ mod tests {
         assert_eq!(CommandReply::wire_name(), "lashless.CommandReply.v2");
     }
 
-    /// The offset and size of each named field of a wire type, from the compiler.
-    macro_rules! layout {
-        ($t:ty; $($f:ident),+ $(,)?) => {{
-            fn size<T, F>(_: fn(&T) -> &F) -> usize {
-                std::mem::size_of::<F>()
-            }
-            (
-                <$t as Wire>::wire_name(),
-                std::mem::size_of::<$t>(),
-                vec![$((stringify!($f), std::mem::offset_of!($t, $f), size(|s: &$t| &s.$f))),+],
-            )
-        }};
+    #[test]
+    fn the_published_wire_layout_is_the_field_tables() {
+        let page = include_str!("../../../docs/wire-layout.md");
+        assert!(
+            page == crate::io::topics::layout_markdown(),
+            "docs/wire-layout.md is stale: lashctl wire-layout > docs/wire-layout.md"
+        );
     }
 
-    /// The size of a `docs/wire-layout.md` type: `f64`, `u8[32]`, `f64[2][8]`.
-    fn doc_size(ty: &str) -> usize {
-        let (scalar, dims) = ty.split_once('[').map_or((ty, ""), |(s, d)| (s, d));
-        let base = match scalar {
-            "u8" | "i8" => 1,
-            "u32" | "i32" => 4,
-            "u64" | "f64" => 8,
-            other => panic!("unknown type {other}"),
-        };
-        dims.split(['[', ']'])
-            .filter(|d| !d.is_empty())
-            .map(|d| d.parse::<usize>().unwrap())
-            .product::<usize>()
-            * base
+    /// The layout is the compiler's: fields in declaration order, back to back, every
+    /// byte some field's (no implicit padding; `Pod` says so too).
+    fn tiles<T: Fields>() {
+        let layout = T::layout();
+        let mut end = 0;
+        for f in &layout {
+            assert_eq!(
+                f.offset,
+                end,
+                "{}: {} starts where the last ended",
+                std::any::type_name::<T>(),
+                f.name
+            );
+            end += f.size;
+        }
+        assert_eq!(end, std::mem::size_of::<T>(), "{}", std::any::type_name::<T>());
     }
 
     #[test]
-    fn the_published_wire_layout_is_the_compilers() {
-        // docs/wire-layout.md is generated from the Python mirrors; this holds it (and so
-        // them) to the Rust types, field by field: name, offset, size.
-        let doc = include_str!("../../docs/wire-layout.md");
-        // (type name, bytes, [(field, offset, size)]) per section.
-        type Section = (String, usize, Vec<(String, usize, usize)>);
-        let mut documented: Vec<Section> = Vec::new();
-        for line in doc.lines() {
-            if let Some(head) = line.strip_prefix("## ") {
-                let (name, rest) = head.split_once(" (").unwrap();
-                let bytes = rest.trim_end_matches(" bytes)").parse().unwrap();
-                documented.push((name.to_string(), bytes, Vec::new()));
-            } else if let Some(row) = line.strip_prefix("| ").filter(|r| r.contains('`')) {
-                let cells: Vec<&str> = row.split(" | ").map(str::trim).collect();
-                let field = cells[1].trim_matches('`').to_string();
-                let ty = cells[2].trim_end_matches(" |");
-                documented.last_mut().unwrap().2.push((
-                    field,
-                    cells[0].parse().unwrap(),
-                    doc_size(ty),
-                ));
-            }
-        }
-        let actual = [
-            layout!(SensorSample; tick, t, theta_m, theta_l, truth_omega_m, truth_omega_l,
-                truth_shaft_torque, applied_torque, deadline_misses, truth_contact, flags),
-            layout!(ReferenceSample; tick, t, theta, d_theta, dd_theta, flags, reserved),
-            layout!(CycleSample; tick, t, theta_r, delta_theta_r, d_theta_r, dd_theta_r, theta_m,
-                theta_l, omega_m_hat, omega_l_hat, error, theta_d, a_nominal, a_estimate, a_sigma,
-                flank, flank_sigma, entry_theta_m, entry_theta_m_prev, entry_gap, applied_prev,
-                handover_u, handover_state, active, mode, direction, active_law, flags),
-            layout!(ControlSample; tick, u, contact_gain, state, instance, slot, law, reserved,
-                flags),
-            layout!(ActuatorSample; tick, torque, contact_instance, backlash_instance, mode,
-                direction, reserved, flags, horizon_len, reserved2, horizon),
-            layout!(EventSample; tick, value, kind, reserved, detail),
-            layout!(CommandRequest; kind, slot, target),
-            layout!(CommandReply; tick, du, uptime_s, rate_hz, deadline_misses, failovers, swaps,
-                a_estimate, a_sigma, a_nominal, accepted, slot, from, to, reason, active,
-                instances, instance_flags, instance_law),
-        ];
-        assert_eq!(documented.len(), actual.len(), "one section per wire type");
-        for ((doc_name, doc_bytes, doc_fields), (name, bytes, fields)) in
-            documented.iter().zip(&actual)
-        {
-            assert_eq!((doc_name.as_str(), *doc_bytes), (*name, *bytes));
-            let fields: Vec<(String, usize, usize)> =
-                fields.iter().map(|(f, o, s)| ((*f).to_string(), *o, *s)).collect();
-            assert_eq!(doc_fields, &fields, "{name}: (field, offset, size)");
-            // Every byte is some field's: no implicit padding (Pod says so too).
-            assert_eq!(fields.iter().map(|f| f.2).sum::<usize>(), *bytes, "{name}");
-        }
+    fn every_layout_covers_its_type_field_after_field() {
+        tiles::<SensorSample>();
+        tiles::<ReferenceSample>();
+        tiles::<CycleSample>();
+        tiles::<ControlSample>();
+        tiles::<ActuatorSample>();
+        tiles::<EventSample>();
+        tiles::<CommandRequest>();
+        tiles::<CommandReply>();
+        let theta_l = SensorSample::layout().into_iter().find(|f| f.name == "theta_l").unwrap();
+        assert_eq!((theta_l.offset, theta_l.size, theta_l.ty.as_str()), (24, 8, "f64"));
+        let state = CycleSample::layout().into_iter().find(|f| f.name == "handover_state").unwrap();
+        assert_eq!(state.ty, "f64[2][8]");
     }
 
     #[test]
@@ -620,8 +682,9 @@ pub const INSTANCE_WARM: u8 = 1 << 1;
 pub const INSTANCE_ACTIVE: u8 = 1 << 2;
 
 /// `command` (request): an operator request to the supervisor.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable, Fields)]
 #[repr(C)]
+#[field(layout_only)]
 #[type_name("lashless.CommandRequest.v1")]
 pub struct CommandRequest {
     /// `COMMAND_SWAP` or `COMMAND_STATUS`.
@@ -629,6 +692,7 @@ pub struct CommandRequest {
     /// [`Slot`] as `u32` (swap).
     pub slot: u32,
     /// Target instance name (swap).
+    #[field(text)]
     pub target: [u8; NAME_LEN],
 }
 
@@ -636,17 +700,21 @@ pub struct CommandRequest {
 ///
 /// v2 added the gap estimate (`a_estimate`, `a_sigma`, `a_nominal`) after `swaps`, with
 /// the other 8-byte fields, so the layout has no implicit padding.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable, Fields)]
 #[repr(C)]
+#[field(layout_only)]
 #[type_name("lashless.CommandReply.v2")]
 pub struct CommandReply {
     /// Swap: the first tick under the new instance; status: the last completed tick.
     pub tick: u64,
     /// Swap: the torque step between the two outputs, N·m.
+    #[field(unit = "N·m")]
     pub du: f64,
     /// Seconds since the supervisor started.
+    #[field(unit = "s")]
     pub uptime_s: f64,
     /// Measured tick rate over the last second, Hz.
+    #[field(unit = "Hz")]
     pub rate_hz: f64,
     /// Deadline misses the plant reported.
     pub deadline_misses: u64,
@@ -655,22 +723,29 @@ pub struct CommandReply {
     /// Swaps so far.
     pub swaps: u64,
     /// â: the supervisor's online estimate of the half gap at `tick`, rad (module `gap`).
+    #[field(unit = "rad")]
     pub a_estimate: f64,
     /// σ of â, rad.
+    #[field(unit = "rad")]
     pub a_sigma: f64,
     /// The nominal half gap a the controllers assume (`model.backlash_rad`), rad.
+    #[field(unit = "rad")]
     pub a_nominal: f64,
     /// 1 if the swap was done (or the status is valid), 0 if refused.
     pub accepted: u32,
     /// The slot (swap).
     pub slot: u32,
     /// Swap: from.
+    #[field(text)]
     pub from: [u8; NAME_LEN],
     /// Swap: to.
+    #[field(text)]
     pub to: [u8; NAME_LEN],
     /// Refusal reason, or empty.
+    #[field(text)]
     pub reason: [u8; DETAIL_LEN],
     /// Active instance per slot.
+    #[field(text, each("contact", "backlash"))]
     pub active: [[u8; NAME_LEN]; 2],
     /// Known instances.
     pub instances: [[u8; NAME_LEN]; REPLY_INSTANCES],
