@@ -14,48 +14,15 @@ pub struct Cli {
     pub command: Command,
 }
 
-/// A standard scenario and its overrides (docs/architecture.md §5).
+/// A standard scenario, a run configuration and the options on top (docs/architecture.md §5).
 #[derive(Debug, Clone, Args)]
 pub struct ScenarioArgs {
-    /// Standard scenario: `nominal` (sine 1 rad, 0.16 Hz, 12.5 s, true backlash 0.1 rad, adaptive compensation).
-    #[arg(long, value_name = "NAME")]
-    pub scenario: Option<String>,
     /// Run configuration (TOML; unknown keys are rejected). Replaces the scenario's defaults; flags still override it.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Compensation: `none` (contact controller in every mode), `pi-p` (PI in contact, P in the gap), `inverse` (the machine-tool baseline: the set-point shifted by ±a at each reversal of the command), `paper` (the paper's strategy on the fixed nominal gap) or `adaptive` (the project's own: online gap estimate, soft landing).
-    #[arg(long, value_name = "KIND")]
-    pub compensation: Option<String>,
-    /// True half gap of the plant, rad, 0 (exclusive) to 1 (the controllers keep assuming the nominal 0.1).
-    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
-    pub backlash: Option<f64>,
-    /// The true half gap drifts linearly from --backlash to this value over the run, rad (wear, temperature).
-    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
-    pub backlash_drift_to: Option<f64>,
-    /// Encoder resolution of both encoders, counts per revolution (0 = ideal; 131072 is 17 bit).
-    #[arg(long, value_name = "N")]
-    pub encoder_counts: Option<u64>,
-    /// White noise on both encoder readings, RMS, rad (0 to 0.01; added before quantisation).
-    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
-    pub encoder_noise: Option<f64>,
-    /// Seed of the encoder noise (the same seed, the same readings).
-    #[arg(long, value_name = "N")]
-    pub noise_seed: Option<u64>,
-    /// The encoder sample of tick k reports the angles of tick k − d, as a drive bus does (0 to 1000 ticks).
-    #[arg(long, value_name = "TICKS")]
-    pub sensor_delay: Option<u32>,
-    /// Reference frequency, Hz.
-    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
-    pub freq: Option<f64>,
-    /// Reference amplitude, rad (within ±1000).
-    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
-    pub amplitude: Option<f64>,
-    /// Run length, s (0 = endless, for process sets stopped by Ctrl-C).
-    #[arg(long, value_name = "S", allow_negative_numbers = true)]
-    pub duration: Option<f64>,
-    /// Control rate, Hz (sets timing.period_s = 1/rate).
-    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
-    pub rate: Option<f64>,
+    /// The scenario and its options.
+    #[command(flatten)]
+    pub options: lashless::config::ScenarioOptions,
 }
 
 /// Subcommands.
@@ -96,11 +63,14 @@ pub enum Command {
     /// horizontal axis. Example:
     ///
     /// `lashctl sweep --param backlash=0.05,0.08,0.1,0.12,0.15,0.2 --compensation none,pi-p,paper,adaptive --out DIR`
-    #[command(mut_arg("compensation", |a| a
-        .value_name("KIND,...")
-        .help("Compensations to run every parameter combination with, comma-separated: none, pi-p, inverse, paper, adaptive [default: all]")))]
+    // The scenario's single --compensation is the sweep's list here: the flattened one
+    // is moved out of the way (a cell's compensation is the grid's).
+    #[command(mut_arg("compensation", |a| a.long("base-compensation").hide(true)))]
     Sweep {
-        /// A scenario option and its values, `NAME=V1,V2,...`; NAME is backlash, backlash-drift-to, encoder-counts, encoder-noise, sensor-delay, freq, amplitude, duration or rate. Repeat for more dimensions.
+        /// Compensations to run every parameter combination with, comma-separated: none, pi-p, inverse, paper, adaptive [default: all].
+        #[arg(long = "compensation", value_name = "KIND,...")]
+        compensations: Option<String>,
+        /// A scenario option and its values, `NAME=V1,V2,...`; NAME is any scenario option that takes a number (backlash, sensor-delay, freq, rate, …). Repeat for more dimensions.
         #[arg(long = "param", value_name = "NAME=V1,V2,...", required = true)]
         params: Vec<String>,
         #[command(flatten)]
@@ -257,7 +227,7 @@ pub enum Command {
         clock: lashless_process::args::ClockMode,
         /// The rate the plant must run at, Hz (default: the configuration's, 1000).
         #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
-        rate: Option<f64>,
+        rate: Option<lashless::config::RateHz>,
         /// The plant's run length (its --duration), s; at least 1000 ticks.
         #[arg(long, value_name = "S", default_value_t = 3.0, allow_negative_numbers = true)]
         duration: f64,
@@ -314,6 +284,8 @@ pub enum Command {
         #[command(flatten)]
         scenario: ScenarioArgs,
     },
+    /// Start the process set of one scenario (recorder, controller instances, reference, supervisor, plant), record every tick, stop it all cleanly at the end or on Ctrl-C (exit 130; SIGTERM 143), and write DIR/trace.csv, metrics.json, events.csv, run.toml and logs/. `scripts/launch.sh` runs this.
+    Up(Box<crate::up::UpArgs>),
     /// Print the byte layout of every wire type as Markdown, from the wire types' field tables (offset, field, type, unit, meaning): the page docs/wire-layout.md.
     WireLayout,
     /// Compute the docs/architecture.md §5 metrics of a trace CSV.

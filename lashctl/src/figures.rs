@@ -160,12 +160,17 @@ const TABLE: [TableScenario; 6] = [
 /// and 8) and beyond, on both sides of the nominal 0.1 the controllers keep assuming.
 pub const ROBUSTNESS_GAPS_RAD: [f64; 6] = [0.05, 0.08, 0.1, 0.12, 0.15, 0.2];
 
+/// A sweep parameter the figures need is not a scenario option any more.
+fn missing(flag: &str) -> RunError {
+    RunError::Runtime(format!("the figures sweep --{flag}, which is no scenario option"))
+}
+
 /// Runs the robustness sweep (true half gap G × compensation on `base`) and writes
 /// `DIR/robustness.png` (mean impact speed and rms error against G) and `DIR/robustness.md`.
 fn robustness(base: &Config, dir: &Path) -> Result<(), RunError> {
     let grid = Grid {
         axes: vec![Axis {
-            param: Param::Backlash,
+            param: Param::parse("backlash").ok_or_else(|| missing("backlash"))?,
             values: ROBUSTNESS_GAPS_RAD.iter().map(|&g| Value::Real(g)).collect(),
         }],
         compensations: Compensation::ALL.to_vec(),
@@ -204,7 +209,7 @@ pub const FREQUENCY_POINTS: [(f64, f64, f64); 6] = [
 fn frequency(base: &Config, dir: &Path) -> Result<(), RunError> {
     let grid = Grid {
         axes: vec![Axis {
-            param: Param::Freq,
+            param: Param::parse("freq").ok_or_else(|| missing("freq"))?,
             values: FREQUENCY_POINTS.iter().map(|&(f, _, _)| Value::Real(f)).collect(),
         }],
         compensations: Compensation::ALL.to_vec(),

@@ -31,6 +31,7 @@ pub mod plot;
 pub mod record;
 pub mod remote;
 pub mod sweep;
+pub mod up;
 
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
@@ -38,7 +39,7 @@ use std::sync::atomic::AtomicBool;
 use lashless::analysis::misses::MissPattern;
 use lashless::analysis::sim;
 use lashless::analysis::trace::{self, TraceRow};
-use lashless::config::{Compensation, Config, ConfigError, Overrides, resolve};
+use lashless::config::{Config, resolve};
 use lashless::control::design::{ContactDesign, Margins, design_contact_controller, margins};
 use lashless::model::params::PlantParams;
 use lashless::model::plant::Plant;
@@ -55,8 +56,8 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
         Command::Sim { scenario, out, json, plot, events, misses } => {
             cmd_sim(&scenario, out.as_deref(), json, plot.as_deref(), events.as_deref(), &misses)
         }
-        Command::Sweep { params, scenario, out, json, jobs } => {
-            sweep::command(&params, &scenario, &out, json, jobs)
+        Command::Sweep { compensations, params, scenario, out, json, jobs } => {
+            sweep::command(&params, compensations.as_deref(), &scenario, &out, json, jobs)
         }
         Command::ReplayPlant { torque, out, backlash, substeps, config } => {
             cmd_replay_plant(&torque, &out, backlash, substeps, config.as_deref())
@@ -97,7 +98,7 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
                 events,
                 ready_file,
                 max_seconds,
-                duration_s: scenario.duration.filter(|&d| d != 0.0),
+                duration_s: scenario.options.overrides.duration_s.filter(|&d| d != 0.0),
                 allow_gaps,
                 strict,
                 zenoh,
@@ -110,6 +111,7 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
         }
         Command::Status { namespace, json } => tidy(&namespace, command::status(&namespace, json)),
         Command::Cleanup { namespace } => cmd_cleanup(&namespace),
+        Command::Up(args) => up::run(&args, stop),
         Command::WireLayout => {
             print!("{}", lashless::io::topics::layout_markdown());
             Ok(())
@@ -423,7 +425,7 @@ fn tidy<T>(namespace: &str, result: Result<T, RunError>) -> Result<T, RunError> 
 fn cmd_check_driver(
     namespace: String,
     clock: lashless_process::args::ClockMode,
-    rate: Option<f64>,
+    rate: Option<lashless::config::RateHz>,
     duration_s: f64,
     torque_nm: f64,
     config: Option<&Path>,
@@ -434,15 +436,7 @@ fn cmd_check_driver(
         Some(p) => Config::from_file(p)?,
         None => Config::default(),
     };
-    let period_s = match rate {
-        Some(r) if r.is_finite() && r > 0.0 => 1.0 / r,
-        Some(r) => {
-            return Err(RunError::BadInput(format!(
-                "--rate {r} is invalid: must be a finite number of Hz > 0"
-            )));
-        }
-        None => cfg.timing.period_s,
-    };
+    let period_s = rate.map_or(cfg.timing.period_s, |r| 1.0 / r.0);
     let opts = check_driver::CheckOptions {
         namespace,
         clock,
@@ -494,21 +488,9 @@ fn plot_file(
     config: Option<std::path::PathBuf>,
     backlash: Option<f64>,
 ) -> Result<(), RunError> {
-    let args = ScenarioArgs {
-        scenario: None,
-        config,
-        compensation: None,
-        backlash,
-        backlash_drift_to: None,
-        encoder_counts: None,
-        encoder_noise: None,
-        noise_seed: None,
-        sensor_delay: None,
-        freq: None,
-        amplitude: None,
-        duration: None,
-        rate: None,
-    };
+    let overrides = lashless::config::Overrides { backlash_rad: backlash, ..Default::default() };
+    let options = lashless::config::ScenarioOptions { scenario: None, overrides };
+    let args = ScenarioArgs { config, options };
     let cfg = scenario_config(&args)?;
     let rows = read_trace(file)?;
     let name =
@@ -542,41 +524,8 @@ fn plot_file(
 
 /// Resolves `--scenario`/`--config` and the overrides into a validated configuration.
 pub fn scenario_config(a: &ScenarioArgs) -> Result<Config, RunError> {
-    let compensation = a
-        .compensation
-        .as_deref()
-        .map(|c| {
-            Compensation::parse(c).ok_or_else(|| {
-                RunError::BadInput(format!(
-                    "--compensation {c:?} is invalid: use {}",
-                    Compensation::NAMES
-                ))
-            })
-        })
-        .transpose()?;
-    let mut overrides = Overrides {
-        compensation,
-        backlash_rad: a.backlash,
-        frequency_hz: a.freq,
-        amplitude_rad: a.amplitude,
-        duration_s: a.duration,
-        period_s: None,
-        backlash_drift_to_rad: a.backlash_drift_to,
-        encoder_counts: a.encoder_counts,
-        encoder_noise_rad: a.encoder_noise,
-        noise_seed: a.noise_seed,
-        sensor_delay_ticks: a.sensor_delay,
-    };
-    if let Some(r) = a.rate {
-        if !(r.is_finite() && r > 0.0) {
-            return Err(RunError::BadInput(format!(
-                "--rate {r} is invalid: must be a finite number of Hz > 0"
-            )));
-        }
-        overrides.period_s = Some(1.0 / r);
-    }
-    resolve(a.config.as_deref(), a.scenario.as_deref(), &overrides)
-        .map_err(|e: ConfigError| e.into())
+    let o = &a.options;
+    resolve(a.config.as_deref(), o.scenario.as_deref(), &o.overrides).map_err(RunError::from)
 }
 
 /// A table the user named (at most `files::MAX_TABLE_BYTES`).

@@ -20,7 +20,7 @@ use std::path::Path;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use lashless::analysis::metrics::Metrics;
 use lashless::analysis::sim;
-use lashless::config::{Compensation, Config, ConfigError, Overrides};
+use lashless::config::{Compensation, Config, ConfigError, OPTIONS, OptionSpec, Overrides};
 use lashless_process::runtime::RunError;
 use rayon::prelude::*;
 use serde::ser::{SerializeMap, SerializeStruct};
@@ -29,76 +29,31 @@ use serde::{Serialize, Serializer};
 use crate::cli::ScenarioArgs;
 use crate::plot::{LinePanel, LinePlot, LineSeries, plot_lines};
 
-/// A scenario option a sweep can vary: the `lashctl sim` flag of the same name.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Param {
-    /// `--backlash`: the plant's true half gap, rad.
-    Backlash,
-    /// `--backlash-drift-to`: the true half gap at the end of the run, rad.
-    BacklashDriftTo,
-    /// `--encoder-counts`: counts per revolution of both encoders (0 = ideal).
-    EncoderCounts,
-    /// `--encoder-noise`: white noise on both encoders, RMS, rad.
-    EncoderNoise,
-    /// `--sensor-delay`: ticks the encoder readings arrive late.
-    SensorDelay,
-    /// `--freq`: reference frequency, Hz.
-    Freq,
-    /// `--amplitude`: reference amplitude, rad.
-    Amplitude,
-    /// `--duration`: run length, s.
-    Duration,
-    /// `--rate`: control rate, Hz.
-    Rate,
-}
+/// A scenario option a sweep can vary: the `lashctl sim` flag of the same name, from the
+/// one table of scenario options ([`lashless::config::OPTIONS`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Param(&'static OptionSpec);
 
 impl Param {
-    /// Every parameter, in the order messages list them.
-    pub const ALL: [Param; 9] = [
-        Param::Backlash,
-        Param::BacklashDriftTo,
-        Param::EncoderCounts,
-        Param::EncoderNoise,
-        Param::SensorDelay,
-        Param::Freq,
-        Param::Amplitude,
-        Param::Duration,
-        Param::Rate,
-    ];
-
     /// The names [`Param::parse`] accepts, for messages.
-    pub const NAMES: &'static str = "backlash, backlash-drift-to, encoder-counts, encoder-noise, sensor-delay, freq, amplitude, duration, rate";
+    pub fn names() -> String {
+        let names: Vec<&str> = OPTIONS.iter().filter(|o| o.sweep).map(|o| o.flag).collect();
+        names.join(", ")
+    }
 
-    /// Parses a name of [`Param::NAMES`].
+    /// Parses a name of [`Param::names`].
     pub fn parse(s: &str) -> Option<Param> {
-        Param::ALL.into_iter().find(|p| p.name() == s)
+        OptionSpec::find(s).filter(|o| o.sweep).map(Param)
     }
 
     /// The command-line name (the flag without `--`).
     pub fn name(self) -> &'static str {
-        match self {
-            Param::Backlash => "backlash",
-            Param::BacklashDriftTo => "backlash-drift-to",
-            Param::EncoderCounts => "encoder-counts",
-            Param::EncoderNoise => "encoder-noise",
-            Param::SensorDelay => "sensor-delay",
-            Param::Freq => "freq",
-            Param::Amplitude => "amplitude",
-            Param::Duration => "duration",
-            Param::Rate => "rate",
-        }
+        self.0.flag
     }
 
     /// The unit of its values.
     pub fn unit(self) -> &'static str {
-        match self {
-            Param::Backlash | Param::BacklashDriftTo | Param::Amplitude => "rad",
-            Param::EncoderNoise => "rad rms",
-            Param::EncoderCounts => "counts/rev",
-            Param::SensorDelay => "ticks",
-            Param::Freq | Param::Rate => "Hz",
-            Param::Duration => "s",
-        }
+        self.0.unit
     }
 
     /// Name and unit, for table headings and axes: `backlash (rad)`.
@@ -113,56 +68,26 @@ impl Param {
             value: text.to_string(),
             reason,
         };
-        match self {
-            Param::EncoderCounts => text
+        if self.0.count {
+            text.trim()
                 .parse::<u64>()
                 .map(Value::Count)
-                .map_err(|_| bad("not a whole number of counts per revolution".into())),
-            Param::SensorDelay => text
-                .parse::<u32>()
-                .map(|n| Value::Count(n.into()))
-                .map_err(|_| bad("not a whole number of ticks".into())),
-            _ => text
+                .map_err(|_| bad(format!("not a whole number of {}", self.unit())))
+        } else {
+            text.trim()
                 .parse::<f64>()
                 .map(Value::Real)
-                .map_err(|_| bad(format!("not a number of {}", self.unit()))),
+                .map_err(|_| bad(format!("not a number of {}", self.unit())))
         }
     }
 
     /// Sets this option to `v` in `o`, as the flag would.
     fn set(self, v: Value, o: &mut Overrides) -> Result<(), SweepError> {
-        let x = v.as_f64();
-        match self {
-            Param::Backlash => o.backlash_rad = Some(x),
-            Param::BacklashDriftTo => o.backlash_drift_to_rad = Some(x),
-            Param::EncoderCounts => {
-                o.encoder_counts = Some(match v {
-                    Value::Count(n) => n,
-                    Value::Real(_) => x as u64,
-                });
-            }
-            Param::EncoderNoise => o.encoder_noise_rad = Some(x),
-            Param::SensorDelay => {
-                o.sensor_delay_ticks = Some(match v {
-                    Value::Count(n) => u32::try_from(n).unwrap_or(u32::MAX),
-                    Value::Real(_) => x as u32,
-                });
-            }
-            Param::Freq => o.frequency_hz = Some(x),
-            Param::Amplitude => o.amplitude_rad = Some(x),
-            Param::Duration => o.duration_s = Some(x),
-            Param::Rate => {
-                if !(x.is_finite() && x > 0.0) {
-                    return Err(SweepError::BadValue {
-                        param: self.name(),
-                        value: v.to_string(),
-                        reason: "must be a finite number of Hz > 0".into(),
-                    });
-                }
-                o.period_s = Some(1.0 / x);
-            }
-        }
-        Ok(())
+        self.0.set(o, &v.to_string()).map_err(|reason| SweepError::BadValue {
+            param: self.name(),
+            value: v.to_string(),
+            reason,
+        })
     }
 }
 
@@ -365,16 +290,16 @@ pub fn parse_compensations(list: &str) -> Result<Vec<Compensation>, SweepError> 
 #[derive(Debug, thiserror::Error)]
 pub enum SweepError {
     /// A `--param` that is not `NAME=V1,V2,...`.
-    #[error("--param {0:?} must be NAME=V1,V2,... (NAME one of {names})", names = Param::NAMES)]
+    #[error("--param {0:?} must be NAME=V1,V2,... (NAME one of {names})", names = Param::names())]
     Syntax(String),
     /// A `--param` name that is no scenario option.
-    #[error("--param {0:?} is not a scenario option: use {names}", names = Param::NAMES)]
+    #[error("--param {0:?} is not a scenario option: use {names}", names = Param::names())]
     UnknownParam(String),
     /// The same parameter in two `--param`s.
     #[error("--param {0} is given twice")]
     DuplicateParam(&'static str),
     /// No `--param` at all.
-    #[error("a sweep needs at least one --param NAME=V1,V2,... (NAME one of {names})", names = Param::NAMES)]
+    #[error("a sweep needs at least one --param NAME=V1,V2,... (NAME one of {names})", names = Param::names())]
     NoParam,
     /// A value that does not parse, is given twice, or is out of range.
     #[error("--param {param}={value:?} is invalid: {reason}")]
@@ -707,7 +632,7 @@ pub fn line_plot(sweep: &Sweep, title: String, metrics: &[Metric]) -> LinePlot {
                     series.push(LineSeries { label, points, colour, dashed: false });
                 }
             }
-            if metric.key == "backlash_estimate_rad" && x_axis.param == Param::Backlash {
+            if metric.key == "backlash_estimate_rad" && x_axis.param.name() == "backlash" {
                 let points = x_axis.values.iter().map(|v| (v.as_f64(), v.as_f64())).collect();
                 let label = "true half gap".to_string();
                 series.push(LineSeries { label, points, colour: 0, dashed: true });
@@ -749,16 +674,17 @@ pub fn to_json(sweep: &Sweep) -> Result<String, RunError> {
 }
 
 /// `lashctl sweep`: parses and validates the whole grid, runs it and writes `out`.
-/// `scenario` is the base of every cell; its `compensation` is the comma-separated list.
+/// `scenario` is the base of every cell; `compensations` is the comma-separated list.
 pub fn command(
     params: &[String],
+    compensations: Option<&str>,
     scenario: &ScenarioArgs,
     out: &Path,
     json: bool,
     jobs: Option<usize>,
 ) -> Result<(), RunError> {
-    let grid = Grid::parse(params, scenario.compensation.as_deref())?;
-    let base = crate::scenario_config(&ScenarioArgs { compensation: None, ..scenario.clone() })?;
+    let grid = Grid::parse(params, compensations)?;
+    let base = crate::scenario_config(scenario)?;
     let configs = grid.configs(&base)?;
     if jobs == Some(0) {
         return Err(SweepError::NoThreads.into());
@@ -841,7 +767,7 @@ mod tests {
             assert!(err.contains(needle), "{params:?} {comps:?}: {err}");
         }
         let err = Grid::parse(&specs(&["nonsense=1"]), None).unwrap_err().to_string();
-        assert!(err.contains(Param::NAMES), "{err}");
+        assert!(err.contains(&Param::names()), "{err}");
         let err = Grid::parse(&specs(&["backlash=1"]), Some("foo")).unwrap_err().to_string();
         assert!(err.contains(Compensation::NAMES), "{err}");
     }

@@ -336,30 +336,9 @@ pub struct Args {
     /// `lockstep`: advance when the tick's command arrived (deterministic, as fast as possible); `realtime`: tick on the wall clock.
     #[arg(long, value_enum, default_value_t = ClockMode::Lockstep)]
     pub clock: ClockMode,
-    /// Control rate, Hz (sets timing.period_s = 1/rate).
-    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
-    pub rate: Option<f64>,
-    /// True half gap of the simulated drive, rad.
-    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
-    pub backlash: Option<f64>,
-    /// The true half gap drifts linearly from --backlash to this value over the run, rad (wear, temperature).
-    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
-    pub backlash_drift_to: Option<f64>,
-    /// Encoder resolution of both encoders, counts per revolution (0 = ideal; 131072 is 17 bit).
-    #[arg(long, value_name = "N")]
-    pub encoder_counts: Option<u64>,
-    /// White noise on both encoder readings, RMS, rad (0 to 0.01; added before quantisation).
-    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
-    pub encoder_noise: Option<f64>,
-    /// Seed of the encoder noise.
-    #[arg(long, value_name = "N")]
-    pub noise_seed: Option<u64>,
-    /// The encoder sample of tick k reports the angles of tick k − d (0 to 1000 ticks).
-    #[arg(long, value_name = "TICKS")]
-    pub sensor_delay: Option<u32>,
-    /// Run length, s (0 = until stopped).
-    #[arg(long, value_name = "S", allow_negative_numbers = true)]
-    pub duration: Option<f64>,
+    /// The scenario and its options (the plant uses its `[plant]` and `[timing]`).
+    #[command(flatten)]
+    pub scenario: lashless::config::ScenarioOptions,
     /// Inject the deadline misses of a run: its events.csv (rows of kind `deadline_miss`) or any CSV with a `tick` column, with `lashctl sim --misses`'s semantics (a lockstep run replays it bit for bit).
     #[arg(long, value_name = "FILE")]
     pub misses: Option<std::path::PathBuf>,
@@ -370,28 +349,7 @@ pub struct Args {
 
 /// Resolves the command line and runs on the wall clock.
 pub fn main_with(args: Args, stop: &AtomicBool) -> Result<PlantSummary, RunError> {
-    let mut cfg = args.common.load()?;
-    let period_s = match args.rate {
-        Some(r) if !(r.is_finite() && r > 0.0) => {
-            return Err(RunError::BadInput(format!(
-                "--rate {r} is invalid: must be a finite number of Hz > 0"
-            )));
-        }
-        r => r.map(|r| 1.0 / r),
-    };
-    // The plant's own flags, applied as `lashctl`'s scenario options are.
-    lashless::config::Overrides {
-        period_s,
-        backlash_rad: args.backlash,
-        backlash_drift_to_rad: args.backlash_drift_to,
-        encoder_counts: args.encoder_counts,
-        encoder_noise_rad: args.encoder_noise,
-        noise_seed: args.noise_seed,
-        sensor_delay_ticks: args.sensor_delay,
-        duration_s: args.duration,
-        ..lashless::config::Overrides::default()
-    }
-    .apply(&mut cfg);
+    let cfg = args.common.resolve(&args.scenario)?;
     lashless::control::validate(&cfg)?;
     let clock = args.clock;
     let misses = match &args.misses {

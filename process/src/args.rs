@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use lashless::config::{Config, ConfigError};
+use lashless::config::{Config, ConfigError, ScenarioOptions};
 use lashless::io::ipc::WaitStrategy;
 use lashless::io::topics::validate_namespace;
 
@@ -41,6 +41,18 @@ impl CommonArgs {
             WaitMode::Spin => WaitStrategy::Spin,
             WaitMode::SpinThenBlock => WaitStrategy::SpinThenBlock(spin),
         })
+    }
+
+    /// The configuration file or the standard scenario, with the scenario options on top,
+    /// validated (exit 2 naming a bad value).
+    pub fn resolve(&self, scenario: &ScenarioOptions) -> Result<Config, ConfigError> {
+        validate_namespace(&self.namespace)
+            .map_err(|m| ConfigError::value("--namespace", &self.namespace, &m))?;
+        lashless::config::resolve(
+            self.config.as_deref(),
+            scenario.scenario.as_deref(),
+            &scenario.overrides,
+        )
     }
 
     /// The configuration file, or the defaults (the nominal scenario), not yet validated.

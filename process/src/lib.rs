@@ -8,3 +8,4 @@
 
 pub mod args;
 pub mod runtime;
+pub mod set;

@@ -143,7 +143,7 @@ fn bad_options_exit_2_naming_them_and_no_plant_exits_1_saying_so() {
         (&["--duration", "0.5"][..], "--duration 0.5"),
         (&["--torque", "NaN"][..], "--torque NaN"),
         (&["--torque", "0"][..], "--torque 0"),
-        (&["--rate", "0"][..], "--rate 0"),
+        (&["--rate", "0"][..], "'0' for '--rate"),
         (&["--clock", "wall"][..], "wall"),
         (&["--namespace", "a b"][..], "a b"),
     ] {

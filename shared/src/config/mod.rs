@@ -16,6 +16,10 @@
 //! [adaptive]    the adaptive strategy's traversal and landing
 //! ```
 
+mod options;
+
+pub use options::{OPTIONS, OptionSpec, Overrides, RateHz, ScenarioOptions};
+
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -1190,72 +1194,6 @@ impl Compensation {
     }
 }
 
-/// Overrides of a standard scenario (docs/architecture.md §5), as given on the command line.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Overrides {
-    /// `--compensation`.
-    pub compensation: Option<Compensation>,
-    /// `--backlash`: the true half gap, rad.
-    pub backlash_rad: Option<f64>,
-    /// `--freq`, Hz.
-    pub frequency_hz: Option<f64>,
-    /// `--amplitude`, rad.
-    pub amplitude_rad: Option<f64>,
-    /// `--duration`, s.
-    pub duration_s: Option<f64>,
-    /// `--rate` as a period, s.
-    pub period_s: Option<f64>,
-    /// `--backlash-drift-to`: the true half gap at the end of the run, rad.
-    pub backlash_drift_to_rad: Option<f64>,
-    /// `--encoder-counts`: counts per revolution of both encoders (0 = ideal).
-    pub encoder_counts: Option<u64>,
-    /// `--encoder-noise`: white noise on both encoders, RMS, rad.
-    pub encoder_noise_rad: Option<f64>,
-    /// `--noise-seed`: seed of the encoder noise.
-    pub noise_seed: Option<u64>,
-    /// `--sensor-delay`: ticks the encoder readings arrive late.
-    pub sensor_delay_ticks: Option<u32>,
-}
-
-impl Overrides {
-    /// Applies the overrides on top of `cfg`.
-    pub fn apply(&self, cfg: &mut Config) {
-        if let Some(c) = self.compensation {
-            cfg.laws = c.laws();
-        }
-        if let Some(v) = self.backlash_rad {
-            cfg.plant.backlash_rad = v;
-        }
-        if let Some(v) = self.frequency_hz {
-            cfg.reference.frequency_hz = v;
-        }
-        if let Some(v) = self.amplitude_rad {
-            cfg.reference.amplitude_rad = v;
-        }
-        if let Some(v) = self.duration_s {
-            cfg.timing.duration_s = v;
-        }
-        if let Some(v) = self.period_s {
-            cfg.timing.period_s = v;
-        }
-        if let Some(v) = self.backlash_drift_to_rad {
-            cfg.plant.backlash_drift_to_rad = Some(v);
-        }
-        if let Some(v) = self.encoder_counts {
-            cfg.plant.encoder_counts_per_rev = v;
-        }
-        if let Some(v) = self.encoder_noise_rad {
-            cfg.plant.encoder_noise_rad = v;
-        }
-        if let Some(v) = self.noise_seed {
-            cfg.plant.encoder_noise_seed = v;
-        }
-        if let Some(v) = self.sensor_delay_ticks {
-            cfg.plant.sensor_delay_ticks = v;
-        }
-    }
-}
-
 /// Names of the standard scenarios.
 pub const SCENARIOS: [&str; 1] = ["nominal"];
 
@@ -1400,7 +1338,7 @@ mod tests {
 
     #[test]
     fn the_commented_default_config_file_is_the_default_configuration() {
-        let text = include_str!("../../config/default.toml");
+        let text = include_str!("../../../config/default.toml");
         let cfg = Config::from_toml(text, "config/default.toml").unwrap();
         assert_eq!(cfg, Config::default());
     }
