@@ -132,6 +132,59 @@ fn ctrl_c_on_launch_stops_everything_and_leaves_no_process_and_no_file() {
     assert!(text.ends_with('\n'), "the last row is complete");
 }
 
+/// A launch stopped by SIGINT or SIGTERM exits 130 or 143, says that it kept the partial
+/// trace, and leaves nothing behind — also when its parent is a background job of a
+/// non-interactive shell, which starts it with SIGINT ignored (a bash launcher could not
+/// even trap it there).
+#[test]
+fn sigint_and_sigterm_stop_a_launch_with_130_and_143_from_a_foreground_or_background_parent() {
+    for (parent, signal, expected) in [
+        ("foreground", libc::SIGTERM, 143),
+        ("background", libc::SIGINT, 130),
+        ("background", libc::SIGTERM, 143),
+    ] {
+        let test = format!("sig-{parent}-{signal}");
+        let ns = namespace(&test);
+        let dir = scratch(&test);
+        let launcher = launch(&ns, &dir, &["--clock", "lockstep", "--duration", "0"]);
+        let mut cmd = if parent == "background" {
+            // `sh -c 'cmd &'` ignores SIGINT in the job; exec keeps the pid ours.
+            let mut sh = Command::new("sh");
+            sh.arg("-c").arg("trap '' INT; exec \"$0\" \"$@\"").arg(launcher.get_program());
+            sh.args(launcher.get_args())
+                .envs(launcher.get_envs().filter_map(|(k, v)| Some((k, v?))));
+            sh
+        } else {
+            launcher
+        };
+        cmd.process_group(0);
+        let p = Proc::spawn("launch.sh", &mut cmd);
+        let trace = dir.join("trace.csv");
+        let running = eventually(Duration::from_secs(90), || {
+            std::fs::read_to_string(&trace).is_ok_and(|t| t.lines().count() > 200)
+        });
+        if !running {
+            p.signal_group(libc::SIGKILL);
+            remove_iceoryx_files(&ns);
+            panic!("{parent}: the loop did not start");
+        }
+        // The signal to the launcher alone: it stops the others itself.
+        p.signal(signal);
+        let out = p.wait(Duration::from_secs(30));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(code(&out.status), expected, "{parent} {signal}: {err}");
+        assert!(err.contains("partial trace in"), "{parent} {signal}: {err}");
+        assert!(
+            eventually(Duration::from_secs(5), || processes_mentioning(&ns).is_empty()),
+            "{parent} {signal}: processes left: {:?}",
+            processes_mentioning(&ns)
+        );
+        assert!(iceoryx_files(&ns).is_empty(), "{parent}: left {:?}", iceoryx_files(&ns));
+        let text = std::fs::read_to_string(&trace).unwrap();
+        assert!(text.lines().count() > 200 && text.ends_with('\n'), "{parent}: the trace is kept");
+    }
+}
+
 #[test]
 fn killing_the_supervisor_makes_the_others_exit_with_a_message() {
     let ns = namespace("kill");
