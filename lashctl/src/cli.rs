@@ -2,7 +2,9 @@
 
 use std::path::PathBuf;
 
-use clap::{Args, Parser, Subcommand};
+use clap::{Parser, Subcommand};
+
+use crate::common::scenario::{MissArgs, ScenarioArgs};
 
 /// The Lashless operator tool: simulate, replay the plant, design the contact
 /// controller, resolve scenarios, record and evaluate running loops.
@@ -12,17 +14,6 @@ pub struct Cli {
     /// What to do.
     #[command(subcommand)]
     pub command: Command,
-}
-
-/// A standard scenario, a run configuration and the options on top (docs/architecture.md §5).
-#[derive(Debug, Clone, Args)]
-pub struct ScenarioArgs {
-    /// Run configuration (TOML; unknown keys are rejected). Replaces the scenario's defaults; flags still override it.
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    /// The scenario and its options.
-    #[command(flatten)]
-    pub options: lashless::config::ScenarioOptions,
 }
 
 /// Subcommands.
@@ -253,7 +244,7 @@ pub enum Command {
         #[arg(long, value_name = "ENDPOINT")]
         connect: Vec<String>,
     },
-    /// Draw the standard plot (θr/θl, θd with the ±a band, Tm/Ts, mode) of a trace or recording CSV.
+    /// Draw the standard plot (θr/θl, θd with the ±a band, Tm/Ts, mode) of a trace CSV or an MCAP recording.
     Plot {
         /// Trace CSV (`lashctl sim --out`, launch.sh's trace.csv, `lashctl record --out`; columns are found by header name) or MCAP recording (`.mcap`: its `/trace` channel).
         file: PathBuf,
@@ -285,31 +276,14 @@ pub enum Command {
         scenario: ScenarioArgs,
     },
     /// Start the process set of one scenario (recorder, controller instances, reference, supervisor, plant), record every tick, stop it all cleanly at the end or on Ctrl-C (exit 130; SIGTERM 143), and write DIR/trace.csv, metrics.json, events.csv, run.toml and logs/. `scripts/launch.sh` runs this.
-    Up(Box<crate::up::UpArgs>),
+    Up(Box<crate::ops::up::UpArgs>),
     /// Print the byte layout of every wire type as Markdown, from the wire types' field tables (offset, field, type, unit, meaning): the page docs/wire-layout.md.
     WireLayout,
-    /// Compute the docs/architecture.md §5 metrics of a trace CSV.
+    /// Compute the docs/architecture.md §5 metrics of a trace CSV or an MCAP recording.
     Metrics {
         /// Trace CSV or MCAP recording (`.mcap`).
         trace: PathBuf,
         #[command(flatten)]
         scenario: ScenarioArgs,
     },
-}
-
-/// Deadline misses injected into an in-process run, with the plant's realtime semantics.
-#[derive(Debug, Clone, Args)]
-pub struct MissArgs {
-    /// Replay the deadline misses of a run: its events.csv (rows of kind `deadline_miss`) or any CSV with a `tick` column.
-    #[arg(long, value_name = "FILE", conflicts_with = "miss_rate")]
-    pub misses: Option<PathBuf>,
-    /// Miss this fraction of the ticks, in bursts (0 <= P < 1).
-    #[arg(long, value_name = "P", allow_negative_numbers = true)]
-    pub miss_rate: Option<f64>,
-    /// Mean length of a burst of misses, ticks (>= 1; geometric).
-    #[arg(long, value_name = "N", default_value_t = 1.0, allow_negative_numbers = true)]
-    pub miss_burst: f64,
-    /// Seed of the generated miss pattern.
-    #[arg(long, value_name = "S", default_value_t = 0)]
-    pub seed: u64,
 }

@@ -1,8 +1,8 @@
 //! The process edge that is not iceoryx2: the wall clock, exit codes, and the run
-//! outcome every process reports. Library loops take a [`Clock`] and a stop flag, so the
-//! integration tests run the very same loops in their own namespaces and stop them; what
-//! the loops decide (supervisor-proc's `Engine`, plant-proc's `Pacer`) takes the time as
-//! a value and is unit-tested on a manual clock.
+//! outcome every process reports. Library loops take a [`Clock`] and a stop flag, so a
+//! caller (a test among them) can drive them with another clock and stop them; what the
+//! loops decide (supervisor-proc's `Engine`, plant-proc's `Pacer`) takes the time as a
+//! value and is unit-tested on a manual clock.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};

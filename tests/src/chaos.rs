@@ -1,4 +1,4 @@
-//! The chaos soak (issue 15): the realtime loop with hot standbys, run by this harness
+//! The chaos soak: the realtime loop with hot standbys, run by this harness
 //! process by process, while seeded faults are injected at random times — kill -9 and a
 //! restart of each process kind, SIGSTOP of 10–500 ms, a second supervisor, operator
 //! swaps, monitors attaching and freezing. Everything is checked from the plant's side,

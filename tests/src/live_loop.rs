@@ -1,6 +1,7 @@
-//! A realtime process set for the monitor tests: started by launch.sh in the test's own
-//! namespace, pinned to CPU 0 so the monitors under test have the other core, one at a
-//! time per test binary, and torn down (nothing left behind) however the test ends.
+//! The harness's realtime process set (the monitor, bridge and live-operation tests):
+//! started by launch.sh in the test's own namespace, pinned to CPU 0 so what the test
+//! runs beside it has the other core, one at a time per test binary, and torn down
+//! (nothing left behind) however the test ends.
 
 #![allow(clippy::unwrap_used)] // test support: a failed step is a failed test
 
@@ -91,6 +92,29 @@ impl Loop {
         let out = p.wait(Duration::from_secs(30));
         assert_eq!(code(&out.status), 143, "{}", String::from_utf8_lossy(&out.stderr));
         self.assert_clean();
+    }
+
+    /// Sends the launcher SIGTERM and returns its output, whatever its exit code (for a
+    /// test whose loop may already have failed).
+    pub fn terminate(mut self) -> std::process::Output {
+        let p = self.launch.take().unwrap();
+        p.signal(libc::SIGTERM);
+        p.wait(Duration::from_secs(30))
+    }
+
+    /// [`Loop::stop`], then the trace rows and the events, each row split at commas.
+    pub fn stop_and_read(self) -> (Vec<Vec<String>>, Vec<Vec<String>>) {
+        let dir = self.dir.clone();
+        self.stop();
+        let read = |f: &str| -> Vec<Vec<String>> {
+            std::fs::read_to_string(dir.join(f))
+                .unwrap()
+                .lines()
+                .skip(1)
+                .map(|l| l.split(',').map(str::to_string).collect())
+                .collect()
+        };
+        (read("trace.csv"), read("events.csv"))
     }
 
     /// Waits for a set with a duration to finish by itself (exit 0), then checks.

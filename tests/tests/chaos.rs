@@ -1,4 +1,4 @@
-//! The chaos soak of issue 15 for 60 s (the README reports a 10-minute run of
+//! The chaos soak for 60 s (docs/operating.md reports a 10-minute run of
 //! `cargo bench -p lashless-tests --bench chaos`): seeded faults on the realtime loop
 //! with standbys, checked from the plant's side. The seed is printed; LASHLESS_CHAOS_SEED
 //! repeats a run, LASHLESS_CHAOS_S changes its length.

@@ -24,7 +24,7 @@ fn bad_values_exit_2_and_name_the_value() {
         (&["sim", "--backlash", "-0.1"], &["backlash_rad", "-0.1"]),
         (&["sim", "--freq", "NaN"], &["frequency_hz", "NaN"]),
         (&["sim", "--scenario", "bogus"], &["\"bogus\"", "nominal"]),
-        (&["sim", "--compensation", "magic"], &["\"magic\""]),
+        (&["sim", "--compensation", "magic"], &["'magic'"]),
         (&["sim", "--duration", "-3"], &["duration_s", "-3"]),
     ];
     for (args, needles) in cases {

@@ -4,51 +4,32 @@
 
 #![allow(clippy::unwrap_used)]
 
-use std::os::unix::process::CommandExt;
 use std::process::Command;
 use std::time::Duration;
 
+use lashless_tests::live_loop::Loop;
 use lashless_tests::{
-    FIFO_PRIORITY, Proc, bin, bin_dir, code, eventually, fifo_permitted, iceoryx_files, kill_set,
-    namespace, processes_mentioning, root, run, scratch,
+    FIFO_PRIORITY, Proc, bin, code, eventually, fifo_permitted, iceoryx_files, namespace,
+    processes_mentioning, run, scratch,
 };
 use serde_json::Value;
 
 const LONG: Duration = Duration::from_secs(120);
 
-/// Realtime loops must not share the machine with each other: one at a time.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+/// The realtime set with hot standbys (the harness's [`Loop`], pinned to one core).
+struct Live(Loop);
 
-struct Live {
-    ns: String,
-    dir: std::path::PathBuf,
-    launch: Option<Proc>,
-    _serial: std::sync::MutexGuard<'static, ()>,
+impl std::ops::Deref for Live {
+    type Target = Loop;
+
+    fn deref(&self) -> &Loop {
+        &self.0
+    }
 }
 
 impl Live {
     fn start(test: &str) -> Live {
-        let serial = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-        let ns = namespace(test);
-        let dir = scratch(test);
-        let mut cmd = Command::new(root().join("scripts/launch.sh"));
-        cmd.args([
-            "--clock",
-            "realtime",
-            "--duration",
-            "0",
-            "--standbys",
-            "--cpus",
-            "0",
-            "--namespace",
-            &ns,
-            "--out",
-        ])
-        .arg(&dir)
-        .env("LASHLESS_BIN_DIR", bin_dir())
-        .process_group(0);
-        let live =
-            Live { ns, dir, launch: Some(Proc::spawn("launch.sh", &mut cmd)), _serial: serial };
+        let live = Live(Loop::start(test, "0", &["--standbys"]));
         let up = eventually(Duration::from_secs(60), || {
             let s = live.status();
             s["instances"]
@@ -72,7 +53,7 @@ impl Live {
     fn lashctl(&self, args: &[&str]) -> (i32, Value, String) {
         let out = run(
             "lashctl",
-            Command::new(bin("lashctl")).args(args).args(["--namespace", &self.ns]),
+            Command::new(bin("lashctl")).args(args).args(["--namespace", &self.0.ns]),
             LONG,
         );
         let v = serde_json::from_slice(&out.stdout).unwrap_or_default();
@@ -93,38 +74,15 @@ impl Live {
         pids.into_iter()
             .find(|p| {
                 std::fs::read(format!("/proc/{p}/cmdline"))
-                    .is_ok_and(|c| String::from_utf8_lossy(&c).contains(&self.ns))
+                    .is_ok_and(|c| String::from_utf8_lossy(&c).contains(&self.0.ns))
             })
             .unwrap()
     }
 
-    /// Stops the set (SIGTERM to launch.sh) and returns the trace rows and events.
-    fn stop(mut self) -> (Vec<Vec<String>>, Vec<Vec<String>>) {
-        let p = self.launch.take().unwrap();
-        p.signal(libc::SIGTERM);
-        let out = p.wait(Duration::from_secs(30));
-        assert_eq!(code(&out.status), 143, "{}", String::from_utf8_lossy(&out.stderr));
-        assert!(eventually(Duration::from_secs(5), || processes_mentioning(&self.ns).is_empty()));
-        assert!(iceoryx_files(&self.ns).is_empty(), "left: {:?}", iceoryx_files(&self.ns));
-        let read = |f: &str| -> Vec<Vec<String>> {
-            std::fs::read_to_string(self.dir.join(f))
-                .unwrap()
-                .lines()
-                .skip(1)
-                .map(|l| l.split(',').map(str::to_string).collect())
-                .collect()
-        };
-        (read("trace.csv"), read("events.csv"))
-    }
-}
-
-impl Drop for Live {
-    /// A failing test still leaves nothing behind: kill the set, then remove what the
-    /// killed processes left in the namespace.
-    fn drop(&mut self) {
-        if let Some(p) = self.launch.take() {
-            kill_set(p, &self.ns);
-        }
+    /// Stops the set (SIGTERM, exit 143, nothing left) and returns the trace rows and
+    /// events.
+    fn stop(self) -> (Vec<Vec<String>>, Vec<Vec<String>>) {
+        self.0.stop_and_read()
     }
 }
 
@@ -316,17 +274,15 @@ fn killing_the_plant_leaves_the_others_waiting_with_a_message() {
         let text = std::fs::read_to_string(live.dir.join(format!("logs/{name}.log"))).unwrap();
         assert_eq!(text.matches("the plant is gone").count(), 1, "{name}:\n{text}");
     }
-    let mut p = live;
-    let launch = p.launch.take().unwrap();
-    launch.signal(libc::SIGTERM);
-    let out = launch.wait(Duration::from_secs(30));
+    let ns = live.ns.clone();
+    let out = live.0.terminate();
     assert!(matches!(code(&out.status), 1 | 143), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(eventually(Duration::from_secs(5), || processes_mentioning(&p.ns).is_empty()));
+    assert!(eventually(Duration::from_secs(5), || processes_mentioning(&ns).is_empty()));
 }
 
 #[test]
 fn a_restarted_plant_is_taken_into_the_running_loop_as_a_new_run() {
-    let _serial = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let _serial = Loop::serial();
     let ns = namespace("plantback");
     let dir = scratch("plantback");
     let cfg = dir.join("run.toml");

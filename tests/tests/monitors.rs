@@ -379,7 +379,7 @@ fn four_monitors_one_frozen_by_sigstop_add_no_deadline_miss_at_1khz() {
     frozen.signal(libc::SIGCONT);
     // A publisher held by the frozen subscriber would miss every tick from the moment its
     // queue filled (2 s at 1 kHz) — about 2000 of the window's 4000. What is allowed is
-    // the machine's own noise: the README's paired runs on the 2-core VM saw 40-130
+    // the machine's own noise: docs/benchmarks.md's paired runs on the 2-core VM saw 40-130
     // misses per 8 s without any monitor, up to 65 in a 4 s window, and a full-suite run
     // 42 against a quiet baseline of 7. Twice the baseline plus 2.5 % of the window
     // still leaves a held publisher 20x over the bound.

@@ -6,7 +6,7 @@
 //! the harness installs it once into `target/py-iceoryx2` (`pip install --target`, which
 //! a distribution's "externally managed" Python allows) and puts that on `PYTHONPATH`.
 //! What cannot be provisioned fails the test saying what is missing; nothing is skipped:
-//! a skipped client test would let the mirrors drift from `shared/src/wire.rs`.
+//! a skipped client test would let the mirrors drift from `shared/src/wire/mod.rs`.
 
 #![allow(clippy::unwrap_used)]
 
@@ -23,7 +23,7 @@ use lashless_tests::{
 use serde_json::Value;
 
 const LONG: Duration = Duration::from_secs(120);
-/// `FLAG_TRUTH` of `shared/src/wire.rs`: the simulated plant fills the truth fields.
+/// `FLAG_TRUTH` of `shared/src/wire/mod.rs`: the simulated plant fills the truth fields.
 const FLAG_TRUTH: u64 = 1 << 3;
 
 fn echo(args: &[&str]) -> Command {

@@ -802,7 +802,7 @@ impl crate::wire::fields::WireCode for crate::wire::LawCode {
         if raw == 0 {
             return Some("none-yet");
         }
-        LawKind::ALL.into_iter().find(|l| u64::from(l.code()) == raw).map(LawKind::name)
+        u8::try_from(raw).ok().and_then(LawKind::from_code).map(LawKind::name)
     }
 }
 
@@ -816,6 +816,16 @@ impl LawKind {
         LawKind::Adaptive,
         LawKind::Inverse,
     ];
+
+    /// The law of a wire code, `None` for a code this build does not know.
+    pub fn from_code(code: u8) -> Option<LawKind> {
+        LawKind::ALL.into_iter().find(|l| l.code() == code)
+    }
+
+    /// The name of a wire code, `?` for a code this build does not know.
+    pub fn name_of(code: u8) -> &'static str {
+        LawKind::from_code(code).map_or("?", LawKind::name)
+    }
 
     /// Wire code of the law.
     pub fn code(self) -> u8 {
@@ -867,7 +877,7 @@ pub struct LawsSection {
 
 impl Default for LawsSection {
     /// The project's own strategy, `adaptive`: it lands softly on every gap the paper's
-    /// fixed-gap strategy misses (README, "Unknown backlash"); `paper` stays one flag away.
+    /// fixed-gap strategy misses (docs/results.md, "Unknown backlash"); `paper` stays one flag away.
     fn default() -> Self {
         Self { contact: LawKind::Linear, backlash: LawKind::Adaptive }
     }

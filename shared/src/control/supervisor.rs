@@ -466,7 +466,7 @@ impl SupervisorCore {
         // deadline the command the plant held instead (or its watchdog's). The shaft-torque
         // estimate and the lag correction of the relative speed read physics, not intent:
         // with the command that never arrived, a held −95 N·m reads as the motor pressing
-        // a flank, and a landing was once "met" one tick into a traversal.
+        // a flank, and a landing would be "met" one tick into a traversal.
         if sensor.applied_torque.is_finite() {
             self.applied_prev = sensor.applied_torque;
         }

@@ -453,7 +453,7 @@ impl Origin {
 
 /// How a loop process waits for its next sample.
 ///
-/// On the 2-core VM of the README an event wake-up costs ~4 µs when producer and consumer
+/// On the 2-core VM of docs/benchmarks.md an event wake-up costs ~4 µs when producer and consumer
 /// share a core and ~35 µs across cores (an idle vCPU must be woken), while a spinning
 /// consumer sees a sample within ~0.5 µs but burns its core — and two spinners on one
 /// core cost a 4 ms time slice. `lashctl`'s latency benchmark measures all three.

@@ -18,8 +18,8 @@ use lashless::io::topics::{self, TopicId};
 use lashless::wire::fields::{Value, to_json};
 use lashless_process::runtime::{RunError, stopped};
 
-use crate::mcap::Channel;
-use crate::remote::Source;
+use crate::common::mcap::Channel;
+use crate::live::source::Source;
 
 /// How often the server reads the loop's queues.
 const POLL: Duration = Duration::from_millis(5);

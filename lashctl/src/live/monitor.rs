@@ -23,7 +23,7 @@ use lashless_process::runtime::{RunError, stopped};
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 
 use self::view::{Model, Status};
-use crate::remote::{Feed, Source};
+use crate::live::source::{Feed, Source};
 
 /// Frame period: 25 fps.
 const FRAME: Duration = Duration::from_millis(40);

@@ -1,5 +1,6 @@
 //! `lashctl swap` and `lashctl status`: the supervisor's command channel.
 
+use crate::common::output::out;
 use std::time::Duration;
 
 use lashless::config::LawKind;
@@ -13,12 +14,9 @@ use lashless_process::runtime::RunError;
 
 const TIMEOUT: Duration = Duration::from_secs(3);
 
-/// Every law, for decoding wire codes.
-const LAWS: [LawKind; 6] = LawKind::ALL;
-
 /// The name of a law code (`?` for a code this build does not know).
-pub(crate) fn law_name(code: u8) -> &'static str {
-    LAWS.into_iter().find(|l| l.code() == code).map_or("?", |l| l.name())
+fn law_name(code: u8) -> &'static str {
+    LawKind::name_of(code)
 }
 
 /// Asks for a swap; exit 1 (a runtime outcome) when refused.
@@ -165,7 +163,7 @@ mod tests {
 
     #[test]
     fn every_law_code_is_named_and_an_unknown_one_is_a_question_mark() {
-        for law in LAWS {
+        for law in LawKind::ALL {
             assert_eq!(law_name(law.code()), law.name());
         }
         assert_eq!(law_name(5), "adaptive");

@@ -23,8 +23,8 @@ use lashless::wire::{
     FLAG_MISSED, ReferenceSample, Sample, SensorSample, Slot, decode_name,
 };
 
-use crate::mcap::{Recording, is_mcap};
-use crate::remote::{Feed, Source};
+use crate::common::mcap::{Recording, is_mcap};
+use crate::live::source::{Feed, Source};
 use lashless_process::runtime::{RunError, stopped};
 
 /// How often the recorder reads its queues.
@@ -559,4 +559,19 @@ fn report(tally: &Tally, why: &str, opts: &RecordOptions) -> Result<(), RunError
         )));
     }
     Ok(())
+}
+/// `lashctl record`: records a running loop, then removes the node counter a recorder
+/// that waited for a loop that never came leaves behind.
+pub fn command(
+    scenario: &crate::common::scenario::ScenarioArgs,
+    opts: &RecordOptions,
+    stop: &AtomicBool,
+) -> Result<(), RunError> {
+    let cfg = crate::common::scenario::config(scenario)?;
+    let result = run(&cfg, opts, stop);
+    // A recorder that waited for a loop that never came leaves no node counter.
+    if opts.zenoh.is_none() {
+        let _ = lashless::io::ipc::cleanup_namespace(&opts.namespace);
+    }
+    result
 }

@@ -10,6 +10,7 @@
 //! its sample), and for the watchdog's hold + ramp + 20 ticks in realtime (the plant must
 //! hold the last command, let it down to zero and take commands again when they resume).
 
+use crate::common::output::out;
 use std::fmt::Write as _;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
@@ -706,6 +707,40 @@ pub fn report_json(clauses: &[Clause]) -> String {
         .map(|c| serde_json::json!({"clause": c.name, "pass": c.pass, "measured": c.measured}))
         .collect();
     serde_json::Value::Array(v).to_string()
+}
+
+/// `lashctl check-driver`: the contract clauses of the plant in `namespace`, printed; exit
+/// 1 when one fails.
+#[allow(clippy::too_many_arguments)]
+pub fn command(
+    namespace: String,
+    clock: lashless_process::args::ClockMode,
+    rate: Option<lashless::config::RateHz>,
+    duration_s: f64,
+    torque_nm: f64,
+    config: Option<&std::path::Path>,
+    json: bool,
+    stop: &AtomicBool,
+) -> Result<(), RunError> {
+    let cfg = match config {
+        Some(p) => lashless::config::Config::from_file(p)?,
+        None => lashless::config::Config::default(),
+    };
+    let period_s = rate.map_or(cfg.timing.period_s, |r| 1.0 / r.0);
+    let opts =
+        CheckOptions { namespace, clock, period_s, duration_s, torque_nm, watchdog: cfg.watchdog };
+    let clauses = run(&opts, stop)?;
+    if json {
+        out!("{}", report_json(&clauses));
+    } else {
+        out!("{}", report(&clauses).trim_end());
+    }
+    let failed: Vec<&str> = clauses.iter().filter(|c| !c.pass).map(|c| c.name).collect();
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(RunError::Runtime(format!("the plant fails: {}", failed.join(", "))))
+    }
 }
 
 #[cfg(test)]

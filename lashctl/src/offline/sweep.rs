@@ -13,6 +13,7 @@
 //!
 //! `lashctl figures` builds its gap-robustness figure from the same pieces.
 
+use crate::common::output::out;
 use std::fmt;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -26,8 +27,8 @@ use rayon::prelude::*;
 use serde::ser::{SerializeMap, SerializeStruct};
 use serde::{Serialize, Serializer};
 
-use crate::cli::ScenarioArgs;
-use crate::plot::{LinePanel, LinePlot, LineSeries, plot_lines};
+use crate::common::plot::{LinePanel, LinePlot, LineSeries, plot_lines};
+use crate::common::scenario::ScenarioArgs;
 
 /// A scenario option a sweep can vary: the `lashctl sim` flag of the same name, from the
 /// one table of scenario options ([`lashless::config::OPTIONS`]).
@@ -646,14 +647,14 @@ pub fn line_plot(sweep: &Sweep, title: String, metrics: &[Metric]) -> LinePlot {
 /// Writes `dir/sweep.json`, `dir/sweep.md` and `dir/<metric>.png` for every metric of
 /// [`METRICS`] that some cell has; returns the PNGs' file names.
 pub fn write(sweep: &Sweep, dir: &Path) -> Result<Vec<String>, RunError> {
-    crate::write(&dir.join("sweep.json"), &(to_json(sweep)? + "\n"))?;
+    crate::common::output::write(&dir.join("sweep.json"), &(to_json(sweep)? + "\n"))?;
     let n = sweep.cells.len();
     let note = format!(
         "{n} in-process runs (`lashctl sweep`); metrics over the steady window (docs/architecture.md §5). \
          Rows: {}; columns: compensation.",
         sweep.grid.axes.iter().map(|a| a.param.name()).collect::<Vec<_>>().join(" × ")
     );
-    crate::write(&dir.join("sweep.md"), &markdown(sweep, "Sweep", &note))?;
+    crate::common::output::write(&dir.join("sweep.md"), &markdown(sweep, "Sweep", &note))?;
     let mut pngs = Vec::new();
     for metric in &METRICS {
         if !sweep.cells.iter().any(|c| (metric.value)(&c.metrics).is_some()) {
@@ -684,7 +685,7 @@ pub fn command(
     jobs: Option<usize>,
 ) -> Result<(), RunError> {
     let grid = Grid::parse(params, compensations)?;
-    let base = crate::scenario_config(scenario)?;
+    let base = crate::common::scenario::config(scenario)?;
     let configs = grid.configs(&base)?;
     if jobs == Some(0) {
         return Err(SweepError::NoThreads.into());

@@ -281,8 +281,8 @@ fn time_chart<'a, 'b>(
 
 #[cfg(test)]
 mod tests {
-    use crate::plot::test_support::{TempPng, decode, ink, meta, synthetic};
-    use crate::plot::{PlotError, TRACE_SIZE, TracePlot, plot_trace};
+    use crate::common::plot::test_support::{TempPng, decode, ink, meta, synthetic};
+    use crate::common::plot::{PlotError, TRACE_SIZE, TracePlot, plot_trace};
 
     #[test]
     fn a_synthetic_trace_renders_to_a_png_of_the_expected_size_with_ink_and_text() {

@@ -1,6 +1,6 @@
-//! The loop's topics beyond one machine: `lashctl bridge` forwards them to zenoh, and
-//! `echo`, `record` and `monitor` read them back from a bridge with `--zenoh ENDPOINT`
-//! instead of shared memory (docs/architecture.md §6).
+//! Where the monitors (`echo`, `record`, `monitor`, `foxglove`) read the loop's topics:
+//! the namespace's shared memory, or a bridge's zenoh keys with `--zenoh ENDPOINT`
+//! (`lashctl bridge`, module [`super::bridge`], forwards them; docs/architecture.md §6).
 //!
 //! On zenoh every topic is the key `lashless/<namespace>/<topic>` (the iceoryx2 service
 //! name), and every sample is the wire type's bytes as they are in shared memory:
@@ -21,20 +21,17 @@ use std::cell::Cell;
 use std::marker::PhantomData;
 use std::net::{TcpListener, ToSocketAddrs};
 use std::str::FromStr;
-use std::sync::atomic::AtomicBool;
-use std::time::{Duration, Instant};
 
-use lashless::io::ipc::{self, Endpoint, Poller, RECORDER_BUFFER};
+use lashless::io::ipc::{self, Endpoint, Poller};
 use lashless::io::topics::{self, Topic, TopicId, Visitor};
 use lashless::wire::fields::FieldValues;
-use lashless::wire::{COMMAND_STATUS, CommandReply, CommandRequest, Sample as LoopSample, Wire};
-use lashless_process::runtime::{RunError, stopped};
+use lashless::wire::{CommandReply, Sample as LoopSample, Wire};
+use lashless_process::runtime::RunError;
 use zenoh::Wait as _;
 use zenoh::bytes::Encoding;
 use zenoh::config::{Config, EndPoint};
 use zenoh::handlers::{RingChannel, RingChannelHandler};
-use zenoh::pubsub::{Publisher, Subscriber};
-use zenoh::qos::{CongestionControl, Priority};
+use zenoh::pubsub::Subscriber;
 use zenoh::sample::Sample;
 
 /// The key the bridge publishes the supervisor's status reply on, under the namespace.
@@ -44,11 +41,6 @@ pub const STATUS: &str = "status";
 pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
 /// How long a connect may take before the command gives up.
 const CONNECT_TIMEOUT_MS: u64 = 3000;
-/// How often the bridge reads the loop's queues.
-const POLL: Duration = Duration::from_millis(5);
-/// How often the bridge asks the supervisor for its status, and how long one request may take.
-const STATUS_PERIOD: Duration = Duration::from_secs(1);
-const STATUS_TIMEOUT: Duration = Duration::from_millis(500);
 
 /// The zenoh key of `topic` in `namespace`: `lashless/<namespace>/<topic>`.
 pub fn key(namespace: &str, topic: &str) -> String {
@@ -61,7 +53,7 @@ pub fn encoding<T: Wire>() -> Encoding {
 }
 
 /// A value as a message quotes it: at most 200 bytes of it.
-fn quoted(s: &str) -> String {
+pub(super) fn quoted(s: &str) -> String {
     let mut end = s.len().min(200);
     while !s.is_char_boundary(end) {
         end -= 1;
@@ -70,7 +62,7 @@ fn quoted(s: &str) -> String {
 }
 
 /// Checks endpoints: zenoh's `proto/address` syntax, and TCP (the one transport built in).
-fn endpoints(flag: &str, eps: &[String]) -> Result<Vec<EndPoint>, RunError> {
+pub(super) fn endpoints(flag: &str, eps: &[String]) -> Result<Vec<EndPoint>, RunError> {
     eps.iter()
         .map(|s| {
             let ep = EndPoint::from_str(s).map_err(|e| {
@@ -138,7 +130,7 @@ pub fn open(listen: &[String], connect: &[String]) -> Result<zenoh::Session, Run
     })
 }
 
-fn zenoh_err(what: String) -> impl FnOnce(zenoh::Error) -> RunError {
+pub(super) fn zenoh_err(what: String) -> impl FnOnce(zenoh::Error) -> RunError {
     move |e| RunError::Runtime(format!("zenoh: {what}: {e}"))
 }
 
@@ -336,197 +328,6 @@ impl<T: Wire + Copy + 'static> Remote<T> {
                     self.expected
                 );
             }
-        }
-    }
-}
-
-/// What `lashctl bridge` forwards, and where.
-#[derive(Debug, Clone)]
-pub struct BridgeOptions {
-    /// Loop namespace.
-    pub namespace: String,
-    /// Endpoints to listen on (none with no `connect` either: [`DEFAULT_LISTEN`]).
-    pub listen: Vec<String>,
-    /// Endpoints (a router, the operator's peer) to connect to.
-    pub connect: Vec<String>,
-}
-
-/// One topic's forwarding: its shared-memory queue and its zenoh publisher.
-struct Forward<T: Wire + Copy + 'static> {
-    rx: Poller<T>,
-    tx: Publisher<'static>,
-    sent: u64,
-}
-
-impl<T: Wire + Copy + 'static> Forward<T> {
-    fn new<P: Topic<Sample = T>>(
-        ep: &Endpoint,
-        session: &zenoh::Session,
-        namespace: &str,
-    ) -> Result<Self, RunError> {
-        let rx = ep.topic::<P>()?.poller(RECORDER_BUFFER)?;
-        let key = key(namespace, P::ID.name());
-        // Events are rare and each one matters: sent ahead of the stream.
-        let priority = if P::ID == TopicId::Events { Priority::DataHigh } else { Priority::Data };
-        let tx = session
-            .declare_publisher(key.clone())
-            .encoding(encoding::<T>())
-            .congestion_control(CongestionControl::Drop)
-            .priority(priority)
-            .wait()
-            .map_err(zenoh_err(format!("cannot publish {key}")))?;
-        Ok(Forward { rx, tx, sent: 0 })
-    }
-
-    /// Forwards what is queued; true when there was something.
-    fn pump(&mut self) -> Result<bool, RunError> {
-        let mut any = false;
-        while let Some(s) = self.rx.try_recv()? {
-            self.tx
-                .put(s.as_bytes().to_vec())
-                .wait()
-                .map_err(zenoh_err(format!("put on {}", self.tx.key_expr())))?;
-            self.sent += 1;
-            any = true;
-        }
-        Ok(any)
-    }
-}
-
-/// One topic's forwarding, whatever its sample type.
-trait Pump {
-    /// Forwards what is queued; true when there was something.
-    fn pump(&mut self) -> Result<bool, RunError>;
-    /// Samples forwarded so far.
-    fn sent(&self) -> u64;
-}
-
-impl<T: Wire + Copy + 'static> Pump for Forward<T> {
-    fn pump(&mut self) -> Result<bool, RunError> {
-        Forward::pump(self)
-    }
-
-    fn sent(&self) -> u64 {
-        self.sent
-    }
-}
-
-/// Every topic of the loop, forwarded, in data-flow order.
-struct Forwards(Vec<(TopicId, Box<dyn Pump>)>);
-
-impl Forwards {
-    fn open(ep: &Endpoint, session: &zenoh::Session, namespace: &str) -> Result<Self, RunError> {
-        struct Open<'a>(&'a Endpoint, &'a zenoh::Session, &'a str);
-        impl Visitor for Open<'_> {
-            type Output = Result<(TopicId, Box<dyn Pump>), RunError>;
-            fn visit<T: Topic>(&mut self) -> Self::Output {
-                let fw = Forward::<T::Sample>::new::<T>(self.0, self.1, self.2)?;
-                Ok((T::ID, Box::new(fw)))
-            }
-        }
-        let all = topics::visit_all(&mut Open(ep, session, namespace));
-        Ok(Forwards(all.into_iter().collect::<Result<_, _>>()?))
-    }
-
-    fn pump(&mut self) -> Result<bool, RunError> {
-        let mut any = false;
-        for (_, fw) in &mut self.0 {
-            any |= fw.pump()?;
-        }
-        Ok(any)
-    }
-
-    fn counts(&self) -> String {
-        let counts: Vec<String> =
-            self.0.iter().map(|(id, fw)| format!("{} {}", id.name(), fw.sent())).collect();
-        counts.join(", ")
-    }
-}
-
-/// `lashctl bridge`: forwards every topic of the namespace to zenoh until `stop`.
-pub fn bridge(opts: &BridgeOptions, stop: &AtomicBool) -> Result<(), RunError> {
-    topics::validate_namespace(&opts.namespace).map_err(RunError::BadInput)?;
-    let listen = if opts.listen.is_empty() && opts.connect.is_empty() {
-        vec![DEFAULT_LISTEN.to_string()]
-    } else {
-        opts.listen.clone()
-    };
-    let session = open(&listen, &opts.connect)?;
-    let ns = opts.namespace.as_str();
-    let result = {
-        let ep = Endpoint::open(ns, "bridge")?;
-        let mut fw = Forwards::open(&ep, &session, ns)?;
-        let status = session
-            .declare_publisher(key(ns, STATUS))
-            .encoding(encoding::<CommandReply>())
-            .congestion_control(CongestionControl::Drop)
-            .wait()
-            .map_err(zenoh_err(format!("cannot publish {}", key(ns, STATUS))))?;
-        let mut where_ = listen.iter().map(|l| format!("listening on {l}")).collect::<Vec<_>>();
-        where_.extend(opts.connect.iter().map(|c| format!("connected to {c}")));
-        eprintln!(
-            "lashctl bridge: forwarding namespace {ns} to zenoh keys lashless/{ns}/** ({}); Ctrl-C stops",
-            where_.join(", ")
-        );
-        let quit = AtomicBool::new(false);
-        let last_data = std::sync::Mutex::new(None::<Instant>);
-        let r = std::thread::scope(|s| {
-            s.spawn(|| publish_status(ns, &status, &last_data, &quit, stop));
-            let r = forward(&mut fw, &last_data, stop);
-            quit.store(true, std::sync::atomic::Ordering::Relaxed);
-            r
-        });
-        eprintln!("lashctl bridge: forwarded {}", fw.counts());
-        r
-    };
-    let _ = session.close().wait();
-    ipc::cleanup_namespace(ns)?;
-    result
-}
-
-fn forward(
-    fw: &mut Forwards,
-    last_data: &std::sync::Mutex<Option<Instant>>,
-    stop: &AtomicBool,
-) -> Result<(), RunError> {
-    while !stopped(stop) {
-        if fw.pump()?
-            && let Ok(mut t) = last_data.lock()
-        {
-            *t = Some(Instant::now());
-        }
-        std::thread::sleep(POLL);
-    }
-    Ok(())
-}
-
-/// Asks the supervisor for its status every second while the loop is running (samples
-/// came within the last two periods) and publishes the reply.
-fn publish_status(
-    namespace: &str,
-    status: &Publisher<'static>,
-    last_data: &std::sync::Mutex<Option<Instant>>,
-    quit: &AtomicBool,
-    stop: &AtomicBool,
-) {
-    let done = || quit.load(std::sync::atomic::Ordering::Relaxed) || stopped(stop);
-    let request = CommandRequest { kind: COMMAND_STATUS, ..CommandRequest::default() };
-    while !done() {
-        let running =
-            last_data.lock().ok().and_then(|t| *t).is_some_and(|t| t.elapsed() < 2 * STATUS_PERIOD);
-        if running {
-            match ipc::send_command(namespace, request, STATUS_TIMEOUT) {
-                Ok(reply) => {
-                    if let Err(e) = status.put(reply.as_bytes().to_vec()).wait() {
-                        tracing::warn!("zenoh: put on {}: {e}", status.key_expr());
-                    }
-                }
-                Err(e) => tracing::debug!("status request: {e}"),
-            }
-        }
-        let next = Instant::now() + STATUS_PERIOD;
-        while Instant::now() < next && !done() {
-            std::thread::sleep(Duration::from_millis(20));
         }
     }
 }

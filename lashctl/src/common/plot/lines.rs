@@ -194,8 +194,10 @@ fn draw_line_panel(
 
 #[cfg(test)]
 mod tests {
-    use crate::plot::test_support::{TempPng, decode, ink};
-    use crate::plot::{LinePanel, LinePlot, LineSeries, PlotError, line_plot_size, plot_lines};
+    use crate::common::plot::test_support::{TempPng, decode, ink};
+    use crate::common::plot::{
+        LinePanel, LinePlot, LineSeries, PlotError, line_plot_size, plot_lines,
+    };
 
     fn lines(points: Vec<(f64, f64)>, log_y: bool) -> LinePlot {
         let series = vec![

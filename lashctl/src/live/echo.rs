@@ -14,7 +14,7 @@ use lashless::wire::ModeCode;
 use lashless::wire::fields::{to_json, to_text};
 use lashless_process::runtime::{RunError, stopped};
 
-use crate::remote::Source;
+use crate::live::source::Source;
 
 /// The name of a mode code, `?` for one a peer made up (for the monitor too).
 pub fn mode_name(code: u8) -> &'static str {

@@ -11,6 +11,7 @@
 //! run that fails before its first tick gives them back (its own logs go to
 //! `DIR/failed-start/`).
 
+use crate::common::output::out;
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
@@ -22,7 +23,7 @@ use lashless_process::args::{ClockMode, CommonArgs, WaitMode};
 use lashless_process::runtime::{RunError, stopped};
 use lashless_process::set::{self, Placement, ProcessSet, Role};
 
-use crate::cli::ScenarioArgs;
+use crate::common::scenario::ScenarioArgs;
 
 /// `lashctl up`'s command line.
 #[derive(Debug, Clone, clap::Args)]
@@ -221,7 +222,7 @@ fn plan(args: &UpArgs) -> Result<Plan, RunError> {
     };
     // Every process runs this one resolved configuration, so the run can be reproduced
     // bit for bit with `lashctl sim --config run.toml`.
-    let cfg_text = crate::scenario_config(&args.scenario)?.to_toml();
+    let cfg_text = crate::common::scenario::config(&args.scenario)?.to_toml();
     Ok(Plan { cfg_text, placement: Placement { cpus, fifo }, plant, misses })
 }
 
@@ -255,6 +256,8 @@ pub fn run(args: &UpArgs, stop: &AtomicBool) -> Result<(), RunError> {
         .map_err(|e| RunError::Write { path: run_toml.clone(), source: e })?;
     let mut procs = ProcessSet::new(plan.placement.clone());
     let outcome = supervise(args, &plan, &bin, &mut procs, &mut results, stop);
+    // What failed by itself, before the stragglers are stopped (their SIGTERM is ours).
+    let failures = procs.failures();
     procs.stop(set::STOP_GRACE);
     // Removes what a killed process left, and iceoryx2's per-prefix node counter.
     let _ = lashless::io::ipc::cleanup_namespace(&args.namespace);
@@ -270,7 +273,7 @@ pub fn run(args: &UpArgs, stop: &AtomicBool) -> Result<(), RunError> {
             std::process::exit(128 + sig);
         }
         Outcome::Failed(e) => Err(e),
-        Outcome::Ended { wall_s } => report(args, &procs, &results, wall_s),
+        Outcome::Ended { wall_s } => report(args, &failures, &results, wall_s),
     }
 }
 
@@ -455,17 +458,16 @@ fn plant_start_failure(
 /// The run's outcome: the failures named with their logs' errors, or the summary.
 fn report(
     args: &UpArgs,
-    procs: &ProcessSet,
+    failures: &[set::Ended],
     results: &Results,
     wall_s: f64,
 ) -> Result<(), RunError> {
-    let failures = procs.failures();
     if let Some(first) = failures.first() {
         let named: Vec<String> =
             failures.iter().map(|e| format!("{} (exit {})", e.name, e.code)).collect();
         let logs = results.logs();
         let mut errors = String::new();
-        for e in &failures {
+        for e in failures {
             let text = std::fs::read_to_string(logs.join(format!("{}.log", e.name)));
             for line in text.unwrap_or_default().lines().filter(|l| l.contains("error")) {
                 errors.push('\n');
@@ -492,12 +494,13 @@ fn report(
         &std::fs::read_to_string(out.join("metrics.json")).unwrap_or_default(),
     )
     .unwrap_or_default();
+    // The metrics in the order metrics.json has them, then the loop's counters.
     for key in [
-        "rms_error",
-        "max_error",
         "impacts",
-        "mean_impact_velocity",
+        "max_error",
         "max_impact_velocity",
+        "mean_impact_velocity",
+        "rms_error",
         "torque_variation",
         "deadline_misses",
         "failovers",

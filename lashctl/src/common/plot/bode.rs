@@ -383,8 +383,8 @@ where
 mod tests {
     use lashless::control::design::Margins;
 
-    use crate::plot::test_support::{TempPng, decode, default_bode, ink};
-    use crate::plot::{BODE_SIZE, PlotError, plot_bode};
+    use crate::common::plot::test_support::{TempPng, decode, default_bode, ink};
+    use crate::common::plot::{BODE_SIZE, PlotError, plot_bode};
 
     #[test]
     fn the_default_design_bode_plot_renders_and_decodes() {

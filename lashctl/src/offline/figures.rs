@@ -12,9 +12,9 @@ use lashless::config::{Compensation, Config, Overrides, scenario};
 use lashless_process::runtime::RunError;
 use serde::Serialize;
 
-use crate::plot::{TracePlot, plot_lines, plot_trace};
-use crate::sweep::{self, Axis, Grid, Param, Value};
-use crate::write;
+use crate::common::output::write;
+use crate::common::plot::{TracePlot, plot_lines, plot_trace};
+use crate::offline::sweep::{self, Axis, Grid, Param, Value};
 
 /// One figure of the paper and how we reproduce it.
 #[derive(Debug, Clone, Copy)]
@@ -342,7 +342,7 @@ pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
         base.timing.period_s,
     )?;
     let margins = lashless::control::design::margins(&plant, &design);
-    crate::plot_design(&plant, &design, &margins, &dir.join("bode.png"))?;
+    crate::offline::design::plot_design(&plant, &design, &margins, &dir.join("bode.png"))?;
     progress("bode.png  contact loop");
     robustness(base, dir)?;
     frequency(base, dir)?;
@@ -384,6 +384,24 @@ pub fn nominal() -> Result<Config, RunError> {
     Ok(scenario("nominal")?)
 }
 
+/// `lashctl figures`: the gallery, on the nominal scenario or the given base configuration.
+pub fn command(out: &Path, config: Option<&Path>) -> Result<(), RunError> {
+    let base = match config {
+        Some(p) => {
+            let c = Config::from_file(p)?;
+            lashless::control::validate(&c)?;
+            c
+        }
+        None => nominal()?,
+    };
+    write_all(&base, out)?;
+    eprintln!(
+        "figures, metrics.json, metrics.md, robustness.png/.md and frequency.png/.md written to {}",
+        out.display()
+    );
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -400,7 +418,7 @@ mod tests {
             let reader = decoder.read_info().unwrap();
             assert_eq!(
                 (reader.info().width, reader.info().height),
-                crate::plot::TRACE_SIZE,
+                crate::common::plot::TRACE_SIZE,
                 "{}",
                 path.display()
             );
@@ -408,7 +426,7 @@ mod tests {
         let bode = png::Decoder::new(std::io::BufReader::new(
             std::fs::File::open(dir.join("bode.png")).unwrap(),
         ));
-        assert_eq!(bode.read_info().unwrap().info().width, crate::plot::BODE_SIZE.0);
+        assert_eq!(bode.read_info().unwrap().info().width, crate::common::plot::BODE_SIZE.0);
         let json: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap())
                 .unwrap();
@@ -426,7 +444,7 @@ mod tests {
         .read_info()
         .unwrap();
         let info = robustness.info();
-        assert_eq!((info.width, info.height), crate::plot::line_plot_size(2));
+        assert_eq!((info.width, info.height), crate::common::plot::line_plot_size(2));
         let md = std::fs::read_to_string(dir.join("robustness.md")).unwrap();
         for g in ROBUSTNESS_GAPS_RAD {
             assert!(md.contains(&format!("\n| {g} | ")), "G = {g} missing:\n{md}");
@@ -443,7 +461,7 @@ mod tests {
         ))
         .read_info()
         .unwrap();
-        assert_eq!(frequency.info().width, crate::plot::line_plot_size(2).0);
+        assert_eq!(frequency.info().width, crate::common::plot::line_plot_size(2).0);
         let md = std::fs::read_to_string(dir.join("frequency.md")).unwrap();
         for (f, _, _) in FREQUENCY_POINTS {
             assert!(md.contains(&format!("\n| {f} | ")), "{f} Hz missing:\n{md}");

@@ -24,7 +24,7 @@ use ratatui::symbols::Marker;
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Axis, Block, Chart, Dataset, GraphType, Paragraph};
 
-use crate::echo::mode_name;
+use crate::live::echo::mode_name;
 
 /// Events kept for the log panel.
 const EVENT_LOG: usize = 64;
@@ -93,7 +93,7 @@ impl Status {
             .map(|(n, (f, l))| Instance {
                 slot: if f & INSTANCE_BACKLASH != 0 { "backlash" } else { "contact" },
                 name: printable(decode_name(n)),
-                law: crate::command::law_name(*l),
+                law: lashless::config::LawKind::name_of(*l),
                 warm: f & INSTANCE_WARM != 0,
                 active: f & INSTANCE_ACTIVE != 0,
             })

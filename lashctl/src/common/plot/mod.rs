@@ -344,7 +344,7 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plot::test_support::{default_bode, meta, synthetic};
+    use crate::common::plot::test_support::{default_bode, meta, synthetic};
     use lashless::config::{Overrides, resolve};
 
     #[test]

@@ -1,0 +1,7 @@
+//! The operations commands: start a process set (`up`), command a running one (`swap`,
+//! `status`), check a plant driver (`check-driver`), clean a namespace (`cleanup`).
+
+pub mod check_driver;
+pub mod cleanup;
+pub mod command;
+pub mod up;
