@@ -294,6 +294,147 @@ fn interrupted(stop: &AtomicBool) -> Option<i32> {
     }
 }
 
+/// The arguments every loop process of a run is given, and where its logs go.
+struct Launch<'a> {
+    args: &'a UpArgs,
+    plan: &'a Plan,
+    bin: &'a Path,
+    logs: PathBuf,
+    /// `--namespace NS --config DIR/run.toml`.
+    cfg: Vec<OsString>,
+    /// `--clock CLOCK`.
+    clock: Vec<OsString>,
+    /// `--wait STRATEGY --spin-us US`.
+    wait: Vec<OsString>,
+}
+
+impl<'a> Launch<'a> {
+    fn new(args: &'a UpArgs, plan: &'a Plan, bin: &'a Path) -> Launch<'a> {
+        let out = args.dir();
+        let wait_name =
+            args.wait.to_possible_value().map_or_else(String::new, |v| v.get_name().to_string());
+        Launch {
+            args,
+            plan,
+            bin,
+            logs: out.join("logs"),
+            cfg: vec![
+                "--namespace".into(),
+                args.namespace.as_str().into(),
+                "--config".into(),
+                out.join("run.toml").into(),
+            ],
+            clock: vec!["--clock".into(), args.clock.as_str().into()],
+            wait: vec![
+                "--wait".into(),
+                wait_name.into(),
+                "--spin-us".into(),
+                args.spin_us.to_string().into(),
+            ],
+        }
+    }
+
+    fn start(&self, procs: &mut ProcessSet, role: Role) -> Result<(), RunError> {
+        let log = self.logs.join(format!("{}.log", role.name));
+        let name = role.name.clone();
+        procs
+            .start(role, Some(&log))
+            .map_err(|e| RunError::Runtime(format!("cannot start {name}: {e}")))
+    }
+
+    /// The recorder, which writes `ready` once it has subscribed to every topic.
+    fn recorder(&self, ready: &Path) -> Role {
+        let out = self.args.dir();
+        let path = |name: &str| out.join(name).into_os_string();
+        let mut recorder = Role::new("recorder", self.bin.join("lashctl"), true)
+            .args(["record".into()].into_iter().chain(self.cfg.clone()))
+            .args(["--out".into(), path("trace.csv")])
+            .args(["--metrics".into(), path("metrics.json")])
+            .args(["--events".into(), path("events.csv")])
+            .args(["--ready-file".into(), ready.as_os_str().to_os_string()]);
+        if self.args.clock == ClockMode::Realtime {
+            recorder = recorder.args(["--allow-gaps"]);
+        }
+        if self.args.mcap {
+            recorder = recorder.args(["--mcap".into(), path("run.mcap")]);
+        }
+        recorder
+    }
+
+    /// The loop's processes in start order: the controller instances, the reference, the
+    /// supervisor, the plant.
+    fn loop_roles(&self) -> Vec<Role> {
+        let controller = |instance: &str, slot: &str| {
+            Role::new(instance, self.bin.join("controller-proc"), false)
+                .args(self.cfg.clone())
+                .args(self.clock.clone())
+                .args(self.wait.clone())
+                .args(["--slot", slot, "--instance", instance])
+        };
+        let mut roles =
+            vec![controller("contact-a", "contact"), controller("backlash-a", "backlash")];
+        if self.args.standbys {
+            roles.push(controller("contact-b", "contact"));
+            roles.push(controller("backlash-b", "backlash"));
+        }
+        roles.push(
+            Role::new("reference", self.bin.join("reference-proc"), true)
+                .args(self.cfg.clone())
+                .args(self.clock.clone()),
+        );
+        roles.push(
+            Role::new("supervisor", self.bin.join("supervisor-proc"), true)
+                .args(self.cfg.clone())
+                .args(self.clock.clone())
+                .args(self.wait.clone()),
+        );
+        roles.push(match &self.plan.plant {
+            // The command's own words, then what every plant is given (not --wait: a
+            // driver of another kind need not know plant-proc's wait strategies).
+            Some(words) => Role::new("plant", &words[0], true)
+                .args(words[1..].iter().cloned())
+                .args(self.cfg.clone())
+                .args(self.clock.clone()),
+            None => {
+                let mut plant = Role::new("plant", self.bin.join("plant-proc"), true)
+                    .args(self.cfg.clone())
+                    .args(self.clock.clone())
+                    .args(self.wait.clone());
+                if let Some(m) = &self.plan.misses {
+                    plant = plant.args(["--misses".into(), m.clone().into_os_string()]);
+                }
+                plant
+            }
+        });
+        roles
+    }
+}
+
+/// Starts the recorder and waits until it has subscribed, so it sees tick 0.
+fn start_recorder(
+    launch: &Launch<'_>,
+    procs: &mut ProcessSet,
+    stop: &AtomicBool,
+) -> Result<(), Outcome> {
+    let ready = launch.args.dir().join(".recorder-ready");
+    launch.start(procs, launch.recorder(&ready)).map_err(Outcome::Failed)?;
+    let until = Instant::now() + Duration::from_secs(5);
+    while !ready.exists() {
+        if let Some(sig) = interrupted(stop) {
+            return Err(Outcome::Interrupted(sig));
+        }
+        if Instant::now() >= until || procs.running() == 0 {
+            return Err(Outcome::Failed(RunError::Runtime(format!(
+                "the recorder did not start (see {}/recorder.log)",
+                launch.args.dir().join("failed-start/logs").display()
+            ))));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = std::fs::remove_file(&ready);
+    Ok(())
+}
+
 /// Starts the roles in order and watches them until the run ends.
 fn supervise(
     args: &UpArgs,
@@ -303,104 +444,18 @@ fn supervise(
     results: &mut Results,
     stop: &AtomicBool,
 ) -> Outcome {
-    let out = args.dir();
-    let logs = out.join("logs");
-    let ns = args.namespace.as_str();
-    let cfg: Vec<OsString> =
-        vec!["--namespace".into(), ns.into(), "--config".into(), out.join("run.toml").into()];
-    let clock: Vec<OsString> = vec!["--clock".into(), args.clock.as_str().into()];
-    let wait: Vec<OsString> = vec![
-        "--wait".into(),
-        args.wait.to_possible_value().map_or_else(String::new, |v| v.get_name().to_string()).into(),
-        "--spin-us".into(),
-        args.spin_us.to_string().into(),
-    ];
-    let start = |procs: &mut ProcessSet, role: Role| -> Result<(), RunError> {
-        let log = logs.join(format!("{}.log", role.name));
-        let name = role.name.clone();
-        procs
-            .start(role, Some(&log))
-            .map_err(|e| RunError::Runtime(format!("cannot start {name}: {e}")))
-    };
-    let ready = out.join(".recorder-ready");
-    let mut recorder = Role::new("recorder", bin.join("lashctl"), true)
-        .args(["record".into()].into_iter().chain(cfg.clone()))
-        .args(["--out".into(), out.join("trace.csv").into_os_string()])
-        .args(["--metrics".into(), out.join("metrics.json").into_os_string()])
-        .args(["--events".into(), out.join("events.csv").into_os_string()])
-        .args(["--ready-file".into(), ready.clone().into_os_string()]);
-    if args.clock == ClockMode::Realtime {
-        recorder = recorder.args(["--allow-gaps"]);
+    let launch = Launch::new(args, plan, bin);
+    if let Err(outcome) = start_recorder(&launch, procs, stop) {
+        return outcome;
     }
-    if args.mcap {
-        recorder = recorder.args(["--mcap".into(), out.join("run.mcap").into_os_string()]);
-    }
-    if let Err(e) = start(procs, recorder) {
-        return Outcome::Failed(e);
-    }
-    let until = Instant::now() + Duration::from_secs(5);
-    while !ready.exists() {
-        if let Some(sig) = interrupted(stop) {
-            return Outcome::Interrupted(sig);
-        }
-        if Instant::now() >= until || procs.running() == 0 {
-            return Outcome::Failed(RunError::Runtime(format!(
-                "the recorder did not start (see {}/recorder.log)",
-                out.join("failed-start/logs").display()
-            )));
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let _ = std::fs::remove_file(&ready);
     let began = Instant::now();
-    let controller = |instance: &str, slot: &str| {
-        Role::new(instance, bin.join("controller-proc"), false)
-            .args(cfg.clone())
-            .args(clock.clone())
-            .args(wait.clone())
-            .args(["--slot", slot, "--instance", instance])
-    };
-    let mut roles = vec![controller("contact-a", "contact"), controller("backlash-a", "backlash")];
-    if args.standbys {
-        roles.push(controller("contact-b", "contact"));
-        roles.push(controller("backlash-b", "backlash"));
-    }
-    roles.push(
-        Role::new("reference", bin.join("reference-proc"), true)
-            .args(cfg.clone())
-            .args(clock.clone()),
-    );
-    roles.push(
-        Role::new("supervisor", bin.join("supervisor-proc"), true)
-            .args(cfg.clone())
-            .args(clock.clone())
-            .args(wait.clone()),
-    );
-    roles.push(match &plan.plant {
-        // The command's own words, then what every plant is given (not --wait: a driver
-        // of another kind need not know plant-proc's wait strategies).
-        Some(words) => Role::new("plant", &words[0], true)
-            .args(words[1..].iter().cloned())
-            .args(cfg.clone())
-            .args(clock.clone()),
-        None => {
-            let mut plant = Role::new("plant", bin.join("plant-proc"), true)
-                .args(cfg.clone())
-                .args(clock.clone())
-                .args(wait.clone());
-            if let Some(m) = &plan.misses {
-                plant = plant.args(["--misses".into(), m.clone().into_os_string()]);
-            }
-            plant
-        }
-    });
-    for role in roles {
-        if let Err(e) = start(procs, role) {
+    for role in launch.loop_roles() {
+        if let Err(e) = launch.start(procs, role) {
             return Outcome::Failed(e);
         }
     }
     if let Some(cmd) = &args.plant
-        && let Some(e) = plant_start_failure(procs, cmd, &logs, stop)
+        && let Some(e) = plant_start_failure(procs, cmd, &launch.logs, stop)
     {
         return Outcome::Failed(e);
     }
