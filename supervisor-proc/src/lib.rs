@@ -25,7 +25,7 @@ use std::time::Duration;
 use lashless::config::Config;
 use lashless::io::ipc::{self, Endpoint, LOOP_BUFFER, PeerWatch, Upstream};
 use lashless::io::topics;
-use lashless::wire::Slot;
+use lashless::wire::{ActuatorSample, ControlSample, CycleSample, EventSample, Slot};
 use lashless_process::args::ClockMode;
 use lashless_process::runtime::{Clock, PeerGone, RunError, stopped};
 
@@ -130,20 +130,7 @@ pub fn run(
         while let Some(r) = reference_rx.try_recv()? {
             engine.on_reference(r);
         }
-        // A controller's broken connection must not end the motor's supervisor: log it
-        // (the arbiter fails that instance over) and carry on.
-        for (slot, rx) in Slot::ALL.into_iter().zip(&control_rx) {
-            loop {
-                match rx.try_recv_from() {
-                    Ok(Some((c, from))) => engine.on_control(slot, &c, from.key()),
-                    Ok(None) => break,
-                    Err(e) => {
-                        tracing::warn!(%e, "receiving controller outputs failed");
-                        break;
-                    }
-                }
-            }
-        }
+        drain_controls(&mut engine, &control_rx);
         // Operator commands are served at every wake-up. A swap takes effect with the
         // first tick not yet completed (the reply's `tick`): its output is taken from the
         // new active instance, which, being warm, computes every tick anyway.
@@ -161,13 +148,7 @@ pub fn run(
             }
         }
         for out in engine.poll(now) {
-            match out {
-                Output::Cycle(c) => cycle_tx.send(c)?,
-                Output::Actuator(a) => actuator_tx.send(a)?,
-                Output::Event(e) => {
-                    let _ = events_tx.send(e);
-                }
-            }
+            publish(out, &cycle_tx, &actuator_tx, &events_tx)?;
         }
         match watch.follow(&ep, &sensor, now, engine.ended(), opts.realtime) {
             Upstream::Left => tracing::warn!("the plant is gone; waiting for it to rejoin"),
@@ -196,6 +177,42 @@ pub fn run(
     }
     tracing::info!("stop requested");
     Ok(engine.summary())
+}
+
+/// Hands every queued controller output to the engine. A controller's broken connection
+/// must not end the motor's supervisor: it is logged (the arbiter fails that instance
+/// over) and the loop carries on. Real-time path.
+fn drain_controls(engine: &mut Engine, control_rx: &[ipc::Receiver<ControlSample>; 2]) {
+    for (slot, rx) in Slot::ALL.into_iter().zip(control_rx) {
+        loop {
+            match rx.try_recv_from() {
+                Ok(Some((c, from))) => engine.on_control(slot, &c, from.key()),
+                Ok(None) => break,
+                Err(e) => {
+                    tracing::warn!(%e, "receiving controller outputs failed");
+                    break;
+                }
+            }
+        }
+    }
+}
+
+/// Publishes one output of the engine; a lost event is not worth stopping the loop for.
+/// Real-time path.
+fn publish(
+    out: Output,
+    cycle_tx: &ipc::Sender<CycleSample>,
+    actuator_tx: &ipc::Sender<ActuatorSample>,
+    events_tx: &ipc::Sender<EventSample>,
+) -> Result<(), RunError> {
+    match out {
+        Output::Cycle(c) => cycle_tx.send(c)?,
+        Output::Actuator(a) => actuator_tx.send(a)?,
+        Output::Event(e) => {
+            let _ = events_tx.send(e);
+        }
+    }
+    Ok(())
 }
 
 /// Command line of supervisor-proc.

@@ -378,15 +378,16 @@ fn four_monitors_one_frozen_by_sigstop_add_no_deadline_miss_at_1khz() {
     let ticked = lp.status()["tick"].as_u64().unwrap() - tick_before;
     frozen.signal(libc::SIGCONT);
     // A publisher held by the frozen subscriber would miss every tick from the moment its
-    // queue filled (2 s at 1 kHz) — about 2000 of the window's 4000. What is allowed is
-    // the machine's own noise: docs/benchmarks.md's paired runs on the 2-core VM saw 40-130
-    // misses per 8 s without any monitor, up to 65 in a 4 s window, and a full-suite run
-    // 42 against a quiet baseline of 7. Twice the baseline plus 2.5 % of the window
-    // still leaves a held publisher 20x over the bound.
+    // queue filled (2 s at 1 kHz): about 2000 of the window's 4000, whatever the machine
+    // does. The bound is a quarter of the window, so it judges that failure, not the
+    // VM's own noise (40-130 misses per 8 s without any monitor on the 2-core VMs, up to
+    // 120 in a 4 s window during a full-suite run): a held publisher is twice over it,
+    // the noise nearly ten times under it.
     assert!(ticked > 3500, "the loop ran {ticked} ticks in {window:?} with a frozen monitor");
+    let quarter = window.as_millis() as u64 / 4;
     assert!(
-        with_monitors <= 2 * baseline + 100,
-        "{with_monitors} deadline misses with four monitors (one frozen) against {baseline} without"
+        with_monitors < quarter,
+        "{with_monitors} deadline misses in {window:?} with four monitors (one frozen; {baseline} without): the loop waited for a monitor"
     );
     for p in others.into_iter().chain([frozen]) {
         p.signal(libc::SIGINT);

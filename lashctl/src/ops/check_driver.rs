@@ -312,32 +312,47 @@ fn drive(
         if ended_at.is_some_and(|t| now.duration_since(t) >= AFTER_END) {
             break;
         }
-        if stopped(stop) {
-            rec.cut_short = Some("stopped (Ctrl-C)".into());
-            break;
-        }
-        if rec.seen.is_empty() && now.duration_since(started) >= FIRST_SAMPLE {
-            rec.cut_short = Some(format!(
-                "no sensor sample in {} s: is a plant running in namespace {}?",
-                FIRST_SAMPLE.as_secs(),
-                opts.namespace
-            ));
-            break;
-        }
-        if !rec.seen.is_empty() && now.duration_since(last_new) >= SILENCE {
-            rec.cut_short = Some(format!(
-                "the plant went silent after tick {} for {} s",
-                rec.seen.len().saturating_sub(1),
-                SILENCE.as_secs()
-            ));
-            break;
-        }
-        if rec.seen.len() as u64 > script.ticks + 1000 {
-            rec.cut_short = Some(format!("the plant ran past its {} ticks", script.ticks));
+        let waited = (now.duration_since(started), now.duration_since(last_new));
+        if let Some(why) = cut_short(&rec, opts, script, waited, stop) {
+            rec.cut_short = Some(why);
             break;
         }
     }
     Ok(rec)
+}
+
+/// Why the check must stop before the run's end, if it must: a stop request, no plant,
+/// a plant gone silent (`waited`: since the start and since the last new tick), or one
+/// that runs past its ticks.
+fn cut_short(
+    rec: &Record,
+    opts: &CheckOptions,
+    script: &Script,
+    waited: (Duration, Duration),
+    stop: &AtomicBool,
+) -> Option<String> {
+    let (since_start, since_new) = waited;
+    if stopped(stop) {
+        return Some("stopped (Ctrl-C)".into());
+    }
+    if rec.seen.is_empty() && since_start >= FIRST_SAMPLE {
+        return Some(format!(
+            "no sensor sample in {} s: is a plant running in namespace {}?",
+            FIRST_SAMPLE.as_secs(),
+            opts.namespace
+        ));
+    }
+    if !rec.seen.is_empty() && since_new >= SILENCE {
+        return Some(format!(
+            "the plant went silent after tick {} for {} s",
+            rec.seen.len().saturating_sub(1),
+            SILENCE.as_secs()
+        ));
+    }
+    if rec.seen.len() as u64 > script.ticks + 1000 {
+        return Some(format!("the plant ran past its {} ticks", script.ticks));
+    }
+    None
 }
 
 /// The clauses after the wire types, from what the run showed.

@@ -229,37 +229,94 @@ pub fn parse_csv(text: &str, file: &str) -> Result<Vec<TraceRow>, TraceError> {
             None => return Err(TraceError::Empty { file: file.into() }),
         }
     };
-    let names: Vec<&str> = header.split(',').map(str::trim).collect();
-    let col = |n: &str| names.iter().position(|c| *c == n);
-    let need = |column: &'static str| {
-        col(column).ok_or_else(|| TraceError::MissingColumn {
-            file: file.into(),
-            column,
-            header: header.into(),
-        })
-    };
-    let c_t = need("t")?;
-    let c_r = need("theta_r")?;
-    let c_l = need("theta_l")?;
-    // θm, or θd = θm − θl when only that was kept.
-    let (c_m, c_d) = (col("theta_m"), col("theta_d"));
-    if c_m.is_none() && c_d.is_none() {
-        need("theta_m")?;
-    }
-    let c_torque = need("torque")?;
-    let c_mode = need("mode")?;
-    let (c_ts, c_dir, c_tick) = (col("shaft_torque"), col("direction"), col("tick"));
-    let (c_ci, c_bi) = (col("contact_instance"), col("backlash_instance"));
-    let (c_est, c_sigma) = (col("a_estimate"), col("a_sigma"));
-    let (c_wm, c_wl) = (col("omega_m"), col("omega_l"));
-    let (c_wmh, c_wlh, c_flags) = (col("omega_m_hat"), col("omega_l_hat"), col("flags"));
-
+    let columns = Columns::of(header, file)?;
     let mut rows = Vec::new();
     for (i, line) in lines {
         if line.trim().is_empty() {
             continue;
         }
-        let line_no = i + 1;
+        let row = columns.row(line, i + 1, rows.len() as u64, file)?;
+        rows.push(row);
+    }
+    if rows.is_empty() {
+        return Err(TraceError::NoRows { file: file.into() });
+    }
+    Ok(rows)
+}
+
+/// Where each column of a trace is (`None`: the trace does not have it).
+struct Columns {
+    t: usize,
+    theta_r: usize,
+    theta_l: usize,
+    /// θm, or θd = θm − θl when only that was kept.
+    theta_m: Option<usize>,
+    theta_d: Option<usize>,
+    torque: usize,
+    mode: usize,
+    shaft_torque: Option<usize>,
+    direction: Option<usize>,
+    tick: Option<usize>,
+    contact_instance: Option<usize>,
+    backlash_instance: Option<usize>,
+    a_estimate: Option<usize>,
+    a_sigma: Option<usize>,
+    omega_m: Option<usize>,
+    omega_l: Option<usize>,
+    omega_m_hat: Option<usize>,
+    omega_l_hat: Option<usize>,
+    flags: Option<usize>,
+}
+
+impl Columns {
+    /// The columns of `header`; the required ones must be there.
+    fn of(header: &str, file: &str) -> Result<Columns, TraceError> {
+        let names: Vec<&str> = header.split(',').map(str::trim).collect();
+        let col = |n: &str| names.iter().position(|c| *c == n);
+        let need = |column: &'static str| {
+            col(column).ok_or_else(|| TraceError::MissingColumn {
+                file: file.into(),
+                column,
+                header: header.into(),
+            })
+        };
+        let (t, theta_r, theta_l) = (need("t")?, need("theta_r")?, need("theta_l")?);
+        let (theta_m, theta_d) = (col("theta_m"), col("theta_d"));
+        if theta_m.is_none() && theta_d.is_none() {
+            need("theta_m")?;
+        }
+        Ok(Columns {
+            t,
+            theta_r,
+            theta_l,
+            theta_m,
+            theta_d,
+            torque: need("torque")?,
+            mode: need("mode")?,
+            shaft_torque: col("shaft_torque"),
+            direction: col("direction"),
+            tick: col("tick"),
+            contact_instance: col("contact_instance"),
+            backlash_instance: col("backlash_instance"),
+            a_estimate: col("a_estimate"),
+            a_sigma: col("a_sigma"),
+            omega_m: col("omega_m"),
+            omega_l: col("omega_l"),
+            omega_m_hat: col("omega_m_hat"),
+            omega_l_hat: col("omega_l_hat"),
+            flags: col("flags"),
+        })
+    }
+
+    /// The row of `line` (line number `line_no`; `index` rows before it, its tick when
+    /// the trace has no tick column).
+    fn row(
+        &self,
+        line: &str,
+        line_no: usize,
+        index: u64,
+        file: &str,
+    ) -> Result<TraceRow, TraceError> {
         let cells: Vec<&str> = line.split(',').map(str::trim).collect();
         let cell_err =
             |column: &'static str, idx: usize, expected: &'static str| TraceError::Cell {
@@ -277,54 +334,50 @@ pub fn parse_csv(text: &str, file: &str) -> Result<Vec<TraceRow>, TraceError> {
         };
         let opt =
             |idx: Option<usize>, column: &'static str| idx.map(|j| num(j, column)).transpose();
-        let theta_l = num(c_l, "theta_l")?;
-        let theta_m = match (c_m, c_d) {
+        let theta_l = num(self.theta_l, "theta_l")?;
+        let theta_m = match (self.theta_m, self.theta_d) {
             (Some(j), _) => num(j, "theta_m")?,
             (None, Some(j)) => num(j, "theta_d")? + theta_l,
             (None, None) => f64::NAN,
         };
-        let mode = num(c_mode, "mode")?;
+        let mode = num(self.mode, "mode")?;
         if !(mode.fract() == 0.0 && (0.0..=2.0).contains(&mode)) {
-            return Err(cell_err("mode", c_mode, "a mode code 0, 1 or 2"));
+            return Err(cell_err("mode", self.mode, "a mode code 0, 1 or 2"));
         }
-        let tick = match opt(c_tick, "tick")? {
+        let tick = match opt(self.tick, "tick")? {
             Some(v) if v.fract() == 0.0 && (0.0..=2f64.powi(53)).contains(&v) => v as u64,
-            Some(_) => return Err(cell_err("tick", c_tick.unwrap_or(0), "a whole tick number")),
-            None => rows.len() as u64,
+            Some(_) => return Err(cell_err("tick", self.tick.unwrap_or(0), "a whole tick number")),
+            None => index,
         };
-        let direction = opt(c_dir, "direction")?.unwrap_or(0.0);
+        let direction = opt(self.direction, "direction")?.unwrap_or(0.0);
         let name =
             |c: Option<usize>| encode_name(c.and_then(|j| cells.get(j)).copied().unwrap_or(""));
-        rows.push(TraceRow {
+        Ok(TraceRow {
             tick,
-            t: num(c_t, "t")?,
-            theta_r: num(c_r, "theta_r")?,
+            t: num(self.t, "t")?,
+            theta_r: num(self.theta_r, "theta_r")?,
             theta_m,
             theta_l,
-            omega_m: opt(c_wm, "omega_m")?.unwrap_or(f64::NAN),
-            omega_l: opt(c_wl, "omega_l")?.unwrap_or(f64::NAN),
+            omega_m: opt(self.omega_m, "omega_m")?.unwrap_or(f64::NAN),
+            omega_l: opt(self.omega_l, "omega_l")?.unwrap_or(f64::NAN),
             // A trace without Ts (a hardware recording) simply has no Ts line.
-            shaft_torque: opt(c_ts, "shaft_torque")?.unwrap_or(f64::NAN),
-            torque: num(c_torque, "torque")?,
+            shaft_torque: opt(self.shaft_torque, "shaft_torque")?.unwrap_or(f64::NAN),
+            torque: num(self.torque, "torque")?,
             mode: mode as u8,
             direction: if direction.is_nan() { 0 } else { direction.clamp(-1.0, 1.0) as i8 },
-            omega_m_hat: opt(c_wmh, "omega_m_hat")?.unwrap_or(f64::NAN),
-            omega_l_hat: opt(c_wlh, "omega_l_hat")?.unwrap_or(f64::NAN),
-            flags: match opt(c_flags, "flags")? {
+            omega_m_hat: opt(self.omega_m_hat, "omega_m_hat")?.unwrap_or(f64::NAN),
+            omega_l_hat: opt(self.omega_l_hat, "omega_l_hat")?.unwrap_or(f64::NAN),
+            flags: match opt(self.flags, "flags")? {
                 Some(v) if v.fract() == 0.0 && (0.0..=f64::from(u32::MAX)).contains(&v) => v as u32,
-                Some(_) => return Err(cell_err("flags", c_flags.unwrap_or(0), "flag bits")),
+                Some(_) => return Err(cell_err("flags", self.flags.unwrap_or(0), "flag bits")),
                 None => 0,
             },
-            contact_instance: name(c_ci),
-            backlash_instance: name(c_bi),
-            a_estimate: opt(c_est, "a_estimate")?.unwrap_or(f64::NAN),
-            a_sigma: opt(c_sigma, "a_sigma")?.unwrap_or(f64::NAN),
-        });
+            contact_instance: name(self.contact_instance),
+            backlash_instance: name(self.backlash_instance),
+            a_estimate: opt(self.a_estimate, "a_estimate")?.unwrap_or(f64::NAN),
+            a_sigma: opt(self.a_sigma, "a_sigma")?.unwrap_or(f64::NAN),
+        })
     }
-    if rows.is_empty() {
-        return Err(TraceError::NoRows { file: file.into() });
-    }
-    Ok(rows)
 }
 
 #[cfg(test)]

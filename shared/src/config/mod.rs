@@ -960,9 +960,8 @@ impl Config {
         toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialise config: {e}\n"))
     }
 
-    /// Checks every value's range; the error names the key and the value. Whether the
-    /// contact design can be made is `control::validate`'s part (a layer above).
-    pub fn validate(&self) -> Result<(), ConfigError> {
+    /// `[timing]`: the period and the run's length in ticks.
+    fn validate_timing(&self) -> Result<(), ConfigError> {
         let t = &self.timing;
         positive("timing.period_s", t.period_s)?;
         if t.period_s > 0.1 {
@@ -982,6 +981,12 @@ impl Config {
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// `[plant]` and the model's half gap.
+    fn validate_plant(&self) -> Result<(), ConfigError> {
+        let t = &self.timing;
         let p = &self.plant;
         self.plant
             .params()
@@ -1038,6 +1043,12 @@ impl Config {
         ] {
             at_most(k, v, MAX_HALF_GAP_RAD, "rad")?;
         }
+        Ok(())
+    }
+
+    /// `[reference]`: finite angles, the signal's frequencies, below Nyquist.
+    fn validate_reference(&self) -> Result<(), ConfigError> {
+        let t = &self.timing;
         let r = &self.reference;
         for (k, v) in [
             ("reference.amplitude_rad", r.amplitude_rad),
@@ -1068,6 +1079,11 @@ impl Config {
                 &format!("must be below the Nyquist frequency {nyquist} Hz"),
             ));
         }
+        Ok(())
+    }
+
+    /// `[compensator]`: the gains of eqs. (9)–(15).
+    fn validate_compensator(&self) -> Result<(), ConfigError> {
         let c = &self.compensator;
         for (k, v) in [
             ("compensator.k1", c.k1),
@@ -1082,6 +1098,11 @@ impl Config {
         if !(c.k2.is_finite() && (0.0..=1.0).contains(&c.k2)) {
             return Err(ConfigError::value("compensator.k2", c.k2, "must be in [0, 1]"));
         }
+        Ok(())
+    }
+
+    /// `[supervisor]` (its thresholds against the nominal gap) and `[laws]`.
+    fn validate_supervisor(&self) -> Result<(), ConfigError> {
         let s = &self.supervisor;
         let a = self.model.backlash_rad;
         if !(s.beta_rad.is_finite() && s.beta_rad >= 0.0 && s.beta_rad <= 2.0 * a) {
@@ -1116,6 +1137,17 @@ impl Config {
                 "the backlash slot runs `paper`, `adaptive`, `pi-p` or `none`",
             ));
         }
+        Ok(())
+    }
+
+    /// Checks every value's range; the error names the key and the value. Whether the
+    /// contact design can be made is `control::validate`'s part (a layer above).
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.validate_timing()?;
+        self.validate_plant()?;
+        self.validate_reference()?;
+        self.validate_compensator()?;
+        self.validate_supervisor()?;
         self.estimator.validate()?;
         self.adaptive.validate()?;
         positive("inverse.ramp_s", self.inverse.ramp_s)?;

@@ -442,34 +442,9 @@ impl SupervisorCore {
         sensor: &SensorSample,
         reference: &ReferenceSample,
     ) -> CycleSample {
-        // A non-finite value from a peer is replaced by the last good one and reported.
-        let (mut theta_m, mut theta_l, mut theta_r) =
-            (sensor.theta_m, sensor.theta_l, reference.theta);
-        if theta_m.is_finite() && theta_l.is_finite() && theta_r.is_finite() {
-            self.last_good = (theta_m, theta_l, theta_r);
-        } else {
-            self.rejected_input = true;
-            (theta_m, theta_l, theta_r) = self.last_good;
-        }
-        // Ticks since the previous sample this core saw: 1 in lockstep and on time, more
-        // after the machine took the CPU for a while (realtime), 0 when the plant
-        // restarted its run. Differences are taken over the time that really passed, and
-        // the gap estimate and the landing's contact tests skip a tick they cannot read.
-        let elapsed = match self.last_tick {
-            Some(last) if sensor.tick > last => sensor.tick - last,
-            _ => 0,
-        };
+        let (theta_m, theta_l, theta_r) = self.good_angles(sensor, reference);
+        let elapsed = self.note_sample(sensor);
         let contiguous = elapsed == 1;
-        self.last_tick = Some(sensor.tick);
-        // The torque that really reached the motor over [k−1, k), as the plant reports
-        // it: in lockstep the command of the previous tick, in realtime after a missed
-        // deadline the command the plant held instead (or its watchdog's). The shaft-torque
-        // estimate and the lag correction of the relative speed read physics, not intent:
-        // with the command that never arrived, a held −95 N·m reads as the motor pressing
-        // a flank, and a landing would be "met" one tick into a traversal.
-        if sensor.applied_torque.is_finite() {
-            self.applied_prev = sensor.applied_torque;
-        }
         let adaptive = self.adaptive();
         let omega_m_hat = self.speed_m.update_over(theta_m, elapsed);
         let omega_l_hat = self.speed_l.update_over(theta_l, elapsed);
@@ -501,10 +476,6 @@ impl SupervisorCore {
         let mode = if self.resync_tick.is_some() {
             self.machine.mode()
         } else if adaptive {
-            let shaft_torque = self.estimator.shaft_torque();
-            // T̂s must stand clear of its own noise to signal contact; before that noise
-            // has been seen in flight only a hard hit does (the stall test still can).
-            let contact_torque = self.estimator.contact_threshold();
             let obs = Observation {
                 indicator,
                 theta_d,
@@ -512,19 +483,14 @@ impl SupervisorCore {
                 theta_m_prev,
                 gap: estimate,
                 omega_d: relative_speed,
-                shaft_torque,
-                contact_torque,
+                shaft_torque: self.estimator.shaft_torque(),
+                // T̂s must stand clear of its own noise to signal contact; before that
+                // noise has been seen in flight only a hard hit does (the stall test
+                // still can).
+                contact_torque: self.estimator.contact_threshold(),
                 theta_d_moved,
             };
-            let mode = self.machine.observe_with(&obs, Some(&self.landing));
-            if let Some((d, _)) = self.machine.take_contact_met() {
-                if let Some(news) = self.estimator.contact_met(d) {
-                    self.gap_news = Some(news);
-                }
-                // The landing's contact point has moved the estimate.
-                estimate = self.estimator.estimate();
-            }
-            mode
+            self.observe_adaptive(&obs, &mut estimate)
         } else {
             self.machine.observe(indicator, theta_d, theta_m, theta_m_prev)
         };
@@ -568,6 +534,124 @@ impl SupervisorCore {
             direction: mode.direction(),
             active_law: [0, 1].map(|i| self.active_prev[i].map_or(0, |c| c.law)),
             flags: (sensor.flags & FLAG_END_OF_RUN) | if creeping { FLAG_CREEP } else { 0 },
+        }
+    }
+
+    /// Notes the sample's tick and applied torque; returns the ticks since the previous
+    /// sample this core saw: 1 in lockstep and on time, more after the machine took the
+    /// CPU for a while (realtime), 0 when the plant restarted its run. Differences are
+    /// taken over the time that really passed, and the gap estimate and the landing's
+    /// contact tests skip a tick they cannot read.
+    fn note_sample(&mut self, sensor: &SensorSample) -> u64 {
+        let elapsed = match self.last_tick {
+            Some(last) if sensor.tick > last => sensor.tick - last,
+            _ => 0,
+        };
+        self.last_tick = Some(sensor.tick);
+        // The torque that really reached the motor over [k−1, k), as the plant reports
+        // it: in lockstep the command of the previous tick, in realtime after a missed
+        // deadline the command the plant held instead (or its watchdog's). The
+        // shaft-torque estimate and the lag correction of the relative speed read physics,
+        // not intent: with the command that never arrived, a held −95 N·m reads as the
+        // motor pressing a flank, and a landing would be "met" one tick into a traversal.
+        if sensor.applied_torque.is_finite() {
+            self.applied_prev = sensor.applied_torque;
+        }
+        elapsed
+    }
+
+    /// θm, θl and θr of this tick; a non-finite value from a peer is replaced by the last
+    /// good one and reported.
+    fn good_angles(
+        &mut self,
+        sensor: &SensorSample,
+        reference: &ReferenceSample,
+    ) -> (f64, f64, f64) {
+        let angles = (sensor.theta_m, sensor.theta_l, reference.theta);
+        if angles.0.is_finite() && angles.1.is_finite() && angles.2.is_finite() {
+            self.last_good = angles;
+            angles
+        } else {
+            self.rejected_input = true;
+            self.last_good
+        }
+    }
+
+    /// The adaptive mode machine's step on `obs`; a landing that met the flank moves the
+    /// gap estimate, and `estimate` is then re-read.
+    fn observe_adaptive(&mut self, obs: &Observation, estimate: &mut GapEstimate) -> Mode {
+        let mode = self.machine.observe_with(obs, Some(&self.landing));
+        if let Some((d, _)) = self.machine.take_contact_met() {
+            if let Some(news) = self.estimator.contact_met(d) {
+                self.gap_news = Some(news);
+            }
+            // The landing's contact point has moved the estimate.
+            *estimate = self.estimator.estimate();
+        }
+        mode
+    }
+
+    /// The events of this tick's inputs: a rejected sensor or reference sample, news of
+    /// the gap estimate.
+    fn report_inputs(&mut self, tick: u64, events: &mut TickEvents) {
+        if std::mem::take(&mut self.rejected_input) {
+            let what = "non-finite sensor or reference sample; held the last good one";
+            events.push(EventSample::new(tick, EventKind::RejectedValue, f64::NAN, what));
+        }
+        if let Some(news) = self.gap_news.take() {
+            let (value, detail) = match news {
+                GapNews::Settled(a) => (a, format!("settled at {a:.5} rad")),
+                GapNews::Moved(a) => (a, format!("moved to {a:.5} rad")),
+                GapNews::Diverged(a) => (
+                    a,
+                    format!("diverged ({a:.4e} rad); back to the nominal {} rad", self.a_nominal),
+                ),
+            };
+            events.push(EventSample::new(tick, EventKind::GapEstimate, value, &detail));
+        }
+    }
+
+    /// A change of the reported mode: its event, and a traversal's (from leaving contact
+    /// to being back, with the relative speed the encoders saw at the landing).
+    fn report_mode(&mut self, tick: u64, mode: Mode, events: &mut TickEvents) {
+        let code = mode.code();
+        if code != self.reported_mode {
+            // A traversal: from leaving contact to being back, with the relative speed
+            // the encoders saw at the landing.
+            match (self.reported_mode, code) {
+                (ModeCode::Contact, _) => {
+                    self.traversal = Some((tick, mode.direction()));
+                    self.creep_speed = None;
+                }
+                (_, ModeCode::Contact) => {
+                    if let Some((start, direction)) = self.traversal.take() {
+                        let duration = tick.saturating_sub(start) as f64 * self.landing.period_s();
+                        // The creep's speed if it crept; a flank met before the band
+                        // (a smaller gap) by the largest speed of the last ticks.
+                        let landing = self.creep_speed.take().unwrap_or_else(|| {
+                            self.speed_history.iter().fold(0.0, |m: f64, &v| m.max(v))
+                        });
+                        let detail = format!(
+                            "{direction:+} in {duration:.4} s; landing at <= {landing:.4} rad/s"
+                        );
+                        events.push(EventSample::new(
+                            tick,
+                            EventKind::Traversal,
+                            duration,
+                            &detail,
+                        ));
+                    }
+                }
+                _ => {}
+            }
+            let detail = format!("{} -> {}", self.reported_mode.name(), code.name());
+            events.push(EventSample::new(
+                tick,
+                EventKind::ModeChange,
+                f64::from(mode.direction()),
+                &detail,
+            ));
+            self.reported_mode = code;
         }
     }
 
@@ -649,21 +733,7 @@ impl SupervisorCore {
     ) -> (ActuatorSample, TickEvents) {
         let mut events = TickEvents::default();
         let mut flags = 0;
-        if std::mem::take(&mut self.rejected_input) {
-            let what = "non-finite sensor or reference sample; held the last good one";
-            events.push(EventSample::new(cycle.tick, EventKind::RejectedValue, f64::NAN, what));
-        }
-        if let Some(news) = self.gap_news.take() {
-            let (value, detail) = match news {
-                GapNews::Settled(a) => (a, format!("settled at {a:.5} rad")),
-                GapNews::Moved(a) => (a, format!("moved to {a:.5} rad")),
-                GapNews::Diverged(a) => (
-                    a,
-                    format!("diverged ({a:.4e} rad); back to the nominal {} rad", self.a_nominal),
-                ),
-            };
-            events.push(EventSample::new(cycle.tick, EventKind::GapEstimate, value, &detail));
-        }
+        self.report_inputs(cycle.tick, &mut events);
         let u_c = contact.map(|c| c.u);
         // (25)'s |U−| < μ concerns the paper's deceleration law only; other backlash-slot
         // laws (`none`, `pi-p`) have no U−.
@@ -715,45 +785,7 @@ impl SupervisorCore {
         ];
         self.applied_prev = torque;
         let code = mode.code();
-        if code != self.reported_mode {
-            // A traversal: from leaving contact to being back, with the relative speed
-            // the encoders saw at the landing.
-            match (self.reported_mode, code) {
-                (ModeCode::Contact, _) => {
-                    self.traversal = Some((cycle.tick, mode.direction()));
-                    self.creep_speed = None;
-                }
-                (_, ModeCode::Contact) => {
-                    if let Some((start, direction)) = self.traversal.take() {
-                        let duration =
-                            cycle.tick.saturating_sub(start) as f64 * self.landing.period_s();
-                        // The creep's speed if it crept; a flank met before the band
-                        // (a smaller gap) by the largest speed of the last ticks.
-                        let landing = self.creep_speed.take().unwrap_or_else(|| {
-                            self.speed_history.iter().fold(0.0, |m: f64, &v| m.max(v))
-                        });
-                        let detail = format!(
-                            "{direction:+} in {duration:.4} s; landing at <= {landing:.4} rad/s"
-                        );
-                        events.push(EventSample::new(
-                            cycle.tick,
-                            EventKind::Traversal,
-                            duration,
-                            &detail,
-                        ));
-                    }
-                }
-                _ => {}
-            }
-            let detail = format!("{} -> {}", self.reported_mode.name(), code.name());
-            events.push(EventSample::new(
-                cycle.tick,
-                EventKind::ModeChange,
-                f64::from(mode.direction()),
-                &detail,
-            ));
-            self.reported_mode = code;
-        }
+        self.report_mode(cycle.tick, mode, &mut events);
         let mut actuator = ActuatorSample {
             tick: cycle.tick,
             torque,
