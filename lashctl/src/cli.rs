@@ -228,6 +228,9 @@ pub enum Command {
         /// The run configuration the plant was given (its [timing] and [watchdog] are expected).
         #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
+        /// How long to wait for the plant's first sample before failing, s.
+        #[arg(long, value_name = "S", default_value_t = 10.0, allow_negative_numbers = true)]
+        wait_first: f64,
         /// Print the clauses as JSON.
         #[arg(long)]
         json: bool,

@@ -104,18 +104,21 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
         Command::Monitor { namespace, window, zenoh } => {
             monitor::run(&namespace, window, zenoh.as_deref(), stop)
         }
-        Command::CheckDriver { namespace, clock, rate, duration, torque, config, json } => {
-            check_driver::command(
-                namespace,
-                clock,
-                rate,
-                duration,
-                torque,
-                config.as_deref(),
-                json,
-                stop,
-            )
-        }
+        Command::CheckDriver {
+            namespace,
+            clock,
+            rate,
+            duration,
+            torque,
+            config,
+            wait_first,
+            json,
+        } => check_driver::command(
+            check_driver::Expect { namespace, clock, rate, duration, torque, wait_first },
+            config.as_deref(),
+            json,
+            stop,
+        ),
         Command::Bridge { namespace, listen, connect } => {
             bridge::bridge(&bridge::BridgeOptions { namespace, listen, connect }, stop)
         }

@@ -4,9 +4,9 @@
 //! reported); stopped TERM-then-KILL. `lashctl up` runs the loop's processes with it.
 
 use std::ffi::OsString;
-use std::fs::File;
+use std::fs::OpenOptions;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
@@ -105,6 +105,8 @@ pub struct Role {
     pub program: PathBuf,
     /// Its arguments.
     pub args: Vec<OsString>,
+    /// Environment variables it gets beside this process's own.
+    pub env: Vec<(OsString, OsString)>,
     /// Whether its failure ends the run (a controller instance's does not: the supervisor
     /// fails its slot over).
     pub fatal: bool,
@@ -113,7 +115,13 @@ pub struct Role {
 impl Role {
     /// A role running `program` with `args`.
     pub fn new(name: &str, program: impl Into<PathBuf>, fatal: bool) -> Role {
-        Role { name: name.into(), program: program.into(), args: Vec::new(), fatal }
+        Role {
+            name: name.into(),
+            program: program.into(),
+            args: Vec::new(),
+            env: Vec::new(),
+            fatal,
+        }
     }
 
     /// Appends arguments.
@@ -123,6 +131,12 @@ impl Role {
         S: Into<OsString>,
     {
         self.args.extend(args.into_iter().map(Into::into));
+        self
+    }
+
+    /// Sets an environment variable for it.
+    pub fn env(mut self, key: impl Into<OsString>, value: impl Into<OsString>) -> Role {
+        self.env.push((key.into(), value.into()));
         self
     }
 }
@@ -141,6 +155,7 @@ pub struct Ended {
 #[derive(Debug)]
 struct Member {
     role: Role,
+    log: Option<PathBuf>,
     child: Child,
     ended: Option<i32>,
 }
@@ -166,11 +181,63 @@ impl ProcessSet {
     }
 
     /// Starts `role` with its stdout and stderr appended to `log` (or inherited).
-    pub fn start(&mut self, role: Role, log: Option<&std::path::Path>) -> std::io::Result<()> {
+    pub fn start(&mut self, role: Role, log: Option<&Path>) -> std::io::Result<()> {
+        let child = self.spawn(&role, log)?;
+        self.members.push(Member { role, log: log.map(Path::to_path_buf), child, ended: None });
+        Ok(())
+    }
+
+    /// Starts `name`'s role again in its place, its output appended to the same log; a
+    /// process of it that still runs is killed (SIGKILL) and reaped first.
+    pub fn restart(&mut self, name: &str) -> std::io::Result<()> {
+        let i = self.index(name)?;
+        let m = &mut self.members[i];
+        if m.ended.is_none() {
+            let _ = m.child.kill();
+            m.ended = Some(code(m.child.wait()?));
+        }
+        let (role, log) = (m.role.clone(), m.log.clone());
+        let child = self.spawn(&role, log.as_deref())?;
+        self.members[i] = Member { role, log, child, ended: None };
+        Ok(())
+    }
+
+    /// Sends `signal` to `name` if it still runs; whether it was sent.
+    pub fn signal(&mut self, name: &str, signal: i32) -> bool {
+        self.reap();
+        let Ok(i) = self.index(name) else { return false };
+        let m = &self.members[i];
+        // SAFETY: kill(2) on our own unreaped child's pid has no memory effects.
+        m.ended.is_none() && unsafe { libc::kill(m.child.id() as i32, signal) } == 0
+    }
+
+    /// Waits up to `timeout` for `name` to end; its exit code, `None` if it still runs.
+    pub fn wait_for(&mut self, name: &str, timeout: Duration) -> Option<i32> {
+        let until = Instant::now() + timeout;
+        loop {
+            self.reap();
+            let ended = self.ended(name);
+            if ended.is_some() || Instant::now() >= until {
+                return ended;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    fn index(&self, name: &str) -> std::io::Result<usize> {
+        self.members.iter().position(|m| m.role.name == name).ok_or_else(|| {
+            std::io::Error::new(
+                std::io::ErrorKind::NotFound,
+                format!("no process {name:?} in the set"),
+            )
+        })
+    }
+
+    fn spawn(&self, role: &Role, log: Option<&Path>) -> std::io::Result<Child> {
         let mut cmd = Command::new(&role.program);
-        cmd.args(&role.args).stdin(Stdio::null());
+        cmd.args(&role.args).envs(role.env.iter().map(|(k, v)| (k, v))).stdin(Stdio::null());
         if let Some(path) = log {
-            let file = File::create(path)?;
+            let file = OpenOptions::new().create(true).append(true).open(path)?;
             cmd.stdout(file.try_clone()?).stderr(file);
         }
         let cpus = self.placement.cpus.clone();
@@ -204,9 +271,7 @@ impl ProcessSet {
                 Ok(())
             });
         }
-        let child = cmd.spawn()?;
-        self.members.push(Member { role, child, ended: None });
-        Ok(())
+        cmd.spawn()
     }
 
     /// The processes that have ended since the last call, in start order.

@@ -36,8 +36,9 @@ use lashless::wire::{
     ActuatorSample, ControlSample, CycleSample, FLAG_END_OF_RUN, SensorSample, Slot,
 };
 use lashless_process::runtime::{Clock, SystemClock};
+use lashless_process::set::{self, Placement, ProcessSet};
 use lashless_tests::{
-    FIFO_PRIORITY, Proc, bin, fifo_permitted, machine, namespace, remove_iceoryx_files, scratch,
+    FIFO_PRIORITY, bin, fifo_permitted, machine, namespace, remove_iceoryx_files, scratch,
 };
 
 /// One latency measurement: ticks, deadline misses and the latency percentiles (µs).
@@ -61,7 +62,8 @@ impl Stats {
 
     /// Parses the latency part of a plant-proc summary or of [`Stats::line`].
     fn parse(text: &str) -> Option<Stats> {
-        let line = text.lines().find(|l| l.contains("latency p50"))?;
+        // The last such line: a log has the logged summary before the printed one.
+        let line = text.lines().rev().find(|l| l.contains("latency p50"))?;
         let after = |key: &str| -> Option<f64> {
             let i = line.find(key)? + key.len();
             line[i..].split_whitespace().next()?.trim_end_matches(',').parse().ok()
@@ -263,19 +265,30 @@ impl Setup {
         l
     }
 
-    fn command(&self, exe: &std::path::Path) -> Command {
-        let mut argv: Vec<std::ffi::OsString> = Vec::new();
-        if let Some(c) = &self.cpus {
-            argv.extend(["taskset".into(), "-c".into(), c.into()]);
-        }
-        if self.fifo {
-            argv.extend(["chrt".into(), "-f".into(), FIFO_PRIORITY.into()]);
-        }
-        argv.push(exe.into());
-        let mut c = Command::new(&argv[0]);
-        c.args(&argv[1..]);
-        c
+    /// Where its processes run: its CPUs, `SCHED_FIFO` if asked.
+    fn placement(&self) -> Placement {
+        let cpus = self
+            .cpus
+            .as_deref()
+            .map(|c| set::parse_cpus(c).unwrap_or_else(|e| panic!("LASHLESS_BENCH_SETUPS: {e}")));
+        let fifo = self.fifo.then(|| FIFO_PRIORITY.parse().unwrap_or(50));
+        Placement { cpus, fifo }
     }
+}
+
+/// Runs `roles` as one process set, logging into `dir`, until the one named "plant"
+/// ends (within `budget`); the others then stop by themselves. The plant's log.
+fn run_set(s: &Setup, dir: &std::path::Path, roles: Vec<set::Role>, budget: Duration) -> String {
+    let mut procs = ProcessSet::new(s.placement());
+    for role in roles {
+        let log = dir.join(format!("{}.log", role.name));
+        procs.start(role, Some(&log)).unwrap_or_else(|e| panic!("cannot start a process: {e}"));
+    }
+    let ended = procs.wait_for("plant", budget);
+    assert!(ended.is_some(), "the plant did not finish within {budget:?}");
+    procs.wait_all(Duration::from_secs(10));
+    procs.stop(set::STOP_GRACE);
+    std::fs::read_to_string(dir.join("plant.log")).unwrap_or_default()
 }
 
 /// Removes what a measurement's processes left in its namespace, also when it panics.
@@ -291,28 +304,23 @@ impl Drop for Cleanup {
 fn run_chain(s: &Setup, tag: &str) -> Stats {
     let ns = namespace(tag);
     let _cleanup = Cleanup(ns.clone());
+    let dir = scratch(tag);
     let exe = std::env::current_exe().unwrap();
-    let spawn = |role: &str| {
-        let mut c = s.command(&exe);
-        c.env("LASHLESS_CHAIN_ROLE", role)
+    let role = |name: &str| {
+        set::Role::new(name, &exe, true)
+            .env("LASHLESS_CHAIN_ROLE", name)
             .env("LASHLESS_CHAIN_NS", &ns)
             .env("LASHLESS_CHAIN_WAIT", s.wait)
             .env("LASHLESS_CHAIN_SPIN_US", "200")
             .env("LASHLESS_CHAIN_RATE", s.rate.to_string())
-            .env("LASHLESS_CHAIN_TICKS", s.ticks.to_string());
-        Proc::spawn(role, &mut c)
+            .env("LASHLESS_CHAIN_TICKS", s.ticks.to_string())
     };
-    let others = [spawn("contact"), spawn("backlash"), spawn("supervisor")];
+    let roles = ["contact", "backlash", "supervisor", "plant"].map(role).to_vec();
     let budget = Duration::from_secs_f64(s.ticks as f64 / s.rate + 60.0);
-    let out = spawn("plant").wait(budget);
-    for p in others {
-        p.wait(Duration::from_secs(10));
-    }
+    let text = run_set(s, &dir, roles, budget);
     remove_iceoryx_files(&ns);
-    let text = String::from_utf8_lossy(&out.stdout);
-    Stats::parse(&text).unwrap_or_else(|| {
-        panic!("chain plant printed no stats: {text}\n{}", String::from_utf8_lossy(&out.stderr))
-    })
+    let _ = std::fs::remove_dir_all(&dir);
+    Stats::parse(&text).unwrap_or_else(|| panic!("chain plant printed no stats: {text}"))
 }
 
 fn run_lashless(s: &Setup, tag: &str) -> Stats {
@@ -328,30 +336,24 @@ fn run_lashless(s: &Setup, tag: &str) -> Stats {
         .status()
         .unwrap();
     assert!(status.success(), "lashctl scenario failed");
-    let spawn = |name: &str, exe: &str, args: &[&str]| {
-        let mut c = s.command(&bin(exe));
-        c.args(["--namespace", &ns, "--config"])
-            .arg(&cfg)
+    let role = |name: &str, exe: &str, args: &[&str]| {
+        set::Role::new(name, bin(exe), true)
+            .args(["--namespace", &ns, "--config"])
+            .args([&cfg])
             .args(["--clock", "realtime", "--wait", s.wait])
-            .args(args);
-        Proc::spawn(name, &mut c)
+            .args(args.iter().copied())
     };
-    let others = [
-        spawn("contact", "controller-proc", &["--slot", "contact", "--instance", "contact-a"]),
-        spawn("backlash", "controller-proc", &["--slot", "backlash", "--instance", "backlash-a"]),
-        spawn("reference", "reference-proc", &[]),
-        spawn("supervisor", "supervisor-proc", &[]),
+    let roles = vec![
+        role("contact", "controller-proc", &["--slot", "contact", "--instance", "contact-a"]),
+        role("backlash", "controller-proc", &["--slot", "backlash", "--instance", "backlash-a"]),
+        role("reference", "reference-proc", &[]),
+        role("supervisor", "supervisor-proc", &[]),
+        role("plant", "plant-proc", &[]),
     ];
-    let out = spawn("plant", "plant-proc", &[]).wait(Duration::from_secs_f64(duration + 60.0));
-    for p in others {
-        p.wait(Duration::from_secs(10));
-    }
+    let text = run_set(s, &dir, roles, Duration::from_secs_f64(duration + 60.0));
     remove_iceoryx_files(&ns);
     let _ = std::fs::remove_dir_all(&dir);
-    let text = String::from_utf8_lossy(&out.stdout);
-    Stats::parse(&text).unwrap_or_else(|| {
-        panic!("plant-proc printed no stats: {text}\n{}", String::from_utf8_lossy(&out.stderr))
-    })
+    Stats::parse(&text).unwrap_or_else(|| panic!("plant-proc printed no stats: {text}"))
 }
 
 fn row(label: &str, rate: f64, what: &str, s: &Stats) {

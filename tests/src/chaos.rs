@@ -1,7 +1,7 @@
-//! The chaos soak: the realtime loop with hot standbys, run by this harness
-//! process by process, while seeded faults are injected at random times — kill -9 and a
-//! restart of each process kind, SIGSTOP of 10–500 ms, a second supervisor, operator
-//! swaps, monitors attaching and freezing. Everything is checked from the plant's side,
+//! The chaos soak: the realtime loop with hot standbys, run by this harness as a
+//! [`ProcessSet`] (each member killed and restarted on its own), while seeded faults are
+//! injected — kill -9 and a restart of each process kind, SIGSTOP of 10–500 ms, a second
+//! supervisor, operator swaps, monitors attaching and freezing. Everything is checked from the plant's side,
 //! on the `sensor` samples (what the motor really got, `applied_torque`) and on the
 //! `events` of the loop, which an observer thread of this process reads in full:
 //!
@@ -19,8 +19,10 @@
 //! - at the end every process stops cleanly on SIGINT and nothing of the namespace is
 //!   left (no process, no iceoryx2 file).
 //!
-//! `cargo bench -p lashless-tests --bench chaos` runs it (LASHLESS_CHAOS_S,
-//! LASHLESS_CHAOS_SEED); the suite runs a 60 s soak (`tests/tests/chaos.rs`).
+//! The faults come one of each kind first, in a seeded order, then at random until the
+//! soak's length has passed. `cargo bench -p lashless-tests --bench chaos` runs it
+//! (LASHLESS_CHAOS_S, LASHLESS_CHAOS_SEED); the suite runs the first round
+//! (`tests/tests/suite/chaos.rs`).
 
 #![allow(clippy::unwrap_used)] // test support: a failed step is a failed soak
 
@@ -36,9 +38,10 @@ use lashless::model::sensing::SplitMix64;
 use lashless::wire::{EventKind, EventSample, decode_name};
 
 use crate::{
-    FIFO_PRIORITY, Proc, bin, code, eventually, fifo_permitted, iceoryx_files, namespace,
-    processes_mentioning, remove_iceoryx_files, run, scratch,
+    FIFO_PRIORITY, Proc, bin, code, eventually, iceoryx_files, namespace, processes_mentioning,
+    remove_iceoryx_files, run, scratch,
 };
+use lashless_process::set::{self, Placement, ProcessSet};
 
 /// How long the loop may take to tick again after a fault ends.
 pub const RECOVERY: Duration = Duration::from_secs(10);
@@ -58,13 +61,14 @@ pub struct Options {
 
 impl Options {
     /// From `LASHLESS_CHAOS_S` and `LASHLESS_CHAOS_SEED`, else `default_s` and a seed
-    /// from the clock.
+    /// from the clock. A soak injects one fault of each kind first, then random ones
+    /// until `duration` has passed (0: the first round only).
     pub fn from_env(default_s: f64) -> Options {
         let secs = std::env::var("LASHLESS_CHAOS_S")
             .ok()
             .map(|v| v.parse::<f64>().unwrap_or_else(|_| panic!("LASHLESS_CHAOS_S={v:?}")))
             .unwrap_or(default_s);
-        assert!(secs.is_finite() && secs > 0.0, "LASHLESS_CHAOS_S={secs} is not a duration");
+        assert!(secs.is_finite() && secs >= 0.0, "LASHLESS_CHAOS_S={secs} is not a duration");
         let seed = std::env::var("LASHLESS_CHAOS_SEED")
             .ok()
             .map(|v| v.parse::<u64>().unwrap_or_else(|_| panic!("LASHLESS_CHAOS_SEED={v:?}")))
@@ -117,7 +121,10 @@ impl Role {
         }
     }
 
-    fn command(self, ns: &str, cfg: &Path) -> Command {
+    /// Its process: as `lashctl up --cpus 0` deploys a loop on this machine (the
+    /// harness, its observer and the monitors have the other CPU), with the placement of
+    /// [`placement`].
+    fn role(self, ns: &str, cfg: &Path) -> set::Role {
         let (exe, extra): (&str, Vec<String>) = match self {
             Role::Plant => ("plant-proc", vec![]),
             Role::Reference => ("reference-proc", vec![]),
@@ -131,20 +138,18 @@ impl Role {
                 vec!["--slot".into(), "backlash".into(), "--instance".into(), self.name()],
             ),
         };
-        // As launch.sh deploys a loop on this machine: on CPU 0 (the harness, its
-        // observer and the monitors have the other), SCHED_FIFO where permitted.
-        let mut c = Command::new("taskset");
-        c.args(["-c", "0"]);
-        if fifo_permitted() {
-            c.args(["chrt", "-f", FIFO_PRIORITY]);
-        }
-        c.arg(bin(exe))
+        set::Role::new(&self.name(), bin(exe), true)
             .args(["--namespace", ns, "--config"])
-            .arg(cfg)
+            .args([cfg])
             .args(["--clock", "realtime"])
-            .args(extra);
-        c
+            .args(extra)
     }
+}
+
+/// CPU 0, `SCHED_FIFO` where permitted.
+fn placement() -> Placement {
+    let fifo = set::fifo_permitted(FIFO_PRIORITY.parse().unwrap_or(50));
+    Placement { cpus: Some(vec![0]), fifo: fifo.then(|| FIFO_PRIORITY.parse().unwrap_or(50)) }
 }
 
 /// What the observer saw, in arrival order.
@@ -203,6 +208,31 @@ impl Fault {
             Fault::Swap(_) => "operator swap".into(),
             Fault::Monitor(_) => "monitor attached, frozen".into(),
         }
+    }
+
+    /// One fault of every kind, on each process kind (contact and backlash controllers
+    /// both) and each swap slot, in a seeded order (the last is injected first).
+    fn one_of_each(rng: &mut SplitMix64) -> Vec<Fault> {
+        let roles = [
+            Role::Plant,
+            Role::Reference,
+            Role::Supervisor,
+            Role::Contact('a'),
+            Role::Backlash('b'),
+        ];
+        let ms = |rng: &mut SplitMix64, lo: u64, hi: u64| {
+            Duration::from_millis(lo + (rng.unit() * (hi - lo) as f64) as u64)
+        };
+        let mut plan: Vec<Fault> = roles.iter().map(|&r| Fault::Kill(r)).collect();
+        for r in roles {
+            plan.push(Fault::Stop(r, ms(rng, 10, 500)));
+        }
+        plan.extend([Fault::SecondSupervisor, Fault::Swap("contact"), Fault::Swap("backlash")]);
+        plan.push(Fault::Monitor(ms(rng, 200, 1000)));
+        for i in (1..plan.len()).rev() {
+            plan.swap(i, ((rng.unit() * (i + 1) as f64) as usize).min(i));
+        }
+        plan
     }
 
     fn draw(rng: &mut SplitMix64) -> Fault {
@@ -304,7 +334,9 @@ impl std::fmt::Display for Report {
 struct Soak {
     ns: String,
     cfg: PathBuf,
-    procs: BTreeMap<Role, Proc>,
+    /// The loop's processes, each logging to `logs/NAME.log` of the soak's folder.
+    procs: ProcessSet,
+    logs: PathBuf,
     seen: Arc<Mutex<Seen>>,
     /// The last swap accepted, as its event begins ("contact: contact-a -> contact-b").
     swapped: Option<String>,
@@ -312,18 +344,23 @@ struct Soak {
 
 impl Soak {
     fn spawn(&mut self, role: Role) {
-        let p = Proc::spawn(&role.name(), &mut role.command(&self.ns, &self.cfg));
-        self.procs.insert(role, p);
-    }
-
-    fn pid(&self, role: Role) -> i32 {
-        self.procs[&role].pid() as i32
+        let log = self.logs.join(format!("{}.log", role.name()));
+        self.procs.start(role.role(&self.ns, &self.cfg), Some(&log)).unwrap();
     }
 
     fn lashctl(&self, args: &[&str]) -> std::process::Output {
         let mut c = Command::new(bin("lashctl"));
         c.args(&args[..1]).args(["--namespace", &self.ns]).args(&args[1..]);
         run("lashctl", &mut c, Duration::from_secs(30))
+    }
+
+    /// Whether the supervisor reports every instance of [`Role::ALL`] warm.
+    fn all_warm(&self) -> bool {
+        let status = self.lashctl(&["status", "--json"]);
+        let v: serde_json::Value = serde_json::from_slice(&status.stdout).unwrap_or_default();
+        v["instances"]
+            .as_array()
+            .is_some_and(|i| i.len() == 4 && i.iter().all(|i| i["warm"] == true))
     }
 
     /// Sensor samples and actuator samples seen so far.
@@ -380,23 +417,25 @@ impl Soak {
     fn inject(&mut self, fault: &Fault, rng: &mut SplitMix64) -> Result<(), String> {
         match fault {
             Fault::Kill(role) => {
-                let p = self.procs.remove(role).unwrap();
-                p.signal(libc::SIGKILL);
-                drop(p.wait(Duration::from_secs(10)));
+                let name = role.name();
+                self.procs.signal(&name, libc::SIGKILL);
+                if self.procs.wait_for(&name, Duration::from_secs(10)).is_none() {
+                    return Err(format!("{name} did not die of SIGKILL"));
+                }
+                // Down for a while (part of the fault), then back.
                 std::thread::sleep(Duration::from_millis(50 + (rng.unit() * 250.0) as u64));
-                self.spawn(*role);
+                self.procs.restart(&name).map_err(|e| format!("restarting {name}: {e}"))?;
             }
             Fault::Stop(role, d) => {
-                // SAFETY: kill(2) on our own child; no memory effects.
-                unsafe { libc::kill(self.pid(*role), libc::SIGSTOP) };
-                std::thread::sleep(*d);
-                // SAFETY: as above.
-                unsafe { libc::kill(self.pid(*role), libc::SIGCONT) };
+                self.procs.signal(&role.name(), libc::SIGSTOP);
+                std::thread::sleep(*d); // the stall is the fault
+                self.procs.signal(&role.name(), libc::SIGCONT);
             }
             Fault::SecondSupervisor => {
+                let second = Role::Supervisor.role(&self.ns, &self.cfg);
                 let out = run(
                     "second supervisor",
-                    &mut Role::Supervisor.command(&self.ns, &self.cfg),
+                    Command::new(&second.program).args(&second.args),
                     Duration::from_secs(30),
                 );
                 let err = String::from_utf8_lossy(&out.stderr);
@@ -428,19 +467,18 @@ impl Soak {
                 let mut c = Command::new(bin("lashctl"));
                 c.args(["echo", "sensor", "--namespace", &self.ns]);
                 let m = Proc::spawn("lashctl echo", &mut c);
-                std::thread::sleep(Duration::from_millis(300));
+                if !eventually(Duration::from_secs(10), || m.stdout_now().contains("tick")) {
+                    return Err("the monitor printed no sample within 10 s".into());
+                }
                 m.signal(libc::SIGSTOP);
-                std::thread::sleep(*d);
+                std::thread::sleep(*d); // frozen for as long as the fault says
                 m.signal(libc::SIGCONT);
-                std::thread::sleep(Duration::from_millis(100));
                 m.signal(libc::SIGINT);
                 let out = m.wait(Duration::from_secs(10));
-                if code(&out.status) != 0 || !String::from_utf8_lossy(&out.stdout).contains("tick")
-                {
+                if code(&out.status) != 0 {
                     return Err(format!(
-                        "the frozen monitor exited {} having printed {} bytes: {}",
+                        "the frozen monitor exited {}: {}",
                         code(&out.status),
-                        out.stdout.len(),
                         String::from_utf8_lossy(&out.stderr)
                     ));
                 }
@@ -469,8 +507,10 @@ pub fn soak(opts: Options) -> Report {
         std::thread::spawn(move || observe(ns, seen, stop, up))
     };
     assert!(eventually(Duration::from_secs(10), || up.load(Ordering::SeqCst)));
-    let mut soak =
-        Soak { ns: ns.clone(), cfg, procs: BTreeMap::new(), seen: seen.clone(), swapped: None };
+    let logs = dir.join("logs");
+    std::fs::create_dir_all(&logs).unwrap();
+    let procs = ProcessSet::new(placement());
+    let mut soak = Soak { ns: ns.clone(), cfg, procs, logs, seen: seen.clone(), swapped: None };
     for role in Role::ALL {
         soak.spawn(role);
     }
@@ -479,13 +519,17 @@ pub fn soak(opts: Options) -> Report {
     if !soak.ticks_again() {
         violations.push("the loop did not start".to_string());
     }
-    std::thread::sleep(Duration::from_secs(1)); // past the first traversal and warm-up
+    // Past the first traversal and warm-up: every instance warm.
+    if !eventually(RECOVERY, || soak.all_warm()) {
+        violations.push("the standbys did not become warm".to_string());
+    }
     let mut rng = SplitMix64::new(opts.seed);
+    let mut plan = Fault::one_of_each(&mut rng);
     let start = Instant::now();
     let mut n = 0u32;
     let mut log = String::from("fault,at_s,what,survived\n");
-    while start.elapsed() < opts.duration {
-        let fault = Fault::draw(&mut rng);
+    while !plan.is_empty() || start.elapsed() < opts.duration {
+        let fault = plan.pop().unwrap_or_else(|| Fault::draw(&mut rng));
         n += 1;
         let row = rows.entry(fault.label()).or_default();
         row.injected += 1;
@@ -515,21 +559,20 @@ pub fn soak(opts: Options) -> Report {
         } else {
             row.violations += 1;
         }
-        std::thread::sleep(Duration::from_millis(300 + (rng.unit() * 1200.0) as u64));
+        // The loop runs undisturbed a while before the next fault (the schedule's gap).
+        std::thread::sleep(Duration::from_millis(200 + (rng.unit() * 600.0) as u64));
     }
     // The end: every process stops cleanly on SIGINT, nothing is left.
-    for (role, p) in std::mem::take(&mut soak.procs) {
-        p.signal(libc::SIGINT);
-        let out = p.wait(Duration::from_secs(15));
-        if !matches!(code(&out.status), 0) {
-            violations.push(format!(
-                "{} exited {} on SIGINT: {}",
-                role.name(),
-                code(&out.status),
-                tail(&out.stderr)
-            ));
+    for role in Role::ALL {
+        let name = role.name();
+        soak.procs.signal(&name, libc::SIGINT);
+        let code = soak.procs.wait_for(&name, Duration::from_secs(15));
+        if code != Some(0) {
+            let log = std::fs::read(soak.logs.join(format!("{name}.log"))).unwrap_or_default();
+            violations.push(format!("{name} exited {code:?} on SIGINT: {}", tail(&log)));
         }
     }
+    soak.procs.stop(set::STOP_GRACE);
     stop.store(true, Ordering::SeqCst);
     observer.join().unwrap();
     let _ = Command::new(bin("lashctl")).args(["cleanup", "--namespace", &ns]).output();

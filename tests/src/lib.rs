@@ -56,6 +56,15 @@ pub fn default_signal_dispositions() {
     }
 }
 
+/// The machine's turn: a test whose processes run on the wall clock (a realtime loop, a
+/// plant paced in real time) or hold CPU 0 (an endless lockstep loop pinned there) holds
+/// it, so that two of them never share a core; the offline tests and the short lockstep
+/// runs go on beside them. A failed holder does not block the rest.
+pub fn realtime() -> std::sync::MutexGuard<'static, ()> {
+    static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    TURN.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 /// A binary of the workspace.
 pub fn bin(name: &str) -> PathBuf {
     bin_dir().join(name)
@@ -76,40 +85,80 @@ pub fn scratch(test: &str) -> PathBuf {
 
 /// A child process that is killed when dropped, so a failing test leaves nothing behind.
 /// Its stdout and stderr are read as they come (a chatty process never blocks on a full
-/// pipe).
+/// pipe), and what it has said so far can be looked at while it runs.
 #[derive(Debug)]
 pub struct Proc {
     child: Option<Child>,
     name: String,
-    stdout: Option<std::thread::JoinHandle<Vec<u8>>>,
-    stderr: Option<std::thread::JoinHandle<Vec<u8>>>,
+    stdout: Option<Drained>,
+    stderr: Option<Drained>,
 }
 
-fn drain(
-    pipe: Option<impl std::io::Read + Send + 'static>,
-) -> Option<std::thread::JoinHandle<Vec<u8>>> {
-    let mut pipe = pipe?;
-    Some(std::thread::spawn(move || {
-        let mut buf = Vec::new();
-        let _ = pipe.read_to_end(&mut buf);
-        buf
-    }))
+/// A pipe read to its end by a thread of its own, into a buffer the test can look at.
+#[derive(Debug)]
+struct Drained {
+    buf: std::sync::Arc<std::sync::Mutex<Vec<u8>>>,
+    thread: std::thread::JoinHandle<()>,
+}
+
+impl Drained {
+    fn new(pipe: Option<impl std::io::Read + Send + 'static>) -> Option<Drained> {
+        let mut pipe = pipe?;
+        let buf = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let into = buf.clone();
+        let thread = std::thread::spawn(move || {
+            let mut chunk = [0u8; 4096];
+            while let Ok(n @ 1..) = pipe.read(&mut chunk) {
+                into.lock().unwrap_or_else(std::sync::PoisonError::into_inner).extend(&chunk[..n]);
+            }
+        });
+        Some(Drained { buf, thread })
+    }
+
+    fn now(d: Option<&Drained>) -> String {
+        d.map(|d| {
+            String::from_utf8_lossy(
+                &d.buf.lock().unwrap_or_else(std::sync::PoisonError::into_inner),
+            )
+            .into_owned()
+        })
+        .unwrap_or_default()
+    }
+
+    fn take(d: Option<Drained>) -> Vec<u8> {
+        d.map(|d| {
+            let _ = d.thread.join();
+            std::mem::take(&mut *d.buf.lock().unwrap_or_else(std::sync::PoisonError::into_inner))
+        })
+        .unwrap_or_default()
+    }
 }
 
 impl Proc {
     /// Spawns `cmd` with stdout and stderr captured.
     pub fn spawn(name: &str, cmd: &mut Command) -> Proc {
         let mut child = cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn");
-        let stdout = drain(child.stdout.take());
-        let stderr = drain(child.stderr.take());
+        let stdout = Drained::new(child.stdout.take());
+        let stderr = Drained::new(child.stderr.take());
         Proc { child: Some(child), name: name.into(), stdout, stderr }
     }
 
+    /// What the process has written to stdout so far.
+    pub fn stdout_now(&self) -> String {
+        Drained::now(self.stdout.as_ref())
+    }
+
+    /// What the process has written to stderr so far.
+    pub fn stderr_now(&self) -> String {
+        Drained::now(self.stderr.as_ref())
+    }
+
     fn output(&mut self, status: ExitStatus) -> Output {
-        let take = |h: Option<std::thread::JoinHandle<Vec<u8>>>| {
-            h.map(|h| h.join().unwrap_or_default()).unwrap_or_default()
-        };
-        Output { status, stdout: take(self.stdout.take()), stderr: take(self.stderr.take()) }
+        Output {
+            status,
+            stdout: Drained::take(self.stdout.take()),
+            stderr: Drained::take(self.stderr.take()),
+        }
     }
 
     /// The process id.
@@ -270,6 +319,25 @@ pub fn eventually(timeout: Duration, mut cond: impl FnMut() -> bool) -> bool {
         std::thread::sleep(Duration::from_millis(20));
     }
     cond()
+}
+
+/// Whether a process publishes `topic` in `namespace` now (a probe node of this process
+/// looks; it is gone again when this returns).
+pub fn publishes(namespace: &str, topic: lashless::io::topics::TopicId) -> bool {
+    lashless::io::ipc::Endpoint::open(namespace, "harness-probe")
+        .and_then(|ep| ep.publishers(topic))
+        .is_ok_and(|n| n > 0)
+}
+
+/// The node-monitor files of a namespace: one per iceoryx2 node (live, or dead and not
+/// yet cleaned).
+pub fn nodes(namespace: &str) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = iceoryx_files(namespace)
+        .into_iter()
+        .filter(|p| p.to_string_lossy().ends_with(".node_monitor"))
+        .collect();
+    v.sort();
+    v
 }
 
 /// Removes whatever files a test's namespace left (so one failure does not leak into the next run).

@@ -1,6 +1,6 @@
 //! The harness's realtime process set (the monitor, bridge and live-operation tests):
 //! started by launch.sh in the test's own namespace, pinned to CPU 0 so what the test
-//! runs beside it has the other core, one at a time per test binary, and torn down
+//! runs beside it has the other core, one at a time (`crate::realtime`), and torn down
 //! (nothing left behind) however the test ends.
 
 #![allow(clippy::unwrap_used)] // test support: a failed step is a failed test
@@ -20,9 +20,6 @@ use crate::{
 /// How long one command of a test may take.
 pub const LONG: Duration = Duration::from_secs(60);
 
-/// Realtime loops must not share the machine with each other: one at a time.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
 /// A realtime process set started by launch.sh, killed (and its namespace cleaned) on drop.
 #[derive(Debug)]
 pub struct Loop {
@@ -31,20 +28,15 @@ pub struct Loop {
     /// The test's scratch directory, launch.sh's `--out`.
     pub dir: PathBuf,
     launch: Option<Proc>,
-    _serial: std::sync::MutexGuard<'static, ()>,
+    /// The machine's turn (`crate::realtime`).
+    _turn: std::sync::MutexGuard<'static, ()>,
 }
 
 impl Loop {
     /// Starts the set; `duration` "0" runs until stopped. The loop is pinned to one core
     /// (as live.rs does) so the monitors under test have the other.
     pub fn start(test: &str, duration: &str, extra: &[&str]) -> Loop {
-        Loop::start_serialised(Loop::serial(), namespace(test), scratch(test), duration, extra)
-    }
-
-    /// The turn of one realtime loop on this machine (held by a test that does something
-    /// before its loop starts).
-    pub fn serial() -> std::sync::MutexGuard<'static, ()> {
-        SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+        Loop::start_serialised(crate::realtime(), namespace(test), scratch(test), duration, extra)
     }
 
     /// Starts the set in namespace `ns` with its turn `serial` already taken.
@@ -55,7 +47,17 @@ impl Loop {
         duration: &str,
         extra: &[&str],
     ) -> Loop {
-        Loop { launch: Some(spawn_launch(&ns, &dir, duration, extra)), ns, dir, _serial: serial }
+        let launch = spawn_launch(&ns, &dir, "realtime", duration, extra);
+        Loop { launch: Some(launch), ns, dir, _turn: serial }
+    }
+
+    /// Starts the set in lockstep (the plant waits for every command), until stopped. It
+    /// runs flat out on CPU 0, so it takes the machine's turn too.
+    pub fn start_lockstep(test: &str, extra: &[&str]) -> Loop {
+        let turn = crate::realtime();
+        let (ns, dir) = (namespace(test), scratch(test));
+        let launch = spawn_launch(&ns, &dir, "lockstep", "0", extra);
+        Loop { launch: Some(launch), ns, dir, _turn: turn }
     }
 
     pub fn lashctl(&self, args: &[&str]) -> Command {
@@ -143,9 +145,9 @@ impl Drop for Loop {
     }
 }
 
-fn spawn_launch(ns: &str, dir: &Path, duration: &str, extra: &[&str]) -> Proc {
+fn spawn_launch(ns: &str, dir: &Path, clock: &str, duration: &str, extra: &[&str]) -> Proc {
     let mut cmd = Command::new(root().join("scripts/launch.sh"));
-    cmd.args(["--clock", "realtime", "--duration", duration, "--cpus", "0", "--namespace", ns])
+    cmd.args(["--clock", clock, "--duration", duration, "--cpus", "0", "--namespace", ns])
         .arg("--out")
         .arg(dir)
         .args(extra)

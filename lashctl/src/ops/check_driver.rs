@@ -27,8 +27,6 @@ use lashless_process::runtime::{RunError, stopped};
 
 /// How long lockstep answers are withheld: seven retransmission periods.
 const LOCKSTEP_WITHHOLD: Duration = Duration::from_millis(150);
-/// How long the check waits for the plant's first sample.
-const FIRST_SAMPLE: Duration = Duration::from_secs(10);
 /// How long the plant may be silent once it has started (lockstep waits excepted).
 const SILENCE: Duration = Duration::from_secs(5);
 /// How long the check watches for samples after the end-of-run tick.
@@ -53,6 +51,8 @@ pub struct CheckOptions {
     pub torque_nm: f64,
     /// The watchdog the plant is expected to have (realtime).
     pub watchdog: WatchdogSection,
+    /// How long the check waits for the plant's first sample.
+    pub first_sample: Duration,
 }
 
 /// One clause of the contract and what was measured for it.
@@ -335,10 +335,10 @@ fn cut_short(
     if stopped(stop) {
         return Some("stopped (Ctrl-C)".into());
     }
-    if rec.seen.is_empty() && since_start >= FIRST_SAMPLE {
+    if rec.seen.is_empty() && since_start >= opts.first_sample {
         return Some(format!(
             "no sensor sample in {} s: is a plant running in namespace {}?",
-            FIRST_SAMPLE.as_secs(),
+            opts.first_sample.as_secs_f64(),
             opts.namespace
         ));
     }
@@ -724,15 +724,27 @@ pub fn report_json(clauses: &[Clause]) -> String {
     serde_json::Value::Array(v).to_string()
 }
 
+/// What the command line says to expect of the plant.
+#[derive(Debug, Clone)]
+pub struct Expect {
+    /// Namespace the plant runs in.
+    pub namespace: String,
+    /// The clock the plant was started with.
+    pub clock: ClockMode,
+    /// Its rate, if not the configuration's.
+    pub rate: Option<lashless::config::RateHz>,
+    /// Its run length, s.
+    pub duration: f64,
+    /// Test torque, N·m.
+    pub torque: f64,
+    /// How long to wait for its first sample, s.
+    pub wait_first: f64,
+}
+
 /// `lashctl check-driver`: the contract clauses of the plant in `namespace`, printed; exit
 /// 1 when one fails.
-#[allow(clippy::too_many_arguments)]
 pub fn command(
-    namespace: String,
-    clock: lashless_process::args::ClockMode,
-    rate: Option<lashless::config::RateHz>,
-    duration_s: f64,
-    torque_nm: f64,
+    expect: Expect,
     config: Option<&std::path::Path>,
     json: bool,
     stop: &AtomicBool,
@@ -741,9 +753,22 @@ pub fn command(
         Some(p) => lashless::config::Config::from_file(p)?,
         None => lashless::config::Config::default(),
     };
-    let period_s = rate.map_or(cfg.timing.period_s, |r| 1.0 / r.0);
-    let opts =
-        CheckOptions { namespace, clock, period_s, duration_s, torque_nm, watchdog: cfg.watchdog };
+    let period_s = expect.rate.map_or(cfg.timing.period_s, |r| 1.0 / r.0);
+    let wait = expect.wait_first;
+    if !(wait.is_finite() && wait > 0.0 && wait <= 3600.0) {
+        return Err(RunError::BadInput(format!(
+            "--wait-first {wait} is invalid: use 0 (exclusive) to 3600 s"
+        )));
+    }
+    let opts = CheckOptions {
+        namespace: expect.namespace,
+        clock: expect.clock,
+        period_s,
+        duration_s: expect.duration,
+        torque_nm: expect.torque,
+        watchdog: cfg.watchdog,
+        first_sample: Duration::from_secs_f64(wait),
+    };
     let clauses = run(&opts, stop)?;
     if json {
         out!("{}", report_json(&clauses));
@@ -770,6 +795,7 @@ mod tests {
             duration_s: 3.0,
             torque_nm: 1.0,
             watchdog: WatchdogSection::default(),
+            first_sample: Duration::from_secs(10),
         }
     }
 

@@ -198,7 +198,7 @@ fn killing_the_supervisor_makes_the_others_exit_with_a_message() {
         .map(|(n, p)| (n, p, if n == "reference" { "plant" } else { "supervisor" }))
         .collect();
     procs.insert(0, ("plant", plant, "supervisor"));
-    std::thread::sleep(Duration::from_millis(1500));
+    assert_ticks_past(&ns, 500);
     assert!(supervisor.running(), "the loop should be running");
     supervisor.signal(libc::SIGKILL);
 
@@ -262,6 +262,22 @@ fn start_loop(ns: &str, cfg: &std::path::Path) -> Vec<(&'static str, Proc)> {
     ]
 }
 
+/// `lashctl status --json` of the loop in `ns` (null when no supervisor answers).
+fn status(ns: &str) -> serde_json::Value {
+    let out = run(
+        "lashctl status",
+        Command::new(bin("lashctl")).args(["status", "--json", "--namespace", ns]),
+        LONG,
+    );
+    serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap_or_default()
+}
+
+/// Waits until the supervisor in `ns` reports a tick past `n`.
+fn assert_ticks_past(ns: &str, n: u64) {
+    let ticking = eventually(LONG, || status(ns)["tick"].as_u64().is_some_and(|t| t > n));
+    assert!(ticking, "the loop did not tick past {n}: {}", status(ns));
+}
+
 fn endless_config(dir: &std::path::Path) -> std::path::PathBuf {
     let cfg = dir.join("run.toml");
     let s = run(
@@ -279,7 +295,7 @@ fn killing_the_plant_makes_the_others_exit_with_a_message() {
     let dir = scratch("killplant");
     let cfg = endless_config(&dir);
     let mut procs = start_loop(&ns, &cfg);
-    std::thread::sleep(Duration::from_millis(1500));
+    assert_ticks_past(&ns, 500);
     let (_, plant) = procs.pop().unwrap();
     plant.signal(libc::SIGKILL);
     plant.wait(Duration::from_secs(5));
@@ -298,7 +314,7 @@ fn a_loop_restarts_cleanly_in_the_namespace_of_a_crashed_one() {
     let dir = scratch("restart");
     let cfg = endless_config(&dir);
     let procs = start_loop(&ns, &cfg);
-    std::thread::sleep(Duration::from_millis(1500));
+    assert_ticks_past(&ns, 500);
     for (_, p) in &procs {
         p.signal(libc::SIGKILL);
     }
@@ -324,28 +340,19 @@ fn killing_the_only_backlash_controller_fails_over_to_the_fallback_and_the_loop_
     let dir = scratch("killctl");
     let cfg = endless_config(&dir);
     let mut procs = start_loop(&ns, &cfg);
-    std::thread::sleep(Duration::from_millis(1500));
+    assert_ticks_past(&ns, 500);
     let (_, backlash) = procs.remove(1);
     backlash.signal(libc::SIGKILL);
     backlash.wait(Duration::from_secs(5));
-    let status = || {
-        let out = run(
-            "lashctl status",
-            Command::new(bin("lashctl")).args(["status", "--json", "--namespace", &ns]),
-            LONG,
-        );
-        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap_or_default()
-    };
+    let status = || status(&ns);
     assert!(
         eventually(Duration::from_secs(10), || status()["active"]["backlash"] == "fallback"),
         "the supervisor should fail over: {}",
         status()
     );
     let t0 = status()["tick"].as_u64().unwrap();
-    std::thread::sleep(Duration::from_millis(500));
-    let s = status();
-    assert!(s["tick"].as_u64().unwrap() > t0 + 100, "the loop goes on: {s}");
-    assert_eq!(s["failovers"], 1);
+    assert_ticks_past(&ns, t0 + 100); // the loop goes on
+    assert_eq!(status()["failovers"], 1);
     for (name, mut p) in procs {
         assert!(p.running(), "{name} should still run");
         p.signal(libc::SIGTERM);

@@ -10,9 +10,7 @@ use std::time::Duration;
 
 use lashless_tests::live_loop::Loop;
 use lashless_tests::pty::{Terminal, gap_estimate, header_tick, sensor_rate};
-use lashless_tests::{
-    Proc, bin, code, eventually, iceoryx_files, namespace, processes_mentioning, root, run, scratch,
-};
+use lashless_tests::{Proc, bin, code, eventually, iceoryx_files, namespace, root, run, scratch};
 use serde_json::Value;
 
 const LONG: Duration = Duration::from_secs(60);
@@ -99,14 +97,14 @@ fn record_of_a_realtime_1khz_loop_has_every_tick_of_its_window_and_plots() {
 
 #[test]
 fn echo_waits_for_a_loop_then_prints_every_topic_with_all_fields_named() {
-    let serial = Loop::serial();
+    let serial = lashless_tests::realtime();
     let ns = namespace("echo");
     let dir = scratch("echo");
     // No loop yet: echo says once that it waits, and takes the samples when they come.
     let mut early = Command::new(bin("lashctl"));
     early.args(["echo", "sensor", "--count", "3", "--namespace", &ns]);
     let early = Proc::spawn("lashctl echo (early)", &mut early);
-    std::thread::sleep(Duration::from_millis(500));
+    assert!(eventually(LONG, || early.stderr_now().contains("waiting")), "echo did not wait");
     let lp = Loop::start_serialised(serial, ns, dir, "0", &[]);
     let out = early.wait(LONG);
     assert_eq!(code(&out.status), 0);
@@ -256,8 +254,7 @@ fn echo_of_an_unknown_topic_exits_2_naming_it_and_ctrl_c_while_waiting_exits_0_l
     let mut c = Command::new(bin("lashctl"));
     c.args(["echo", "cycle", "--namespace", &ns]);
     let p = Proc::spawn("lashctl echo", &mut c);
-    assert!(eventually(Duration::from_secs(10), || !iceoryx_files(&ns).is_empty()));
-    std::thread::sleep(Duration::from_millis(300));
+    assert!(eventually(LONG, || p.stderr_now().contains("waiting")), "echo did not wait");
     p.signal(libc::SIGINT);
     let out = p.wait(Duration::from_secs(10));
     assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
@@ -334,72 +331,70 @@ fn monitor_in_an_80x24_terminal_shows_the_live_loop_pauses_and_quits_cleanly() {
     lp.stop();
 }
 
+/// A monitor never holds the loop. Four observers on its topics (three `lashctl echo`
+/// and the Python echo), one frozen by SIGSTOP until its queue has overflowed three times
+/// over, on a lockstep loop: the plant there waits for every command, so a publisher that
+/// waited for the frozen subscriber would stop the loop for good, on a fast machine or a
+/// slow one, and what the loop computed is the in-process simulation's bit for bit.
 #[test]
-fn four_monitors_one_frozen_by_sigstop_add_no_deadline_miss_at_1khz() {
+fn four_monitors_one_frozen_by_sigstop_neither_hold_nor_change_the_loop() {
     lashless_tests::python::require_python_client(); // before the loop: pip may run
-    let lp = Loop::start("nodisturb", "0", &[]);
-    lp.wait_up(2);
-    let misses = || lp.status()["deadline_misses"].as_u64().unwrap();
-    let window = Duration::from_secs(4);
-    let before = misses();
-    std::thread::sleep(window);
-    let baseline = misses() - before;
-    // Four observers on the loop's own topics: three lashctl echo and the Python echo.
-    // Output goes to /dev/null so that a full pipe never freezes one by accident.
-    let observer = |name: &str, cmd: String| {
-        Proc::spawn(name, Command::new("sh").args(["-c", &format!("exec {cmd} >/dev/null")]))
-    };
+    let lp = Loop::start_lockstep("nodisturb", &[]);
+    let tick = || lp.status()["tick"].as_u64();
+    assert!(eventually(LONG, || tick().is_some_and(|t| t > 100)), "the loop did not start");
     let echo = |topic: &str| {
-        format!("{} echo {topic} --namespace {} --json", bin("lashctl").display(), lp.ns)
+        let mut c = Command::new(bin("lashctl"));
+        c.args(["echo", topic, "--namespace", &lp.ns, "--json"]);
+        Proc::spawn(&format!("echo {topic}"), &mut c)
     };
-    let python = format!(
-        "env PYTHONPATH={} {} {} --namespace {} --topic cycle --json",
-        lashless_tests::python::python_path(&[]).to_string_lossy(),
-        lashless_tests::python::python(),
-        root().join("monitors/python/echo.py").display(),
-        lp.ns
-    );
-    let frozen = observer("echo actuator", echo("actuator"));
-    let others = [
-        observer("echo sensor", echo("sensor")),
-        observer("echo events", echo("events")),
-        observer("echo.py cycle", python),
-    ];
-    let subscribed = eventually(Duration::from_secs(10), || {
-        !iceoryx_files(&lp.ns).is_empty() && processes_mentioning(&lp.ns).len() >= 4
+    let mut python = Command::new(lashless_tests::python::python());
+    python
+        .arg(root().join("monitors/python/echo.py"))
+        .args(["--namespace", &lp.ns, "--topic", "cycle", "--json"])
+        .env("PYTHONPATH", lashless_tests::python::python_path(&[]));
+    let frozen = echo("actuator");
+    let others = [echo("sensor"), echo("events"), Proc::spawn("echo.py cycle", &mut python)];
+    // Attached: each has printed a sample (the events topic is quiet: its node is there).
+    let attached = eventually(LONG, || {
+        [&frozen, &others[0], &others[2]].iter().all(|p| !p.stdout_now().is_empty())
     });
-    assert!(subscribed);
-    std::thread::sleep(Duration::from_millis(500));
+    assert!(attached, "the monitors did not attach: {}", others[2].stderr_now());
     frozen.signal(libc::SIGSTOP); // its queue fills up; the supervisor must not care
-    let tick_before = lp.status()["tick"].as_u64().unwrap();
-    let before = misses();
-    std::thread::sleep(window);
-    let with_monitors = misses() - before;
-    let ticked = lp.status()["tick"].as_u64().unwrap() - tick_before;
+    let frozen_at = tick().unwrap();
+    let overflowed = 3 * lashless::io::ipc::RECORDER_BUFFER as u64;
+    let went_on = eventually(LONG, || tick().is_some_and(|t| t > frozen_at + overflowed));
+    assert!(went_on, "the loop stopped at tick {:?} with a frozen monitor", tick());
     frozen.signal(libc::SIGCONT);
-    // A publisher held by the frozen subscriber would miss every tick from the moment its
-    // queue filled (2 s at 1 kHz): about 2000 of the window's 4000, whatever the machine
-    // does. The bound is a quarter of the window, so it judges that failure, not the
-    // VM's own noise (40-130 misses per 8 s without any monitor on the 2-core VMs, up to
-    // 120 in a 4 s window during a full-suite run): a held publisher is twice over it,
-    // the noise nearly ten times under it.
-    assert!(ticked > 3500, "the loop ran {ticked} ticks in {window:?} with a frozen monitor");
-    let quarter = window.as_millis() as u64 / 4;
-    assert!(
-        with_monitors < quarter,
-        "{with_monitors} deadline misses in {window:?} with four monitors (one frozen; {baseline} without): the loop waited for a monitor"
-    );
     for p in others.into_iter().chain([frozen]) {
         p.signal(libc::SIGINT);
-        let out = p.wait(Duration::from_secs(10));
+        let out = p.wait(LONG);
         assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
     }
-    lp.stop();
+    let dir = lp.dir.clone();
+    let _ = lp.stop_and_read();
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    let rows = trace.lines().count() - 1;
+    let sim_path = dir.join("sim.csv");
+    let seconds = (rows / 1000 + 1).to_string();
+    let sim = run(
+        "lashctl sim",
+        Command::new(bin("lashctl")).args(["sim", "--duration", &seconds, "--out"]).arg(&sim_path),
+        LONG,
+    );
+    assert_eq!(code(&sim.status), 0, "{}", String::from_utf8_lossy(&sim.stderr));
+    let sim: Vec<String> =
+        std::fs::read_to_string(&sim_path).unwrap().lines().map(Into::into).collect();
+    assert_eq!(trace.lines().next(), sim.first().map(String::as_str), "the columns differ");
+    for row in trace.lines().skip(1) {
+        let tick: usize = row.split(',').next().unwrap().parse().unwrap();
+        assert_eq!(Some(row), sim.get(tick + 1).map(String::as_str), "tick {tick} differs");
+    }
+    assert!(rows as u64 > overflowed, "only {rows} ticks recorded");
 }
 
 #[test]
 fn monitor_ends_when_its_terminal_hangs_up_and_on_sigterm() {
-    let lp = Loop::start("monhup", "0", &[]);
+    let lp = Loop::start_lockstep("monhup", &[]);
     lp.wait_up(2);
     for how in ["hang-up", "SIGTERM"] {
         let mut term = Terminal::spawn(
@@ -651,7 +646,7 @@ fn foxglove_messages(
 
 #[test]
 fn the_foxglove_server_advertises_every_topic_with_a_schema_and_streams_decodable_samples() {
-    let lp = Loop::start("foxglove", "0", &[]);
+    let lp = Loop::start_lockstep("foxglove", &[]);
     lp.wait_up(2);
     let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
     let server = Proc::spawn(

@@ -11,13 +11,11 @@ use serde_json::Value;
 
 const LONG: Duration = Duration::from_secs(60);
 
-/// Realtime plants must not share the machine with each other: one at a time.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
 /// Runs `plant-proc` with `plant_args` and `check-driver` with `check_args` in a fresh
 /// namespace; the checker's output, once both have ended and left nothing behind.
 fn check(test: &str, plant_args: &[&str], check_args: &[&str]) -> Output {
-    let _serial = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    // A plant paced by the wall clock takes the machine's turn; a lockstep one needs none.
+    let _turn = plant_args.contains(&"realtime").then(lashless_tests::realtime);
     let ns = namespace(test);
     let mut plant = Command::new(bin("plant-proc"));
     plant.args(["--namespace", &ns, "--duration", "3"]).args(plant_args);
@@ -146,6 +144,8 @@ fn bad_options_exit_2_naming_them_and_no_plant_exits_1_saying_so() {
         (&["--rate", "0"][..], "'0' for '--rate"),
         (&["--clock", "wall"][..], "wall"),
         (&["--namespace", "a b"][..], "a b"),
+        (&["--wait-first", "-1"][..], "--wait-first -1"),
+        (&["--wait-first", "inf"][..], "--wait-first inf"),
     ] {
         let out = run(
             "lashctl check-driver",
@@ -159,12 +159,19 @@ fn bad_options_exit_2_naming_them_and_no_plant_exits_1_saying_so() {
     let ns = namespace("check-none");
     let out = run(
         "lashctl check-driver",
-        Command::new(bin("lashctl")).args(["check-driver", "--namespace", &ns]),
+        Command::new(bin("lashctl")).args([
+            "check-driver",
+            "--namespace",
+            &ns,
+            "--wait-first",
+            "1",
+        ]),
         LONG,
     );
     assert_eq!(code(&out.status), 1);
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("FAIL  samples") && text.contains("is a plant running"), "{text}");
+    assert!(text.contains("FAIL  samples") && text.contains("no sensor sample in 1 s"), "{text}");
+    assert!(text.contains("is a plant running"), "{text}");
     assert!(iceoryx_files(&ns).is_empty(), "left: {:?}", iceoryx_files(&ns));
 }
 
@@ -179,7 +186,7 @@ fn python_plant() -> Vec<String> {
 /// Runs the Python plant with `plant_args` and check-driver with `check_args`.
 fn check_python(test: &str, plant_args: &[&str], check_args: &[&str]) -> Output {
     lashless_tests::python::require_python_client();
-    let _serial = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let _turn = plant_args.contains(&"realtime").then(lashless_tests::realtime);
     let ns = namespace(test);
     let cmd = python_plant();
     let mut plant = Command::new(&cmd[0]);
@@ -277,12 +284,15 @@ fn a_plant_command_that_does_not_start_fails_the_launch_and_leaves_nothing_runni
 #[test]
 fn a_second_python_plant_beside_a_running_plant_is_refused() {
     lashless_tests::python::require_python_client();
-    let _serial = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     let ns = namespace("py-second");
     let mut first = Command::new(bin("plant-proc"));
     first.args(["--namespace", &ns, "--clock", "lockstep", "--duration", "3"]);
     let first = Proc::spawn("plant-proc", &mut first);
-    std::thread::sleep(Duration::from_millis(500));
+    let sensor = lashless::io::topics::TopicId::Sensor;
+    assert!(
+        eventually(LONG, || lashless_tests::publishes(&ns, sensor)),
+        "plant-proc did not start"
+    );
     let cmd = python_plant();
     let out = run(
         "plant.py",

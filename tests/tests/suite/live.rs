@@ -69,6 +69,19 @@ impl Live {
         (rc, v)
     }
 
+    /// Waits until the supervisor reports a tick past `tick`.
+    fn ticks_past(&self, tick: u64) {
+        let on = eventually(LONG, || self.status()["tick"].as_u64().is_some_and(|t| t > tick));
+        assert!(on, "the loop did not tick past {tick}: {}", self.status());
+    }
+
+    /// Whether the supervisor reports `instance` warm (`None`: it does not list it).
+    fn warm(&self, instance: &str) -> Option<bool> {
+        let status = self.status();
+        let i = status["instances"].as_array()?.iter().find(|i| i["name"] == instance)?;
+        i["warm"].as_bool()
+    }
+
     fn pid_of(&self, instance: &str) -> u32 {
         let pids = processes_mentioning(&format!("--instance {instance}"));
         pids.into_iter()
@@ -116,7 +129,7 @@ fn swap_during_a_realtime_run_is_bumpless_and_the_new_instance_is_in_charge_from
     let du = reply["du"].as_f64().unwrap();
     assert!(du.abs() <= 0.5, "|Δu| = {du}");
     let at = reply["tick"].as_u64().unwrap();
-    std::thread::sleep(Duration::from_millis(500));
+    live.ticks_past(at + 200);
     let status = live.status();
     assert_eq!(status["swaps"], 1);
     assert_gap_estimate(&status);
@@ -165,10 +178,11 @@ fn swap_is_refused_for_an_unknown_instance_and_for_one_that_is_not_warm() {
     let pid = live.pid_of("contact-b");
     // SAFETY: kill(2) on a pid we found; no memory effects.
     unsafe { libc::kill(pid as i32, libc::SIGSTOP) };
-    std::thread::sleep(Duration::from_millis(200));
+    let cold = eventually(LONG, || live.warm("contact-b") == Some(false));
     let (rc, reply) = live.swap("contact", "contact-b");
     // SAFETY: as above.
     unsafe { libc::kill(pid as i32, libc::SIGCONT) };
+    assert!(cold, "the frozen contact-b stayed warm: {}", live.status());
     assert_eq!(rc, 1, "{reply}");
     assert!(reply["reason"].as_str().unwrap().contains("not warm"), "{reply}");
     assert_eq!(live.status()["active"]["contact"], "contact-a", "nothing switched");
@@ -186,7 +200,7 @@ fn kill_9_of_the_active_contact_controller_fails_over_to_the_standby_with_finite
     assert!(
         eventually(Duration::from_secs(10), || live.status()["active"]["contact"] == "contact-b")
     );
-    std::thread::sleep(Duration::from_millis(300));
+    live.ticks_past(live.status()["tick"].as_u64().unwrap_or(0) + 200); // contact-b's turn
     // The restarted instance rejoins as a standby and can be swapped in once warm.
     let cfg = live.dir.join("run.toml");
     let mut c = Command::new(bin("controller-proc"));
@@ -199,15 +213,11 @@ fn kill_9_of_the_active_contact_controller_fails_over_to_the_standby_with_finite
         "contact-a",
     ]);
     let restarted = Proc::spawn("contact-a again", &mut c);
-    let warm = eventually(Duration::from_secs(20), || {
-        live.status()["instances"]
-            .as_array()
-            .is_some_and(|v| v.iter().any(|i| i["name"] == "contact-a" && i["warm"] == true))
-    });
+    let warm = eventually(Duration::from_secs(20), || live.warm("contact-a") == Some(true));
     assert!(warm, "the restarted contact-a did not become warm: {}", live.status());
     let (rc, reply) = live.swap("contact", "contact-a");
     assert_eq!(rc, 0, "{reply}");
-    std::thread::sleep(Duration::from_millis(300));
+    live.ticks_past(reply["tick"].as_u64().unwrap() + 100);
     drop(restarted);
     let (trace, events) = live.stop();
     let failover = events
@@ -282,7 +292,7 @@ fn killing_the_plant_leaves_the_others_waiting_with_a_message() {
 
 #[test]
 fn a_restarted_plant_is_taken_into_the_running_loop_as_a_new_run() {
-    let _serial = Loop::serial();
+    let _serial = lashless_tests::realtime();
     let ns = namespace("plantback");
     let dir = scratch("plantback");
     let cfg = dir.join("run.toml");
@@ -322,7 +332,8 @@ fn a_restarted_plant_is_taken_into_the_running_loop_as_a_new_run() {
     // SAFETY: kill(2) on our own child; no memory effects.
     unsafe { libc::kill(plant.pid() as i32, libc::SIGKILL) };
     drop(plant.wait(Duration::from_secs(5)));
-    std::thread::sleep(Duration::from_millis(500));
+    let noticed = eventually(LONG, || others[3].stderr_now().contains("the plant is gone"));
+    assert!(noticed, "the supervisor did not notice: {}", others[3].stderr_now());
     let before = tick().unwrap();
     assert!(before > 1500, "the supervisor still answers with the old run's tick: {before}");
     let plant = spawn("plant again", "plant-proc", &[]);
@@ -406,8 +417,8 @@ fn a_second_publisher_under_the_active_instance_name_is_ignored_with_one_event()
     let ep = ipc::Endpoint::open(&live.ns, "impostor").unwrap();
     let cycle_rx = ep.topic::<topics::Cycle>().unwrap().receiver(ipc::LOOP_BUFFER).unwrap();
     let tx = ep.control_topic(Slot::Contact).unwrap().sender().unwrap();
-    let (mut sent, until) = (0u32, std::time::Instant::now() + Duration::from_millis(1500));
-    while std::time::Instant::now() < until {
+    let (mut sent, until) = (0u32, std::time::Instant::now() + LONG);
+    while sent < 1500 && std::time::Instant::now() < until {
         while let Some(c) = cycle_rx.try_recv().unwrap() {
             let rogue = ControlSample {
                 tick: c.tick,
@@ -418,10 +429,10 @@ fn a_second_publisher_under_the_active_instance_name_is_ignored_with_one_event()
             tx.send(rogue).unwrap();
             sent += 1;
         }
-        std::thread::sleep(Duration::from_micros(200));
+        std::thread::sleep(Duration::from_micros(200)); // poll: the impostor is no loop member
     }
     drop((tx, cycle_rx, ep));
-    assert!(sent > 500, "the impostor answered {sent} cycles");
+    assert!(sent >= 1500, "the impostor answered only {sent} cycles");
     // A stall of the busy machine may fail contact-a over to its standby; the impostor,
     // under contact-a's name, never takes the slot either way.
     let status = live.status();

@@ -284,7 +284,8 @@ fn bad_endpoints_and_a_port_in_use_exit_2_and_an_unreachable_bridge_exits_1_nami
     let mut cmd = Command::new(bin("lashctl"));
     cmd.args(["bridge", "--namespace", &ns, "--listen", &format!("tcp/127.0.0.1:{}", free_port())]);
     let bridge = Proc::spawn("lashctl bridge (no loop)", &mut cmd);
-    std::thread::sleep(Duration::from_millis(1500));
+    let forwarding = eventually(LONG, || bridge.stderr_now().contains("Ctrl-C stops"));
+    assert!(forwarding, "the bridge did not start: {}", bridge.stderr_now());
     // While it runs, iceoryx2's node counter (created world-writable) is owner-only.
     let counter = iceoryx_files(&ns)
         .into_iter()

@@ -10,15 +10,14 @@
 
 #![allow(clippy::unwrap_used)]
 
-use std::os::unix::process::CommandExt;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 use std::time::Duration;
 
+use lashless_tests::live_loop::Loop;
 use lashless_tests::python::{python, python_path, require_python_client};
 use lashless_tests::{
-    Proc, bin_dir, code, eventually, iceoryx_files, kill_set, namespace, processes_mentioning,
-    remove_iceoryx_files, root, run, scratch,
+    Proc, code, eventually, iceoryx_files, namespace, nodes, remove_iceoryx_files, root, run,
 };
 use serde_json::Value;
 
@@ -83,77 +82,6 @@ fn run_echo(args: &[&str]) -> (i32, String, String) {
     )
 }
 
-/// The node-monitor files of a namespace: one per live iceoryx2 node.
-fn nodes(ns: &str) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = iceoryx_files(ns)
-        .into_iter()
-        .filter(|p| p.to_string_lossy().ends_with(".node_monitor"))
-        .collect();
-    v.sort();
-    v
-}
-
-/// A realtime loop (1 kHz, until stopped) started through launch.sh, killed with its
-/// namespace cleaned if the test fails.
-struct Loop {
-    ns: String,
-    dir: PathBuf,
-    launch: Option<Proc>,
-}
-
-impl Loop {
-    fn start(test: &str) -> Loop {
-        let ns = namespace(test);
-        let dir = scratch(test);
-        remove_iceoryx_files(&ns);
-        let mut cmd = Command::new(root().join("scripts/launch.sh"));
-        cmd.args(["--clock", "realtime", "--duration", "0", "--namespace", &ns, "--out"])
-            .arg(&dir)
-            .env("LASHLESS_BIN_DIR", bin_dir())
-            .process_group(0);
-        let lp = Loop { launch: Some(Proc::spawn("launch.sh", &mut cmd)), ns, dir };
-        let trace = lp.dir.join("trace.csv");
-        let up = eventually(Duration::from_secs(60), || {
-            std::fs::read_to_string(&trace).is_ok_and(|t| t.lines().count() > 200)
-        });
-        assert!(up, "the loop did not start; see {}", lp.dir.join("logs").display());
-        lp
-    }
-
-    /// Stops the set as an operator would (SIGTERM), checks nothing is left and returns
-    /// the trace rows (header skipped).
-    fn stop(mut self) -> Vec<Vec<String>> {
-        let p = self.launch.take().unwrap();
-        p.signal(libc::SIGTERM);
-        let out = p.wait(Duration::from_secs(30));
-        assert_eq!(code(&out.status), 143, "{}", String::from_utf8_lossy(&out.stderr));
-        assert!(
-            eventually(Duration::from_secs(5), || processes_mentioning(&self.ns).is_empty()),
-            "processes left: {:?}",
-            processes_mentioning(&self.ns)
-        );
-        assert!(
-            iceoryx_files(&self.ns).is_empty(),
-            "iceoryx2 files left: {:?}",
-            iceoryx_files(&self.ns)
-        );
-        std::fs::read_to_string(self.dir.join("trace.csv"))
-            .unwrap()
-            .lines()
-            .skip(1)
-            .map(|l| l.split(',').map(str::to_string).collect())
-            .collect()
-    }
-}
-
-impl Drop for Loop {
-    fn drop(&mut self) {
-        if let Some(p) = self.launch.take() {
-            kill_set(p, &self.ns);
-        }
-    }
-}
-
 /// `echo.py --json --count N` on a topic of a running loop: the parsed samples.
 fn echo_json(ns: &str, topic: &str, count: usize) -> Vec<Value> {
     let n = count.to_string();
@@ -212,7 +140,11 @@ fn run_setting(run_toml: &Path, section: &str, key: &str) -> f64 {
 #[test]
 fn echo_reads_live_samples_that_match_the_recorded_trace_and_stops_cleanly_on_ctrl_c() {
     require_python_client();
-    let lp = Loop::start("pyecho");
+    let lp = Loop::start("pyecho", "0", &[]);
+    let trace = lp.dir.join("trace.csv");
+    let up =
+        eventually(LONG, || std::fs::read_to_string(&trace).is_ok_and(|t| t.lines().count() > 200));
+    assert!(up, "the loop did not start; see {}", lp.dir.join("logs").display());
     let ns = lp.ns.clone();
     let nodes_of_the_loop = nodes(&ns);
     assert_eq!(
@@ -333,8 +265,8 @@ fn echo_reads_live_samples_that_match_the_recorded_trace_and_stops_cleanly_on_ct
     // events topic is quiet, so its output cannot fill the pipe while we wait.
     let mut p = Proc::spawn("echo.py", &mut echo(&["--namespace", &ns, "--topic", "events"]));
     let opened = eventually(Duration::from_secs(20), || nodes(&ns).len() == 7);
+    // Its handler was installed before its node: from here Ctrl-C is a request to stop.
     assert!(opened && p.running(), "echo.py did not attach to the loop");
-    std::thread::sleep(Duration::from_millis(300));
     p.signal(libc::SIGINT);
     let out = p.wait(Duration::from_secs(10));
     let err = String::from_utf8_lossy(&out.stderr);
@@ -342,7 +274,7 @@ fn echo_reads_live_samples_that_match_the_recorded_trace_and_stops_cleanly_on_ct
     assert!(!err.contains("Traceback"), "{err}");
     assert_eq!(nodes(&ns), nodes_of_the_loop, "every echo.py dropped its iceoryx2 node");
 
-    let trace = lp.stop();
+    let (trace, _) = lp.stop_and_read();
     // The recorder saw the same samples: the trace row of a tick holds that tick's
     // sensor angles and, when it made its deadline, the actuator torque.
     let row = |tick: u64| trace.iter().find(|r| r[0] == tick.to_string());

@@ -395,7 +395,9 @@ fn a_namespace_longer_than_the_socket_paths_allow_exits_2_and_the_longest_runs()
     let mut c = Command::new(bin("supervisor-proc"));
     c.args(["--namespace", &ns, "--clock", "lockstep"]);
     let p = lashless_tests::Proc::spawn("supervisor-proc", &mut c);
-    std::thread::sleep(Duration::from_millis(800));
+    // Its listeners come before its publishers: a cycle publisher means all were made.
+    let cycle = lashless::io::topics::TopicId::Cycle;
+    assert!(lashless_tests::eventually(LONG, || lashless_tests::publishes(&ns, cycle)));
     p.signal(libc::SIGINT);
     let out = p.wait(LONG);
     assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
