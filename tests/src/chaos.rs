@@ -560,7 +560,7 @@ pub fn soak(opts: Options) -> Report {
             row.violations += 1;
         }
         // The loop runs undisturbed a while before the next fault (the schedule's gap).
-        std::thread::sleep(Duration::from_millis(200 + (rng.unit() * 600.0) as u64));
+        std::thread::sleep(Duration::from_millis(100 + (rng.unit() * 400.0) as u64));
     }
     // The end: every process stops cleanly on SIGINT, nothing is left.
     for role in Role::ALL {

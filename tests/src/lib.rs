@@ -3,6 +3,7 @@
 //! for leftover processes and iceoryx2 files.
 
 pub mod chaos;
+pub mod docs;
 pub mod live_loop;
 pub mod pty;
 pub mod python;
@@ -56,13 +57,31 @@ pub fn default_signal_dispositions() {
     }
 }
 
-/// The machine's turn: a test whose processes run on the wall clock (a realtime loop, a
-/// plant paced in real time) or hold CPU 0 (an endless lockstep loop pinned there) holds
-/// it, so that two of them never share a core; the offline tests and the short lockstep
-/// runs go on beside them. A failed holder does not block the rest.
-pub fn realtime() -> std::sync::MutexGuard<'static, ()> {
-    static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    TURN.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+/// A test's hold on the machine's CPU 0, where the harness pins its loops.
+#[derive(Debug)]
+pub enum Turn {
+    /// Alone: no other loop runs.
+    Alone(#[allow(dead_code)] std::sync::RwLockWriteGuard<'static, ()>),
+    /// Beside other loops that share too.
+    Shared(#[allow(dead_code)] std::sync::RwLockReadGuard<'static, ()>),
+}
+
+static TURN: std::sync::RwLock<()> = std::sync::RwLock::new(());
+
+/// The machine alone: for a test that judges timing (deadlines, cadence, a swap's tick,
+/// recovery times) or runs a loop flat out on CPU 0 (an endless lockstep loop). The
+/// offline tests and the short lockstep runs go on beside it; no other loop does. A
+/// failed holder does not block the rest.
+pub fn realtime() -> Turn {
+    Turn::Alone(TURN.write().unwrap_or_else(std::sync::PoisonError::into_inner))
+}
+
+/// The machine shared: for a test whose realtime loop (SCHED_FIFO on CPU 0, a few per
+/// cent of it at 1 kHz) must run but whose verdict no deadline can change (what a
+/// monitor, a bridge or a command prints, masked where the run decides). It waits while
+/// a [`realtime`] test runs or waits.
+pub fn beside() -> Turn {
+    Turn::Shared(TURN.read().unwrap_or_else(std::sync::PoisonError::into_inner))
 }
 
 /// A binary of the workspace.

@@ -28,8 +28,8 @@ pub struct Loop {
     /// The test's scratch directory, launch.sh's `--out`.
     pub dir: PathBuf,
     launch: Option<Proc>,
-    /// The machine's turn (`crate::realtime`).
-    _turn: std::sync::MutexGuard<'static, ()>,
+    /// The machine's turn (`crate::realtime` or `crate::beside`).
+    _turn: crate::Turn,
 }
 
 impl Loop {
@@ -39,9 +39,14 @@ impl Loop {
         Loop::start_serialised(crate::realtime(), namespace(test), scratch(test), duration, extra)
     }
 
+    /// [`Loop::start`] for a test no deadline miss can fail: beside other such loops.
+    pub fn start_beside(test: &str, duration: &str, extra: &[&str]) -> Loop {
+        Loop::start_serialised(crate::beside(), namespace(test), scratch(test), duration, extra)
+    }
+
     /// Starts the set in namespace `ns` with its turn `serial` already taken.
     pub fn start_serialised(
-        serial: std::sync::MutexGuard<'static, ()>,
+        serial: crate::Turn,
         ns: String,
         dir: PathBuf,
         duration: &str,

@@ -66,8 +66,11 @@ pub fn swap(namespace: &str, slot: &str, to: &str, json: bool) -> Result<(), Run
     }
 }
 
+/// The instances the reply lists, the contact slot's first, each slot's by name (the
+/// supervisor lists them in the order they joined, which varies from run to run).
 fn instances(r: &CommandReply) -> Vec<serde_json::Value> {
-    r.instances
+    let mut list: Vec<serde_json::Value> = r
+        .instances
         .iter()
         .zip(r.instance_flags.iter().zip(&r.instance_law))
         .filter(|(n, _)| n[0] != 0)
@@ -80,7 +83,10 @@ fn instances(r: &CommandReply) -> Vec<serde_json::Value> {
                 "active": f & INSTANCE_ACTIVE != 0,
             })
         })
-        .collect()
+        .collect();
+    let key = |v: &serde_json::Value| (v["slot"] != "contact", v["name"].to_string());
+    list.sort_by_key(key);
+    list
 }
 
 /// A float for JSON: `null` when not finite (a supervisor that reports no estimate).

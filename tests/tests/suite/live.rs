@@ -28,8 +28,18 @@ impl std::ops::Deref for Live {
 }
 
 impl Live {
+    /// A loop for a test that judges its timing: the machine alone.
     fn start(test: &str) -> Live {
-        let live = Live(Loop::start(test, "0", &["--standbys"]));
+        Live::up(Loop::start(test, "0", &["--standbys"]))
+    }
+
+    /// A loop for a test no deadline miss can fail: beside other such loops.
+    fn start_beside(test: &str) -> Live {
+        Live::up(Loop::start_beside(test, "0", &["--standbys"]))
+    }
+
+    fn up(lp: Loop) -> Live {
+        let live = Live(lp);
         let up = eventually(Duration::from_secs(60), || {
             let s = live.status();
             s["instances"]
@@ -260,7 +270,7 @@ fn kill_9_of_the_active_contact_controller_fails_over_to_the_standby_with_finite
 
 #[test]
 fn killing_the_plant_leaves_the_others_waiting_with_a_message() {
-    let live = Live::start("plantgone");
+    let live = Live::start_beside("plantgone");
     let pid = processes_mentioning("plant-proc").into_iter().find(|p| {
         std::fs::read(format!("/proc/{p}/cmdline"))
             .is_ok_and(|c| String::from_utf8_lossy(&c).contains(&live.ns))
@@ -292,7 +302,7 @@ fn killing_the_plant_leaves_the_others_waiting_with_a_message() {
 
 #[test]
 fn a_restarted_plant_is_taken_into_the_running_loop_as_a_new_run() {
-    let _serial = lashless_tests::realtime();
+    let _turn = lashless_tests::beside();
     let ns = namespace("plantback");
     let dir = scratch("plantback");
     let cfg = dir.join("run.toml");

@@ -1,10 +1,13 @@
 //! The integration suite, one test binary: the real binaries in isolated namespaces,
 //! grouped by concern. One binary links the harness once (each `tests/*.rs` would link
 //! it again) and lets the offline and lockstep tests run beside each other; the tests
-//! that need the machine's timing take their turn with `lashless_tests::realtime()`.
+//! whose loops need the machine take turns: alone (`lashless_tests::realtime`) when they
+//! judge timing, side by side (`lashless_tests::beside`) when no deadline can change
+//! their verdict.
 
 mod chaos;
 mod cli;
+mod docs;
 mod driver;
 mod frequency;
 mod gap;

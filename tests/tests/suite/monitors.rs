@@ -97,7 +97,7 @@ fn record_of_a_realtime_1khz_loop_has_every_tick_of_its_window_and_plots() {
 
 #[test]
 fn echo_waits_for_a_loop_then_prints_every_topic_with_all_fields_named() {
-    let serial = lashless_tests::realtime();
+    let serial = lashless_tests::beside();
     let ns = namespace("echo");
     let dir = scratch("echo");
     // No loop yet: echo says once that it waits, and takes the samples when they come.
@@ -265,7 +265,7 @@ fn echo_of_an_unknown_topic_exits_2_naming_it_and_ctrl_c_while_waiting_exits_0_l
 
 #[test]
 fn monitor_in_an_80x24_terminal_shows_the_live_loop_pauses_and_quits_cleanly() {
-    let lp = Loop::start("monitor", "0", &["--standbys"]);
+    let lp = Loop::start_beside("monitor", "0", &["--standbys"]);
     lp.wait_up(4);
     // The backlash slot's law as the supervisor names it (the scenario's default).
     let status = lp.status();

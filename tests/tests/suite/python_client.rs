@@ -140,7 +140,7 @@ fn run_setting(run_toml: &Path, section: &str, key: &str) -> f64 {
 #[test]
 fn echo_reads_live_samples_that_match_the_recorded_trace_and_stops_cleanly_on_ctrl_c() {
     require_python_client();
-    let lp = Loop::start("pyecho", "0", &[]);
+    let lp = Loop::start_beside("pyecho", "0", &[]);
     let trace = lp.dir.join("trace.csv");
     let up =
         eventually(LONG, || std::fs::read_to_string(&trace).is_ok_and(|t| t.lines().count() > 200));
