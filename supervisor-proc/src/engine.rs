@@ -854,7 +854,7 @@ mod tests {
         (torques, failovers)
     }
 
-    /// Issue 15's stall: a failover must not step the torque. The standby of the same
+    /// A stall mid-traversal: a failover must not step the torque. The standby of the same
     /// law takes over with the very torques the silent instance would have applied; one
     /// of another law, out of step mid-traversal, is passed over for the fallback, which
     /// is in step; either way the run is the undisturbed one, bit for bit.

@@ -7,6 +7,7 @@ pub mod docs;
 pub mod live_loop;
 pub mod pty;
 pub mod python;
+pub mod threads;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};

@@ -275,9 +275,9 @@ mod tests {
 
     /// The adaptive strategy, like the paper's on its nominal gap, crosses once per
     /// reversal in the steady window — on every gap of the issue, none of which it was
-    /// told. Regression: a landing's kick to the load's speed used to flip the direction
-    /// signal and send the motor back across the gap two or three times per reversal
-    /// (`adaptive.landing_hysteresis_nm`).
+    /// told. A landing kicks the load's speed; without the hysteresis on the direction
+    /// signal (`adaptive.landing_hysteresis_nm`) that kick would flip it and send the
+    /// motor back across the gap two or three times per reversal.
     #[test]
     fn adaptive_crosses_every_gap_once_per_reversal() {
         for gap in [0.05, 0.08, 0.1, 0.12, 0.15, 0.2] {

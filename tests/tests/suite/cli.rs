@@ -293,7 +293,7 @@ fn a_simulated_mcap_recording_has_the_runs_metrics_and_a_closed_stdout_is_no_pan
     assert!(!err.contains("panicked"), "{err}");
 }
 
-/// Issue 15's table: inputs without bounds. An endless torque file, a substep count
+/// Inputs without bounds: an endless torque file, a substep count
 /// four billion, gaps, amplitudes and torque limits of 1e300, a config of one 2 MB line:
 /// each exits 2 naming the value or the limit, quickly and without echoing the input.
 #[test]
@@ -348,8 +348,8 @@ fn unbounded_inputs_exit_2_naming_the_limit_without_echoing_them() {
     assert!(err.contains("1 MiB") && err.len() < 2000, "{err}");
 }
 
-/// Issue 15's table: `swap` and `status` with no loop running left iceoryx2's node
-/// counter behind. They exit 1 saying no loop answers, and leave nothing.
+/// `swap` and `status` with no loop running exit 1 saying no loop answers, and leave
+/// nothing (iceoryx2 creates a node counter for any node, theirs included).
 #[test]
 fn swap_and_status_against_no_loop_exit_1_and_leave_no_file() {
     let ns = lashless_tests::namespace("noloop");
@@ -364,9 +364,9 @@ fn swap_and_status_against_no_loop_exit_1_and_leave_no_file() {
     }
 }
 
-/// Issue 15's table: a namespace of 50–64 characters passed the check and then failed
-/// deep in iceoryx2 (`listener on "sensor": ResourceCreationFailed`). The limit is now the
-/// one iceoryx2's socket paths leave, 38: one more exits 2 everywhere; 38 runs.
+/// The namespace limit is the one iceoryx2's socket paths leave, 38 characters: one
+/// more exits 2 everywhere, at the argument (past it iceoryx2 fails deep inside, with
+/// `listener on "sensor": ResourceCreationFailed`); 38 runs.
 #[test]
 fn a_namespace_longer_than_the_socket_paths_allow_exits_2_and_the_longest_runs() {
     let long = "n".repeat(39);

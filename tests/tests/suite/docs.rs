@@ -55,14 +55,16 @@ fn the_readme_launch() {
 
 #[test]
 fn the_operating_guides_status_and_swaps() {
-    let _turn = lashless_tests::beside();
+    // Alone: a stall at start-up would fail a slot over, and the page shows none.
+    let _turn = lashless_tests::realtime();
     run_example(1, "doc-operating");
 }
 
 #[test]
 fn the_monitoring_guides_echoes() {
     lashless_tests::python::require_python_client();
-    let _turn = lashless_tests::beside();
+    // Alone: the samples name the instances in charge, which a failover would change.
+    let _turn = lashless_tests::realtime();
     run_example(2, "doc-monitoring");
 }
 

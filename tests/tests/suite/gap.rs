@@ -40,29 +40,39 @@ fn adaptive_lockstep_run_on_a_smaller_gap_matches_in_process_simulation_bit_for_
 }
 
 /// At 1 Hz the adaptive strategy reads the load's need half a traversal ahead and lands
-/// every traversal: the process set still equals the simulator bit for bit, every
-/// traversal is reported as an event, and the metrics time them.
+/// every traversal: on the loop's threads (`lashless_tests::threads`, lockstep) every
+/// traversal is reported as an event, and the metrics time them (the same run equals the
+/// simulator bit for bit: `threads::on_threads_the_lockstep_loop_is_the_simulation_bit_for_bit`).
 #[test]
-fn adaptive_lockstep_run_at_1_hz_matches_in_process_simulation_and_reports_traversals() {
-    let dir = lockstep_matches_sim("gap-1hz", &["--freq", "1", "--duration", "3"]);
-    let events = std::fs::read_to_string(dir.join("events.csv")).unwrap();
-    let traversals: Vec<&str> = events.lines().filter(|l| l.contains(",traversal,")).collect();
+fn adaptive_at_1_hz_reports_and_times_every_traversal_and_lands_it_softly() {
+    use lashless::wire::{EventKind, decode_name};
+    let mut overrides = lashless::config::Overrides::default();
+    for (flag, value) in [("freq", "1"), ("duration", "3")] {
+        let spec = lashless::config::OPTIONS.iter().find(|s| s.flag == flag).unwrap();
+        spec.set(&mut overrides, value).unwrap();
+    }
+    let cfg = lashless::config::resolve(None, None, &overrides).unwrap();
+    let ns = namespace("gap-1hz");
+    let run = lashless_tests::threads::lockstep(&cfg, &ns).unwrap();
+    let _ = lashless::io::ipc::cleanup_namespace(&ns);
+    let traversals: Vec<String> = run
+        .events
+        .iter()
+        .filter(|e| EventKind::from_u32(e.kind) == Some(EventKind::Traversal))
+        .map(|e| decode_name(&e.detail).to_string())
+        .collect();
     // 1 Hz for 3 s: two reversals a period, one traversal each (and the first from the
     // middle of the gap at start).
-    assert!((6..=9).contains(&traversals.len()), "{} traversals:\n{events}", traversals.len());
+    assert!((6..=9).contains(&traversals.len()), "{} traversals: {traversals:?}", traversals.len());
     // Landings at the creep speed (the first, from the middle of the gap on an unlearnt
     // flank, may be harder).
-    let landing = |l: &&str| -> f64 {
+    let landing = |l: &String| -> f64 {
         l.rsplit("<= ").next().unwrap().trim_end_matches(" rad/s").parse().unwrap()
     };
     assert!(traversals.iter().skip(2).all(|l| landing(l) < 0.1), "{traversals:?}");
     assert!(traversals.iter().rev().take(3).all(|l| landing(l) < 0.05), "{traversals:?}");
-    let metrics: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
-    let (mean, max) = (
-        metrics["mean_traversal_s"].as_f64().unwrap(),
-        metrics["max_traversal_s"].as_f64().unwrap(),
-    );
+    let metrics = lashless::analysis::sim::metrics(&cfg, &run.rows);
+    let (mean, max) = (metrics.mean_traversal_s.unwrap(), metrics.max_traversal_s.unwrap());
     assert!(0.0 < mean && mean <= max && max < 0.1, "traversals: mean {mean}, max {max}");
 }
 

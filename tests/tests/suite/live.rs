@@ -288,7 +288,7 @@ fn killing_the_plant_leaves_the_others_waiting_with_a_message() {
     }));
     assert!(live.status()["tick"].is_u64(), "the supervisor still answers");
     // Once per transition: two seconds (ten liveness periods) later the plant is still
-    // reported gone once, never back (it used to flap gone/back every 200 ms).
+    // reported gone once, never back: a watch that re-armed every period would flap.
     std::thread::sleep(Duration::from_secs(2));
     for name in ["supervisor", "reference"] {
         let text = std::fs::read_to_string(live.dir.join(format!("logs/{name}.log"))).unwrap();
@@ -378,10 +378,10 @@ fn a_restarted_plant_is_taken_into_the_running_loop_as_a_new_run() {
     assert!(iceoryx_files(&ns).is_empty(), "left: {:?}", iceoryx_files(&ns));
 }
 
-/// Issue 15's table: a second supervisor beside the running one used to be accepted, and
-/// the plant applied whichever command came first. A second supervisor, plant or
-/// reference now exits 1 at start naming the one already running, and the loop runs on
-/// untouched: no failover, no rejected command.
+/// One writer per single-writer topic: beside a second supervisor the plant would apply
+/// whichever command came first. A second supervisor, plant or reference exits 1 at start
+/// naming the one already running, and the loop runs on untouched: no failover, no
+/// rejected command.
 #[test]
 fn a_second_supervisor_plant_or_reference_is_refused_and_the_loop_runs_on() {
     let live = Live::start("rogue");
@@ -412,12 +412,11 @@ fn a_second_supervisor_plant_or_reference_is_refused_and_the_loop_runs_on() {
     assert!(!events.iter().any(|e| e[1] == "failover"), "{events:?}");
 }
 
-/// Issue 15: a controller output from an instance the supervisor does not know is
-/// ignored with an event. Here a second publisher, in this very test process, answers
-/// every `cycle` under the active contact instance's name with 90 N·m; before, the
-/// arbiter took whichever answer came first. The supervisor binds the name to the
-/// publisher that first used it: one `rejected` event names the impostor, and no
-/// applied torque comes near its 90 N·m.
+/// A controller output under a name the supervisor already bound to another publisher is
+/// ignored with an event (an arbiter that took whichever answer came first would let it
+/// through). Here a second publisher, in this very test process, answers every `cycle`
+/// under the active contact instance's name with 90 N·m: one `rejected` event names the
+/// impostor, and no applied torque comes near its 90 N·m.
 #[test]
 fn a_second_publisher_under_the_active_instance_name_is_ignored_with_one_event() {
     use lashless::io::{ipc, topics};

@@ -19,3 +19,4 @@ mod process_set;
 mod python_client;
 mod remote;
 mod sensing;
+mod threads;

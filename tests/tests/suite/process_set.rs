@@ -378,8 +378,8 @@ fn launch_reports_bad_input_with_exit_2_and_a_process_that_fails_at_start() {
     assert!(processes_mentioning(&ns).is_empty());
 }
 
-/// Issue 15's table: a bad flag used to delete the results already in --out. Every flag
-/// is checked before DIR is touched, and a start that fails before its first tick gives
+/// A bad flag never deletes the results already in --out: every flag is checked before
+/// DIR is touched, and a start that fails before its first tick gives
 /// the previous results back, its own logs in DIR/failed-start/.
 #[test]
 fn a_bad_flag_or_a_failed_start_never_deletes_the_results_already_in_out() {
