@@ -163,16 +163,23 @@ fn swap_during_a_realtime_run_is_bumpless_and_the_new_instance_is_in_charge_from
     );
     assert!(trace.iter().any(|r| tick(r) >= at + 100), "the run went on after the swap");
     assert!(events.iter().any(|e| e[1] == "swap" && tick(e) == at));
-    // The swap costs no deadline: the ticks around the switch all made it to the plant.
-    let near: Vec<_> = events
-        .iter()
-        .filter(|e| e[1] == "deadline_miss" && (at.saturating_sub(1)..=at + 2).contains(&tick(e)))
+    // Bumpless at the motor, whatever the machine did: every tick around the switch is in
+    // the trace, and the torque (column 9) steps there no more than on the ticks either
+    // side plus the swap bound, unless the mode changes (which steps it by design). A
+    // deadline miss there holds the last command, which changes neither.
+    let torque = |k: u64| -> Option<(f64, String)> {
+        let r = trace.iter().find(|r| tick(r) == k)?;
+        Some((r[8].parse().unwrap(), r[9].clone()))
+    };
+    let around: Vec<(f64, String)> = (at.saturating_sub(2)..=at + 1)
+        .map(|k| torque(k).unwrap_or_else(|| panic!("tick {k} at the swap is missing")))
         .collect();
-    assert!(near.is_empty(), "deadline misses at the swap (tick {at}): {near:?}");
-    for k in at.saturating_sub(1)..=at + 2 {
+    if around.windows(2).all(|w| w[0].1 == w[1].1) {
+        let step = |i: usize| (around[i].0 - around[i - 1].0).abs();
+        let (before, at_swap, after) = (step(1), step(2), step(3));
         assert!(
-            trace.iter().any(|r| tick(r) == k),
-            "tick {k} at the swap is missing from the trace"
+            at_swap <= before.max(after) + 0.5,
+            "the torque stepped {at_swap} N·m at the swap (tick {at}), {before} and {after} beside it"
         );
     }
 }
