@@ -11,7 +11,8 @@
 //! What depends on the run is masked before the comparison, on both sides: every
 //! number, every `key=value` value, every path, and the values of a JSON line (its keys
 //! are compared); runs of spaces count as one; of the words a run chooses between
-//! (`exactly` or `unlike` the project's watchdog) either stands. A line `...` stands for
+//! (`exactly` or `unlike` the project's watchdog, an instance `warm` or `cold`) either
+//! stands. A line `...` stands for
 //! any further output. A namespace a block names (`--namespace demo`) is run as the test's own, and
 //! shown back under the block's name; a launch without one gets one too.
 
@@ -200,8 +201,11 @@ fn shell(command: &str, scratch: &Path) -> Command {
         .current_dir(root())
         .env("PATH", path)
         .env("LASHLESS_BIN_DIR", bin_dir())
-        .env("LASHLESS_OUT", scratch.join("out"))
-        .env("PYTHONPATH", crate::python::python_path(&[]));
+        .env("LASHLESS_OUT", scratch.join("out"));
+    // Only a Python command waits for the packages (a fresh clone installs them first).
+    if command.contains("python3") {
+        c.env("PYTHONPATH", crate::python::python_path(&[]));
+    }
     c
 }
 
@@ -243,8 +247,10 @@ fn compare(shows: &[String], said: &str) -> Result<(), String> {
     Ok(())
 }
 
-/// Words a run chooses between: shown as one.
-const EITHER: [(&str, &str); 1] = [("unlike", "exactly")];
+/// Words a run chooses between: shown as one (the first as the second). A busy machine
+/// can cool an instance for a moment (`cold`, until its outputs are finite for
+/// `warm_ticks` again), and a watchdog can end a tick off the project's schedule.
+const EITHER: [(&str, &str); 3] = [("unlike", "exactly"), ("cold", "warm"), ("cold,", "warm,")];
 
 /// A line with what depends on the run taken out.
 pub fn mask(line: &str) -> String {
@@ -320,6 +326,8 @@ mod tests {
         assert_eq!(mask(r#"{"tick":2500,"kind":"mode"}"#), r#"json ["kind", "tick"]"#);
         assert_ne!(mask("PASS  ticks"), mask("FAIL  ticks"));
         assert_ne!(mask("contact-a"), mask("contact-b"));
+        assert_eq!(mask("linear   cold, active"), mask("linear warm, active"));
+        assert_eq!(mask("linear cold"), mask("linear warm"));
     }
 
     #[test]

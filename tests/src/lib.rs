@@ -25,6 +25,9 @@ pub fn bin_dir() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
         default_signal_dispositions();
+        // The Python packages install (once, on a fresh clone) while the binaries build
+        // and the first tests run: a test that needs them waits only for the rest.
+        std::thread::spawn(|| drop(std::panic::catch_unwind(python::site)));
         if let Some(dir) = std::env::var_os("LASHLESS_BIN_DIR") {
             return PathBuf::from(dir);
         }
