@@ -157,8 +157,8 @@ fn placement() -> Placement {
 struct Seen {
     /// (when, tick, applied torque) of every sensor sample.
     sensor: Vec<(Instant, u64, f64)>,
-    /// (tick, mode) of every actuator sample.
-    actuator: Vec<(u64, u8)>,
+    /// (arrival, tick, mode) of every actuator sample.
+    actuator: Vec<(Instant, u64, u8)>,
     events: Vec<(Instant, EventSample)>,
 }
 
@@ -179,7 +179,7 @@ fn observe(ns: String, seen: Arc<Mutex<Seen>>, stop: Arc<AtomicBool>, up: Arc<At
                 s.sensor.push((now, x.tick, x.applied_torque));
             }
             while let Ok(Some(a)) = actuator_rx.try_recv() {
-                s.actuator.push((a.tick, a.mode));
+                s.actuator.push((now, a.tick, a.mode));
             }
             while let Ok(Some(e)) = events_rx.try_recv() {
                 s.events.push((now, e));
@@ -689,8 +689,12 @@ fn plant_step_at(seen: &Seen, k: u64, at: Instant) -> Option<f64> {
         return None;
     }
     let applied: Vec<f64> = w.iter().map(|s| s.2).collect(); // over k−3, k−2, k−1, k, k+1
+    // The modes of the same run: a restarted plant repeats the tick numbers later.
     let modes: Vec<u8> = (k - 1..=k + 1)
-        .filter_map(|t| seen.actuator.iter().rev().find(|a| a.0 == t).map(|a| a.1))
+        .filter_map(|t| {
+            let late = at + Duration::from_secs(1);
+            seen.actuator.iter().rev().find(|a| a.1 == t && a.0 <= late).map(|a| a.2)
+        })
         .collect();
     if modes.len() < 3 || modes.windows(2).any(|m| m[0] != m[1]) {
         return None;
@@ -717,7 +721,7 @@ mod tests {
         let t0 = Instant::now();
         Seen {
             sensor: (0..n).map(|k| (t0, k, 0.01 * k as f64)).collect(),
-            actuator: (0..n).map(|k| (k, 0)).collect(),
+            actuator: (0..n).map(|k| (t0, k, 0)).collect(),
             events: Vec::new(),
         }
     }
@@ -778,7 +782,7 @@ mod tests {
     #[test]
     fn a_mode_change_at_the_switch_is_not_judged_and_a_restart_is_a_new_run() {
         let mut seen = ramp(100);
-        seen.actuator[50].1 = 1;
+        seen.actuator[50].2 = 1;
         failover_at(&mut seen, 50, 0.0);
         let t = seen.sensor[0].0;
         seen.sensor.extend([(t, 0, 0.0), (t, 0, 0.0), (t, 1, 0.0)]);
@@ -786,5 +790,23 @@ mod tests {
         check_plant_side(&seen, 100.0, &mut r);
         assert!(r.violations.is_empty(), "{:?}", r.violations);
         assert_eq!((r.runs, r.switches_checked), (2, 0));
+    }
+
+    #[test]
+    fn a_switch_is_judged_by_the_modes_of_its_own_run_not_a_later_one() {
+        // A traversal starts at the failover's tick (the torque jumps, the mode changes);
+        // a second run after a plant restart, long after, repeats the ticks in contact.
+        let mut seen = ramp(100);
+        for s in seen.sensor.iter_mut().filter(|s| s.1 >= 51) {
+            s.2 += 80.0;
+        }
+        seen.actuator[50].2 = 1;
+        failover_at(&mut seen, 50, 0.0);
+        let later = seen.sensor[0].0 + Duration::from_secs(5);
+        seen.sensor.extend((0..100).map(|k| (later, k, 0.0)));
+        seen.actuator.extend((0..100).map(|k| (later, k, 0)));
+        let mut r = report();
+        check_plant_side(&seen, 100.0, &mut r);
+        assert!(r.violations.is_empty(), "{:?}", r.violations);
     }
 }

@@ -529,7 +529,7 @@ print(json.dumps(topics))
 #[test]
 fn an_mcap_recording_of_a_live_loop_has_every_channel_and_reads_back_in_rust_and_python() {
     lashless_tests::python::require_python_client();
-    let lp = Loop::start("mcap", "3", &["--mcap"]);
+    let lp = Loop::start_beside("mcap", "3", &["--mcap"]);
     let dir = lp.dir.clone();
     lp.finish();
     let mcap = dir.join("run.mcap");
@@ -551,8 +551,10 @@ fn an_mcap_recording_of_a_live_loop_has_every_channel_and_reads_back_in_rust_and
         LONG,
     );
     assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
-    // The Python `mcap` package: every topic a JSON-schema channel of JSON objects, and
-    // the loop's topics hold at least 95 % of the run's 3000 ticks.
+    // The Python `mcap` package: every topic a JSON-schema channel of JSON objects. The
+    // plant's samples and the trace rows are there for every tick; the loop's own samples
+    // for every tick whose command came in time (a tick the busy machine made the loop
+    // miss may have none, and how many there are is the machine's, not the recorder's).
     let out = Command::new(lashless_tests::python::python())
         .args(["-c", MCAP_PY])
         .arg(&mcap)
@@ -562,6 +564,14 @@ fn an_mcap_recording_of_a_live_loop_has_every_channel_and_reads_back_in_rust_and
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let topics: Value = serde_json::from_slice(&out.stdout).unwrap();
     let ticks = 3000;
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    let in_time: std::collections::BTreeSet<u64> =
+        lashless::analysis::trace::parse_csv(&trace, "trace.csv")
+            .unwrap()
+            .iter()
+            .filter(|r| r.flags & lashless::wire::FLAG_MISSED == 0)
+            .map(|r| r.tick)
+            .collect();
     for topic in [
         "/sensor",
         "/reference",
@@ -576,8 +586,14 @@ fn an_mcap_recording_of_a_live_loop_has_every_channel_and_reads_back_in_rust_and
         assert_eq!(t["encoding"], "json", "{topic}");
         assert_eq!(t["objects"], true, "{topic}");
         assert_eq!(t["log_time_is_tick_time"], true, "{topic}: log time = k·Ts");
-        let seen = t["ticks"].as_array().map_or(0, Vec::len);
-        assert!(seen * 100 >= ticks * 95, "{topic}: {seen} of {ticks} ticks");
+        let seen: std::collections::BTreeSet<u64> =
+            t["ticks"].as_array().unwrap().iter().filter_map(Value::as_u64).collect();
+        if topic == "/sensor" || topic == "/trace" {
+            assert_eq!(seen.len(), ticks, "{topic}: every tick");
+        } else {
+            let absent: Vec<_> = in_time.difference(&seen).take(5).collect();
+            assert!(absent.is_empty(), "{topic}: ticks in time but not recorded, e.g. {absent:?}");
+        }
     }
     assert_eq!(topics["/trace"]["ticks"].as_array().unwrap().len(), ticks, "every tick joined");
     assert!(topics["/events"]["count"].as_u64() > Some(0), "mode changes are events");
