@@ -219,6 +219,8 @@ class Drive:
             t=tick * self.period,
             theta_m=theta_m,
             theta_l=theta_l,
+            truth_theta_m=float(x[0]),
+            truth_theta_l=float(x[1]),
             truth_omega_m=float(x[2]),
             truth_omega_l=float(x[3]),
             truth_shaft_torque=shaft,

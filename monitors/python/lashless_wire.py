@@ -143,12 +143,14 @@ class SensorSample(_Wire):
     """`sensor`: what the plant (or a hardware driver) measured at t_k = k·Ts.
     Angles rad, speeds rad/s, torques N·m; `truth_*` valid only with `FLAG_TRUTH`."""
 
-    _TYPE_NAME = "lashless.SensorSample.v1"
+    _TYPE_NAME = "lashless.SensorSample.v2"
     _fields_ = [
         ("tick", _u64),
         ("t", _f64),
         ("theta_m", _f64),
         ("theta_l", _f64),
+        ("truth_theta_m", _f64),
+        ("truth_theta_l", _f64),
         ("truth_omega_m", _f64),
         ("truth_omega_l", _f64),
         ("truth_shaft_torque", _f64),
@@ -302,7 +304,7 @@ class CommandReply(_Wire):
 
 # The Rust compile-time layout guards, mirrored.
 for _t, _size in (
-    (SensorSample, 80),
+    (SensorSample, 96),
     (ReferenceSample, 48),
     (CycleSample, 400),
     (ControlSample, 128),

@@ -7,7 +7,7 @@ any machine that reaches the bridge, one JSON object per line.
 
 On zenoh each topic is the key `lashless/<namespace>/<topic>`, and each sample is the
 wire type's bytes exactly as in shared memory (`#[repr(C)]`, little-endian), with the
-encoding `application/octet-stream;<type name>` (`lashless.SensorSample.v1`). This
+encoding `application/octet-stream;<type name>` (`lashless.SensorSample.v2`). This
 client decodes them with the ctypes mirrors of `lashless_wire.py`
 (`SensorSample.from_buffer_copy(payload)`); a sample whose encoding or length is not
 the expected type's is skipped and counted, never trusted. It is the template for a

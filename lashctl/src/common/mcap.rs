@@ -299,6 +299,9 @@ pub fn read_trace(path: &Path) -> Result<Vec<TraceRow>, RecordingReadError> {
                 csv.push(',');
             }
             match &value[*name] {
+                // No truth (a hardware run, or a recording from before the truth columns):
+                // the CSV's empty cells.
+                serde_json::Value::Null if name.starts_with("truth_") => {}
                 serde_json::Value::Null => csv.push_str("NaN"),
                 serde_json::Value::String(s) => csv.push_str(s),
                 v => csv.push_str(&v.to_string()),

@@ -5,7 +5,7 @@
 //! On zenoh every topic is the key `lashless/<namespace>/<topic>` (the iceoryx2 service
 //! name), and every sample is the wire type's bytes as they are in shared memory:
 //! `size_of` bytes, `#[repr(C)]` layout, little-endian, with the encoding
-//! `application/octet-stream;<type name>` (`lashless.SensorSample.v1`), so a client in
+//! `application/octet-stream;<type name>` (`lashless.SensorSample.v2`), so a client in
 //! any language decodes it with the layout of docs/architecture.md §2 (Python:
 //! `SensorSample.from_buffer_copy(bytes(sample.payload))` with the ctypes mirrors). The
 //! bridge also publishes the supervisor's status reply once a second on
@@ -344,7 +344,7 @@ mod tests {
         assert_eq!(key("bench", "control/contact"), "lashless/bench/control/contact");
         assert_eq!(
             encoding::<SensorSample>().to_string(),
-            "application/octet-stream;lashless.SensorSample.v1"
+            "application/octet-stream;lashless.SensorSample.v2"
         );
         assert_ne!(encoding::<SensorSample>(), encoding::<ReferenceSample>());
     }

@@ -62,13 +62,17 @@ pub fn run(
         out!("{}", serde_json::to_string_pretty(&m).map_err(RunError::runtime)?);
     } else {
         out!(
-            "{} ticks: rms_error {:.3e} rad, max_error {:.3e} rad, impacts {}, mean impact velocity {:.3e} rad/s, torque variation {:.3e} N·m/tick",
+            "{} ticks: rms_error {:.3e} rad, max_error {:.3e} rad, impacts {}, mean impact velocity {:.3e} rad/s, torque variation {:.3e} N·m/tick (on {})",
             result.rows.len(),
             m.rms_error,
             m.max_error,
             m.impacts,
             m.mean_impact_velocity,
-            m.torque_variation
+            m.torque_variation,
+            match m.basis {
+                lashless::analysis::metrics::Basis::Truth => "truth",
+                lashless::analysis::metrics::Basis::Readings => "the encoder readings",
+            }
         );
     }
     Ok(())

@@ -800,6 +800,7 @@ mod tests {
             mean_traversal_s: None,
             max_traversal_s: None,
             deadline_misses: 0,
+            basis: lashless::analysis::metrics::Basis::Truth,
         };
         let cells = grid
             .cells()

@@ -496,9 +496,15 @@ fn finite_clause(rec: &Record) -> Clause {
     let bad = rec.seen.iter().find(|s| {
         let x = &s.sample;
         let truth = x.flags & FLAG_TRUTH == 0
-            || [x.truth_omega_m, x.truth_omega_l, x.truth_shaft_torque]
-                .iter()
-                .all(|v| v.is_finite());
+            || [
+                x.truth_theta_m,
+                x.truth_theta_l,
+                x.truth_omega_m,
+                x.truth_omega_l,
+                x.truth_shaft_torque,
+            ]
+            .iter()
+            .all(|v| v.is_finite());
         !([x.t, x.theta_m, x.theta_l, x.applied_torque].iter().all(|v| v.is_finite()) && truth)
     });
     match bad {

@@ -560,9 +560,10 @@ fn report(
         "deadline_misses",
         "failovers",
         "swaps",
+        "basis",
     ] {
         if let Some(v) = metrics.get(key) {
-            out!("  {key} = {v}");
+            out!("  {key} = {}", v.as_str().map_or_else(|| v.to_string(), str::to_string));
         }
     }
     let mcap = if args.mcap {

@@ -1,4 +1,5 @@
-//! Tracking and impact metrics of a run (docs/architecture.md §5), computed from simulation truth.
+//! Tracking and impact metrics of a run (docs/architecture.md §5), computed from simulation
+//! truth where the run has it and from the encoder readings where it does not.
 //!
 //! Every run, in-process or multi-process, ends in the same [`Metrics`] object so the
 //! paper's figures can be compared by number. The metrics are taken over a *steady
@@ -12,7 +13,11 @@
 //! | `mean_impact_velocity` / `max_impact_velocity` | \|ωm − ωl\| at those ticks, rad/s |
 //! | `torque_variation` | mean \|Tm(k) − Tm(k−1)\|, N·m per tick (chatter) |
 //!
-//! θd = θm − θl. The tick before k may lie just before the window start; the very first
+//! θd = θm − θl. The angles are the truth ones whenever the sensor samples carried them
+//! (a simulated drive): an encoder's delay, resolution and noise would otherwise move the
+//! impacts they define (found d ticks late after the speed has rung down, or counted at
+//! every jitter across the edge). A hardware trace has only the readings, and the metrics
+//! say which they rest on ([`Basis`]). The tick before k may lie just before the window start; the very first
 //! tick of a trace has no predecessor and so is never an impact and adds no torque
 //! step. With no qualifying tick a metric is 0, never NaN.
 //!
@@ -27,10 +32,12 @@ pub struct TickRecord {
     pub t: f64,
     /// Reference θr, rad.
     pub theta_r: f64,
-    /// Motor angle θm (truth), rad.
+    /// Motor angle θm, rad: truth when `truth`, else the encoder reading.
     pub theta_m: f64,
-    /// Load angle θl (truth), rad.
+    /// Load angle θl, rad: truth when `truth`, else the encoder reading.
     pub theta_l: f64,
+    /// The angles are simulation truth.
+    pub truth: bool,
     /// Motor speed ωm (truth), rad/s.
     pub omega_m: f64,
     /// Load speed ωl (truth), rad/s.
@@ -78,6 +85,21 @@ pub struct Metrics {
     /// Ticks of the whole run whose command missed its deadline.
     #[serde(default)]
     pub deadline_misses: u64,
+    /// What the angles of the numbers above are.
+    #[serde(default)]
+    pub basis: Basis,
+}
+
+/// What a run's metrics rest on.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Basis {
+    /// Simulation truth on every tick.
+    Truth,
+    /// The encoder readings (on some tick or all: a hardware drive, or a trace without
+    /// the truth columns).
+    #[default]
+    Readings,
 }
 
 /// What the metrics need to know about the run besides the trace.
@@ -146,6 +168,9 @@ pub struct MetricsAccumulator {
     traversals: u64,
     /// Missed ticks of the whole run.
     misses: u64,
+    /// Ticks pushed, and those of them on truth.
+    pushed: u64,
+    on_truth: u64,
     sum_traversal: f64,
     max_traversal: f64,
     window_start: f64,
@@ -172,6 +197,8 @@ impl MetricsAccumulator {
             traversal_start: None,
             traversals: 0,
             misses: 0,
+            pushed: 0,
+            on_truth: 0,
             sum_traversal: 0.0,
             max_traversal: 0.0,
             window_start: steady_window_start(spec),
@@ -194,6 +221,8 @@ impl MetricsAccumulator {
     pub fn push(&mut self, r: &TickRecord) {
         let previous = self.previous.replace(*r);
         self.misses += u64::from(r.missed);
+        self.pushed += 1;
+        self.on_truth += u64::from(r.truth);
         if r.backlash_estimate.is_finite() && r.backlash_estimate > 0.0 {
             self.estimate = Some(r.backlash_estimate);
         }
@@ -258,6 +287,11 @@ impl MetricsAccumulator {
                 .then(|| self.sum_traversal / self.traversals as f64),
             max_traversal_s: (self.traversals > 0).then_some(self.max_traversal),
             deadline_misses: self.misses,
+            basis: if self.pushed > 0 && self.on_truth == self.pushed {
+                Basis::Truth
+            } else {
+                Basis::Readings
+            },
         }
     }
 }
@@ -497,6 +531,7 @@ mod tests {
                 mean_traversal_s: None,
                 max_traversal_s: None,
                 deadline_misses: 0,
+                basis: Basis::Readings,
             }
         );
     }
@@ -512,6 +547,19 @@ mod tests {
         assert_eq!(m.torque_variation, 0.0);
         assert_eq!(m.mean_impact_velocity, 0.0);
         assert_eq!(m.rms_error, 0.0);
+    }
+
+    #[test]
+    fn the_basis_is_truth_only_when_every_tick_is() {
+        let mut trace: Vec<_> =
+            quiet_trace(10).into_iter().map(|r| TickRecord { truth: true, ..r }).collect();
+        let m = compute(&trace, &spec(None, 0.01));
+        assert_eq!(m.basis, Basis::Truth);
+        assert_eq!(serde_json::to_value(m).unwrap()["basis"], "truth");
+        trace[3].truth = false;
+        let m = compute(&trace, &spec(None, 0.01));
+        assert_eq!(serde_json::to_value(m).unwrap()["basis"], "readings");
+        assert_eq!(compute(&[], &spec(None, 0.01)).basis, Basis::Readings);
     }
 
     #[test]
@@ -541,6 +589,7 @@ mod tests {
             mean_traversal_s: _,
             max_traversal_s: _,
             deadline_misses: _,
+            basis: _,
         } = compute(&[], &spec(None, 3.0));
         assert_eq!(
             (rms_error, max_error, mean_impact_velocity, max_impact_velocity, torque_variation),
@@ -590,6 +639,7 @@ mod tests {
             mean_traversal_s: None,
             max_traversal_s: None,
             deadline_misses: 0,
+            basis: Basis::Readings,
         }
     }
 
@@ -615,6 +665,7 @@ mod tests {
                         backlash_estimate: 0.0,
                         mode: 0,
                         missed: false,
+                        truth: false,
                     }
                 })
                 .collect()

@@ -1,6 +1,7 @@
 //! Trace files: one CSV row per control tick (docs/architecture.md §6). The header starts with the
 //! contract columns `tick,t,theta_r,theta_m,theta_l,omega_m,omega_l,shaft_torque,torque,mode`;
-//! more follow. Floats are written in Rust's shortest round-trip form, so a trace read
+//! more follow, the last two the truth angles of a simulated run (`truth_theta_m`,
+//! `truth_theta_l`: empty cells where the drive has no truth). Floats are written in Rust's shortest round-trip form, so a trace read
 //! back gives the same bits and two traces can be compared as text. One reader,
 //! [`parse_csv`] / [`read_csv`], takes columns by name for `lashctl plot` and `lashctl
 //! metrics` alike.
@@ -11,7 +12,7 @@ use crate::analysis::metrics::TickRecord;
 use crate::wire::{ActuatorSample, CycleSample, NAME_LEN, SensorSample, decode_name, encode_name};
 
 /// The CSV header.
-pub const HEADER: &str = "tick,t,theta_r,theta_m,theta_l,omega_m,omega_l,shaft_torque,torque,mode,direction,theta_d,error,omega_m_hat,omega_l_hat,flags,contact_instance,backlash_instance,a_estimate,a_sigma";
+pub const HEADER: &str = "tick,t,theta_r,theta_m,theta_l,omega_m,omega_l,shaft_torque,torque,mode,direction,theta_d,error,omega_m_hat,omega_l_hat,flags,contact_instance,backlash_instance,a_estimate,a_sigma,truth_theta_m,truth_theta_l";
 
 /// One tick of a run: truth from the sensor, the supervisor's view, the applied torque.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -52,6 +53,14 @@ pub struct TraceRow {
     pub a_estimate: f64,
     /// σ of â, rad.
     pub a_sigma: f64,
+    /// Truth θm and θl, rad, where the sample carried them ([`crate::wire::FLAG_TRUTH`]):
+    /// the angles the metrics judge by.
+    pub truth: Option<[f64; 2]>,
+}
+
+/// The truth angles of a sensor sample, when it has them.
+fn truth_of(s: &SensorSample) -> Option<[f64; 2]> {
+    (s.flags & crate::wire::FLAG_TRUTH != 0).then_some([s.truth_theta_m, s.truth_theta_l])
 }
 
 impl TraceRow {
@@ -76,6 +85,7 @@ impl TraceRow {
             backlash_instance: a.backlash_instance,
             a_estimate: c.a_estimate,
             a_sigma: c.a_sigma,
+            truth: truth_of(s),
         }
     }
 
@@ -94,17 +104,21 @@ impl TraceRow {
             shaft_torque: s.truth_shaft_torque,
             torque,
             flags: crate::wire::FLAG_MISSED,
+            truth: truth_of(s),
             ..*previous
         }
     }
 
-    /// The row as the metrics see it.
+    /// The row as the metrics see it: on truth where the row has it, else on the
+    /// encoder readings.
     pub fn record(&self) -> TickRecord {
+        let [theta_m, theta_l] = self.truth.unwrap_or([self.theta_m, self.theta_l]);
         TickRecord {
             t: self.t,
             theta_r: self.theta_r,
-            theta_m: self.theta_m,
-            theta_l: self.theta_l,
+            theta_m,
+            theta_l,
+            truth: self.truth.is_some(),
             omega_m: self.omega_m,
             omega_l: self.omega_l,
             torque: self.torque,
@@ -116,9 +130,9 @@ impl TraceRow {
 
     /// Appends the row as one CSV line (with newline) to `out`.
     pub fn write_csv(&self, out: &mut String) {
-        let _ = writeln!(
+        let _ = write!(
             out,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},",
             self.tick,
             self.t,
             self.theta_r,
@@ -140,6 +154,13 @@ impl TraceRow {
             self.a_estimate,
             self.a_sigma
         );
+        // The truth cells, empty without truth.
+        if let Some([m, l]) = self.truth {
+            let _ = write!(out, "{m},{l}");
+        } else {
+            out.push(',');
+        }
+        out.push('\n');
     }
 }
 
@@ -266,6 +287,8 @@ struct Columns {
     omega_m_hat: Option<usize>,
     omega_l_hat: Option<usize>,
     flags: Option<usize>,
+    truth_theta_m: Option<usize>,
+    truth_theta_l: Option<usize>,
 }
 
 impl Columns {
@@ -305,6 +328,8 @@ impl Columns {
             omega_m_hat: col("omega_m_hat"),
             omega_l_hat: col("omega_l_hat"),
             flags: col("flags"),
+            truth_theta_m: col("truth_theta_m"),
+            truth_theta_l: col("truth_theta_l"),
         })
     }
 
@@ -350,6 +375,16 @@ impl Columns {
             None => index,
         };
         let direction = opt(self.direction, "direction")?.unwrap_or(0.0);
+        // Both truth cells or neither: a row of a hardware trace leaves them empty.
+        let blank = |c: Option<usize>| c.and_then(|j| cells.get(j)).is_none_or(|v| v.is_empty());
+        let truth = if blank(self.truth_theta_m) && blank(self.truth_theta_l) {
+            None
+        } else {
+            Some([
+                opt(self.truth_theta_m, "truth_theta_m")?.unwrap_or(f64::NAN),
+                opt(self.truth_theta_l, "truth_theta_l")?.unwrap_or(f64::NAN),
+            ])
+        };
         let name =
             |c: Option<usize>| encode_name(c.and_then(|j| cells.get(j)).copied().unwrap_or(""));
         Ok(TraceRow {
@@ -376,6 +411,7 @@ impl Columns {
             backlash_instance: name(self.backlash_instance),
             a_estimate: opt(self.a_estimate, "a_estimate")?.unwrap_or(f64::NAN),
             a_sigma: opt(self.a_sigma, "a_sigma")?.unwrap_or(f64::NAN),
+            truth,
         })
     }
 }
@@ -405,11 +441,32 @@ mod tests {
             backlash_instance: encode_name("backlash-b"),
             a_estimate: 0.0999,
             a_sigma: 1e-5,
+            truth: Some([-0.3333333333333333, 2e-300]),
         };
-        let back = parse_csv(&to_csv(&[row]), "t.csv").unwrap();
-        assert_eq!(back.len(), 1);
+        let hardware = TraceRow { tick: 4, truth: None, ..row };
+        let back = parse_csv(&to_csv(&[row, hardware]), "t.csv").unwrap();
+        assert_eq!(back.len(), 2);
         assert_eq!(back[0].theta_m.to_bits(), row.theta_m.to_bits());
-        assert_eq!(back[0], row);
+        assert_eq!(back, [row, hardware]);
+    }
+
+    #[test]
+    fn the_metrics_read_truth_where_a_row_has_it_and_the_encoders_where_not() {
+        let read = TraceRow { theta_m: 0.2, theta_l: 0.1, ..TraceRow::default() };
+        let r = read.record();
+        assert!(!r.truth);
+        assert_eq!([r.theta_m, r.theta_l], [0.2, 0.1]);
+        let r = TraceRow { truth: Some([0.25, 0.05]), ..read }.record();
+        assert!(r.truth);
+        assert_eq!([r.theta_m, r.theta_l], [0.25, 0.05]);
+    }
+
+    #[test]
+    fn a_row_with_one_truth_cell_blank_is_rejected() {
+        let row = TraceRow { truth: Some([1.0, 2.0]), ..TraceRow::default() };
+        let text = to_csv(&[row]).replace(",1,2\n", ",1,\n");
+        let err = parse_csv(&text, "t.csv").unwrap_err().to_string();
+        assert!(err.contains("truth_theta_l"), "{err}");
     }
 
     #[test]
@@ -456,6 +513,7 @@ mod tests {
                 backlash_instance: encode_name("backlash-a"),
                 a_estimate: 0.1,
                 a_sigma: 1e-4,
+                truth: None,
             }
         }
 

@@ -67,6 +67,8 @@ impl Driver for SimDriver {
             t: tick as f64 * self.period_s,
             theta_m,
             theta_l,
+            truth_theta_m: s.theta_m,
+            truth_theta_l: s.theta_l,
             truth_omega_m: s.omega_m,
             truth_omega_l: s.omega_l,
             truth_shaft_torque: self.plant.shaft_torque(),

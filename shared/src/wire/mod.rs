@@ -73,7 +73,7 @@ pub fn decode_name(field: &[u8]) -> &str {
 /// valid only when [`FLAG_TRUTH`] is set and no control law reads them.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Pod, Zeroable, Fields)]
 #[repr(C)]
-#[type_name("lashless.SensorSample.v1")]
+#[type_name("lashless.SensorSample.v2")]
 pub struct SensorSample {
     /// Control tick k.
     pub tick: u64,
@@ -86,6 +86,12 @@ pub struct SensorSample {
     /// Load-side encoder angle θl, rad.
     #[field(unit = "rad")]
     pub theta_l: f64,
+    /// Truth: motor angle θm at t_k, before the encoder's delay, resolution and noise, rad.
+    #[field(unit = "rad")]
+    pub truth_theta_m: f64,
+    /// Truth: load angle θl at t_k, rad.
+    #[field(unit = "rad")]
+    pub truth_theta_l: f64,
     /// Truth: motor speed ωm, rad/s.
     #[field(unit = "rad/s")]
     pub truth_omega_m: f64,
@@ -520,7 +526,7 @@ pub struct LawCode;
 
 /// A wire type as bytes: what crosses a transport other than shared memory.
 pub trait Wire: ZeroCopySend + Pod + std::fmt::Debug {
-    /// The versioned type name, the same as iceoryx2's (`lashless.SensorSample.v1`).
+    /// The versioned type name, the same as iceoryx2's (`lashless.SensorSample.v2`).
     fn wire_name() -> &'static str {
         // SAFETY: reading the name has no precondition; the trait's unsafety is the
         // implementor's promise about the layout, which the derive and `Pod` keep.
@@ -564,7 +570,7 @@ sample!(SensorSample, ReferenceSample, CycleSample, ControlSample, ActuatorSampl
 impl Wire for CommandRequest {}
 impl Wire for CommandReply {}
 
-const _: () = assert!(std::mem::size_of::<SensorSample>() == 80);
+const _: () = assert!(std::mem::size_of::<SensorSample>() == 96);
 const _: () = assert!(std::mem::size_of::<ReferenceSample>() == 48);
 const _: () = assert!(std::mem::size_of::<CycleSample>() == 400);
 const _: () = assert!(std::mem::size_of::<ControlSample>() == 128);
@@ -607,13 +613,13 @@ mod tests {
             ..SensorSample::default()
         };
         let b = s.as_bytes();
-        assert_eq!(b.len(), 80);
+        assert_eq!(b.len(), 96);
         assert_eq!(b[..8], 7u64.to_ne_bytes(), "tick first, in declaration order");
         assert_eq!(b[24..32], (-1.5f64).to_ne_bytes(), "theta_l at offset 24");
         assert_eq!(SensorSample::from_bytes(b), Some(s));
-        assert_eq!(SensorSample::from_bytes(&b[..79]), None);
+        assert_eq!(SensorSample::from_bytes(&b[..95]), None);
         assert_eq!(SensorSample::from_bytes(&[b, &[0]].concat()), None);
-        assert_eq!(SensorSample::wire_name(), "lashless.SensorSample.v1");
+        assert_eq!(SensorSample::wire_name(), "lashless.SensorSample.v2");
         assert_eq!(CommandReply::wire_name(), "lashless.CommandReply.v2");
     }
 

@@ -28,7 +28,9 @@ fn adaptive_lockstep_run_on_a_smaller_gap_matches_in_process_simulation_bit_for_
     );
     let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
     assert_eq!(trace.lines().count(), 6001);
-    assert!(trace.lines().next().unwrap().ends_with(",a_estimate,a_sigma"));
+    assert!(
+        trace.lines().next().unwrap().ends_with(",a_estimate,a_sigma,truth_theta_m,truth_theta_l")
+    );
 
     // The run learnt the gap: the end of the drift is 0.09, the estimate must be near it.
     let metrics: serde_json::Value =

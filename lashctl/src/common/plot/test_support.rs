@@ -80,6 +80,7 @@ pub(super) fn synthetic(n: u64) -> Vec<TraceRow> {
                 backlash_instance: [0; lashless::wire::NAME_LEN],
                 a_estimate: 0.1,
                 a_sigma: 1e-4,
+                truth: None,
             }
         })
         .collect()
