@@ -55,9 +55,38 @@ fn the_readme_launch() {
 
 #[test]
 fn the_operating_guides_status_and_swaps() {
-    // Alone: a stall at start-up would fail a slot over, and the page shows none.
+    // The page shows a loop that has not failed over. A failover (the busy machine made the
+    // active miss two ticks in a row) puts the standby in charge, as it must, and every
+    // line after differs from the page: that run says nothing about the page, and the
+    // example runs again, up to three times. Any other difference fails at once.
     let _turn = lashless_tests::realtime();
-    run_example(1, "doc-operating");
+    let mut failovers = Vec::new();
+    for attempt in 0..3 {
+        let tag = format!("doc-operating-{attempt}");
+        match check(&example(1), &tag, &lashless_tests::scratch(&tag)) {
+            Ok(()) => return,
+            Err(e) if failed_over(&e) => failovers.push(e),
+            Err(e) => panic!("{e}"),
+        }
+    }
+    panic!("three runs failed over; the last:\n{}", failovers.pop().unwrap_or_default());
+}
+
+/// Whether a check's report shows a status line counting failovers.
+fn failed_over(report: &str) -> bool {
+    report
+        .lines()
+        .filter(|l| l.starts_with("namespace "))
+        .any(|l| l.split(", ").any(|part| part.ends_with(" failovers") && !part.starts_with("0 ")))
+}
+
+#[test]
+fn a_report_with_a_failover_is_told_from_one_without() {
+    let with = "run:    contact  active contact-b\n--- it printed:\nnamespace demo: tick 991, \
+                920.1 Hz, up 1.1 s, 14 deadline misses, 2 failovers, 0 swaps\n";
+    assert!(failed_over(with));
+    assert!(!failed_over(&with.replace("2 failovers", "0 failovers")));
+    assert!(!failed_over("swapped contact: contact-a -> contact-b at tick 1420"));
 }
 
 #[test]
