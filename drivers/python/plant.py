@@ -101,6 +101,9 @@ def load_config(args) -> dict:
         v = plant.get(key)
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise Exit(2, f"plant.py: plant.{key} = {v!r} is invalid: must be a finite number > 0")
+    for key in ("coulomb_motor_nm", "coulomb_load_nm"):
+        if plant.get(key, 0.0) != 0.0:
+            raise Exit(2, f"plant.py: plant.{key} = {plant[key]!r}: this example simulates no Coulomb friction (plant-proc does)")
     noise = plant.get("encoder_noise_rad", 0.0)
     if not (isinstance(noise, (int, float)) and math.isfinite(noise) and 0 <= noise <= 0.01):
         raise Exit(2, f"plant.py: plant.encoder_noise_rad = {noise!r} is invalid: use 0 to 0.01 rad")

@@ -18,7 +18,7 @@
 
 mod options;
 
-pub use options::{OPTIONS, OptionSpec, Overrides, RateHz, ScenarioOptions};
+pub use options::{OPTIONS, OptionSpec, Overrides, RateHz, Scale, ScenarioOptions};
 
 use std::path::{Path, PathBuf};
 
@@ -150,6 +150,10 @@ pub struct PlantSection {
     pub damping_nms_per_rad: f64,
     /// True half gap a, rad (may differ from `model.backlash_rad`: Figs. 7–8).
     pub backlash_rad: f64,
+    /// Coulomb friction on the motor side, N·m (0 = none).
+    pub coulomb_motor_nm: f64,
+    /// Coulomb friction on the load side, N·m (0 = none).
+    pub coulomb_load_nm: f64,
     /// Integrator substeps per control period.
     pub substeps: u32,
     /// Encoder resolution, counts per revolution; 0 = ideal (no quantisation).
@@ -177,6 +181,8 @@ impl Default for PlantSection {
             stiffness_nm_per_rad: p.k,
             damping_nms_per_rad: p.c,
             backlash_rad: p.a,
+            coulomb_motor_nm: p.fcm,
+            coulomb_load_nm: p.fcl,
             substeps: IntegratorSettings::default().substeps,
             encoder_counts_per_rev: 0,
             encoder_noise_rad: 0.0,
@@ -198,6 +204,8 @@ impl PlantSection {
             k: self.stiffness_nm_per_rad,
             c: self.damping_nms_per_rad,
             a: self.backlash_rad,
+            fcm: self.coulomb_motor_nm,
+            fcl: self.coulomb_load_nm,
         }
     }
 
@@ -216,17 +224,61 @@ impl PlantSection {
     }
 }
 
-/// `[model]`: what the controllers believe about the drive.
+/// `[model]`: what the controllers believe about the drive, with the key names of
+/// `[plant]`. A key left out means "as in `[plant]`" (the belief is the truth), except
+/// `backlash_rad`, whose nominal stays the paper's 0.1 whatever the true gap.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ModelSection {
     /// Nominal half gap a the controllers assume, rad (the paper's "standard size").
     pub backlash_rad: f64,
+    /// Jm, kg·m².
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub inertia_motor_kgm2: Option<f64>,
+    /// cm, N·m·s/rad.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub friction_motor_nms_per_rad: Option<f64>,
+    /// Jl, kg·m².
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub inertia_load_kgm2: Option<f64>,
+    /// cl, N·m·s/rad.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub friction_load_nms_per_rad: Option<f64>,
+    /// k, N·m/rad.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stiffness_nm_per_rad: Option<f64>,
+    /// c, N·m·s/rad.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub damping_nms_per_rad: Option<f64>,
+    /// Motor-side Coulomb friction, N·m.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub coulomb_motor_nm: Option<f64>,
+    /// Load-side Coulomb friction, N·m.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub coulomb_load_nm: Option<f64>,
+    /// The drive's sensor delay the controllers assume, ticks.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sensor_delay_ticks: Option<u32>,
+    /// The encoders' resolution the controllers assume, counts per revolution (0 = ideal).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub encoder_counts_per_rev: Option<u64>,
 }
 
 impl Default for ModelSection {
     fn default() -> Self {
-        Self { backlash_rad: PlantParams::default().a }
+        Self {
+            backlash_rad: PlantParams::default().a,
+            inertia_motor_kgm2: None,
+            friction_motor_nms_per_rad: None,
+            inertia_load_kgm2: None,
+            friction_load_nms_per_rad: None,
+            stiffness_nm_per_rad: None,
+            damping_nms_per_rad: None,
+            coulomb_motor_nm: None,
+            coulomb_load_nm: None,
+            sensor_delay_ticks: None,
+            encoder_counts_per_rev: None,
+        }
     }
 }
 
@@ -1036,6 +1088,25 @@ impl Config {
             }
         }
         positive("model.backlash_rad", self.model.backlash_rad)?;
+        self.model_params()
+            .validate()
+            .map_err(|e| ConfigError::value(&format!("model.{}", e.name), e.value, e.reason))?;
+        if let Some(d) = self.model.sensor_delay_ticks
+            && d > MAX_SENSOR_DELAY_TICKS
+        {
+            return Err(ConfigError::value(
+                "model.sensor_delay_ticks",
+                d,
+                &format!("must be 0 to {MAX_SENSOR_DELAY_TICKS} ticks"),
+            ));
+        }
+        if self.model.encoder_counts_per_rev == Some(1) {
+            return Err(ConfigError::value(
+                "model.encoder_counts_per_rev",
+                1,
+                "must be 0 (ideal) or at least 2",
+            ));
+        }
         for (k, v) in [
             ("plant.backlash_rad", p.backlash_rad),
             ("plant.backlash_drift_to_rad", p.backlash_drift_to_rad.unwrap_or(0.0)),
@@ -1158,10 +1229,26 @@ impl Config {
         Ok(())
     }
 
-    /// The drive as the controllers know it: the true inertias, frictions and stiffness
-    /// (the paper treats only the gap as unknown) with the nominal half gap.
+    /// The drive as the controllers know it: `[model]`'s values, each one left out taken
+    /// from `[plant]` (the paper treats only the gap as unknown), with the nominal half gap.
     pub fn model_params(&self) -> PlantParams {
-        PlantParams { a: self.model.backlash_rad, ..self.plant.params() }
+        let (m, p) = (&self.model, self.plant.params());
+        PlantParams {
+            jm: m.inertia_motor_kgm2.unwrap_or(p.jm),
+            cm: m.friction_motor_nms_per_rad.unwrap_or(p.cm),
+            jl: m.inertia_load_kgm2.unwrap_or(p.jl),
+            cl: m.friction_load_nms_per_rad.unwrap_or(p.cl),
+            k: m.stiffness_nm_per_rad.unwrap_or(p.k),
+            c: m.damping_nms_per_rad.unwrap_or(p.c),
+            a: m.backlash_rad,
+            fcm: m.coulomb_motor_nm.unwrap_or(p.fcm),
+            fcl: m.coulomb_load_nm.unwrap_or(p.fcl),
+        }
+    }
+
+    /// The sensor delay the controllers assume, ticks: `[model]`'s, else the plant's.
+    pub fn model_delay_ticks(&self) -> u32 {
+        self.model.sensor_delay_ticks.unwrap_or(self.plant.sensor_delay_ticks)
     }
 }
 
@@ -1237,14 +1324,33 @@ impl Compensation {
 }
 
 /// Names of the standard scenarios.
-pub const SCENARIOS: [&str; 1] = ["nominal"];
+pub const SCENARIOS: [&str; 2] = ["nominal", "drive"];
+
+/// `drive`: the nominal run on a drive as real servo drives are. The bus reports the angles
+/// 2 ticks late (EtherCAT drives in cyclic synchronous torque mode report 2–4 cycles
+/// after the command), 17-bit encoders with 2e-5 rad of noise, 1 N·m of Coulomb friction
+/// on the load, and a load 1.5× heavier than the model believes (a payload). The model is
+/// told the delay and the resolution, not the friction or the payload.
+fn drive() -> Config {
+    let mut cfg = Config::default();
+    let p = cfg.plant;
+    cfg.plant.sensor_delay_ticks = 2;
+    cfg.plant.encoder_counts_per_rev = 1 << 17;
+    cfg.plant.encoder_noise_rad = 2e-5;
+    cfg.plant.coulomb_load_nm = 1.0;
+    cfg.plant.inertia_load_kgm2 = 1.5 * p.inertia_load_kgm2;
+    cfg.model.inertia_load_kgm2 = Some(p.inertia_load_kgm2);
+    cfg.model.coulomb_load_nm = Some(0.0);
+    cfg
+}
 
 /// The configuration of a standard scenario: `nominal` is the paper's Fig. 4/6 run —
 /// sine 1 rad at 0.16 Hz for 12.5 s, true backlash 0.1 rad, 1 ms — with the default
-/// `adaptive` compensation (the figures set `paper` explicitly).
+/// `adaptive` compensation (the figures set `paper` explicitly); `drive` is it on a realistic servo drive.
 pub fn scenario(name: &str) -> Result<Config, ConfigError> {
     match name {
         "nominal" => Ok(Config::default()),
+        "drive" => Ok(drive()),
         other => Err(ConfigError::value(
             "scenario",
             format!("{other:?}"),
@@ -1359,6 +1465,41 @@ impl clap::ValueEnum for LawKind {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_model_key_left_out_is_the_plants_and_one_given_is_the_controllers_belief() {
+        let text = "[plant]\ninertia_load_kgm2 = 0.3\ncoulomb_load_nm = 1.0\n\
+                    [model]\nstiffness_nm_per_rad = 4000.0\nsensor_delay_ticks = 2\n";
+        let cfg = Config::from_toml(text, "t.toml").unwrap();
+        cfg.validate().unwrap();
+        let m = cfg.model_params();
+        assert_eq!((m.jl, m.fcl, m.k, m.a), (0.3, 1.0, 4000.0, 0.1));
+        assert_eq!((cfg.plant.stiffness_nm_per_rad, cfg.model_delay_ticks()), (5000.0, 2));
+        assert_eq!(Config::default().model_params(), PlantParams::default());
+        // The run file keeps exactly what was given, so it runs the same belief again.
+        let back = Config::from_toml(&cfg.to_toml(), "run.toml").unwrap();
+        assert_eq!(back, cfg);
+        let table: toml::Table = cfg.to_toml().parse().unwrap();
+        let mut keys: Vec<&str> =
+            table["model"].as_table().unwrap().keys().map(String::as_str).collect();
+        keys.sort_unstable();
+        assert_eq!(keys, ["backlash_rad", "sensor_delay_ticks", "stiffness_nm_per_rad"]);
+        let bad = Config::from_toml("[model]\ninertia_motor_kgm2 = -1.0\n", "b.toml").unwrap();
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(e.contains("model.inertia_motor_kgm2") && e.contains("-1"), "{e}");
+    }
+
+    #[test]
+    fn the_drive_scenario_is_a_realistic_drive_the_model_half_knows() {
+        let cfg = scenario("drive").unwrap();
+        cfg.validate().unwrap();
+        let (p, m) = (cfg.plant, cfg.model_params());
+        assert_eq!((p.sensor_delay_ticks, cfg.model_delay_ticks()), (2, 2));
+        assert_eq!((p.encoder_counts_per_rev, p.encoder_noise_rad), (131072, 2e-5));
+        assert_eq!((p.coulomb_load_nm, m.fcl), (1.0, 0.0));
+        assert_eq!(p.inertia_load_kgm2, 1.5 * m.jl);
+        assert_eq!(m.jl, PlantParams::default().jl);
+    }
 
     #[test]
     fn the_default_gains_are_the_derived_ones_rounded() {

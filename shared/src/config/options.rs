@@ -59,6 +59,27 @@ impl FromStr for RateHz {
     }
 }
 
+/// How many times the model's value the plant's is: a finite number from 0.01 to 100.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scale(pub f64);
+
+impl FromStr for Scale {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.trim().parse::<f64>() {
+            Ok(x) if x.is_finite() && (0.01..=100.0).contains(&x) => Ok(Scale(x)),
+            _ => Err("must be a finite factor from 0.01 to 100".into()),
+        }
+    }
+}
+
+impl fmt::Display for Scale {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.0)
+    }
+}
+
 impl fmt::Display for RateHz {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{}", self.0)
@@ -166,6 +187,28 @@ options! {
     /// (0 to 1000 ticks).
     sensor_delay_ticks: u32 = "sensor-delay", "TICKS", "ticks", sweep true, count true,
         |cfg, v| cfg.plant.sensor_delay_ticks = v;
+    /// The plant's load inertia is X times the model's: a payload the controllers are not
+    /// told of (0.01 to 100).
+    load_inertia_scale: Scale = "load-inertia-scale", "X", "×", sweep true, count false,
+        |cfg, v| {
+            let model = cfg.model.inertia_load_kgm2.unwrap_or(cfg.plant.inertia_load_kgm2);
+            cfg.model.inertia_load_kgm2 = Some(model);
+            cfg.plant.inertia_load_kgm2 = v.0 * model;
+        };
+    /// The plant's shaft stiffness is X times the model's (0.01 to 100).
+    stiffness_scale: Scale = "stiffness-scale", "X", "×", sweep true, count false,
+        |cfg, v| {
+            let model = cfg.model.stiffness_nm_per_rad.unwrap_or(cfg.plant.stiffness_nm_per_rad);
+            cfg.model.stiffness_nm_per_rad = Some(model);
+            cfg.plant.stiffness_nm_per_rad = v.0 * model;
+        };
+    /// Coulomb friction on the plant's load side, N·m, ≥ 0 (the controllers are not told).
+    coulomb_friction_nm: f64 = "coulomb-friction", "NM", "N·m", sweep true, count false,
+        |cfg, v| {
+            cfg.model.coulomb_load_nm =
+                Some(cfg.model.coulomb_load_nm.unwrap_or(cfg.plant.coulomb_load_nm));
+            cfg.plant.coulomb_load_nm = v;
+        };
     /// Reference frequency, Hz.
     frequency_hz: f64 = "freq", "HZ", "Hz", sweep true, count false,
         |cfg, v| cfg.reference.frequency_hz = v;
@@ -186,7 +229,9 @@ options! {
 #[cfg_attr(feature = "clap", derive(clap::Args))]
 pub struct ScenarioOptions {
     /// Standard scenario: `nominal` (sine 1 rad, 0.16 Hz, 12.5 s, true backlash 0.1 rad,
-    /// adaptive compensation).
+    /// adaptive compensation) or `drive` (nominal on a realistic servo drive: 2 ticks of
+    /// delay, 17-bit encoders with 2e-5 rad of noise, 1 N·m of Coulomb friction on the
+    /// load, a load 1.5× the model's).
     #[cfg_attr(feature = "clap", arg(long, value_name = "NAME"))]
     pub scenario: Option<String>,
     /// The options.
@@ -211,6 +256,9 @@ mod tests {
             ("encoder-noise", "2e-5"),
             ("noise-seed", "7"),
             ("sensor-delay", "2"),
+            ("load-inertia-scale", "1.5"),
+            ("stiffness-scale", "0.7"),
+            ("coulomb-friction", "1"),
             ("freq", "1"),
             ("amplitude", "0.5"),
             ("duration", "3"),
@@ -218,7 +266,7 @@ mod tests {
         ] {
             OptionSpec::find(flag).unwrap().set(&mut o, text).unwrap();
         }
-        assert_eq!(OPTIONS.len(), 11, "the test names every option");
+        assert_eq!(OPTIONS.len(), 14, "the test names every option");
         let mut cfg = Config::default();
         o.apply(&mut cfg);
         assert_eq!(cfg.laws, Compensation::Paper.laws());
@@ -228,6 +276,13 @@ mod tests {
         assert_eq!(cfg.plant.encoder_noise_rad, 2e-5);
         assert_eq!(cfg.plant.encoder_noise_seed, 7);
         assert_eq!(cfg.plant.sensor_delay_ticks, 2);
+        // The plant departs from the model; the model keeps what it believed.
+        let nominal = Config::default();
+        assert_eq!(cfg.plant.inertia_load_kgm2, 1.5 * nominal.plant.inertia_load_kgm2);
+        assert_eq!(cfg.model_params().jl, nominal.plant.inertia_load_kgm2);
+        assert_eq!(cfg.plant.stiffness_nm_per_rad, 0.7 * nominal.plant.stiffness_nm_per_rad);
+        assert_eq!(cfg.model_params().k, nominal.plant.stiffness_nm_per_rad);
+        assert_eq!((cfg.plant.coulomb_load_nm, cfg.model_params().fcl), (1.0, 0.0));
         assert_eq!(cfg.reference.frequency_hz, 1.0);
         assert_eq!(cfg.reference.amplitude_rad, 0.5);
         assert_eq!(cfg.timing.duration_s, 3.0);
@@ -243,6 +298,8 @@ mod tests {
             ("compensation", "magic", "none, pi-p"),
             ("sensor-delay", "-1", "invalid digit"),
             ("backlash", "wide", "invalid float"),
+            ("load-inertia-scale", "0", "from 0.01 to 100"),
+            ("stiffness-scale", "NaN", "from 0.01 to 100"),
         ] {
             let e = OptionSpec::find(flag).unwrap().set(&mut o, text).unwrap_err();
             assert!(e.contains(says), "{flag} {text}: {e}");

@@ -379,6 +379,8 @@ impl SupervisorCore {
     /// A supervisor for the run configuration.
     pub fn new(cfg: &Config) -> Self {
         let s = cfg.supervisor;
+        // The belief, never the truth: `[plant]` is the simulator's.
+        let model = cfg.model_params();
         let params = ModeParams {
             a: cfg.model.backlash_rad,
             beta: s.beta_rad,
@@ -400,14 +402,13 @@ impl SupervisorCore {
             reported_mode: ModeCode::Contact,
             last_good: (0.0, 0.0, 0.0),
             rejected_input: false,
-            load_inertia: cfg.plant.inertia_load_kgm2,
-            load_friction: cfg.plant.friction_load_nms_per_rad,
+            load_inertia: model.jl,
+            load_friction: model.cl,
             active_prev: [None; 2],
-            estimator: GapEstimator::new(cfg.estimator, &cfg.model_params(), dt)
-                .with_contact_threshold(
-                    cfg.adaptive.contact_torque_nm,
-                    0.5 * cfg.adaptive.budget_nm.min(s.torque_limit_nm),
-                ),
+            estimator: GapEstimator::new(cfg.estimator, &model, dt).with_contact_threshold(
+                cfg.adaptive.contact_torque_nm,
+                0.5 * cfg.adaptive.budget_nm.min(s.torque_limit_nm),
+            ),
             landing: LandingPlan::from_config(cfg),
             adaptive_configured: cfg.laws.backlash == LawKind::Adaptive,
             theta_d_history: [0.0; STALL_WINDOW],

@@ -20,12 +20,19 @@ pub struct PlantParams {
     pub c: f64,
     /// Half the gap a, rad: the teeth touch when |θm − θl| = a (eq. 2).
     pub a: f64,
+    /// Motor-side Coulomb (dry) friction, N·m: the paper's eq. (1) has none; a real
+    /// gearbox does. At rest the motor sticks while the torque on it stays within it;
+    /// sliding, it opposes the motion by this much.
+    pub fcm: f64,
+    /// Load-side Coulomb friction, N·m.
+    pub fcl: f64,
 }
 
 impl Default for PlantParams {
-    /// eq. (28): Jm 0.14, cm 0.3, Jl 0.16, cl 0.5, k 5000, c 0.5, a 0.1.
+    /// eq. (28): Jm 0.14, cm 0.3, Jl 0.16, cl 0.5, k 5000, c 0.5, a 0.1; no Coulomb
+    /// friction.
     fn default() -> Self {
-        Self { jm: 0.14, cm: 0.3, jl: 0.16, cl: 0.5, k: 5000.0, c: 0.5, a: 0.1 }
+        Self { jm: 0.14, cm: 0.3, jl: 0.16, cl: 0.5, k: 5000.0, c: 0.5, a: 0.1, fcm: 0.0, fcl: 0.0 }
     }
 }
 
@@ -55,6 +62,8 @@ impl PlantParams {
             ("friction_load_nms_per_rad", self.cl),
             ("damping_nms_per_rad", self.c),
             ("backlash_rad", self.a),
+            ("coulomb_motor_nm", self.fcm),
+            ("coulomb_load_nm", self.fcl),
         ];
         for (name, value) in positive {
             if !(value.is_finite() && value > 0.0) {

@@ -6,10 +6,17 @@
 //! The only approximation left is where the mode changes; those instants are located by
 //! root-finding on θd along the exact flow, so accuracy does not depend on the substep.
 //!
+//! Coulomb (dry) friction, which eq. (1) leaves out and every gearbox has, is a hybrid
+//! state of each body in the same way: sliding, it is a constant torque against the
+//! motion, part of the held input; stuck, the body's speed row is held at zero. The
+//! instants a sliding body stops and a stuck one breaks away (the torque on it exceeds
+//! the friction) are located like the edges, so a body at rest stays exactly at rest and
+//! nothing chatters. A plant without dry friction takes the frictionless path unchanged.
+//!
 //! Everything here is pure: no I/O, no clock, no logging, and `step` does not allocate.
 
 use crate::model::params::{ParamError, PlantParams};
-use nalgebra::{Matrix4, Matrix6, Vector4};
+use nalgebra::{Matrix4, Matrix6, SMatrix, Vector4};
 
 /// Longest control period accepted, s. The plant's contact resonance is ≈ 41 Hz for eq. (28),
 /// so a period above a second is a unit mistake (ms passed as s), not a control design.
@@ -123,6 +130,8 @@ pub struct Plant {
     x: Vector4<f64>,
     mode: ContactMode,
     crossings: u64,
+    /// Coulomb friction, when the plant has any.
+    dry: Option<Box<DryFriction>>,
 }
 
 impl Plant {
@@ -160,6 +169,8 @@ impl Plant {
             x: Vector4::zeros(),
             mode: ContactMode::Gap,
             crossings: 0,
+            dry: (params.fcm > 0.0 || params.fcl > 0.0)
+                .then(|| Box::new(DryFriction::new(&params, &gap, &contact, substep_s))),
         })
     }
 
@@ -168,6 +179,11 @@ impl Plant {
     pub fn with_state(mut self, state: PlantState) -> Plant {
         self.x = Vector4::new(state.theta_m, state.theta_l, state.omega_m, state.omega_l);
         self.mode = ContactMode::of(state.theta_m - state.theta_l, self.params.a);
+        if let Some(dry) = &mut self.dry {
+            for body in 0..2 {
+                dry.state[body] = Dry::at_speed(self.x[2 + body]);
+            }
+        }
         self
     }
 
@@ -201,6 +217,12 @@ impl Plant {
     /// filter such values before they get here.
     pub fn step(&mut self, torque_nm: f64) {
         let torque = if torque_nm.is_finite() { torque_nm } else { 0.0 };
+        if self.dry.is_some() {
+            for _ in 0..self.settings.substeps {
+                self.dry_substep(torque);
+            }
+            return;
+        }
         for _ in 0..self.settings.substeps {
             let start = self.x;
             let offset = self.mode.offset_sign() * self.params.a;
@@ -296,35 +318,334 @@ impl Plant {
         let dynamics = self.dynamics(self.mode);
         let offset = self.mode.offset_sign() * self.params.a;
         let g = |x: &Vector4<f64>| exit.dir * ((x[0] - x[1]) - exit.edge);
-        let (mut lo, mut g_lo) = (0.0, g(start).min(0.0));
-        let (mut hi, mut g_hi, mut x_hi) = (span, g(&end), end);
-        let mut moved_hi_last = None;
-        for _ in 0..MAX_LOCATE_ITERATIONS {
-            if hi - lo <= self.settings.edge_tolerance_s {
+        let flow_at = |t: f64| dynamics.flow(t).apply(start, torque, offset);
+        illinois(g, flow_at, start, end, span, self.settings.edge_tolerance_s)
+    }
+
+    /// One substep with Coulomb friction: the hybrid flow, event by event.
+    fn dry_substep(&mut self, torque: f64) {
+        let mut x = self.x;
+        let mut remaining = self.substep_s;
+        self.settle(&mut x, torque);
+        for events in 0..=MAX_CROSSINGS_PER_SUBSTEP {
+            let Some(dry) = self.dry.as_deref() else { break };
+            let (m, s) = dry.index(self.mode);
+            let flow = if remaining == self.substep_s {
+                dry.substep[m][s]
+            } else {
+                dry.dynamics[m][s].flow(remaining)
+            };
+            let mut end = flow.apply(&x, self.dry_inputs(torque));
+            self.hold(&x, &mut end);
+            // Budget spent: keep the flow's end; the next substep's tests pick it up.
+            let found = if events < MAX_CROSSINGS_PER_SUBSTEP {
+                self.first_event(&x, end, torque, remaining)
+            } else {
+                None
+            };
+            let Some((tau, mut at, event)) = found else {
+                x = end;
+                break;
+            };
+            self.hold(&x, &mut at);
+            x = at;
+            remaining -= tau;
+            match event {
+                DryEvent::Edge(exit) => {
+                    self.mode = exit.next;
+                    self.crossings += 1;
+                }
+                // Exactly at rest; `settle` says whether it sticks or turns round.
+                DryEvent::Stop(body) => x[2 + body] = 0.0,
+                DryEvent::Breakaway(body, sign) => {
+                    if let Some(dry) = &mut self.dry {
+                        dry.state[body] = Dry::sliding(sign);
+                    }
+                }
+            }
+            self.settle(&mut x, torque);
+            if remaining <= 0.0 {
                 break;
             }
-            let mut t = hi - g_hi * (hi - lo) / (g_hi - g_lo);
-            if !(t > lo && t < hi) {
-                t = 0.5 * (lo + hi);
-            }
-            let x = dynamics.flow(t).apply(start, torque, offset);
-            let gt = g(&x);
-            // Illinois: when the same end survives twice, halve its g so it moves next time.
-            if gt > 0.0 {
-                (hi, g_hi, x_hi) = (t, gt, x);
-                if moved_hi_last == Some(true) {
-                    g_lo *= 0.5;
-                }
-                moved_hi_last = Some(true);
-            } else {
-                (lo, g_lo) = (t, gt);
-                if moved_hi_last == Some(false) {
-                    g_hi *= 0.5;
-                }
-                moved_hi_last = Some(false);
+        }
+        self.x = x;
+    }
+
+    /// Keeps a stuck body exactly where it was in `from`: its held flow does so in exact
+    /// arithmetic, and this keeps the matrix exponential's rounding from creeping it.
+    fn hold(&self, from: &Vector4<f64>, to: &mut Vector4<f64>) {
+        let Some(dry) = self.dry.as_deref() else { return };
+        for body in 0..2 {
+            if dry.force[body] > 0.0 && dry.state[body] == Dry::Stuck {
+                to[body] = from[body];
+                to[2 + body] = 0.0;
             }
         }
-        (hi, x_hi)
+    }
+
+    /// The torque on `body` (0 motor, 1 load) at `x` other than its dry friction, N·m:
+    /// its inertia times the acceleration it would have if free to slide.
+    fn net_torque(&self, body: usize, x: &Vector4<f64>, torque: f64) -> f64 {
+        let d = self.dynamics(self.mode);
+        let row = 2 + body;
+        let offset = self.mode.offset_sign() * self.params.a;
+        let acceleration = (d.a.row(row) * x)[0] + d.b[row] * torque + d.e[row] * offset;
+        acceleration * [self.params.jm, self.params.jl][body]
+    }
+
+    /// Puts each body with dry friction in the state its speed and the torque on it say:
+    /// a stuck body breaks away once the torque exceeds its friction; one that has just
+    /// come to rest sticks unless the torque already exceeds it.
+    fn settle(&mut self, x: &mut Vector4<f64>, torque: f64) {
+        let Some(force) = self.dry.as_deref().map(|d| d.force) else { return };
+        for body in 0..2 {
+            if force[body] <= 0.0 {
+                continue;
+            }
+            let net = self.net_torque(body, x, torque);
+            let Some(dry) = &mut self.dry else { return };
+            let state = &mut dry.state[body];
+            match *state {
+                Dry::Stuck => {
+                    x[2 + body] = 0.0;
+                    if net.abs() > force[body] {
+                        *state = Dry::sliding(net);
+                    }
+                }
+                Dry::Forward | Dry::Backward if x[2 + body] == 0.0 => {
+                    *state = if net.abs() <= force[body] { Dry::Stuck } else { Dry::sliding(net) };
+                }
+                Dry::Forward | Dry::Backward => {}
+            }
+        }
+    }
+
+    /// The held inputs of the friction flow: the motor torque less the motor's sliding
+    /// friction, the load's sliding friction, and the contact offset.
+    fn dry_inputs(&self, torque: f64) -> [f64; 3] {
+        let offset = self.mode.offset_sign() * self.params.a;
+        let Some(dry) = self.dry.as_deref() else { return [torque, 0.0, offset] };
+        let f = |body: usize| dry.force[body] * dry.state[body].sign();
+        [torque - f(0), -f(1), offset]
+    }
+
+    /// The earliest event between `start` and `end` (a substep's flow over `span`): an
+    /// edge, a sliding body stopping, a stuck one breaking away.
+    fn first_event(
+        &self,
+        start: &Vector4<f64>,
+        end: Vector4<f64>,
+        torque: f64,
+        span: f64,
+    ) -> Option<(f64, Vector4<f64>, DryEvent)> {
+        let dry = self.dry.as_deref()?;
+        let (m, s) = dry.index(self.mode);
+        let dynamics = &dry.dynamics[m][s];
+        let inputs = self.dry_inputs(torque);
+        let flow_at = |t: f64| dynamics.flow(t).apply(start, inputs);
+        let tol = self.settings.edge_tolerance_s;
+        let mut first: Option<(f64, Vector4<f64>, DryEvent)> = None;
+        let mut consider = |event: DryEvent, g: &dyn Fn(&Vector4<f64>) -> f64| {
+            let (tau, at) = illinois(g, flow_at, start, end, span, tol);
+            if first.as_ref().is_none_or(|f| tau < f.0) {
+                first = Some((tau, at, event));
+            }
+        };
+        if let Some(exit) = self.mode.exit(end[0] - end[1], self.params.a) {
+            let g = |x: &Vector4<f64>| exit.dir * ((x[0] - x[1]) - exit.edge);
+            consider(DryEvent::Edge(exit), &g);
+        }
+        for body in 0..2 {
+            let force = dry.force[body];
+            if force <= 0.0 {
+                continue;
+            }
+            match dry.state[body] {
+                Dry::Stuck => {
+                    let net = self.net_torque(body, &end, torque);
+                    if net.abs() > force {
+                        let sign = net.signum();
+                        let g = |x: &Vector4<f64>| sign * self.net_torque(body, x, torque) - force;
+                        consider(DryEvent::Breakaway(body, sign), &g);
+                    }
+                }
+                state => {
+                    let sign = state.sign();
+                    if sign * end[2 + body] < 0.0 {
+                        let g = |x: &Vector4<f64>| -sign * x[2 + body];
+                        consider(DryEvent::Stop(body), &g);
+                    }
+                }
+            }
+        }
+        first
+    }
+}
+
+/// Illinois (modified regula falsi) on g along a flow from `start` over [0, span]
+/// (`flow_at(τ)` the state at τ), with g ≤ 0 at the start and g(`end`) > 0. Returns the
+/// first bracket point past the root (within `tolerance` s) and the state there.
+fn illinois(
+    g: impl Fn(&Vector4<f64>) -> f64,
+    flow_at: impl Fn(f64) -> Vector4<f64>,
+    start: &Vector4<f64>,
+    end: Vector4<f64>,
+    span: f64,
+    tolerance: f64,
+) -> (f64, Vector4<f64>) {
+    let (mut lo, mut g_lo) = (0.0, g(start).min(0.0));
+    let (mut hi, mut g_hi, mut x_hi) = (span, g(&end), end);
+    let mut moved_hi_last = None;
+    for _ in 0..MAX_LOCATE_ITERATIONS {
+        if hi - lo <= tolerance {
+            break;
+        }
+        let mut t = hi - g_hi * (hi - lo) / (g_hi - g_lo);
+        if !(t > lo && t < hi) {
+            t = 0.5 * (lo + hi);
+        }
+        let x = flow_at(t);
+        let gt = g(&x);
+        // Illinois: when the same end survives twice, halve its g so it moves next time.
+        if gt > 0.0 {
+            (hi, g_hi, x_hi) = (t, gt, x);
+            if moved_hi_last == Some(true) {
+                g_lo *= 0.5;
+            }
+            moved_hi_last = Some(true);
+        } else {
+            (lo, g_lo) = (t, gt);
+            if moved_hi_last == Some(false) {
+                g_hi *= 0.5;
+            }
+            moved_hi_last = Some(false);
+        }
+    }
+    (hi, x_hi)
+}
+
+/// Coulomb friction's state of one body.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Dry {
+    /// At rest, held by its friction.
+    Stuck,
+    /// Sliding forward (ω > 0, or just broken away forward).
+    Forward,
+    /// Sliding backward.
+    Backward,
+}
+
+impl Dry {
+    fn sign(self) -> f64 {
+        match self {
+            Dry::Stuck => 0.0,
+            Dry::Forward => 1.0,
+            Dry::Backward => -1.0,
+        }
+    }
+
+    fn sliding(direction: f64) -> Dry {
+        if direction > 0.0 { Dry::Forward } else { Dry::Backward }
+    }
+
+    /// The state of a body moving at `omega`: stuck at exactly zero.
+    fn at_speed(omega: f64) -> Dry {
+        if omega == 0.0 { Dry::Stuck } else { Dry::sliding(omega) }
+    }
+}
+
+/// What ends a stretch of the friction flow.
+#[derive(Debug, Clone, Copy)]
+enum DryEvent {
+    Edge(Exit),
+    /// The body (0 motor, 1 load) came to rest.
+    Stop(usize),
+    /// The stuck body broke away in the direction given.
+    Breakaway(usize, f64),
+}
+
+/// The plant's Coulomb friction: forces, state and the flows of every combination.
+#[derive(Debug, Clone)]
+struct DryFriction {
+    /// [motor, load], N·m.
+    force: [f64; 2],
+    state: [Dry; 2],
+    /// Indexed [gap 0, contact 1][stuck bodies: bit 0 motor, bit 1 load].
+    dynamics: [[DryDynamics; 4]; 2],
+    substep: [[DryFlow; 4]; 2],
+}
+
+impl DryFriction {
+    fn new(p: &PlantParams, gap: &Dynamics, contact: &Dynamics, substep_s: f64) -> Self {
+        let held = |d: &Dynamics, s: usize| DryDynamics::held(d, p.jl, [s & 1 != 0, s & 2 != 0]);
+        let dynamics =
+            [std::array::from_fn(|s| held(gap, s)), std::array::from_fn(|s| held(contact, s))];
+        let substep = [
+            std::array::from_fn(|s| dynamics[0][s].flow(substep_s)),
+            std::array::from_fn(|s| dynamics[1][s].flow(substep_s)),
+        ];
+        // At rest, as `Plant::new` leaves the state.
+        Self { force: [p.fcm, p.fcl], state: [Dry::Stuck; 2], dynamics, substep }
+    }
+
+    fn index(&self, mode: ContactMode) -> (usize, usize) {
+        let m = usize::from(mode != ContactMode::Gap);
+        let stuck =
+            |body: usize| usize::from(self.force[body] > 0.0 && self.state[body] == Dry::Stuck);
+        (m, stuck(0) | (stuck(1) << 1))
+    }
+}
+
+/// ẋ = A x + Bm·(Tm − friction) + Bl·(−friction) + s·e, with a stuck body's speed row
+/// held at zero.
+#[derive(Debug, Clone, Copy)]
+struct DryDynamics {
+    a: Matrix4<f64>,
+    b_m: Vector4<f64>,
+    b_l: Vector4<f64>,
+    e: Vector4<f64>,
+}
+
+impl DryDynamics {
+    fn held(d: &Dynamics, jl: f64, stuck: [bool; 2]) -> Self {
+        let mut h =
+            DryDynamics { a: d.a, b_m: d.b, b_l: Vector4::new(0.0, 0.0, 0.0, 1.0 / jl), e: d.e };
+        for (body, _) in stuck.iter().enumerate().filter(|(_, s)| **s) {
+            let row = 2 + body;
+            h.a.row_mut(row).fill(0.0);
+            (h.b_m[row], h.b_l[row], h.e[row]) = (0.0, 0.0, 0.0);
+        }
+        h
+    }
+
+    /// Exact flow over `tau` seconds with the inputs held.
+    fn flow(&self, tau: f64) -> DryFlow {
+        let mut m = SMatrix::<f64, 7, 7>::zeros();
+        m.fixed_view_mut::<4, 4>(0, 0).copy_from(&(self.a * tau));
+        m.fixed_view_mut::<4, 1>(0, 4).copy_from(&(self.b_m * tau));
+        m.fixed_view_mut::<4, 1>(0, 5).copy_from(&(self.b_l * tau));
+        m.fixed_view_mut::<4, 1>(0, 6).copy_from(&(self.e * tau));
+        let exp = m.exp();
+        DryFlow {
+            phi: exp.fixed_view::<4, 4>(0, 0).into_owned(),
+            gamma: [4, 5, 6].map(|c| exp.fixed_view::<4, 1>(0, c).into_owned()),
+        }
+    }
+}
+
+/// x(τ) = Φ x(0) + Σ Γi·ui for the inputs [motor torque, load torque, offset].
+#[derive(Debug, Clone, Copy)]
+struct DryFlow {
+    phi: Matrix4<f64>,
+    gamma: [Vector4<f64>; 3],
+}
+
+impl DryFlow {
+    fn apply(&self, x: &Vector4<f64>, inputs: [f64; 3]) -> Vector4<f64> {
+        self.phi * x
+            + self.gamma[0] * inputs[0]
+            + self.gamma[1] * inputs[1]
+            + self.gamma[2] * inputs[2]
     }
 }
 
@@ -746,5 +1067,108 @@ mod tests {
             b.step(0.0);
         }
         assert_eq!(a.state(), b.state());
+    }
+
+    fn dry(fcm: f64, fcl: f64) -> Plant {
+        plant(PlantParams { fcm, fcl, ..PlantParams::default() }, IntegratorSettings::default())
+    }
+
+    #[test]
+    fn a_motor_held_below_its_coulomb_friction_does_not_move_at_all() {
+        let mut p = dry(2.0, 0.0);
+        for k in 0..2000 {
+            p.step(if k % 2 == 0 { 1.99 } else { -1.5 });
+            assert_eq!(p.state(), PlantState::default(), "tick {k}");
+        }
+    }
+
+    #[test]
+    fn above_its_friction_the_free_motor_accelerates_by_the_net_torque() {
+        // In the gap the motor is a lone inertia: Jm ω̇ = (T − Fc) − cm ω from rest.
+        let (t_m, fc) = (5.0, 2.0);
+        let mut p = dry(fc, 1.0);
+        let params = PlantParams::default();
+        let rate = params.cm / params.jm;
+        for k in 1..=40 {
+            p.step(t_m);
+            let t = k as f64 * PERIOD;
+            let omega = (t_m - fc) / params.cm * (1.0 - (-rate * t).exp());
+            let theta = (t_m - fc) / params.cm * (t - (1.0 - (-rate * t).exp()) / rate);
+            let s = p.state();
+            assert_relative_eq!(s.omega_m, omega, max_relative = 1e-9);
+            assert_relative_eq!(s.theta_m, theta, max_relative = 1e-9);
+            assert_eq!((s.theta_l, s.omega_l), (0.0, 0.0), "the load stays stuck in the gap");
+        }
+    }
+
+    #[test]
+    fn a_sliding_load_stops_when_the_closed_form_says_and_then_stays_exactly_at_rest() {
+        // Jl ω̇ = −cl ω − Fc from ω0 (motor free, no torque): ω(t) = (ω0 + Fc/cl)e^(−cl t/Jl)
+        // − Fc/cl, at rest at ts = (Jl/cl) ln(1 + cl ω0/Fc), after θ(ts) = Jl ω0/cl − Fc ts/cl.
+        let params = PlantParams::default();
+        let (omega0, fc) = (1.0, 1.0);
+        let mut p =
+            dry(0.0, fc).with_state(PlantState { omega_l: omega0, ..PlantState::default() });
+        let ts = params.jl / params.cl * (1.0 + params.cl * omega0 / fc).ln();
+        let travel = params.jl * omega0 / params.cl - fc * ts / params.cl;
+        let ticks = (ts / PERIOD).ceil() as usize;
+        for _ in 0..ticks {
+            p.step(0.0);
+        }
+        let rest = p.state();
+        assert_eq!(rest.omega_l, 0.0, "exactly at rest");
+        assert_relative_eq!(rest.theta_l, travel, max_relative = 1e-9);
+        assert_eq!(p.mode(), ContactMode::Gap);
+        for _ in 0..500 {
+            p.step(0.0);
+            assert_eq!(p.state(), rest, "no creep, no chatter");
+        }
+    }
+
+    #[test]
+    fn a_load_stuck_behind_the_teeth_breaks_away_only_when_the_shaft_torque_exceeds_its_friction() {
+        // From the first touch of the flank, the motor presses the load through the teeth
+        // with a slow ramp: the load holds while the shaft torque is within its 3 N·m,
+        // then moves.
+        let touch = PlantState { theta_m: 0.1 + 1e-9, ..PlantState::default() };
+        let mut p = dry(0.0, 3.0).with_state(touch);
+        assert_eq!(p.mode(), ContactMode::Positive);
+        let mut moved_at = None;
+        for k in 0..3000 {
+            let torque = 0.004 * k as f64;
+            let before = p.state().theta_l;
+            p.step(torque);
+            if moved_at.is_none() && p.state().theta_l != before {
+                moved_at = Some((k, p.shaft_torque()));
+            }
+            if moved_at.is_none() {
+                assert!(p.shaft_torque() <= 3.0 + 1e-9, "tick {k}: {}", p.shaft_torque());
+            }
+        }
+        let (k, shaft) = moved_at.expect("the load breaks away");
+        assert!(shaft > 2.9, "it broke away at tick {k} with only {shaft} N·m on it");
+    }
+
+    #[test]
+    fn with_coulomb_friction_the_mirrored_input_still_gives_the_negated_trajectory() {
+        let (mut p, mut q) = (dry(1.5, 2.5), dry(1.5, 2.5));
+        for (k, u) in sinusoid().into_iter().enumerate() {
+            p.step(u);
+            q.step(-u);
+            let (a, b) = (p.state(), q.state());
+            assert_eq!(
+                [a.theta_m, a.theta_l, a.omega_m, a.omega_l],
+                [-b.theta_m, -b.theta_l, -b.omega_m, -b.omega_l],
+                "tick {k}"
+            );
+        }
+        assert!(p.edge_crossings() > 20, "{} crossings", p.edge_crossings());
+    }
+
+    #[test]
+    fn a_negative_coulomb_friction_is_rejected_naming_it() {
+        let bad = PlantParams { fcl: -1.0, ..PlantParams::default() };
+        let e = Plant::new(bad, IntegratorSettings::default(), PERIOD).unwrap_err().to_string();
+        assert!(e.contains("coulomb_load_nm") && e.contains("-1"), "{e}");
     }
 }
