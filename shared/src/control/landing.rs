@@ -41,6 +41,7 @@
 use crate::config::{AdaptiveSection, Config};
 use crate::control::gap::GapEstimate;
 use crate::model::params::PlantParams;
+use crate::wire::{CycleSample, FLAG_PREDICTED};
 
 /// The traversal profile for one drive and one set of settings. Pure; real-time path.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -155,6 +156,16 @@ impl LandingPlan {
         }
         let accel = (applied_prev - self.cm * omega_m) / self.jm + self.load_decay * omega_l;
         omega_d + 0.5 * accel * self.period_s
+    }
+
+    /// ωd at the sampling instant of `cycle`: its prediction's speeds as they are
+    /// (`FLAG_PREDICTED`, instantaneous already), else [`LandingPlan::relative_speed`].
+    pub fn cycle_speed(&self, cycle: &CycleSample) -> f64 {
+        if cycle.flags & FLAG_PREDICTED != 0 {
+            cycle.omega_m_hat - cycle.omega_l_hat
+        } else {
+            self.relative_speed(cycle.omega_m_hat, cycle.omega_l_hat, cycle.applied_prev)
+        }
     }
 
     /// Half width of the band around the estimated flank where the flank plausibly is.

@@ -347,11 +347,7 @@ impl Controller {
             Law::Adaptive(plan) => match ModeCode::from_u8(cycle.mode) {
                 Some(ModeCode::Accelerate | ModeCode::Decelerate) => {
                     let est = GapEstimate::from_cycle(cycle);
-                    let omega_d = plan.relative_speed(
-                        cycle.omega_m_hat,
-                        cycle.omega_l_hat,
-                        cycle.applied_prev,
-                    );
+                    let omega_d = plan.cycle_speed(cycle);
                     let ap = Approach::new(cycle.direction, cycle.theta_d, omega_d, &est);
                     LawOutput {
                         u: plan.torque(&ap, cycle.omega_m_hat, cycle.omega_l_hat),

@@ -2,7 +2,8 @@
 //! laws ([`laws`]), the contact controller's offline Bode design ([`design`]), the
 //! supervisor's mode machine and per-tick core ([`supervisor`]), which instance is in
 //! charge ([`arbiter`]), the online gap estimate ([`gap`]), the adaptive traversal
-//! ([`landing`]), the speed estimates ([`estimate`]) and the plant's command watchdog
+//! ([`landing`]), the speed estimates ([`estimate`]), the prediction across the drive's delay
+//! ([`observe`]) and the plant's command watchdog
 //! ([`watchdog`]). Uses `model`, `config` and `wire`; no clock, no transport.
 
 pub mod arbiter;
@@ -12,6 +13,7 @@ pub mod gap;
 pub mod landing;
 pub mod laws;
 pub mod linear;
+pub mod observe;
 pub mod supervisor;
 pub mod watchdog;
 

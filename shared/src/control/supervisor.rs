@@ -22,10 +22,12 @@ use crate::config::{Config, DirectionSignal, LawKind, SupervisorSection};
 use crate::control::estimate::SpeedEstimator;
 use crate::control::gap::{GapEstimate, GapEstimator, GapNews, Phase};
 use crate::control::landing::{Approach, LandingPlan};
+use crate::control::observe::{Predictor, Reading};
+use crate::model::plant::PlantState;
 use crate::wire::{
     ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_CREEP,
-    FLAG_END_OF_RUN, FLAG_FALLBACK, FLAG_SATURATED, ModeCode, NAME_LEN, ReferenceSample, STATE_LEN,
-    SensorSample,
+    FLAG_END_OF_RUN, FLAG_FALLBACK, FLAG_PREDICTED, FLAG_SATURATED, ModeCode, NAME_LEN,
+    ReferenceSample, STATE_LEN, SensorSample,
 };
 
 /// Thresholds of the mode machine.
@@ -373,6 +375,8 @@ pub struct SupervisorCore {
     /// Half the expected traversal time, s: how far ahead the adaptive strategy reads
     /// the load's need.
     traversal_lead_s: f64,
+    /// The state at the present tick when the model says the drive reports late.
+    predictor: Option<Predictor>,
 }
 
 impl SupervisorCore {
@@ -421,6 +425,12 @@ impl SupervisorCore {
             previous_need: None,
             traversal: None,
             traversal_lead_s: 0.0,
+            predictor: Predictor::new(
+                &model,
+                dt,
+                cfg.model_delay_ticks(),
+                s.velocity_filter_hz == 0.0,
+            ),
         }
     }
 
@@ -453,22 +463,42 @@ impl SupervisorCore {
         self.previous_theta_r = Some(theta_r);
         let theta_m_prev = self.previous_theta_m.unwrap_or(theta_m);
         self.previous_theta_m = Some(theta_m);
-        let error = theta_r - theta_l;
-        let theta_d = theta_m - theta_l;
-        let indicator = self.direction_indicator(reference, error, omega_l_hat, elapsed, adaptive);
-        // The gap estimate learns from the torque applied over [k−1, k) and the mode
-        // that was in force for it.
+        // The gap estimate learns from the reading, the torque applied over the period
+        // that ends at it and the mode that was in force for that period: [k−1, k), or
+        // d periods earlier when the drive reports d ticks late.
         let phase = match self.machine.mode() {
             Mode::Contact => Phase::Contact,
             Mode::Backlash(ep) if ep.phase == ModeCode::Accelerate => Phase::Flight,
             Mode::Backlash(_) => Phase::Other,
         };
-        let omega_d_hat = omega_m_hat - omega_l_hat;
-        let theta_d_moved = self.learn(contiguous, theta_d, omega_m_hat, omega_d_hat, phase);
+        let (torque_at_reading, phase_at_reading) = self.delay_line(contiguous, phase);
+        let theta_d_moved = self.learn(
+            contiguous,
+            theta_m - theta_l,
+            omega_m_hat,
+            omega_m_hat - omega_l_hat,
+            torque_at_reading,
+            phase_at_reading,
+        );
         let mut estimate = self.estimator.estimate();
-        // ω̂d at the sampling instant (the landing profile's own correction of the lag).
-        let relative_speed =
-            self.landing.relative_speed(omega_m_hat, omega_l_hat, self.applied_prev);
+        // The adaptive strategy acts on the present: a late reading predicted across the
+        // delay. ω̂d at the sampling instant: the prediction's, or the landing profile's
+        // own correction of the backward difference's lag.
+        let reading = Reading { theta_m, theta_l, omega_m: omega_m_hat, omega_l: omega_l_hat };
+        let present = if adaptive { self.predict(&reading) } else { None };
+        let (theta_m, theta_l, omega_m_hat, omega_l_hat, relative_speed) = match present {
+            Some(s) => (s.theta_m, s.theta_l, s.omega_m, s.omega_l, s.omega_m - s.omega_l),
+            None => (
+                theta_m,
+                theta_l,
+                omega_m_hat,
+                omega_l_hat,
+                self.landing.relative_speed(omega_m_hat, omega_l_hat, self.applied_prev),
+            ),
+        };
+        let error = theta_r - theta_l;
+        let theta_d = theta_m - theta_l;
+        let indicator = self.direction_indicator(reference, error, omega_l_hat, elapsed, adaptive);
         // After a gap in the input (missed or overtaken ticks) the newest sample is read,
         // but no mode changes on it: its speed is an average over the gap, and the shaft
         // torque is not known across it. The mode waits for a contiguous sample, and this
@@ -534,8 +564,31 @@ impl SupervisorCore {
             mode: mode.code() as u8,
             direction: mode.direction(),
             active_law: [0, 1].map(|i| self.active_prev[i].map_or(0, |c| c.law)),
-            flags: (sensor.flags & FLAG_END_OF_RUN) | if creeping { FLAG_CREEP } else { 0 },
+            flags: (sensor.flags & FLAG_END_OF_RUN)
+                | if creeping { FLAG_CREEP } else { 0 }
+                | if present.is_some() { FLAG_PREDICTED } else { 0 },
         }
+    }
+
+    /// Notes the period that ends at this tick in the predictor's history (started over
+    /// after a gap in the input, whose torques were never reported); returns the torque
+    /// and the phase of the period that ends at the reading.
+    fn delay_line(&mut self, contiguous: bool, phase: Phase) -> (f64, Phase) {
+        let Some(p) = &mut self.predictor else {
+            return (self.applied_prev, phase);
+        };
+        if !contiguous {
+            p.reset();
+        }
+        p.push(self.applied_prev, phase);
+        p.at_reading().unwrap_or((self.applied_prev, phase))
+    }
+
+    /// The state at this tick from the late `reading`, when the model has a delay and
+    /// the history covers it (it starts over after a gap in the input, so a resync tick
+    /// reads the raw reading, see `begin_tick`).
+    fn predict(&self, reading: &Reading) -> Option<PlantState> {
+        self.predictor.as_ref()?.predict(reading)
     }
 
     /// Notes the sample's tick and applied torque; returns the ticks since the previous
@@ -700,13 +753,14 @@ impl SupervisorCore {
         theta_d: f64,
         omega_m_hat: f64,
         omega_d_hat: f64,
+        torque: f64,
         phase: Phase,
     ) -> f64 {
         if !contiguous {
             self.estimator.interrupt();
             self.history_len = 0;
         } else if let Some(news) =
-            self.estimator.update(theta_d, omega_m_hat, omega_d_hat, self.applied_prev, phase)
+            self.estimator.update(theta_d, omega_m_hat, omega_d_hat, torque, phase)
         {
             self.gap_news = Some(news);
         }
@@ -805,11 +859,7 @@ impl SupervisorCore {
             && flags & FLAG_FALLBACK == 0
         {
             let est = GapEstimate::from_cycle(cycle);
-            let speed = self.landing.relative_speed(
-                cycle.omega_m_hat,
-                cycle.omega_l_hat,
-                cycle.applied_prev,
-            );
+            let speed = self.landing.cycle_speed(cycle);
             let ap = Approach::new(mode.direction(), cycle.theta_d, speed, &est);
             let n = self.landing.horizon(
                 &ap,

@@ -18,8 +18,8 @@ use std::fmt::Write as _;
 pub use lashless_derive::Fields;
 
 use super::{
-    FLAG_CREEP, FLAG_END_OF_RUN, FLAG_FALLBACK, FLAG_MISSED, FLAG_SATURATED, FLAG_STALLED,
-    FLAG_TRUTH,
+    FLAG_CREEP, FLAG_END_OF_RUN, FLAG_FALLBACK, FLAG_MISSED, FLAG_PREDICTED, FLAG_SATURATED,
+    FLAG_STALLED, FLAG_TRUTH,
 };
 
 /// One field value of a sample, as a reader sees it.
@@ -193,7 +193,7 @@ pub fn code_value<C: WireCode>(raw: u64) -> Value {
 
 /// `FLAG_*` bits as names joined by `|` (`0` when none; unknown bits in hex).
 pub fn flag_names(flags: u32) -> String {
-    const NAMES: [(u32, &str); 7] = [
+    const NAMES: [(u32, &str); 8] = [
         (FLAG_END_OF_RUN, "end_of_run"),
         (FLAG_FALLBACK, "fallback"),
         (FLAG_SATURATED, "saturated"),
@@ -201,6 +201,7 @@ pub fn flag_names(flags: u32) -> String {
         (FLAG_CREEP, "creep"),
         (FLAG_MISSED, "missed"),
         (FLAG_STALLED, "stalled"),
+        (FLAG_PREDICTED, "predicted"),
     ];
     if flags == 0 {
         return "0".into();

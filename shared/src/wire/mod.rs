@@ -47,6 +47,10 @@ pub const FLAG_MISSED: u32 = 1 << 5;
 /// at this tick; the plant does not wait for its command and the supervisor does not read
 /// it, as a stalled supervisor never does (monitors and recorders do).
 pub const FLAG_STALLED: u32 = 1 << 6;
+/// Cycle: the drive reports late, and the angles and speeds of this cycle are the
+/// supervisor's prediction to the sampling instant of this tick (`control::observe`):
+/// the speeds are instantaneous, with no half-period lag to correct.
+pub const FLAG_PREDICTED: u32 = 1 << 7;
 
 /// Encodes `name` into a fixed, zero-padded byte field, truncated at [`NAME_LEN`] bytes
 /// on a character boundary.

@@ -394,7 +394,7 @@ fn the_python_mirrors_spell_every_code_flag_name_and_size_as_the_rust_wire_types
             "FLAG_END_OF_RUN": wire::FLAG_END_OF_RUN, "FLAG_FALLBACK": wire::FLAG_FALLBACK,
             "FLAG_SATURATED": wire::FLAG_SATURATED, "FLAG_TRUTH": wire::FLAG_TRUTH,
             "FLAG_CREEP": wire::FLAG_CREEP, "FLAG_MISSED": wire::FLAG_MISSED,
-            "FLAG_STALLED": wire::FLAG_STALLED,
+            "FLAG_STALLED": wire::FLAG_STALLED, "FLAG_PREDICTED": wire::FLAG_PREDICTED,
         },
         "modes": names(modes.collect()),
         "slots": names(Slot::ALL.iter().map(|s| (*s as u64, s.name())).collect()),
