@@ -262,6 +262,9 @@ pub struct ModelSection {
     /// The encoders' resolution the controllers assume, counts per revolution (0 = ideal).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub encoder_counts_per_rev: Option<u64>,
+    /// The RMS noise of each encoder reading the controllers assume, rad.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub encoder_noise_rad: Option<f64>,
 }
 
 impl Default for ModelSection {
@@ -278,6 +281,7 @@ impl Default for ModelSection {
             coulomb_load_nm: None,
             sensor_delay_ticks: None,
             encoder_counts_per_rev: None,
+            encoder_noise_rad: None,
         }
     }
 }
@@ -718,6 +722,10 @@ pub struct AdaptiveSection {
     pub landing_hold_s: f64,
     /// The direction hysteresis during `landing_hold_s`, N·m.
     pub landing_hysteresis_nm: f64,
+    /// σ of the torque the model does not know on each body, N·m: how far the observer
+    /// of quantised or noisy encoders trusts its model over a reading
+    /// (`control::observe`).
+    pub observer_torque_sigma_nm: f64,
 }
 
 impl Default for AdaptiveSection {
@@ -735,6 +743,7 @@ impl Default for AdaptiveSection {
             contact_torque_nm: 0.3,
             landing_hold_s: 0.2,
             landing_hysteresis_nm: 0.3,
+            observer_torque_sigma_nm: 1.0,
         }
     }
 }
@@ -748,6 +757,7 @@ impl AdaptiveSection {
             ("adaptive.speed_gain_per_s", self.speed_gain_per_s),
             ("adaptive.max_creep_s", self.max_creep_s),
             ("adaptive.contact_torque_nm", self.contact_torque_nm),
+            ("adaptive.observer_torque_sigma_nm", self.observer_torque_sigma_nm),
         ] {
             positive(k, v)?;
         }
@@ -1107,6 +1117,15 @@ impl Config {
                 "must be 0 (ideal) or at least 2",
             ));
         }
+        if let Some(n) = self.model.encoder_noise_rad
+            && !(n.is_finite() && (0.0..=MAX_ENCODER_NOISE_RAD).contains(&n))
+        {
+            return Err(ConfigError::value(
+                "model.encoder_noise_rad",
+                n,
+                &format!("must be a finite RMS from 0 to {MAX_ENCODER_NOISE_RAD} rad"),
+            ));
+        }
         for (k, v) in [
             ("plant.backlash_rad", p.backlash_rad),
             ("plant.backlash_drift_to_rad", p.backlash_drift_to_rad.unwrap_or(0.0)),
@@ -1249,6 +1268,16 @@ impl Config {
     /// The sensor delay the controllers assume, ticks: `[model]`'s, else the plant's.
     pub fn model_delay_ticks(&self) -> u32 {
         self.model.sensor_delay_ticks.unwrap_or(self.plant.sensor_delay_ticks)
+    }
+
+    /// The encoders the controllers assume: counts per revolution (0 = ideal) and the RMS
+    /// noise of a reading, rad; `[model]`'s, else the plant's.
+    pub fn model_encoders(&self) -> (u64, f64) {
+        let (m, p) = (&self.model, &self.plant);
+        (
+            m.encoder_counts_per_rev.unwrap_or(p.encoder_counts_per_rev),
+            m.encoder_noise_rad.unwrap_or(p.encoder_noise_rad),
+        )
     }
 }
 

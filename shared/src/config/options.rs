@@ -187,6 +187,10 @@ options! {
     /// (0 to 1000 ticks).
     sensor_delay_ticks: u32 = "sensor-delay", "TICKS", "ticks", sweep true, count true,
         |cfg, v| cfg.plant.sensor_delay_ticks = v;
+    /// The sensor delay the controllers assume, ticks (default: the plant's): what the
+    /// adaptive strategy predicts across (0 to 1000).
+    model_delay_ticks: u32 = "model-delay", "TICKS", "ticks", sweep true, count true,
+        |cfg, v| cfg.model.sensor_delay_ticks = Some(v);
     /// The plant's load inertia is X times the model's: a payload the controllers are not
     /// told of (0.01 to 100).
     load_inertia_scale: Scale = "load-inertia-scale", "X", "×", sweep true, count false,
@@ -256,6 +260,7 @@ mod tests {
             ("encoder-noise", "2e-5"),
             ("noise-seed", "7"),
             ("sensor-delay", "2"),
+            ("model-delay", "1"),
             ("load-inertia-scale", "1.5"),
             ("stiffness-scale", "0.7"),
             ("coulomb-friction", "1"),
@@ -266,7 +271,7 @@ mod tests {
         ] {
             OptionSpec::find(flag).unwrap().set(&mut o, text).unwrap();
         }
-        assert_eq!(OPTIONS.len(), 14, "the test names every option");
+        assert_eq!(OPTIONS.len(), 15, "the test names every option");
         let mut cfg = Config::default();
         o.apply(&mut cfg);
         assert_eq!(cfg.laws, Compensation::Paper.laws());
@@ -275,7 +280,7 @@ mod tests {
         assert_eq!(cfg.plant.encoder_counts_per_rev, 131072);
         assert_eq!(cfg.plant.encoder_noise_rad, 2e-5);
         assert_eq!(cfg.plant.encoder_noise_seed, 7);
-        assert_eq!(cfg.plant.sensor_delay_ticks, 2);
+        assert_eq!((cfg.plant.sensor_delay_ticks, cfg.model_delay_ticks()), (2, 1));
         // The plant departs from the model; the model keeps what it believed.
         let nominal = Config::default();
         assert_eq!(cfg.plant.inertia_load_kgm2, 1.5 * nominal.plant.inertia_load_kgm2);

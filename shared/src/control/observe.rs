@@ -21,11 +21,18 @@
 //!
 //! Each step is exact for a held torque (the first-order flow of a viscous body).
 //!
-//! The reading's speeds are backward differences, the mean speeds of the period that
-//! ends at the reading. The prediction starts from them plus half a period of the
-//! acceleration of that period's mode and torque (the landing profile's own lag
-//! correction, `control::landing`, for both bodies), so the predicted speeds are
-//! instantaneous and carry no lag.
+//! The state at the reading. With ideal encoders it is the reading itself, its speeds
+//! the backward differences (the mean speeds of the period that ends at the reading) plus
+//! half a period of the acceleration of that period's mode and torque (the landing
+//! profile's own lag correction, `control::landing`, for both bodies), so the predicted
+//! speeds are instantaneous and carry no lag. With quantised or noisy encoders (the
+//! model's `encoder_counts_per_rev`, `encoder_noise_rad`) a count of a 17-bit encoder
+//! per tick is 0.05 rad/s, more than twice the creep speed, and a difference cannot see
+//! the landing: the state at the reading is then filtered, a steady-state Kalman filter
+//! per body on (θ, ω) whose prediction is the same per-mode flow driven by the applied
+//! torque, corrected by each encoder with its resolution (q²/12 + σn²) against the
+//! torque the model does not know (`adaptive.observer_torque_sigma_nm`: friction,
+//! payload, the shaft's ringing in contact).
 //!
 //! The predictor also delays what the gap estimate learns from: the torque and the
 //! supervisor's phase of the period that ends at the reading, so that the estimate pairs
@@ -83,6 +90,58 @@ impl Body {
     }
 }
 
+/// How the encoders are trusted: their measurement noise and the model's torque error.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sensing {
+    /// σ of one reading, rad: √(q²/12 + σn²) for a resolution q and white noise σn.
+    pub reading_sigma_rad: f64,
+    /// σ of the torque the model does not know, N·m, on each body.
+    pub torque_sigma_nm: f64,
+}
+
+impl Sensing {
+    /// The encoders of `counts_per_rev` (0 = ideal) with white noise `noise_rad`;
+    /// `None` when they are ideal (the reading is the truth, nothing to filter).
+    pub fn of(counts_per_rev: u64, noise_rad: f64, torque_sigma_nm: f64) -> Option<Self> {
+        let q = if counts_per_rev == 0 {
+            0.0
+        } else {
+            2.0 * std::f64::consts::PI / counts_per_rev as f64
+        };
+        let sigma = (q * q / 12.0 + noise_rad * noise_rad).sqrt();
+        (sigma > 0.0).then_some(Self { reading_sigma_rad: sigma, torque_sigma_nm })
+    }
+}
+
+/// The steady-state Kalman gain (on θ, on ω per unit of θ innovation) of a body whose
+/// angle is read with σ `sigma_v` and whose acceleration is known up to white noise of σ
+/// `sigma_a`, sampled every `t`: the fixed point of the Riccati recursion for
+/// x = (θ, ω), F = [1 T; 0 1], Q = σa²·[T⁴/4 T³/2; T³/2 T²], R = σv².
+fn steady_gain(t: f64, sigma_a: f64, sigma_v: f64) -> (f64, f64) {
+    let qa = sigma_a * sigma_a;
+    let q = [t.powi(4) / 4.0 * qa, t.powi(3) / 2.0 * qa, t * t * qa];
+    let r = sigma_v * sigma_v;
+    // P = [p0 p1; p1 p2], symmetric.
+    let mut p = [r, 0.0, r / (t * t)];
+    let mut gain = (0.0, 0.0);
+    for _ in 0..100_000 {
+        // Predict: F P Fᵀ + Q.
+        let m0 = p[0] + 2.0 * t * p[1] + t * t * p[2] + q[0];
+        let m1 = p[1] + t * p[2] + q[1];
+        let m2 = p[2] + q[2];
+        let s = m0 + r;
+        let next = (m0 / s, m1 / s);
+        // Update: (I − K H) M.
+        p = [(1.0 - next.0) * m0, (1.0 - next.0) * m1, m2 - next.1 * m1];
+        let settled = (next.0 - gain.0).abs() < 1e-15 && (next.1 - gain.1).abs() < 1e-12;
+        gain = next;
+        if settled {
+            break;
+        }
+    }
+    gain
+}
+
 /// The state at the present tick from a reading d ticks late and the torques since.
 /// Real-time path: the history is allocated once, at construction.
 #[derive(Debug, Clone)]
@@ -102,22 +161,34 @@ pub struct Predictor {
     next: usize,
     /// How many periods of the ring are valid since the last reset.
     filled: usize,
+    /// The filter's gains (θ, ω) for [motor, load] in contact and apart; `None` with
+    /// ideal encoders.
+    gains: Option<[[(f64, f64); 2]; 2]>,
+    /// The filtered state at the reading, once started.
+    filtered: Option<PlantState>,
 }
 
 impl Predictor {
     /// A predictor across `delay_ticks` for the drive `model` at `period_s`, on raw
-    /// backward differences (`raw_speeds`) or filtered speeds; `None` with no delay (the
-    /// readings are the present).
+    /// backward differences (`raw_speeds`) or filtered speeds, filtering the readings of
+    /// encoders that are not ideal (`sensing`); `None` with no delay and ideal encoders
+    /// (the readings are the present).
     pub fn new(
         model: &PlantParams,
         period_s: f64,
         delay_ticks: u32,
         raw_speeds: bool,
+        sensing: Option<Sensing>,
     ) -> Option<Self> {
-        if delay_ticks == 0 {
+        if delay_ticks == 0 && sensing.is_none() {
             return None;
         }
         let depth = delay_ticks as usize + 1;
+        let gains = sensing.map(|s| {
+            let gain = |j: f64| steady_gain(period_s, s.torque_sigma_nm / j, s.reading_sigma_rad);
+            let rigid = gain(model.jm + model.jl);
+            [[rigid, rigid], [gain(model.jm), gain(model.jl)]]
+        });
         Some(Self {
             motor: Body::new(model.jm, model.cm, period_s),
             load: Body::new(model.jl, model.cl, period_s),
@@ -128,6 +199,8 @@ impl Predictor {
             phases: vec![Phase::Other; depth],
             next: 0,
             filled: 0,
+            gains,
+            filtered: None,
         })
     }
 
@@ -140,6 +213,7 @@ impl Predictor {
     /// were never reported): predictions wait for d + 1 consecutive periods again.
     pub fn reset(&mut self) {
         self.filled = 0;
+        self.filtered = None;
     }
 
     /// Notes the period that ends at this tick: the torque the plant applied over it and
@@ -164,15 +238,45 @@ impl Predictor {
     }
 
     /// The state at this tick from `reading` (d ticks late), or `None` before the history
-    /// is [`Predictor::ready`] or on a non-finite reading. Real-time path: no allocation;
-    /// d steps of two first-order flows.
-    pub fn predict(&self, reading: &Reading) -> Option<PlantState> {
+    /// is [`Predictor::ready`] or on a non-finite reading; the filter, if any, takes the
+    /// reading in. Call once per tick, after [`Predictor::push`]. Real-time path: no
+    /// allocation; d + 1 steps of two first-order flows.
+    pub fn update(&mut self, reading: &Reading) -> Option<PlantState> {
         let r = reading;
         let finite = [r.theta_m, r.theta_l, r.omega_m, r.omega_l].iter().all(|v| v.is_finite());
         if !(self.ready() && finite) {
             return None;
         }
         let n = self.torques.len();
+        let (u, phase) = (self.torques[self.next], self.phases[self.next]);
+        let mut x = match (self.gains, self.filtered) {
+            (Some(gains), Some(before)) => {
+                // One period of the model from the last filtered state, then each
+                // encoder's innovation with its body's gain in that period's mode.
+                let mut x = self.step(&before, u, phase);
+                let [gm, gl] = gains[usize::from(phase != Phase::Contact)];
+                let (em, el) = (r.theta_m - x.theta_m, r.theta_l - x.theta_l);
+                x.theta_m += gm.0 * em;
+                x.omega_m += gm.1 * em;
+                x.theta_l += gl.0 * el;
+                x.omega_l += gl.1 * el;
+                x
+            }
+            _ => self.at_sampling_instant(r, u, phase),
+        };
+        if self.gains.is_some() {
+            self.filtered = Some(x);
+        }
+        for i in 1..n {
+            let slot = (self.next + i) % n;
+            x = self.step(&x, self.torques[slot], self.phases[slot]);
+        }
+        Some(x)
+    }
+
+    /// The state at the reading from the reading alone: its angles, and its speeds at
+    /// the sampling instant (see the module doc).
+    fn at_sampling_instant(&self, r: &Reading, u: f64, phase: Phase) -> PlantState {
         let mut x = PlantState {
             theta_m: r.theta_m,
             theta_l: r.theta_l,
@@ -182,16 +286,11 @@ impl Predictor {
         if self.raw_speeds {
             // Mean speeds over the period → speeds at its end: half a period of the
             // acceleration of that period's mode and torque.
-            let (u, phase) = (self.torques[self.next], self.phases[self.next]);
             let (am, al) = self.accelerations(&x, u, phase);
             x.omega_m += 0.5 * self.period_s * am;
             x.omega_l += 0.5 * self.period_s * al;
         }
-        for i in 1..n {
-            let slot = (self.next + i) % n;
-            x = self.step(&x, self.torques[slot], self.phases[slot]);
-        }
-        Some(x)
+        x
     }
 
     /// The two bodies' accelerations at `x` under torque `u` in `phase`'s mode.
@@ -248,7 +347,7 @@ mod tests {
         let model = PlantParams::default();
         let mut truth = Plant::new(model, IntegratorSettings::default(), T).unwrap();
         let mut encoders = SensorModel::new(SensingSpec { delay_ticks: d, ..Default::default() });
-        let mut predictor = Predictor::new(&model, T, d, true).unwrap();
+        let mut predictor = Predictor::new(&model, T, d, true, None).unwrap();
         let mut worst = [[0.0f64; 2]; 3];
         let mut modes = std::collections::VecDeque::new();
         let mut previous: Option<[f64; 2]> = None;
@@ -264,7 +363,7 @@ mod tests {
             previous = Some([tm, tl]);
             predictor.push(applied, phase);
             let reading = Reading { theta_m: tm, theta_l: tl, omega_m: wm, omega_l: wl };
-            if let Some(p) = predictor.predict(&reading)
+            if let Some(p) = predictor.update(&reading)
                 && k > 2 * d as usize + 2
             {
                 let (td, wd) = (s.theta_m - s.theta_l, s.omega_m - s.omega_l);
@@ -296,20 +395,20 @@ mod tests {
 
     #[test]
     fn no_delay_needs_no_prediction() {
-        assert!(Predictor::new(&PlantParams::default(), T, 0, true).is_none());
+        assert!(Predictor::new(&PlantParams::default(), T, 0, true, None).is_none());
     }
 
     #[test]
     fn a_prediction_waits_for_the_reading_period_and_the_d_after_it() {
-        let mut p = Predictor::new(&PlantParams::default(), T, 2, true).unwrap();
+        let mut p = Predictor::new(&PlantParams::default(), T, 2, true, None).unwrap();
         let r = Reading { theta_m: 0.0, theta_l: 0.0, omega_m: 0.0, omega_l: 0.0 };
         for _ in 0..2 {
             p.push(1.0, Phase::Flight);
-            assert!(p.predict(&r).is_none());
+            assert!(p.update(&r).is_none());
             assert!(p.at_reading().is_none());
         }
         p.push(2.0, Phase::Contact);
-        assert!(p.predict(&r).is_some());
+        assert!(p.update(&r).is_some());
         // The oldest of the three periods is the one that ends at the reading.
         assert_eq!(p.at_reading(), Some((1.0, Phase::Flight)));
         p.push(3.0, Phase::Other);
@@ -317,12 +416,12 @@ mod tests {
         p.push(4.0, Phase::Other);
         assert_eq!(p.at_reading(), Some((2.0, Phase::Contact)));
         p.reset();
-        assert!(p.predict(&r).is_none());
+        assert!(p.update(&r).is_none());
         let bad = Reading { theta_m: f64::NAN, ..r };
         for _ in 0..3 {
             p.push(0.0, Phase::Contact);
         }
-        assert!(p.predict(&r).is_some() && p.predict(&bad).is_none());
+        assert!(p.update(&r).is_some() && p.update(&bad).is_none());
     }
 
     #[test]
@@ -345,20 +444,72 @@ mod tests {
     #[test]
     fn in_contact_the_bodies_move_as_one_and_apart_the_load_coasts() {
         let model = PlantParams::default();
-        let mut p = Predictor::new(&model, T, 1, false).unwrap();
+        let mut p = Predictor::new(&model, T, 1, false, None).unwrap();
         let at_rest = Reading { theta_m: 0.1, theta_l: 0.0, omega_m: 0.0, omega_l: 0.0 };
         p.push(0.0, Phase::Contact);
         p.push(50.0, Phase::Contact);
-        let pushed = p.predict(&at_rest).unwrap();
+        let pushed = p.update(&at_rest).unwrap();
         assert!(pushed.omega_l > 0.0 && pushed.omega_l == pushed.omega_m, "{pushed:?}");
         let twist = pushed.theta_m - pushed.theta_l;
         assert!((twist - 0.1).abs() < 1e-15, "{twist}");
         p.push(50.0, Phase::Flight);
-        let flying = p.predict(&at_rest).unwrap();
+        let flying = p.update(&at_rest).unwrap();
         assert_eq!((flying.theta_l, flying.omega_l), (0.0, 0.0));
         // The motor alone takes the torque: Jm instead of Jm + Jl.
         let ratio = flying.omega_m / pushed.omega_m;
         let expected = (model.jm + model.jl) / model.jm;
         assert!((ratio / expected - 1.0).abs() < 1e-3, "{ratio} vs {expected}");
+    }
+
+    /// The rms error of ωd at the present tick over a slow flight through the gap (a
+    /// creep at ≈ 0.05 rad/s, as a landing ends) on 17-bit encoders with 2e-5 rad of
+    /// noise read 2 ticks late: filtered, and from lag-corrected differences.
+    fn creep_errors() -> (f64, f64) {
+        let model = PlantParams::default();
+        let spec = SensingSpec {
+            counts_per_rev: 1 << 17,
+            noise_rms_rad: 2e-5,
+            noise_seed: 3,
+            delay_ticks: 2,
+        };
+        let sensing = Sensing::of(spec.counts_per_rev, spec.noise_rms_rad, 1.0);
+        assert!(sensing.is_some() && Sensing::of(0, 0.0, 1.0).is_none());
+        let mut truth = Plant::new(model, IntegratorSettings::default(), T).unwrap();
+        let mut encoders = SensorModel::new(spec);
+        let mut filtered = Predictor::new(&model, T, 2, true, sensing).unwrap();
+        let mut differenced = Predictor::new(&model, T, 2, true, None).unwrap();
+        let (mut previous, mut applied) = (None::<[f64; 2]>, 0.0);
+        let (mut sq_f, mut sq_d, mut n) = (0.0, 0.0, 0.0);
+        for k in 0..600 {
+            let s = truth.state();
+            let [tm, tl] = encoders.read(s.theta_m, s.theta_l);
+            let [wm, wl] = previous.map_or([0.0; 2], |[pm, pl]| [(tm - pm) / T, (tl - pl) / T]);
+            previous = Some([tm, tl]);
+            let reading = Reading { theta_m: tm, theta_l: tl, omega_m: wm, omega_l: wl };
+            filtered.push(applied, Phase::Other);
+            differenced.push(applied, Phase::Other);
+            let (f, d) = (filtered.update(&reading), differenced.update(&reading));
+            if let (Some(f), Some(d)) = (f, d)
+                && k >= 100
+            {
+                let wd = s.omega_m - s.omega_l;
+                sq_f += (f.omega_m - f.omega_l - wd).powi(2);
+                sq_d += (d.omega_m - d.omega_l - wd).powi(2);
+                n += 1.0;
+            }
+            // The motor's friction at 0.05 rad/s, and a slow wobble on it.
+            applied = model.cm * 0.05 + 0.02 * (k as f64 * 0.05).sin();
+            truth.step(applied);
+        }
+        ((sq_f / n).sqrt(), (sq_d / n).sqrt())
+    }
+
+    #[test]
+    fn on_quantised_noisy_encoders_the_filter_sees_a_creep_that_differences_cannot() {
+        let (filtered, differenced) = creep_errors();
+        // A count of a 17-bit encoder per tick is 0.048 rad/s: differences are off by
+        // about that; the filter, driven by the known torque, by a small part of it.
+        assert!(differenced > 0.02, "differences: {differenced} rad/s");
+        assert!(filtered < differenced / 5.0, "filtered {filtered} vs {differenced} rad/s");
     }
 }

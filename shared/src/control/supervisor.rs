@@ -22,8 +22,7 @@ use crate::config::{Config, DirectionSignal, LawKind, SupervisorSection};
 use crate::control::estimate::SpeedEstimator;
 use crate::control::gap::{GapEstimate, GapEstimator, GapNews, Phase};
 use crate::control::landing::{Approach, LandingPlan};
-use crate::control::observe::{Predictor, Reading};
-use crate::model::plant::PlantState;
+use crate::control::observe::{Predictor, Reading, Sensing};
 use crate::wire::{
     ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_CREEP,
     FLAG_END_OF_RUN, FLAG_FALLBACK, FLAG_PREDICTED, FLAG_SATURATED, ModeCode, NAME_LEN,
@@ -425,12 +424,16 @@ impl SupervisorCore {
             previous_need: None,
             traversal: None,
             traversal_lead_s: 0.0,
-            predictor: Predictor::new(
-                &model,
-                dt,
-                cfg.model_delay_ticks(),
-                s.velocity_filter_hz == 0.0,
-            ),
+            predictor: {
+                let (counts, noise) = cfg.model_encoders();
+                Predictor::new(
+                    &model,
+                    dt,
+                    cfg.model_delay_ticks(),
+                    s.velocity_filter_hz == 0.0,
+                    Sensing::of(counts, noise, cfg.adaptive.observer_torque_sigma_nm),
+                )
+            },
         }
     }
 
@@ -472,6 +475,14 @@ impl SupervisorCore {
             Mode::Backlash(_) => Phase::Other,
         };
         let (torque_at_reading, phase_at_reading) = self.delay_line(contiguous, phase);
+        // The adaptive strategy acts on the present: a late reading predicted across the
+        // delay. ω̂d at the sampling instant: the prediction's, or the landing profile's
+        // own correction of the backward difference's lag. The filter takes in every
+        // reading, so that a swap to `adaptive` finds it warm.
+        let reading = Reading { theta_m, theta_l, omega_m: omega_m_hat, omega_l: omega_l_hat };
+        let predicted = self.predictor.as_mut().and_then(|p| p.update(&reading));
+        // The gap estimate reads the readings themselves (its shaft torque is built for
+        // backward differences and its contact test for their noise, measured in flight).
         let theta_d_moved = self.learn(
             contiguous,
             theta_m - theta_l,
@@ -481,11 +492,7 @@ impl SupervisorCore {
             phase_at_reading,
         );
         let mut estimate = self.estimator.estimate();
-        // The adaptive strategy acts on the present: a late reading predicted across the
-        // delay. ω̂d at the sampling instant: the prediction's, or the landing profile's
-        // own correction of the backward difference's lag.
-        let reading = Reading { theta_m, theta_l, omega_m: omega_m_hat, omega_l: omega_l_hat };
-        let present = if adaptive { self.predict(&reading) } else { None };
+        let present = predicted.filter(|_| adaptive);
         let (theta_m, theta_l, omega_m_hat, omega_l_hat, relative_speed) = match present {
             Some(s) => (s.theta_m, s.theta_l, s.omega_m, s.omega_l, s.omega_m - s.omega_l),
             None => (
@@ -582,13 +589,6 @@ impl SupervisorCore {
         }
         p.push(self.applied_prev, phase);
         p.at_reading().unwrap_or((self.applied_prev, phase))
-    }
-
-    /// The state at this tick from the late `reading`, when the model has a delay and
-    /// the history covers it (it starts over after a gap in the input, so a resync tick
-    /// reads the raw reading, see `begin_tick`).
-    fn predict(&self, reading: &Reading) -> Option<PlantState> {
-        self.predictor.as_ref()?.predict(reading)
     }
 
     /// Notes the sample's tick and applied torque; returns the ticks since the previous

@@ -49,6 +49,32 @@ fn a_noisy_delayed_encoder_pair_in_lockstep_matches_in_process_simulation_bit_fo
     assert_ne!(std::fs::read_to_string(&other).unwrap(), trace, "the seed changes the noise");
 }
 
+/// The adaptive strategy predicts across the delay and filters the quantised readings in
+/// supervisor-proc as in the simulator: the lockstep process set matches bit for bit.
+#[test]
+fn an_adaptive_loop_predicting_across_a_late_quantised_drive_matches_the_simulator() {
+    let args = ["--scenario", "drive", "--compensation", "adaptive", "--duration", "2"];
+    let dir = lockstep_matches_sim("predicted", &args);
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    assert_eq!(trace.lines().count(), 2001);
+}
+
+/// A drive that reports 1–4 ticks late, the model told: the adaptive strategy lands as
+/// softly as without delay and tracks as well, two orders of magnitude below `none`.
+#[test]
+fn adaptive_lands_softly_across_every_delay_the_model_knows() {
+    for d in ["1", "2", "3", "4"] {
+        let m = sim_json(&["--sensor-delay", d]);
+        let none = sim_json(&["--sensor-delay", d, "--compensation", "none"]);
+        let (mean, max) = (number(&m, "mean_impact_velocity"), number(&m, "max_impact_velocity"));
+        let rms = number(&m, "rms_error");
+        let below = number(&none, "mean_impact_velocity") / mean;
+        assert!(mean <= 0.05 && max <= 0.1, "delay {d}: mean {mean}, max {max} rad/s");
+        assert!(rms <= 1e-3, "delay {d}: rms {rms} rad");
+        assert!(below >= 100.0, "delay {d}: only {below}× below none");
+    }
+}
+
 /// The target: 17-bit encoders with 2e-5 rad of noise, the nominal scenario and
 /// the default compensation: mean impact at most 0.1 rad/s, rms error at most 0.01 rad.
 #[test]
