@@ -58,6 +58,7 @@ EVENT_KINDS = {
     9: "rejoined",
     10: "gap_estimate",
     11: "traversal",
+    12: "sensor_delay",
 }
 """`EventKind` wire values and the short names Rust uses in `events.csv`."""
 

@@ -329,6 +329,129 @@ impl Predictor {
     }
 }
 
+/// A torque step smaller than this is not a probe of the delay, N·m.
+const PROBE_STEP_NM: f64 = 20.0;
+/// Share of a step's acceleration the readings must show at the response's first tick
+/// (half of it in the gap, where the reading of that tick saw half a period of it; a
+/// quarter while the teeth still touch and the load takes its part) and at the two after.
+const PROBE_ONSET: f64 = 0.15;
+const PROBE_SHARE: f64 = 0.3;
+/// Probes in a row that must agree on the delay.
+const PROBE_VOTES: usize = 3;
+/// Ticks after a step within which its response must show; a probe's step must also be
+/// the first torque change for this long, and the torque must hold until the response.
+const PROBE_WINDOW: u64 = 32;
+/// A torque change this large disturbs a probe, N·m.
+const PROBE_QUIET_NM: f64 = 5.0;
+
+/// Measures the drive's delay from the data: a step of the applied torque changes the
+/// motor's acceleration at once (by Δu/Jm, or Δu/(Jm + Jl) while the teeth still touch),
+/// and the encoder readings show it d ticks later. A response counts when the readings'
+/// second difference departs from its value before the step, in the step's direction, by
+/// a share of the acceleration the step gives, and stays so on the two ticks after (one
+/// reading of a quantised, noisy encoder can jump that far; a sustained acceleration does
+/// not stop). Three probes in a row that agree give the delay. Real-time path: no
+/// allocation.
+#[derive(Debug, Clone)]
+pub struct DelayProbe {
+    jm: f64,
+    period_s: f64,
+    /// The last three motor readings, newest last, and how many are valid.
+    theta: [f64; 3],
+    valid: usize,
+    /// The applied torque of the previous period.
+    torque_prev: Option<f64>,
+    /// A step under way: its tick, the acceleration it gives (signed, rad/tick²) and the
+    /// readings' second difference before it.
+    step: Option<(u64, f64, f64)>,
+    /// The response's share of the last three ticks, oldest first (NaN: none yet).
+    shares: [f64; 3],
+    /// The readings' second difference of the previous tick.
+    second_prev: Option<f64>,
+    /// The tick of the last torque change of at least `PROBE_QUIET_NM`.
+    changed: Option<u64>,
+    /// The delays the last probes measured, newest last, and how many.
+    votes: [u32; PROBE_VOTES],
+    voted: usize,
+}
+
+impl DelayProbe {
+    /// A probe for a motor of inertia `jm` at `period_s`.
+    pub fn new(jm: f64, period_s: f64) -> Self {
+        Self {
+            jm,
+            period_s,
+            theta: [0.0; 3],
+            valid: 0,
+            torque_prev: None,
+            step: None,
+            shares: [f64::NAN; 3],
+            second_prev: None,
+            changed: None,
+            votes: [0; PROBE_VOTES],
+            voted: 0,
+        }
+    }
+
+    /// The samples stop being consecutive: nothing measured across the gap.
+    pub fn interrupt(&mut self) {
+        self.changed = None;
+        self.valid = 0;
+        self.torque_prev = None;
+        self.step = None;
+        self.shares = [f64::NAN; 3];
+        self.second_prev = None;
+    }
+
+    /// Feeds tick `tick`: the torque applied over the period that ended at it and the
+    /// motor's reading. Returns the delay, ticks, when two probes in a row agree on it.
+    pub fn update(&mut self, tick: u64, applied: f64, theta_m: f64) -> Option<u32> {
+        if !(applied.is_finite() && theta_m.is_finite()) {
+            self.interrupt();
+            return None;
+        }
+        self.theta = [self.theta[1], self.theta[2], theta_m];
+        self.valid = (self.valid + 1).min(3);
+        let second = (self.valid == 3).then(|| self.theta[2] - 2.0 * self.theta[1] + self.theta[0]);
+        let step = self.torque_prev.map_or(0.0, |prev| applied - prev);
+        self.torque_prev = Some(applied);
+        let second_prev = std::mem::replace(&mut self.second_prev, second);
+        let quiet = self.changed.is_none_or(|c| tick >= c + PROBE_WINDOW);
+        if step.abs() >= PROBE_QUIET_NM {
+            self.changed = Some(tick);
+            // Another change before the response: it would be read as the response.
+            self.step = None;
+        }
+        if step.abs() >= PROBE_STEP_NM && quiet {
+            // The torque of the period [k−1, k) changed: with no delay the reading of
+            // tick k shows half its acceleration already, against the second difference
+            // of tick k − 1 from before it.
+            let accel = step / self.jm * self.period_s * self.period_s;
+            self.step = second_prev.map(|before| (tick - 1, accel, before));
+            self.shares = [f64::NAN; 3];
+        }
+        let ((start, accel, before), second) = (self.step?, second?);
+        self.shares = [self.shares[1], self.shares[2], (second - before) / accel];
+        let [onset, next, after] = self.shares;
+        if onset >= PROBE_ONSET && next >= PROBE_SHARE && after >= PROBE_SHARE {
+            self.step = None;
+            // The response began two ticks ago; a step in the period from j shows first
+            // in the reading of j + 1 + d.
+            let first = tick - 2;
+            let delay = first.checked_sub(start + 1).and_then(|d| u32::try_from(d).ok())?;
+            self.votes.rotate_left(1);
+            self.votes[PROBE_VOTES - 1] = delay;
+            self.voted = (self.voted + 1).min(PROBE_VOTES);
+            let agreed = self.voted == PROBE_VOTES && self.votes.iter().all(|&v| v == delay);
+            return agreed.then_some(delay);
+        }
+        if tick > start + PROBE_WINDOW {
+            self.step = None;
+        }
+        None
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -511,5 +634,46 @@ mod tests {
         // about that; the filter, driven by the known torque, by a small part of it.
         assert!(differenced > 0.02, "differences: {differenced} rad/s");
         assert!(filtered < differenced / 5.0, "filtered {filtered} vs {differenced} rad/s");
+    }
+
+    /// A motor read `d` ticks late takes torque steps of ±60 N·m now and then.
+    fn probe_run(d: u32, spec: SensingSpec) -> Vec<u32> {
+        let model = PlantParams::default();
+        let mut truth = Plant::new(model, IntegratorSettings::default(), T).unwrap();
+        let mut encoders = SensorModel::new(SensingSpec { delay_ticks: d, ..spec });
+        let mut probe = DelayProbe::new(model.jm, T);
+        let (mut found, mut applied) = (Vec::new(), 0.0);
+        for k in 0..2000u64 {
+            let s = truth.state();
+            let [tm, _] = encoders.read(s.theta_m, s.theta_l);
+            found.extend(probe.update(k, applied, tm));
+            applied = if (k / 100) % 2 == 1 { 60.0 } else { -60.0 } - 0.3 * s.omega_m;
+            truth.step(applied);
+        }
+        found
+    }
+
+    #[test]
+    fn a_torque_step_measures_the_delay_on_ideal_and_on_17_bit_noisy_encoders() {
+        let noisy =
+            SensingSpec { counts_per_rev: 1 << 17, noise_rms_rad: 2e-5, ..Default::default() };
+        for d in 0..=4 {
+            for spec in [SensingSpec::default(), noisy] {
+                let found = probe_run(d, spec);
+                assert!(!found.is_empty(), "d = {d}: nothing measured");
+                assert!(found.iter().all(|&f| f == d), "d = {d}: measured {found:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_probe_needs_a_step_and_consecutive_samples() {
+        let mut probe = DelayProbe::new(0.14, T);
+        // No step, no measurement; a NaN reading starts over.
+        for k in 0..100 {
+            assert_eq!(probe.update(k, 1.0, 0.0), None);
+        }
+        assert_eq!(probe.update(100, 50.0, f64::NAN), None);
+        assert!(probe.step.is_none() && probe.valid == 0);
     }
 }

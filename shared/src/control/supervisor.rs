@@ -22,7 +22,8 @@ use crate::config::{Config, DirectionSignal, LawKind, SupervisorSection};
 use crate::control::estimate::SpeedEstimator;
 use crate::control::gap::{GapEstimate, GapEstimator, GapNews, Phase};
 use crate::control::landing::{Approach, LandingPlan};
-use crate::control::observe::{Predictor, Reading, Sensing};
+use crate::control::observe::{DelayProbe, Predictor, Reading, Sensing};
+use crate::model::params::PlantParams;
 use crate::wire::{
     ActuatorSample, ControlSample, CycleSample, EventKind, EventSample, FLAG_CREEP,
     FLAG_END_OF_RUN, FLAG_FALLBACK, FLAG_PREDICTED, FLAG_SATURATED, ModeCode, NAME_LEN,
@@ -376,6 +377,27 @@ pub struct SupervisorCore {
     traversal_lead_s: f64,
     /// The state at the present tick when the model says the drive reports late.
     predictor: Option<Predictor>,
+    /// How to build the predictor for another delay, and the delay it assumes.
+    prediction: PredictionSpec,
+    /// The drive's delay measured from torque steps, and news of it for the events.
+    probe: DelayProbe,
+    delay_news: Option<(u32, u32)>,
+}
+
+/// What a predictor is built from, but the delay.
+#[derive(Debug, Clone, Copy)]
+struct PredictionSpec {
+    model: PlantParams,
+    period_s: f64,
+    raw_speeds: bool,
+    sensing: Option<Sensing>,
+    delay_ticks: u32,
+}
+
+impl PredictionSpec {
+    fn build(&self) -> Option<Predictor> {
+        Predictor::new(&self.model, self.period_s, self.delay_ticks, self.raw_speeds, self.sensing)
+    }
 }
 
 impl SupervisorCore {
@@ -392,6 +414,14 @@ impl SupervisorCore {
             hysteresis: s.direction_hysteresis,
         };
         let dt = cfg.timing.period_s;
+        let (counts, noise) = cfg.model_encoders();
+        let prediction = PredictionSpec {
+            model,
+            period_s: dt,
+            raw_speeds: s.velocity_filter_hz == 0.0,
+            sensing: Sensing::of(counts, noise, cfg.adaptive.observer_torque_sigma_nm),
+            delay_ticks: cfg.model_delay_ticks(),
+        };
         Self {
             settings: s,
             a_nominal: cfg.model.backlash_rad,
@@ -424,16 +454,10 @@ impl SupervisorCore {
             previous_need: None,
             traversal: None,
             traversal_lead_s: 0.0,
-            predictor: {
-                let (counts, noise) = cfg.model_encoders();
-                Predictor::new(
-                    &model,
-                    dt,
-                    cfg.model_delay_ticks(),
-                    s.velocity_filter_hz == 0.0,
-                    Sensing::of(counts, noise, cfg.adaptive.observer_torque_sigma_nm),
-                )
-            },
+            predictor: prediction.build(),
+            prediction,
+            probe: DelayProbe::new(model.jm, dt),
+            delay_news: None,
         }
     }
 
@@ -581,6 +605,7 @@ impl SupervisorCore {
     /// after a gap in the input, whose torques were never reported); returns the torque
     /// and the phase of the period that ends at the reading.
     fn delay_line(&mut self, contiguous: bool, phase: Phase) -> (f64, Phase) {
+        self.measure_delay(contiguous);
         let Some(p) = &mut self.predictor else {
             return (self.applied_prev, phase);
         };
@@ -589,6 +614,23 @@ impl SupervisorCore {
         }
         p.push(self.applied_prev, phase);
         p.at_reading().unwrap_or((self.applied_prev, phase))
+    }
+
+    /// Feeds the delay probe; a delay measured that the model does not assume is taken
+    /// from now on (the predictor rebuilt for it, once per change) and reported.
+    fn measure_delay(&mut self, contiguous: bool) {
+        let Some(tick) = self.last_tick.filter(|_| contiguous) else {
+            self.probe.interrupt();
+            return;
+        };
+        let theta_m = self.last_good.0;
+        if let Some(d) = self.probe.update(tick, self.applied_prev, theta_m)
+            && d != self.prediction.delay_ticks
+        {
+            self.delay_news = Some((d, self.prediction.delay_ticks));
+            self.prediction.delay_ticks = d;
+            self.predictor = self.prediction.build();
+        }
     }
 
     /// Notes the sample's tick and applied torque; returns the ticks since the previous
@@ -651,6 +693,17 @@ impl SupervisorCore {
         if std::mem::take(&mut self.rejected_input) {
             let what = "non-finite sensor or reference sample; held the last good one";
             events.push(EventSample::new(tick, EventKind::RejectedValue, f64::NAN, what));
+        }
+        if let Some((measured, assumed)) = self.delay_news.take() {
+            let detail = format!(
+                "the drive reports {measured} ticks late, the model said {assumed}; predicting across {measured}"
+            );
+            events.push(EventSample::new(
+                tick,
+                EventKind::SensorDelay,
+                f64::from(measured),
+                &detail,
+            ));
         }
         if let Some(news) = self.gap_news.take() {
             let (value, detail) = match news {

@@ -438,6 +438,9 @@ pub enum EventKind {
     /// A traversal of the gap ended with a landing (value: its duration, s; detail: the
     /// direction and the relative speed at the landing).
     Traversal = 11,
+    /// The drive's delay measured from the data differs from the model's (value: the
+    /// measured delay, ticks); the supervisor predicts across the measured one.
+    SensorDelay = 12,
 }
 
 impl EventKind {
@@ -455,6 +458,7 @@ impl EventKind {
             EventKind::Rejoined => "rejoined",
             EventKind::GapEstimate => "gap_estimate",
             EventKind::Traversal => "traversal",
+            EventKind::SensorDelay => "sensor_delay",
         }
     }
 
@@ -472,6 +476,7 @@ impl EventKind {
             9 => EventKind::Rejoined,
             10 => EventKind::GapEstimate,
             11 => EventKind::Traversal,
+            12 => EventKind::SensorDelay,
             _ => return None,
         })
     }

@@ -75,6 +75,32 @@ fn adaptive_lands_softly_across_every_delay_the_model_knows() {
     }
 }
 
+/// A delay the model is not told (plant 2 ticks, model 0) is measured from the torque
+/// steps of the traversals, reported once as an event naming it, and predicted across:
+/// the landings are soft again. Runs with no delay report none.
+#[test]
+fn a_delay_the_model_was_not_told_is_measured_reported_and_handled() {
+    let dir = lashless_tests::scratch("sensing-unknown-delay");
+    let events = dir.join("events.csv");
+    let mut args = vec!["--sensor-delay", "2", "--model-delay", "0", "--events"];
+    let path = events.to_str().unwrap();
+    args.push(path);
+    let m = sim_json(&args);
+    let text = std::fs::read_to_string(&events).unwrap();
+    let found: Vec<&str> = text.lines().filter(|l| l.contains(",sensor_delay,")).collect();
+    assert_eq!(found.len(), 1, "one measurement, stable: {found:?}");
+    assert!(found[0].contains("reports 2 ticks late"), "{}", found[0]);
+    let mean = number(&m, "mean_impact_velocity");
+    assert!(mean <= 0.1, "mean impact {mean} rad/s once the delay is known");
+    for quiet in [&[][..], &["--encoder-counts", "131072", "--encoder-noise", "2e-5"][..]] {
+        let mut args = quiet.to_vec();
+        args.extend(["--events", path]);
+        sim_json(&args);
+        let text = std::fs::read_to_string(&events).unwrap();
+        assert!(!text.contains(",sensor_delay,"), "{quiet:?}: a delay where there is none");
+    }
+}
+
 /// The target: 17-bit encoders with 2e-5 rad of noise, the nominal scenario and
 /// the default compensation: mean impact at most 0.1 rad/s, rms error at most 0.01 rad.
 #[test]
