@@ -242,6 +242,92 @@ fn frequency(base: &Config, dir: &Path) -> Result<(), RunError> {
     write(&dir.join("frequency.md"), &sweep::markdown(&sweep, &title, &note))
 }
 
+/// The sensing sweep's delays, ticks, and encoders (counts per revolution, 0 = ideal;
+/// the quantised ones with 2e-5 rad of noise, as a real drive's).
+pub const SENSING_DELAYS: [u64; 5] = [0, 1, 2, 3, 4];
+pub const SENSING_ENCODERS: [u64; 3] = [0, 1 << 17, 1 << 20];
+const SENSING_NOISE_RAD: f64 = 2e-5;
+
+/// One axis of `values` of the scenario option `flag`.
+fn axis(flag: &str, values: Vec<Value>) -> Result<Axis, RunError> {
+    Ok(Axis { param: Param::parse(flag).ok_or_else(|| missing(flag))?, values })
+}
+
+/// Runs the sensing sweep (sensor delay × encoders × `none`, `paper`, `adaptive` on
+/// `base`, the model told both) and writes `DIR/sensing.png` and `DIR/sensing.md`.
+fn sensing(base: &Config, dir: &Path) -> Result<(), RunError> {
+    let grid = Grid {
+        axes: vec![
+            axis("sensor-delay", SENSING_DELAYS.iter().map(|&d| Value::Count(d)).collect())?,
+            axis("encoder-counts", SENSING_ENCODERS.iter().map(|&c| Value::Count(c)).collect())?,
+        ],
+        compensations: vec![Compensation::None, Compensation::Paper, Compensation::Adaptive],
+    };
+    let mut configs = grid.configs(base)?;
+    for cfg in &mut configs {
+        if cfg.plant.encoder_counts_per_rev > 0 {
+            cfg.plant.encoder_noise_rad = SENSING_NOISE_RAD;
+        }
+    }
+    let sweep = sweep::run(&grid, &configs, None)?;
+    let title = "Landing and tracking against the drive's delay and encoders".to_string();
+    let mut plot =
+        sweep::line_plot(&sweep, title.clone(), &[sweep::MEAN_IMPACT_VELOCITY, sweep::RMS_ERROR]);
+    plot.x_desc = "sensor delay (ticks); encoders 0 = ideal, 131072 = 17 bit, 1048576 = 20 bit, \
+                   both with 2e-5 rad of noise"
+        .into();
+    plot_lines(&plot, &dir.join("sensing.png")).map_err(RunError::runtime)?;
+    let note = "`lashctl figures`: the figures' base scenario on a drive that reports d ticks \
+                late, with ideal encoders or 17- and 20-bit encoders with 2e-5 rad of noise, the \
+                model told the delay and the encoders; metrics on truth over the steady window \
+                (docs/architecture.md §5). Targets for `adaptive` (the real-drives issue): mean \
+                impact ≤ 0.05 rad/s, max ≤ 0.1, rms ≤ 1e-3 rad with ideal encoders and ≤ 2e-3 \
+                with quantised ones. Rows: delay, encoders; columns: compensation.";
+    write(&dir.join("sensing.md"), &sweep::markdown(&sweep, &title, note))
+}
+
+/// The mismatch sweeps: the plant's load inertia and stiffness as multiples of the
+/// model's, and Coulomb friction on the load, N·m (the controllers told none of it).
+pub const MISMATCH_LOAD: [f64; 5] = [0.5, 0.75, 1.0, 1.5, 2.0];
+pub const MISMATCH_STIFFNESS: [f64; 3] = [0.7, 1.0, 1.3];
+pub const MISMATCH_COULOMB_NM: [f64; 5] = [0.0, 0.5, 1.0, 1.5, 2.0];
+
+/// Runs the mismatch sweeps (load inertia × stiffness, then Coulomb friction, each with
+/// `paper` and `adaptive` on `base`) and writes `DIR/mismatch.png` (the first) and
+/// `DIR/mismatch.md` (both).
+fn mismatch(base: &Config, dir: &Path) -> Result<(), RunError> {
+    let real = |v: &[f64]| v.iter().map(|&x| Value::Real(x)).collect::<Vec<_>>();
+    let compensations = vec![Compensation::Paper, Compensation::Adaptive];
+    let grid = Grid {
+        axes: vec![
+            axis("load-inertia-scale", real(&MISMATCH_LOAD))?,
+            axis("stiffness-scale", real(&MISMATCH_STIFFNESS))?,
+        ],
+        compensations: compensations.clone(),
+    };
+    let sweep = sweep::run(&grid, &grid.configs(base)?, None)?;
+    let title = "Landing and tracking on a plant that is not the model".to_string();
+    let mut plot =
+        sweep::line_plot(&sweep, title.clone(), &[sweep::MEAN_IMPACT_VELOCITY, sweep::RMS_ERROR]);
+    plot.x_desc = "the plant's load inertia as a multiple of the model's".into();
+    plot.x_marker = Some((1.0, "the model".into()));
+    plot_lines(&plot, &dir.join("mismatch.png")).map_err(RunError::runtime)?;
+    let note = "`lashctl figures`: the figures' base scenario with the plant's load inertia and \
+                shaft stiffness X times the model's, the controllers told nothing; metrics on \
+                truth over the steady window (docs/architecture.md §5). Target for `adaptive` \
+                (the real-drives issue): mean impact ≤ 0.1 rad/s, rms ≤ 3e-3 rad, never worse \
+                than `paper`. Rows: load inertia, stiffness; columns: compensation.";
+    let mut text = sweep::markdown(&sweep, &title, note);
+    let coulomb =
+        Grid { axes: vec![axis("coulomb-friction", real(&MISMATCH_COULOMB_NM))?], compensations };
+    let sweep = sweep::run(&coulomb, &coulomb.configs(base)?, None)?;
+    let note = "The same with Coulomb friction on the load, the model told none.";
+    let coulomb_md = sweep::markdown(&sweep, "Coulomb friction on the load", note);
+    text.push('\n');
+    text.push_str(&coulomb_md);
+    write(&dir.join("mismatch.md"), &text)
+}
+
 fn config(base: &Config, o: &Overrides) -> Result<Config, RunError> {
     let mut cfg = base.clone();
     o.apply(&mut cfg);
@@ -346,9 +432,10 @@ pub fn write_all(base: &Config, dir: &Path) -> Result<(), RunError> {
     progress("bode.png  contact loop");
     robustness(base, dir)?;
     frequency(base, dir)?;
+    sensing(base, dir)?;
+    mismatch(base, dir)?;
     eprintln!(
-        "[{total:>2}/{total}] robustness.png/.md, frequency.png/.md  true half gap G and reference frequency × {} compensations",
-        Compensation::ALL.len()
+        "[{total:>2}/{total}] robustness, frequency, sensing and mismatch .png/.md  true half gap G, reference frequency, delay × encoders, plant vs model"
     );
     let json = serde_json::json!({ "figures": figures, "comparison": table, "design": { "crossover_rad_s": margins.crossover_rad_s, "phase_margin_deg": margins.phase_margin_deg, "gain_margin_db": margins.gain_margin_db, "resonance_loop_gain_db": margins.resonance_loop_gain_db } });
     let text = serde_json::to_string_pretty(&json).map_err(RunError::runtime)?;
@@ -396,7 +483,7 @@ pub fn command(out: &Path, config: Option<&Path>) -> Result<(), RunError> {
     };
     write_all(&base, out)?;
     eprintln!(
-        "figures, metrics.json, metrics.md, robustness.png/.md and frequency.png/.md written to {}",
+        "figures, metrics.json, metrics.md, robustness, frequency, sensing and mismatch .png/.md written to {}",
         out.display()
     );
     Ok(())
@@ -465,6 +552,28 @@ mod tests {
         let md = std::fs::read_to_string(dir.join("frequency.md")).unwrap();
         for (f, _, _) in FREQUENCY_POINTS {
             assert!(md.contains(&format!("\n| {f} | ")), "{f} Hz missing:\n{md}");
+        }
+        for name in ["sensing", "mismatch"] {
+            let png = png::Decoder::new(std::io::BufReader::new(
+                std::fs::File::open(dir.join(format!("{name}.png"))).unwrap(),
+            ));
+            assert_eq!(
+                png.read_info().unwrap().info().width,
+                crate::common::plot::line_plot_size(2).0
+            );
+        }
+        let md = std::fs::read_to_string(dir.join("sensing.md")).unwrap();
+        for d in SENSING_DELAYS {
+            for c in SENSING_ENCODERS {
+                assert!(md.contains(&format!("\n| {d} | {c} | ")), "{d}, {c} missing:\n{md}");
+            }
+        }
+        let md = std::fs::read_to_string(dir.join("mismatch.md")).unwrap();
+        for x in MISMATCH_LOAD {
+            assert!(md.contains(&format!("\n| {x} | 0.7 | ")), "load ×{x} missing:\n{md}");
+        }
+        for f in MISMATCH_COULOMB_NM {
+            assert!(md.contains(&format!("\n| {f} | ")), "Coulomb {f} missing:\n{md}");
         }
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -403,9 +403,12 @@ impl DelayProbe {
         self.second_prev = None;
     }
 
-    /// Feeds tick `tick`: the torque applied over the period that ended at it and the
-    /// motor's reading. Returns the delay, ticks, when two probes in a row agree on it.
-    pub fn update(&mut self, tick: u64, applied: f64, theta_m: f64) -> Option<u32> {
+    /// Feeds tick `tick`: the torque applied over the period that ended at it, the
+    /// motor's reading, and whether a step of that period may start a probe (`armed`: the
+    /// supervisor knows it for the start of an adaptive traversal, a clean step to the
+    /// budget held for many ticks; other laws step and then change the torque every tick).
+    /// Returns the delay, ticks, when the last probes agree on it. Real-time path.
+    pub fn update(&mut self, tick: u64, applied: f64, theta_m: f64, armed: bool) -> Option<u32> {
         if !(applied.is_finite() && theta_m.is_finite()) {
             self.interrupt();
             return None;
@@ -422,7 +425,7 @@ impl DelayProbe {
             // Another change before the response: it would be read as the response.
             self.step = None;
         }
-        if step.abs() >= PROBE_STEP_NM && quiet {
+        if step.abs() >= PROBE_STEP_NM && quiet && armed {
             // The torque of the period [k−1, k) changed: with no delay the reading of
             // tick k shows half its acceleration already, against the second difference
             // of tick k − 1 from before it.
@@ -646,7 +649,7 @@ mod tests {
         for k in 0..2000u64 {
             let s = truth.state();
             let [tm, _] = encoders.read(s.theta_m, s.theta_l);
-            found.extend(probe.update(k, applied, tm));
+            found.extend(probe.update(k, applied, tm, true));
             applied = if (k / 100) % 2 == 1 { 60.0 } else { -60.0 } - 0.3 * s.omega_m;
             truth.step(applied);
         }
@@ -671,9 +674,15 @@ mod tests {
         let mut probe = DelayProbe::new(0.14, T);
         // No step, no measurement; a NaN reading starts over.
         for k in 0..100 {
-            assert_eq!(probe.update(k, 1.0, 0.0), None);
+            assert_eq!(probe.update(k, 1.0, 0.0, true), None);
         }
-        assert_eq!(probe.update(100, 50.0, f64::NAN), None);
+        assert_eq!(probe.update(100, 50.0, f64::NAN, true), None);
         assert!(probe.step.is_none() && probe.valid == 0);
+        // A step it is not armed for starts no probe.
+        for k in 101..104 {
+            probe.update(k, 1.0, 0.0, true);
+        }
+        probe.update(200, 60.0, 0.0, false);
+        assert!(probe.step.is_none());
     }
 }

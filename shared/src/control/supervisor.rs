@@ -605,7 +605,9 @@ impl SupervisorCore {
     /// after a gap in the input, whose torques were never reported); returns the torque
     /// and the phase of the period that ends at the reading.
     fn delay_line(&mut self, contiguous: bool, phase: Phase) -> (f64, Phase) {
-        self.measure_delay(contiguous);
+        // A step that starts an adaptive traversal probes the delay.
+        let armed = phase == Phase::Flight && self.adaptive();
+        self.measure_delay(contiguous, armed);
         let Some(p) = &mut self.predictor else {
             return (self.applied_prev, phase);
         };
@@ -618,13 +620,13 @@ impl SupervisorCore {
 
     /// Feeds the delay probe; a delay measured that the model does not assume is taken
     /// from now on (the predictor rebuilt for it, once per change) and reported.
-    fn measure_delay(&mut self, contiguous: bool) {
+    fn measure_delay(&mut self, contiguous: bool, armed: bool) {
         let Some(tick) = self.last_tick.filter(|_| contiguous) else {
             self.probe.interrupt();
             return;
         };
         let theta_m = self.last_good.0;
-        if let Some(d) = self.probe.update(tick, self.applied_prev, theta_m)
+        if let Some(d) = self.probe.update(tick, self.applied_prev, theta_m, armed)
             && d != self.prediction.delay_ticks
         {
             self.delay_news = Some((d, self.prediction.delay_ticks));
