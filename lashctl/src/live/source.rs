@@ -41,6 +41,8 @@ pub const STATUS: &str = "status";
 pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
 /// How long a connect may take before the command gives up.
 const CONNECT_TIMEOUT_MS: u64 = 3000;
+/// How long a congested put waits for the network before it drops the sample, µs.
+const DROP_WAIT_US: u64 = 100_000;
 
 /// The zenoh key of `topic` in `namespace`: `lashless/<namespace>/<topic>`.
 pub fn key(namespace: &str, topic: &str) -> String {
@@ -113,6 +115,15 @@ pub fn open(listen: &[String], connect: &[String]) -> Result<zenoh::Session, Run
         ("connect/endpoints", list(&connect_eps)),
         ("connect/exit_on_failure", "true".into()),
         ("connect/timeout_ms", CONNECT_TIMEOUT_MS.to_string()),
+        // A put with congestion control `Drop` waits this long for a free batch before it
+        // drops: zenoh's 1 ms lets a transmit task that lost the CPU for a moment (a busy
+        // 2-core machine) drop the loop's samples, and `record --zenoh` then fails on the
+        // lost ticks. The wait holds the bridge's own thread only, never the loop; its
+        // queues are RECORDER_BUFFER (2 s) deep.
+        (
+            "transport/link/tx/queue/congestion_control/drop/wait_before_drop",
+            DROP_WAIT_US.to_string(),
+        ),
     ];
     for (k, v) in &settings {
         cfg.insert_json5(k, v)

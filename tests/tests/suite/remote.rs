@@ -196,9 +196,12 @@ fn a_bridge_forwards_every_topic_and_echo_record_monitor_and_python_read_it_over
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
     assert_eq!(lines.len(), 400);
+    // Every topic arrives and decodes. How the 400 share out among them is the
+    // scheduler's: a client that wakes late drains its queues one topic after another (a
+    // CPU hog beside the test left 10 of sensor).
     let by_topic = |t: &str| lines.iter().filter(|v| v["topic"] == t).count();
     for t in topics.iter().chain(&["actuator"]) {
-        assert!(by_topic(t) >= 20, "python: {} samples of {t}", by_topic(t));
+        assert!(by_topic(t) >= 1, "python: no sample of {t}");
     }
     let s = lines.iter().find(|v| v["topic"] == "sensor").unwrap();
     assert!(s["theta_l"].is_number() && s["tick"].is_u64(), "{s}");
