@@ -330,6 +330,21 @@ impl TickEvents {
     }
 }
 
+/// The angles, speeds and errors of one tick as the controllers read them.
+#[derive(Debug, Clone, Copy)]
+struct TickState {
+    theta_r: f64,
+    delta_theta_r: f64,
+    theta_m: f64,
+    theta_l: f64,
+    omega_m_hat: f64,
+    omega_l_hat: f64,
+    error: f64,
+    theta_d: f64,
+    /// θm, θl and the speeds are the prediction across the drive's delay.
+    predicted: bool,
+}
+
 /// The supervisor's per-tick computation, shared by supervisor-proc and the in-process
 /// simulator so both produce the same bits.
 #[derive(Debug, Clone)]
@@ -535,33 +550,68 @@ impl SupervisorCore {
         // torque is not known across it. The mode waits for a contiguous sample, and this
         // tick only continues what the plant is applying (`finish_tick`).
         self.resync_tick = (elapsed > 1).then_some(sensor.tick);
-        let mode = if self.resync_tick.is_some() {
-            self.machine.mode()
-        } else if adaptive {
-            let obs = Observation {
-                indicator,
-                theta_d,
-                theta_m,
-                theta_m_prev,
-                gap: estimate,
-                omega_d: relative_speed,
-                shaft_torque: self.estimator.shaft_torque(),
-                // T̂s must stand clear of its own noise to signal contact; before that
-                // noise has been seen in flight only a hard hit does (the stall test
-                // still can).
-                contact_torque: self.estimator.contact_threshold(),
-                theta_d_moved,
-            };
-            self.observe_adaptive(&obs, &mut estimate)
-        } else {
-            self.machine.observe(indicator, theta_d, theta_m, theta_m_prev)
+        let obs = Observation {
+            indicator,
+            theta_d,
+            theta_m,
+            theta_m_prev,
+            gap: estimate,
+            omega_d: relative_speed,
+            shaft_torque: self.estimator.shaft_torque(),
+            // T̂s must stand clear of its own noise to signal contact; before that noise
+            // has been seen in flight only a hard hit does (the stall test still can).
+            contact_torque: self.estimator.contact_threshold(),
+            theta_d_moved,
         };
+        let mode = self.decide_mode(&obs, adaptive, &mut estimate);
         let sigma = estimate.flank_sigma[0].max(estimate.flank_sigma[1]);
         self.traversal_lead_s = 0.5 * self.landing.expected_time(2.0 * estimate.a, sigma);
         let creeping = adaptive && matches!(mode, Mode::Backlash(ep) if ep.creeping);
         if creeping {
             self.creep_speed = Some(self.creep_speed.unwrap_or(0.0).max(relative_speed.abs()));
         }
+        let state = TickState {
+            theta_r,
+            delta_theta_r,
+            theta_m,
+            theta_l,
+            omega_m_hat,
+            omega_l_hat,
+            error,
+            theta_d,
+            predicted: present.is_some(),
+        };
+        self.cycle_sample(sensor, reference, &state, &estimate, mode, creeping)
+    }
+
+    /// The mode in force for this tick's controllers: held through a resync tick, else
+    /// the adaptive machine's on `obs` (a landing that met its flank moves `estimate`) or
+    /// the paper's.
+    fn decide_mode(
+        &mut self,
+        obs: &Observation,
+        adaptive: bool,
+        estimate: &mut GapEstimate,
+    ) -> Mode {
+        if self.resync_tick.is_some() {
+            self.machine.mode()
+        } else if adaptive {
+            self.observe_adaptive(obs, estimate)
+        } else {
+            self.machine.observe(obs.indicator, obs.theta_d, obs.theta_m, obs.theta_m_prev)
+        }
+    }
+
+    /// The controllers' input of this tick.
+    fn cycle_sample(
+        &self,
+        sensor: &SensorSample,
+        reference: &ReferenceSample,
+        s: &TickState,
+        estimate: &GapEstimate,
+        mode: Mode,
+        creeping: bool,
+    ) -> CycleSample {
         let (entry_theta_m, entry_theta_m_prev, entry_gap) = match mode {
             Mode::Backlash(ep) => (ep.entry_theta_m, ep.entry_theta_m_prev, ep.gap_at_entry),
             Mode::Contact => (0.0, 0.0, 0.0),
@@ -569,16 +619,16 @@ impl SupervisorCore {
         CycleSample {
             tick: sensor.tick,
             t: sensor.t,
-            theta_r,
-            delta_theta_r,
+            theta_r: s.theta_r,
+            delta_theta_r: s.delta_theta_r,
             d_theta_r: if reference.d_theta.is_finite() { reference.d_theta } else { 0.0 },
             dd_theta_r: if reference.dd_theta.is_finite() { reference.dd_theta } else { 0.0 },
-            theta_m,
-            theta_l,
-            omega_m_hat,
-            omega_l_hat,
-            error,
-            theta_d,
+            theta_m: s.theta_m,
+            theta_l: s.theta_l,
+            omega_m_hat: s.omega_m_hat,
+            omega_l_hat: s.omega_l_hat,
+            error: s.error,
+            theta_d: s.theta_d,
             a_nominal: self.a_nominal,
             a_estimate: estimate.a,
             a_sigma: estimate.a_sigma,
@@ -597,7 +647,7 @@ impl SupervisorCore {
             active_law: [0, 1].map(|i| self.active_prev[i].map_or(0, |c| c.law)),
             flags: (sensor.flags & FLAG_END_OF_RUN)
                 | if creeping { FLAG_CREEP } else { 0 }
-                | if present.is_some() { FLAG_PREDICTED } else { 0 },
+                | if s.predicted { FLAG_PREDICTED } else { 0 },
         }
     }
 
