@@ -11,7 +11,7 @@ use std::time::Duration;
 use lashless::config::Config;
 use lashless::control::arbiter::{Ignored, SlotArbiter, Switch};
 use lashless::control::laws::ConfigureError;
-use lashless::control::supervisor::SupervisorCore;
+use lashless::control::tick::SupervisorCore;
 use lashless::wire::{
     ActuatorSample, COMMAND_STATUS, COMMAND_SWAP, CommandReply, CommandRequest, ControlSample,
     CycleSample, EventKind, EventSample, FLAG_END_OF_RUN, FLAG_FALLBACK, FLAG_STALLED,

@@ -10,7 +10,7 @@ use crate::analysis::misses::{Miss, MissPattern};
 use crate::analysis::trace::TraceRow;
 use crate::config::Config;
 use crate::control::laws::{ConfigureError, Controller};
-use crate::control::supervisor::SupervisorCore;
+use crate::control::tick::SupervisorCore;
 use crate::control::watchdog::{Stage, Watchdog};
 use crate::io::driver::{Driver, SimDriver};
 use crate::model::plant::PlantError;

@@ -14,7 +14,7 @@ use crate::wire::{
     ControlSample, CycleSample, FLAG_CREEP, ModeCode, NAME_LEN, STATE_LEN, Slot, encode_name,
 };
 
-const _: () = assert!(SNAPSHOT_LEN <= STATE_LEN);
+const _: () = assert!(SNAPSHOT_LEN + 2 <= STATE_LEN);
 
 /// The torque a law asks for at one tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -374,46 +374,104 @@ impl Controller {
 
     /// The law's internal state, for handover to another instance.
     pub fn snapshot(&self) -> [f64; STATE_LEN] {
-        let mut out = [0.0; STATE_LEN];
-        match &self.law {
-            Law::Linear { c, .. } | Law::PiPContact(c) => {
-                out[..SNAPSHOT_LEN].copy_from_slice(&c.snapshot())
-            }
-            Law::Paper(c) => out[0] = c.previous_e_omega.unwrap_or(f64::NAN),
-            Law::Adaptive(_) | Law::PiPGap { .. } | Law::None => {}
-        }
-        // The feedforward of the previous tick is part of the linear law's state (its
-        // anti-windup and bumpless tests use it); the design's snapshot leaves slot 6 spare.
-        // The `inverse` shift σ goes in slot 7; the direction it ramps to each standby
-        // reads from the same cycle.
-        if let Law::Linear { reversal, .. } = &self.law {
-            out[6] = self.last_ff;
-            out[7] = reversal.map_or(0.0, |r| r.sigma);
-        }
-        out
+        let handover = match &self.law {
+            Law::Linear { c, reversal, .. } => Handover::Contact {
+                sections: c.snapshot(),
+                last_feedforward: self.last_ff,
+                reversal_sigma: reversal.map_or(0.0, |r| r.sigma),
+            },
+            Law::PiPContact(c) => Handover::Contact {
+                sections: c.snapshot(),
+                last_feedforward: 0.0,
+                reversal_sigma: 0.0,
+            },
+            Law::Paper(c) => Handover::Paper { previous_e_omega: c.previous_e_omega },
+            Law::Adaptive(_) | Law::PiPGap { .. } | Law::None => Handover::Stateless,
+        };
+        handover.to_wire()
     }
 
     /// Takes over another instance's state (same law) for a bumpless switch.
     pub fn restore(&mut self, state: &[f64; STATE_LEN]) {
-        if let Law::Linear { reversal, .. } = &mut self.law {
-            if state[6].is_finite() {
-                self.last_ff = state[6];
-            }
-            if let Some(r) = reversal
-                && state[7].is_finite()
-            {
-                r.sigma = state[7].clamp(-1.0, 1.0);
-            }
-        }
         match &mut self.law {
-            Law::Linear { c, .. } | Law::PiPContact(c) => {
-                let mut s = [0.0; SNAPSHOT_LEN];
-                s.copy_from_slice(&state[..SNAPSHOT_LEN]);
-                c.restore(&s);
+            Law::Linear { c, reversal, .. } => {
+                let (sections, last_ff, sigma) = Handover::contact_from_wire(state);
+                c.restore(&sections);
+                if last_ff.is_finite() {
+                    self.last_ff = last_ff;
+                }
+                if let Some(r) = reversal
+                    && sigma.is_finite()
+                {
+                    r.sigma = sigma.clamp(-1.0, 1.0);
+                }
             }
-            Law::Paper(c) => c.previous_e_omega = state[0].is_finite().then_some(state[0]),
+            Law::PiPContact(c) => c.restore(&Handover::contact_from_wire(state).0),
+            Law::Paper(c) => c.previous_e_omega = Handover::paper_from_wire(state),
             Law::Adaptive(_) | Law::PiPGap { .. } | Law::None => {}
         }
+    }
+}
+
+/// A law instance's handover state, by name; the one place that knows where each value
+/// sits in `ControlSample::state` (docs/architecture.md §4, "bumpless handover").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Handover {
+    /// The contact controller (`linear`, `inverse`, `pi-p` in contact): its sections in
+    /// slots 0–5, the linear law's feedforward of the previous tick (its anti-windup and
+    /// bumpless tests use it) in slot 6, the `inverse` shift σ in slot 7 (the direction
+    /// it ramps to each standby reads from the same cycle).
+    Contact {
+        /// [`LinearController::snapshot`].
+        sections: [f64; SNAPSHOT_LEN],
+        /// N·m.
+        last_feedforward: f64,
+        /// In [−1, 1].
+        reversal_sigma: f64,
+    },
+    /// The paper's compensator: e_ω of the previous tick (eq. 13) in slot 0, NaN for none.
+    Paper {
+        /// rad/s.
+        previous_e_omega: Option<f64>,
+    },
+    /// A law with nothing to hand over (`adaptive` reads all it needs from the cycle).
+    Stateless,
+}
+
+impl Handover {
+    const LAST_FEEDFORWARD: usize = SNAPSHOT_LEN;
+    const REVERSAL_SIGMA: usize = SNAPSHOT_LEN + 1;
+    const PREVIOUS_E_OMEGA: usize = 0;
+
+    /// The wire form; unused slots are zero.
+    pub fn to_wire(&self) -> [f64; STATE_LEN] {
+        let mut out = [0.0; STATE_LEN];
+        match *self {
+            Handover::Contact { sections, last_feedforward, reversal_sigma } => {
+                out[..SNAPSHOT_LEN].copy_from_slice(&sections);
+                out[Self::LAST_FEEDFORWARD] = last_feedforward;
+                out[Self::REVERSAL_SIGMA] = reversal_sigma;
+            }
+            Handover::Paper { previous_e_omega } => {
+                out[Self::PREVIOUS_E_OMEGA] = previous_e_omega.unwrap_or(f64::NAN);
+            }
+            Handover::Stateless => {}
+        }
+        out
+    }
+
+    /// The contact controller's part of a wire state: sections, feedforward, σ (as sent;
+    /// the receiving law decides what a non-finite value means).
+    fn contact_from_wire(state: &[f64; STATE_LEN]) -> ([f64; SNAPSHOT_LEN], f64, f64) {
+        let mut sections = [0.0; SNAPSHOT_LEN];
+        sections.copy_from_slice(&state[..SNAPSHOT_LEN]);
+        (sections, state[Self::LAST_FEEDFORWARD], state[Self::REVERSAL_SIGMA])
+    }
+
+    /// The paper compensator's part: e_ω, `None` if not finite.
+    fn paper_from_wire(state: &[f64; STATE_LEN]) -> Option<f64> {
+        let e = state[Self::PREVIOUS_E_OMEGA];
+        e.is_finite().then_some(e)
     }
 }
 
@@ -431,6 +489,22 @@ pub enum ConfigureError {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_handover_layout_puts_each_value_in_its_documented_slot() {
+        let sections = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];
+        let contact =
+            Handover::Contact { sections, last_feedforward: 7.0, reversal_sigma: 0.5 }.to_wire();
+        assert_eq!(contact, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 0.5]);
+        assert_eq!(Handover::contact_from_wire(&contact), (sections, 7.0, 0.5));
+        let paper = Handover::Paper { previous_e_omega: Some(0.25) }.to_wire();
+        assert_eq!(paper, [0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(Handover::paper_from_wire(&paper), Some(0.25));
+        let none = Handover::Paper { previous_e_omega: None }.to_wire();
+        assert!(none[0].is_nan());
+        assert_eq!(Handover::paper_from_wire(&none), None);
+        assert_eq!(Handover::Stateless.to_wire(), [0.0; STATE_LEN]);
+    }
 
     fn cycle(mode: ModeCode, direction: i8, theta_d: f64) -> CycleSample {
         CycleSample {

@@ -7,9 +7,8 @@ use crate::control::design::sections::Sections;
 
 /// Number of `f64` values in a [`LinearController`] snapshot.
 ///
-/// Layout: `[integrator, lead, notch s1, notch s2, low-pass, last output, 0, 0]`; the last
-/// two slots are spare (written as zero, ignored on restore).
-pub const SNAPSHOT_LEN: usize = 8;
+/// Layout: `[integrator, lead, notch s1, notch s2, low-pass, last output]`.
+pub const SNAPSHOT_LEN: usize = 6;
 
 /// Discrete contact controller, the thing that runs every tick.
 ///
@@ -107,12 +106,11 @@ impl LinearController {
     /// The full internal state, layout in [`SNAPSHOT_LEN`]. Restoring it (into a
     /// controller built from the same design) reproduces the following outputs bit for bit.
     pub fn snapshot(&self) -> [f64; SNAPSHOT_LEN] {
-        [self.integ, self.lead, self.notch[0], self.notch[1], self.lowpass, self.last, 0.0, 0.0]
+        [self.integ, self.lead, self.notch[0], self.notch[1], self.lowpass, self.last]
     }
 
     /// Loads a state produced by [`snapshot`](Self::snapshot). Non-finite entries are
-    /// replaced by 0 so a corrupted snapshot cannot poison the controller; the spare slots
-    /// are ignored.
+    /// replaced by 0 so a corrupted snapshot cannot poison the controller.
     pub fn restore(&mut self, s: &[f64; SNAPSHOT_LEN]) {
         let f = |x: f64| if x.is_finite() { x } else { 0.0 };
         self.integ = f(s[0]);

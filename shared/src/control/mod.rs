@@ -15,6 +15,7 @@ pub mod laws;
 pub mod linear;
 pub mod observe;
 pub mod supervisor;
+pub mod tick;
 pub mod watchdog;
 
 use crate::config::{Config, ConfigError};
