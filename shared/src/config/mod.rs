@@ -673,9 +673,11 @@ impl EstimatorSection {
 ///   0.25 s, not seconds).
 /// * `max_creep_s` = 50 ms: the longest creep through the band; a wide band (the 10 %
 ///   prior before the first contact: ±5 mrad) is crossed at up to 0.22 rad/s instead.
-/// * `search_speed_rad_s` = 0.1 rad/s: past the band without contact the gap is larger
-///   than believed; the motor searches on at the 0.1 rad/s bound for the hardest landing,
-///   still 100× softer than the uncompensated loop's 11 rad/s.
+/// * `search_speed_rad_s` = 0.1 rad/s, `search_accel_rad_s2` = 2 rad/s²: past the band
+///   without contact the gap is larger than believed; the motor searches on at 0.1 rad/s,
+///   faster the farther it goes (√(v_s² + 2·A_s·d) at d past the band: 0.2 rad/s 7 mrad
+///   past, 0.64 rad/s 0.1 rad past). At a constant 0.1 rad/s a gap twice the prior took
+///   1 s to find, longer than a reversal of a 1 Hz reference: the load never moved.
 /// * `speed_gain_per_s` = 200 1/s: the relative-speed servo, 0.2 per tick, well inside
 ///   the stability bound set by the 1.5-tick delay of encoder differencing, and faster
 ///   than the approach it tracks.
@@ -692,6 +694,15 @@ impl EstimatorSection {
 ///   the gap two or three times per reversal. 0.15 s is the shortest hold that crosses
 ///   once per reversal on every gap from 0.05 to 0.2 rad; 0.2 s leaves a margin, and at
 ///   1 Hz the reference's own need passes 0.3 N·m within 8 ms of changing sign.
+/// * `shaft_torque_walk_nm_per_sqrt_s` = 0 (off): > 0 filters T̂s of quantised or noisy
+///   encoders on the motor (`control::observe::ShaftObserver`; ≈ 0.7 N·m of noise with
+///   17-bit encoders and 2e-5 rad, against ≈ 9 N·m of the second difference), so the
+///   contact test fires at 4–7 N·m instead of 20–50 and a landing is confirmed by torque
+///   rather than by the stall test. Opt-in: at 30 N·m/√s the drive scenario lands at
+///   0.036 rad/s instead of 0.106 and 46 of 48 noisy cells at ≤ 0.05 (median 0.011,
+///   against 9 of 48 and 0.057), but 4 cells crash at 0.11–1.2 rad/s, where the faster
+///   landings meet a flank the gap estimate places a fraction of a mrad too far with too
+///   small a σ (docs/results.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AdaptiveSection {
@@ -710,6 +721,8 @@ pub struct AdaptiveSection {
     pub max_creep_s: f64,
     /// Speed past the band without contact, rad/s.
     pub search_speed_rad_s: f64,
+    /// How fast the search past the band speeds up with the distance, rad/s².
+    pub search_accel_rad_s2: f64,
     /// Share of the budget the braking curve plans with; the rest corrects what the
     /// model misses.
     pub braking_share: f64,
@@ -726,6 +739,10 @@ pub struct AdaptiveSection {
     /// of quantised or noisy encoders trusts its model over a reading
     /// (`control::observe`).
     pub observer_torque_sigma_nm: f64,
+    /// How fast the filtered shaft torque of quantised or noisy encoders may change, a
+    /// random walk, N·m/√s; 0 takes the second difference of the readings instead
+    /// (`control::observe::ShaftObserver`).
+    pub shaft_torque_walk_nm_per_sqrt_s: f64,
 }
 
 impl Default for AdaptiveSection {
@@ -738,12 +755,14 @@ impl Default for AdaptiveSection {
             max_margin_rad: 5e-3,
             max_creep_s: 0.05,
             search_speed_rad_s: 0.1,
+            search_accel_rad_s2: 2.0,
             braking_share: 0.85,
             speed_gain_per_s: 200.0,
             contact_torque_nm: 0.3,
             landing_hold_s: 0.2,
             landing_hysteresis_nm: 0.3,
             observer_torque_sigma_nm: 1.0,
+            shaft_torque_walk_nm_per_sqrt_s: 0.0,
         }
     }
 }
@@ -763,10 +782,12 @@ impl AdaptiveSection {
         }
         for (k, v) in [
             ("adaptive.landing_margin_rad", self.landing_margin_rad),
+            ("adaptive.search_accel_rad_s2", self.search_accel_rad_s2),
             ("adaptive.landing_hold_s", self.landing_hold_s),
             ("adaptive.landing_hysteresis_nm", self.landing_hysteresis_nm),
             ("adaptive.margin_sigmas", self.margin_sigmas),
             ("adaptive.max_margin_rad", self.max_margin_rad),
+            ("adaptive.shaft_torque_walk_nm_per_sqrt_s", self.shaft_torque_walk_nm_per_sqrt_s),
         ] {
             non_negative(k, v)?;
         }

@@ -25,7 +25,10 @@
 //! T̂s(k−1) = ½(Tm(k−2) + Tm(k−1)) − cm·½(ω̄m(k) + ω̄m(k−1)) − Jm·(ω̄m(k) − ω̄m(k−1))/Ts
 //! ```
 //!
-//! with ω̄ the encoder backward differences. It also feeds the landing's contact test.
+//! with ω̄ the encoder backward differences. It also feeds the landing's contact test. On
+//! quantised or noisy encoders the contact test may read T̂s from a filter on the motor
+//! instead (`adaptive.shaft_torque_walk_nm_per_sqrt_s`, ten times less noise); the twist
+//! of every fused sample still comes from the second difference, which does not lag.
 //!
 //! A sample counts as confirmed contact when the supervisor is in contact mode, the
 //! ring-down after the landing has had `settle_s` to decay, the motor presses the flank
@@ -42,6 +45,10 @@ use nalgebra::{Matrix3, RowVector3, Vector3};
 
 use crate::config::EstimatorSection;
 use crate::model::params::PlantParams;
+
+/// A filtered T̂s further than this many of its own σ from zero in flight is the ringing
+/// of an impact it has not yet followed, not noise.
+const FILTERED_NOISE_GATE: f64 = 10.0;
 
 /// What the supervisor was doing over a tick, as the estimator needs to know it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -140,6 +147,12 @@ pub struct GapEstimator {
     theta_d_prev: f64,
     omega_d_prev: f64,
     shaft_torque: f64,
+    /// T̂s from the second difference, whichever feeds the tests: the contact point of a
+    /// landing is taken with it, since a filtered T̂s lags the twist of an impact.
+    differenced_torque: f64,
+    /// Mean square of the differenced T̂s in flight (the same as `shaft_noise_ms` when
+    /// it is the one that feeds the tests).
+    differenced_noise_ms: f64,
     /// Mean square of T̂s while the motor flies through the gap, where the true shaft
     /// torque is 0: the noise of T̂s (encoder quantisation through a second difference).
     shaft_noise_ms: f64,
@@ -188,6 +201,8 @@ impl GapEstimator {
             theta_d_prev: 0.0,
             omega_d_prev: 0.0,
             shaft_torque: 0.0,
+            differenced_torque: 0.0,
+            differenced_noise_ms: 0.0,
             shaft_noise_ms: 0.0,
             flight_ticks: 0,
             noise_samples: 0,
@@ -260,7 +275,10 @@ impl GapEstimator {
     /// Feeds tick k: θd(k), the encoder speeds ω̄m(k) and ω̄d(k) = ω̄m − ω̄l, the torque
     /// applied over [k−1, k), and the phase the supervisor was in for it (contact: samples
     /// may be taken; accelerate: the motor flies through the gap and T̂s shows its noise).
-    /// Returns news worth an event. Real-time path.
+    /// `shaft_torque` is T̂s and its σ from a filter of its own (e.g.
+    /// [`ShaftObserver`](crate::control::observe::ShaftObserver) on quantised or noisy
+    /// encoders) for the contact test, `None` for the second difference. Returns news
+    /// worth an event. Real-time path.
     pub fn update(
         &mut self,
         theta_d: f64,
@@ -268,6 +286,7 @@ impl GapEstimator {
         omega_d: f64,
         applied_prev: f64,
         phase: Phase,
+        shaft_torque: Option<(f64, f64)>,
     ) -> Option<GapNews> {
         let in_contact = phase == Phase::Contact;
         let inputs_finite = theta_d.is_finite() && omega_m.is_finite() && omega_d.is_finite();
@@ -277,9 +296,10 @@ impl GapEstimator {
         self.p = self.f * self.p * self.f.transpose() + self.q;
         let torque_mean = 0.5 * (self.torque_prev[1] + applied);
         if let Some(w_prev) = self.omega_m_prev.filter(|_| inputs_finite) {
-            self.shaft_torque = torque_mean
+            self.differenced_torque = torque_mean
                 - self.cm * 0.5 * (omega_m + w_prev)
                 - self.jm * (omega_m - w_prev) / self.period_s;
+            self.shaft_torque = shaft_torque.map_or(self.differenced_torque, |(t, _)| t);
         }
         self.contact_ticks = if in_contact { self.contact_ticks.saturating_add(1) } else { 0 };
         self.flight_ticks =
@@ -289,11 +309,14 @@ impl GapEstimator {
         if self.flight_ticks > FLIGHT_SKIP
             && inputs_finite
             && self.shaft_torque.abs() <= self.contact_threshold()
+            && shaft_torque.is_none_or(|(t, sigma)| t.abs() <= FILTERED_NOISE_GATE * sigma)
         {
             let t2 = self.shaft_torque * self.shaft_torque;
             self.noise_samples = self.noise_samples.saturating_add(1);
             let weight = (1.0 / self.noise_samples as f64).max(NOISE_WEIGHT);
             self.shaft_noise_ms += weight * (t2 - self.shaft_noise_ms);
+            let d2 = self.differenced_torque * self.differenced_torque;
+            self.differenced_noise_ms += weight * (d2 - self.differenced_noise_ms);
         }
         let settle_ticks = (self.settings.settle_s / self.period_s).ceil() as u64;
         // The sample of tick k−1, which T̂s belongs to.
@@ -307,11 +330,13 @@ impl GapEstimator {
             && press > self.settings.min_press_nm
             && side * self.shaft_torque > 0.5 * self.settings.min_press_nm
         {
-            let z = theta_d1 - (self.shaft_torque - self.c * omega_d1) / self.k;
+            // The twist from the differenced T̂s: noisier than a filtered one, but
+            // without its lag, which would bias every sample of a changing shaft torque.
+            let z = theta_d1 - (self.differenced_torque - self.c * omega_d1) / self.k;
             let ring = omega_d1 / self.omega_r;
             let r = self.settings.measurement_sigma_rad.powi(2)
                 + ring * ring
-                + self.shaft_noise_ms / (self.k * self.k);
+                + self.differenced_noise_ms / (self.k * self.k);
             news = self.fuse(side, z, r);
         }
         self.torque_prev = [self.torque_prev[1], applied];
@@ -332,10 +357,10 @@ impl GapEstimator {
     pub fn contact_met(&mut self, d: i8) -> Option<GapNews> {
         // Before two consecutive samples there is no T̂s to take the twist from.
         self.omega_m_prev?;
-        if !self.shaft_torque.is_finite() {
+        if !self.differenced_torque.is_finite() {
             return None;
         }
-        let z = self.theta_d_prev - (self.shaft_torque - self.c * self.omega_d_prev) / self.k;
+        let z = self.theta_d_prev - (self.differenced_torque - self.c * self.omega_d_prev) / self.k;
         let s = f64::from(d.signum());
         self.fuse(s, z, self.settings.impact_sigma_rad.powi(2))
     }
@@ -347,6 +372,7 @@ impl GapEstimator {
     pub fn interrupt(&mut self) {
         self.omega_m_prev = None;
         self.shaft_torque = f64::NAN;
+        self.differenced_torque = f64::NAN;
         self.contact_ticks = 0;
         self.flight_ticks = 0;
     }
@@ -408,7 +434,7 @@ mod tests {
         let mut news = Vec::new();
         for _ in 0..ticks {
             let theta_d = s * a + s * press / k;
-            news.extend(est.update(theta_d, 0.0, 0.0, s * press, Phase::Contact));
+            news.extend(est.update(theta_d, 0.0, 0.0, s * press, Phase::Contact, None));
         }
         news
     }
@@ -441,7 +467,7 @@ mod tests {
         for i in 0..ticks {
             let a = 0.1 + 0.03 * i as f64 / ticks as f64;
             let s = if (i / 3000) % 2 == 0 { 1.0 } else { -1.0 };
-            est.update(s * a + s * 0.5 / k, 0.0, 0.0, s * 0.5, Phase::Contact);
+            est.update(s * a + s * 0.5 / k, 0.0, 0.0, s * 0.5, Phase::Contact, None);
         }
         let e = est.estimate();
         assert!((e.a - 0.13).abs() < 0.02 * 0.13, "â = {} after the ramp", e.a);
@@ -454,13 +480,13 @@ mod tests {
         let before = est.estimate().a;
         // A landing: contact mode restarts, θd rings at the contact resonance with 2 mrad
         // amplitude, decaying within the settle time.
-        est.update(0.05, 0.0, 0.0, 0.0, Phase::Other);
+        est.update(0.05, 0.0, 0.0, 0.0, Phase::Other, None);
         let wr = est.omega_r;
         for i in 0..40 {
             let t = i as f64 * TS;
             let ring = 2e-3 * (wr * t).sin() * (-t / 0.01).exp();
             let omega = 2e-3 * wr * (wr * t).cos() * (-t / 0.01).exp();
-            est.update(0.1 + ring, 0.0, omega, 0.5, Phase::Contact);
+            est.update(0.1 + ring, 0.0, omega, 0.5, Phase::Contact, None);
         }
         assert!((est.estimate().a - before).abs() < 1e-5, "{} vs {before}", est.estimate().a);
     }
@@ -470,8 +496,8 @@ mod tests {
         let mut est = estimator(0.1);
         // The motor meets the positive flank at 0.06 at speed (the previous tick's θd
         // and a shaft torque just building up).
-        est.update(0.0595, 1.0, 0.5, 0.0, Phase::Other);
-        est.update(0.06, 1.0, 0.5, 0.0, Phase::Other);
+        est.update(0.0595, 1.0, 0.5, 0.0, Phase::Other, None);
+        est.update(0.06, 1.0, 0.5, 0.0, Phase::Other, None);
         est.contact_met(1);
         let e = est.estimate();
         assert!((e.flank(1) - 0.06).abs() < 2e-3, "positive flank {}", e.flank(1));
@@ -482,8 +508,8 @@ mod tests {
     fn a_diverging_estimate_falls_back_to_the_nominal_with_news() {
         let mut est = estimator(0.1);
         // A glitching encoder claims contact 5 rad out.
-        est.update(5.0, 0.0, 0.0, 0.0, Phase::Other);
-        est.update(5.0, 0.0, 0.0, 0.0, Phase::Other);
+        est.update(5.0, 0.0, 0.0, 0.0, Phase::Other, None);
+        est.update(5.0, 0.0, 0.0, 0.0, Phase::Other, None);
         let news = est.contact_met(1);
         assert!(matches!(news, Some(GapNews::Diverged(a)) if a > 1.0), "{news:?}");
         let e = est.estimate();
@@ -503,7 +529,7 @@ mod tests {
         est.interrupt();
         assert!(est.shaft_torque().is_nan());
         assert_eq!(est.contact_met(1), None);
-        est.update(0.0, 25.0, 25.0, 50.0, Phase::Contact);
+        est.update(0.0, 25.0, 25.0, 50.0, Phase::Contact, None);
         assert!(est.shaft_torque().is_nan(), "one sample after the gap is not enough");
         assert_eq!(est.contact_met(1), None);
         assert_eq!(est.estimate().a, before.a);
@@ -514,7 +540,7 @@ mod tests {
         let mut est = estimator(0.1);
         press(&mut est, 1.0, 0.1, 0.5, 100);
         for _ in 0..100 {
-            est.update(f64::NAN, 0.0, 0.0, f64::INFINITY, Phase::Contact);
+            est.update(f64::NAN, 0.0, 0.0, f64::INFINITY, Phase::Contact, None);
         }
         let e = est.estimate();
         assert!(e.a.is_finite() && e.offset().is_finite() && e.a_sigma.is_finite());

@@ -196,7 +196,14 @@ impl LandingPlan {
         } else if ap.remaining >= -self.band(ap.sigma) {
             v_c
         } else {
-            self.settings.search_speed_rad_s.max(v_c)
+            // Past the band the gap is larger than believed, by an amount nobody knows:
+            // the search speeds up the farther it goes beyond the widest band (an
+            // estimate a few σ off is searched for slowly), so that a gap twice the prior
+            // is found within a reversal of a 1 Hz reference.
+            let past =
+                (-ap.remaining - self.band(ap.sigma) - self.settings.max_margin_rad).max(0.0);
+            let v_s = self.settings.search_speed_rad_s.max(v_c);
+            (v_s * v_s + 2.0 * self.settings.search_accel_rad_s2 * past).sqrt()
         }
     }
 
@@ -405,11 +412,18 @@ mod tests {
     }
 
     #[test]
-    fn past_the_band_without_contact_the_motor_searches_on_slowly() {
+    fn past_the_band_without_contact_the_motor_searches_on_faster_the_farther_it_goes() {
         let p = plan();
-        let (_, v) = traverse(&p, 0.13, 0.1, 1e-4);
-        let v_s = AdaptiveSection::default().search_speed_rad_s;
-        assert!(v <= 1.2 * v_s, "lands at {v} rad/s 30 mrad past the estimate");
+        let s = AdaptiveSection::default();
+        // A few mrad past the estimate (a flank estimate a few σ off): slowly.
+        let (_, v) = traverse(&p, 0.103, 0.1, 1e-4);
+        assert!(v <= 1.2 * s.search_speed_rad_s, "lands at {v} rad/s 3 mrad past the estimate");
+        // A gap twice the estimate: found within a reversal of a 1 Hz reference, at
+        // less than the search's speed a full 0.1 rad past.
+        let (t, v) = traverse(&p, 0.2, 0.1, 1e-4);
+        let bound = (s.search_speed_rad_s.powi(2) + 2.0 * s.search_accel_rad_s2 * 0.1).sqrt();
+        assert!(v <= 1.2 * bound, "lands at {v} rad/s 0.1 rad past the estimate");
+        assert!(t < 0.45, "a gap twice the estimate is found in {t} s, half a period 0.5 s");
     }
 
     #[test]

@@ -38,6 +38,8 @@
 //! supervisor's phase of the period that ends at the reading, so that the estimate pairs
 //! each late reading with the torque that caused it.
 
+use nalgebra::{Matrix3, Vector3};
+
 use crate::control::gap::Phase;
 use crate::model::params::PlantParams;
 use crate::model::plant::PlantState;
@@ -326,6 +328,81 @@ impl Predictor {
             let (theta_l, omega_l) = self.load.step(x.theta_l, x.omega_l, 0.0);
             PlantState { theta_m, theta_l, omega_m, omega_l }
         }
+    }
+}
+
+/// The shaft torque seen from the motor, filtered: a steady-state Kalman filter on
+/// (θm, ωm, Ts) with the motor's eq. (1), Jm·ω̇m = Tm − cm·ωm − Ts, driven by the applied
+/// torque and corrected by each θm reading with its resolution; Ts walks at random by
+/// `rate_sigma_nm` per tick. On quantised or noisy encoders this replaces the second
+/// difference of the readings (`control::gap`), whose noise (≈ 9 N·m with a 17-bit
+/// encoder at 1 kHz) would hide any landing but a hard one.
+#[derive(Debug, Clone, Copy)]
+pub struct ShaftObserver {
+    f: Matrix3<f64>,
+    b: Vector3<f64>,
+    gain: Vector3<f64>,
+    /// σ of T̂s in steady state, N·m.
+    sigma_nm: f64,
+    x: Option<Vector3<f64>>,
+}
+
+impl ShaftObserver {
+    /// The observer of the motor `model` at `period_s`, readings of σ `reading_sigma_rad`.
+    pub fn new(
+        model: &PlantParams,
+        period_s: f64,
+        reading_sigma_rad: f64,
+        rate_sigma_nm: f64,
+    ) -> Self {
+        let (t, jm, cm) = (period_s, model.jm, model.cm);
+        #[rustfmt::skip]
+        let f = Matrix3::new(
+            1.0, t, -t * t / (2.0 * jm),
+            0.0, 1.0 - cm * t / jm, -t / jm,
+            0.0, 0.0, 1.0,
+        );
+        let b = Vector3::new(t * t / (2.0 * jm), t / jm, 0.0);
+        let q = Matrix3::from_diagonal(&Vector3::new(0.0, 0.0, rate_sigma_nm * rate_sigma_nm));
+        let r = reading_sigma_rad * reading_sigma_rad;
+        let mut p = Matrix3::from_diagonal(&Vector3::new(r, r / (t * t), 1e4));
+        let mut gain = Vector3::zeros();
+        for _ in 0..100_000 {
+            let m = f * p * f.transpose() + q;
+            let next = m.column(0) / (m[(0, 0)] + r);
+            p = m - next * m.row(0);
+            let settled = (next - gain).amax() < 1e-12 * (1.0 + next.amax());
+            gain = next;
+            if settled {
+                break;
+            }
+        }
+        Self { f, b, gain, sigma_nm: p[(2, 2)].max(0.0).sqrt(), x: None }
+    }
+
+    /// T̂s after the reading `theta_m` of the period over which `applied` was held, N·m
+    /// (0 on the first reading after a reset). Real-time path.
+    pub fn update(&mut self, theta_m: f64, applied: f64) -> f64 {
+        let x = match self.x {
+            Some(before) => {
+                let predicted = self.f * before + self.b * applied;
+                predicted + self.gain * (theta_m - predicted[0])
+            }
+            None => Vector3::new(theta_m, 0.0, 0.0),
+        };
+        self.x = Some(x);
+        x[2]
+    }
+
+    /// σ of T̂s in steady state on readings alone, N·m (the filter's own covariance; a
+    /// model that misses part of the motor's torque shows more).
+    pub fn sigma_nm(&self) -> f64 {
+        self.sigma_nm
+    }
+
+    /// The readings no longer join up: start over at the next one.
+    pub fn reset(&mut self) {
+        self.x = None;
     }
 }
 
@@ -637,6 +714,49 @@ mod tests {
         // about that; the filter, driven by the known torque, by a small part of it.
         assert!(differenced > 0.02, "differences: {differenced} rad/s");
         assert!(filtered < differenced / 5.0, "filtered {filtered} vs {differenced} rad/s");
+    }
+
+    /// A motor alone under a swept torque, read by a 17-bit encoder with 2e-5 rad of
+    /// noise, a shaft torque of 10 N·m from tick 500: the filter follows the step within
+    /// 20 ticks and is quieter than the second difference by an order of magnitude.
+    #[test]
+    fn the_shaft_observer_follows_a_step_far_quieter_than_second_differences() {
+        let model = PlantParams::default();
+        let motor = Body::new(model.jm, model.cm, T);
+        let spec =
+            SensingSpec { counts_per_rev: 1 << 17, noise_rms_rad: 2e-5, ..Default::default() };
+        let mut encoder = SensorModel::new(spec);
+        let sigma = Sensing::of(1 << 17, 2e-5, 1.0).unwrap().reading_sigma_rad;
+        let mut observer = ShaftObserver::new(&model, T, sigma, 30.0 * T.sqrt());
+        let (mut theta, mut omega) = (0.0, 0.0);
+        let (mut readings, mut filtered_sq, mut differenced_sq, mut after) =
+            (Vec::new(), 0.0, 0.0, Vec::new());
+        for k in 0..1000 {
+            let u = 20.0 * (k as f64 * 0.01).sin();
+            let ts = if k >= 500 { 10.0 } else { 0.0 };
+            let [reading, _] = encoder.read(theta, 0.0);
+            readings.push(reading);
+            // The torque of the period that ends at this reading: the previous tick's.
+            let applied = if k == 0 { 0.0 } else { 20.0 * ((k - 1) as f64 * 0.01).sin() };
+            let estimate = observer.update(reading, applied);
+            if (100..500).contains(&k) {
+                filtered_sq += estimate * estimate;
+                let n = readings.len();
+                let acc = (readings[n - 1] - 2.0 * readings[n - 2] + readings[n - 3]) / (T * T);
+                let diff = applied - model.cm * omega - model.jm * acc;
+                differenced_sq += diff * diff;
+            }
+            if k >= 520 {
+                after.push(estimate);
+            }
+            (theta, omega) = motor.step(theta, omega, u - ts);
+        }
+        let filtered = (filtered_sq / 400.0).sqrt();
+        let differenced = (differenced_sq / 400.0).sqrt();
+        assert!(filtered < differenced / 5.0, "filtered {filtered} N·m, differenced {differenced}");
+        assert!(filtered < 1.5, "filtered noise {filtered} N·m");
+        let mean = after.iter().sum::<f64>() / after.len() as f64;
+        assert!((mean - 10.0).abs() < 0.5, "follows the step to {mean} N·m");
     }
 
     /// A motor read `d` ticks late takes torque steps of ±60 N·m now and then.

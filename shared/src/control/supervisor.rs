@@ -136,9 +136,10 @@ pub struct ModeMachine {
     direction: i8,
     /// θd where the last adaptive episode met its flank, for the estimator.
     contact_met: Option<(i8, f64)>,
-    /// The direction of the flank an adaptive landing last met: no new episode toward
-    /// it until the direction changes (there is no gap left to cross that way).
-    landed: Option<i8>,
+    /// The direction of the flank an adaptive landing last met and θd there: no new
+    /// episode toward it until the direction changes (there is no gap left to cross that
+    /// way) or the teeth part from it by more than β.
+    landed: Option<(i8, f64)>,
     /// Ticks left in which the direction is held more firmly after an adaptive landing.
     hold_ticks: u32,
 }
@@ -226,10 +227,10 @@ impl ModeMachine {
         // with the flanks where the gap estimate puts them.
         let gap = d * (obs.gap.flank(dir) - theta_d);
         // (17)/(18): not yet past that flank; (20)/(21): and the gap exceeds β.
-        if self.landed.is_some_and(|l| l != dir) {
+        if self.landed.is_some_and(|(l, met)| l != dir || d * (met - theta_d) > p.beta) {
             self.landed = None;
         }
-        let enters = gap >= 0.0 && gap > p.beta && self.landed != Some(dir);
+        let enters = gap >= 0.0 && gap > p.beta && self.landed.is_none_or(|(l, _)| l != dir);
         let entry = Episode {
             direction: dir,
             phase: ModeCode::Accelerate,
@@ -256,7 +257,7 @@ impl ModeMachine {
                     let (mode, met) = Self::adaptive_step(ep, obs, plan);
                     if met {
                         self.contact_met = Some((dir, theta_d));
-                        self.landed = Some(dir);
+                        self.landed = Some((dir, theta_d));
                         self.hold_ticks = plan.hold_ticks();
                     }
                     mode
@@ -327,6 +328,11 @@ mod tests {
 
     fn machine() -> ModeMachine {
         ModeMachine::new(ModeParams { a: A, beta: 0.01, gamma: 0.5, mu: 0.5, hysteresis: 0.0 })
+    }
+
+    fn in_backlash_after(m: &mut ModeMachine, obs: &Observation, plan: &LandingPlan) -> Episode {
+        m.observe_with(obs, Some(plan));
+        in_backlash(m)
     }
 
     fn in_backlash(m: &ModeMachine) -> Episode {
@@ -486,6 +492,10 @@ mod tests {
             m.observe_with(&adaptive_observation(0.08, 0.0, 0.3), Some(&plan)),
             Mode::Contact
         );
+        // Teeth that part from the flank met by more than β are in the gap again.
+        let mut parted = m.clone();
+        let away = adaptive_observation(0.08 - 0.011, 0.0, 0.0);
+        assert_eq!(in_backlash_after(&mut parted, &away, &plan).direction, 1);
         // The load asks for the other flank: a new episode, negative.
         let back = Observation { indicator: -1.0, ..adaptive_observation(0.08, 0.0, 0.3) };
         m.observe_with(&back, Some(&plan));

@@ -111,6 +111,44 @@ fn the_default_compensation_on_noisy_17_bit_encoders_lands_softly_and_tracks() {
     assert!(rms <= 0.01, "rms error {rms} rad");
 }
 
+/// Opt-in, `adaptive.shaft_torque_walk_nm_per_sqrt_s`: the shaft torque filtered on the
+/// motor brings the realistic drive's mean landing (the `drive` scenario's flags) under
+/// the 0.05 rad/s target and its hardest under 0.1, nominal and 1 Hz, at least twice
+/// below the second difference's mean (0.07–0.11 rad/s). The default keeps the second
+/// difference (docs/results.md: a few noisy cells still crash with the filter).
+#[test]
+fn a_filtered_shaft_torque_lands_the_realistic_drive_softly() {
+    let dir = lashless_tests::scratch("sensing-shaft-observer");
+    let config = dir.join("filtered.toml");
+    std::fs::write(&config, "[adaptive]\nshaft_torque_walk_nm_per_sqrt_s = 30.0\n").unwrap();
+    let drive = [
+        "--sensor-delay",
+        "2",
+        "--encoder-counts",
+        "131072",
+        "--encoder-noise",
+        "2e-5",
+        "--coulomb-friction",
+        "1",
+        "--load-inertia-scale",
+        "1.5",
+    ];
+    for reference in [&[][..], &["--freq", "1", "--amplitude", "1"][..]] {
+        let mut args = vec!["--config", config.to_str().unwrap()];
+        args.extend(drive);
+        args.extend(reference);
+        let filtered = sim_json(&args);
+        let mut plain = drive.to_vec();
+        plain.extend(reference);
+        let differenced = sim_json(&plain);
+        let (mean, max) =
+            (number(&filtered, "mean_impact_velocity"), number(&filtered, "max_impact_velocity"));
+        let before = number(&differenced, "mean_impact_velocity");
+        assert!(mean <= 0.05 && max <= 0.1, "{reference:?}: mean {mean}, max {max} rad/s");
+        assert!(before >= 2.0 * mean, "{reference:?}: {mean} rad/s against {before} before");
+    }
+}
+
 #[test]
 fn noise_or_delay_out_of_range_exits_2_naming_the_value() {
     let cases = [

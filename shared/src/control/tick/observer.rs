@@ -6,7 +6,7 @@ use crate::config::Config;
 use crate::control::estimate::SpeedEstimator;
 use crate::control::gap::{GapEstimate, GapEstimator, GapNews, Phase};
 use crate::control::landing::LandingPlan;
-use crate::control::observe::{DelayProbe, Predictor, Reading, Sensing};
+use crate::control::observe::{DelayProbe, Predictor, Reading, Sensing, ShaftObserver};
 use crate::control::supervisor::STALL_WINDOW;
 use crate::control::tick::intake::Inputs;
 use crate::model::params::PlantParams;
@@ -53,6 +53,8 @@ pub struct Observer {
     speed_m: SpeedEstimator,
     speed_l: SpeedEstimator,
     estimator: GapEstimator,
+    /// T̂s filtered, on encoders that are not ideal.
+    shaft: Option<ShaftObserver>,
     /// The state at the present tick when the model says the drive reports late.
     predictor: Option<Predictor>,
     prediction: PredictionSpec,
@@ -83,6 +85,7 @@ impl Observer {
             sensing: Sensing::of(counts, noise, cfg.adaptive.observer_torque_sigma_nm),
             delay_ticks: cfg.model_delay_ticks(),
         };
+        let shaft_walk = cfg.adaptive.shaft_torque_walk_nm_per_sqrt_s;
         let estimator = GapEstimator::new(cfg.estimator, &model, dt).with_contact_threshold(
             cfg.adaptive.contact_torque_nm,
             0.5 * cfg.adaptive.budget_nm.min(s.torque_limit_nm),
@@ -91,6 +94,9 @@ impl Observer {
             speed_m: SpeedEstimator::new(dt, s.velocity_filter_hz),
             speed_l: SpeedEstimator::new(dt, s.velocity_filter_hz),
             estimator,
+            shaft: prediction.sensing.filter(|_| shaft_walk > 0.0).map(|s| {
+                ShaftObserver::new(&model, dt, s.reading_sigma_rad, shaft_walk * dt.sqrt())
+            }),
             predictor: prediction.build(),
             prediction,
             probe: DelayProbe::new(model.jm, dt),
@@ -125,8 +131,15 @@ impl Observer {
         let predicted = self.predictor.as_mut().and_then(|p| p.update(&reading));
         // The gap estimate reads the readings themselves (its shaft torque is built for
         // backward differences and its contact test for their noise, measured in flight).
+        let shaft_torque = self.shaft.as_mut().map(|o| {
+            if !inp.contiguous() {
+                o.reset();
+            }
+            (o.update(inp.theta_m, torque_at_reading), o.sigma_nm())
+        });
         let theta_d_moved = self.learn(
             inp.contiguous(),
+            shaft_torque,
             inp.theta_m - inp.theta_l,
             omega_m,
             omega_m - omega_l,
@@ -228,9 +241,11 @@ impl Observer {
 
     /// Feeds one sample to the gap estimate (reset across a gap in the input) and the
     /// stall window; returns how far θd moved over the window (NaN until it is full).
+    #[allow(clippy::too_many_arguments)]
     fn learn(
         &mut self,
         contiguous: bool,
+        shaft_torque: Option<(f64, f64)>,
         theta_d: f64,
         omega_m: f64,
         omega_d: f64,
@@ -240,7 +255,9 @@ impl Observer {
         if !contiguous {
             self.estimator.interrupt();
             self.history_len = 0;
-        } else if let Some(news) = self.estimator.update(theta_d, omega_m, omega_d, torque, phase) {
+        } else if let Some(news) =
+            self.estimator.update(theta_d, omega_m, omega_d, torque, phase, shaft_torque)
+        {
             self.gap_news = Some(news);
         }
         let slot = self.history_len % STALL_WINDOW;
