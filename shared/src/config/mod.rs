@@ -700,7 +700,7 @@ impl EstimatorSection {
 ///   contact test fires at 4–7 N·m instead of 20–50 and a landing is confirmed by torque
 ///   rather than by the stall test. Opt-in: at 30 N·m/√s the drive scenario lands at
 ///   0.036 rad/s instead of 0.106 and 46 of 48 noisy cells at ≤ 0.05 (median 0.011,
-///   against 9 of 48 and 0.057), but 4 cells crash at 0.11–1.2 rad/s, where the faster
+///   against 9 of 48 and 0.057), but 4 cells land at 0.11–1.2 rad/s, where the faster
 ///   landings meet a flank the gap estimate places a fraction of a mrad too far with too
 ///   small a σ (docs/results.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

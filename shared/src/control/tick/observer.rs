@@ -130,7 +130,9 @@ impl Observer {
         let reading = Reading { theta_m: inp.theta_m, theta_l: inp.theta_l, omega_m, omega_l };
         let predicted = self.predictor.as_mut().and_then(|p| p.update(&reading));
         // The gap estimate reads the readings themselves (its shaft torque is built for
-        // backward differences and its contact test for their noise, measured in flight).
+        // backward differences and its contact test for their noise, measured in flight);
+        // with `adaptive.shaft_torque_walk_nm_per_sqrt_s` its contact test reads T̂s from
+        // the motor filter instead.
         let shaft_torque = self.shaft.as_mut().map(|o| {
             if !inp.contiguous() {
                 o.reset();
