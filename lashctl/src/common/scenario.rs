@@ -11,7 +11,7 @@ use lashless_process::runtime::RunError;
 /// A standard scenario, a run configuration and the options on top (docs/architecture.md §5).
 #[derive(Debug, Clone, Args)]
 pub struct ScenarioArgs {
-    /// Run configuration (TOML; unknown keys are rejected). Replaces the scenario's defaults; flags still override it.
+    /// Run configuration (TOML; unknown keys are rejected). Replaces the nominal scenario's defaults (not combinable with `--scenario drive`); flags still override it.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// The scenario and its options.

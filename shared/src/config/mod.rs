@@ -1421,10 +1421,17 @@ pub fn resolve(
         Some(p) => Config::from_file(p)?,
         None => scenario(scenario_name.unwrap_or("nominal"))?,
     };
-    if path.is_some()
-        && let Some(name) = scenario_name
-    {
+    if let (Some(p), Some(name)) = (path, scenario_name) {
         scenario(name)?; // still reject an unknown name
+        // The file replaces the scenario's settings: any but the defaults' would be lost.
+        if name != "nominal" {
+            let reason = format!(
+                "cannot be combined with --config {}: the file replaces the scenario's settings \
+                 (`lashctl scenario --scenario {name}` prints them to start a file from)",
+                p.display()
+            );
+            return Err(ConfigError::value("--scenario", name, &reason));
+        }
     }
     overrides.apply(&mut cfg);
     cfg.validate()?;

@@ -20,8 +20,10 @@ fn lashctl(args: &[&str]) -> (i32, String, String) {
 
 #[test]
 fn bad_values_exit_2_and_name_the_value() {
-    let cases: [(&[&str], &[&str]); 5] = [
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/default.toml");
+    let cases: [(&[&str], &[&str]); 6] = [
         (&["sim", "--backlash", "-0.1"], &["backlash_rad", "-0.1"]),
+        (&["sim", "--scenario", "drive", "--config", config], &["--scenario", "drive", "--config"]),
         (&["sim", "--freq", "NaN"], &["frequency_hz", "NaN"]),
         (&["sim", "--scenario", "bogus"], &["\"bogus\"", "nominal"]),
         (&["sim", "--compensation", "magic"], &["'magic'"]),
