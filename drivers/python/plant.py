@@ -18,8 +18,13 @@ applies the `actuator` command of tick k over [t_k, t_{k+1}).
 
 The "hardware" here is the two-mass drive with a dead zone of eqs. (1)-(2) of Ling et
 al., integrated per mode with the exact flow (matrix exponential, numpy), the mode
-changes located to a sixteenth of a substep. To drive real hardware, replace `Drive`
-(sense: read both encoders; actuate: write the torque) and keep the rest.
+changes located to a sixteenth of a substep. With Coulomb friction ([plant]
+coulomb_motor_nm, coulomb_load_nm > 0) each body sticks and slips as in the Rust
+simulator (shared/src/model/plant.rs): sliding, it feels -fc·sign(ω) as part of the held
+input; stuck, its speed is held at exactly zero while the torque on it stays within ±fc;
+every event (an edge, a body stopping, a stuck one breaking away) is located by regula
+falsi to 1e-12 s. To drive real hardware, replace `Drive` (sense: read both encoders;
+actuate: write the torque) and keep the rest.
 
 Exit codes: 0 run finished (or Ctrl-C, SIGTERM); 1 runtime failure (the supervisor gone,
 iceoryx2 failed); 2 bad input (the message names the value).
@@ -47,6 +52,11 @@ LIVENESS_S = 0.2
 """How often the supervisor's presence is checked while waiting."""
 MODE_CONTACT = 0
 """`ModeCode::Contact`: a command given in contact (held, then ramped)."""
+EVENT_TOLERANCE_S = 1e-12
+"""With Coulomb friction: the width in time to which an event is located (as the Rust
+simulator's default `edge_tolerance_s`)."""
+MAX_EVENTS_PER_SUBSTEP = 16
+"""With Coulomb friction: events handled within one substep; the rest wait for the next."""
 
 QOS = wire.QOS
 """The services' QoS, as the Rust side creates them (whichever process comes first, the
@@ -101,9 +111,11 @@ def load_config(args) -> dict:
         v = plant.get(key)
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise Exit(2, f"plant.py: plant.{key} = {v!r} is invalid: must be a finite number > 0")
+    # Negative viscous friction_*_nms_per_rad is accepted on purpose: a test plant that runs away.
     for key in ("coulomb_motor_nm", "coulomb_load_nm"):
-        if plant.get(key, 0.0) != 0.0:
-            raise Exit(2, f"plant.py: plant.{key} = {plant[key]!r}: this example simulates no Coulomb friction (plant-proc does)")
+        v = plant.get(key, 0.0)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            raise Exit(2, f"plant.py: plant.{key} = {v!r} is invalid: must be a finite number >= 0")
     noise = plant.get("encoder_noise_rad", 0.0)
     if not (isinstance(noise, (int, float)) and math.isfinite(noise) and 0 <= noise <= 0.01):
         raise Exit(2, f"plant.py: plant.encoder_noise_rad = {noise!r} is invalid: use 0 to 0.01 rad")
@@ -125,6 +137,35 @@ def expm(m):
     for _ in range(s):
         out = out @ out
     return out
+
+
+def illinois(g, flow_at, start, end, span, tolerance=EVENT_TOLERANCE_S):
+    """Where g crosses zero on a flow over [0, span] (`flow_at(τ)`: the state at τ), with
+    g(start) <= 0 < g(end): Illinois (modified regula falsi). Returns the first bracket
+    point past the root (within `tolerance` s) and the state there."""
+    lo, g_lo = 0.0, min(g(start), 0.0)
+    hi, g_hi, x_hi = span, g(end), end
+    moved_hi_last = None
+    for _ in range(100):
+        if hi - lo <= tolerance:
+            break
+        t = hi - g_hi * (hi - lo) / (g_hi - g_lo)
+        if not lo < t < hi:
+            t = 0.5 * (lo + hi)
+        x = flow_at(t)
+        gt = g(x)
+        # Illinois: when the same end survives twice, halve its g so it moves next time.
+        if gt > 0:
+            hi, g_hi, x_hi = t, gt, x
+            if moved_hi_last is True:
+                g_lo *= 0.5
+            moved_hi_last = True
+        else:
+            lo, g_lo = t, gt
+            if moved_hi_last is False:
+                g_hi *= 0.5
+            moved_hi_last = False
+    return hi, x_hi
 
 
 class Drive:
@@ -169,6 +210,25 @@ class Drive:
         self.x = np.zeros(4)
         self.applied = 0.0
 
+        # Coulomb friction [motor, load], N·m. Without any, `actuate` takes the path
+        # above; with some, `_dry_substep`, which starts both bodies stuck (at rest).
+        self.fc = (float(p.get("coulomb_motor_nm", 0.0)), float(p.get("coulomb_load_nm", 0.0)))
+        self.dry = self.fc[0] > 0 or self.fc[1] > 0
+        if self.dry:
+            self.h = h
+            self.inertia = (jm, jl)
+            # The frictionless ẋ = A x + b·T + e·offset, [gap, contact]: the torque on a body.
+            self.models = [(gap, b, 0 * e), (contact, b, e)]
+            bl = np.array([0, 0, 0, 1 / jl], float)  # the load's friction torque
+            # held[contact][stuck] (stuck: bit 0 the motor, bit 1 the load): A and the
+            # inputs [Bm, Bl, e] with each stuck body's speed row zeroed.
+            self.held = [
+                [self._held(a, b, bl, e_, stuck) for stuck in range(4)] for a, _, e_ in self.models
+            ]
+            self.dry_flows = [[self._dry_flow(model, h) for model in row] for row in self.held]
+            self.mode = 0  # the offset sign -1, 0, +1; changed only by a located edge crossing
+            self.slide = [0, 0]  # per body: 0 stuck, +1 / -1 sliding forward / backward
+
     def _flow(self, a, b, e, tau):
         np = self.np
         m = np.zeros((6, 6))
@@ -190,7 +250,12 @@ class Drive:
 
     def actuate(self, torque: float) -> None:
         """Applies `torque` over one period; a substep whose mode changes is redone in
-        sixteenths, each in the mode it starts in."""
+        sixteenths, each in the mode it starts in (with Coulomb friction: event by event)."""
+        if self.dry:
+            for _ in range(self.substeps):
+                self._dry_substep(torque)
+            self.applied = torque
+            return
         x = self.x
         for _ in range(self.substeps):
             nxt = self._advance(x, torque, 0)
@@ -201,6 +266,157 @@ class Drive:
             x = nxt
         self.x = x
         self.applied = torque
+
+    # Coulomb friction: the same hybrid flow as the Rust simulator's `Plant::step`.
+
+    @staticmethod
+    def _held(a, bm, bl, e, stuck):
+        """(A, (Bm, Bl, e)) with the speed row of each body in `stuck` (bits) zeroed."""
+        a, bm, bl, e = a.copy(), bm.copy(), bl.copy(), e.copy()
+        for body in (0, 1):
+            if stuck >> body & 1:
+                row = 2 + body
+                a[row, :] = 0.0
+                bm[row] = bl[row] = e[row] = 0.0
+        return a, (bm, bl, e)
+
+    def _dry_flow(self, model, tau):
+        """(Φ, [Γm, Γl, Γc]) of a held model over `tau`: exp of the augmented matrix."""
+        a, inputs = model
+        m = self.np.zeros((7, 7))
+        m[:4, :4] = a * tau
+        for i, column in enumerate(inputs):
+            m[:4, 4 + i] = column * tau
+        f = expm(m)
+        return f[:4, :4].copy(), [f[:4, 4 + i].copy() for i in range(3)]
+
+    @staticmethod
+    def _apply(flow, x, inputs):
+        phi, gamma = flow
+        return phi @ x + gamma[0] * inputs[0] + gamma[1] * inputs[1] + gamma[2] * inputs[2]
+
+    def _stuck(self) -> int:
+        """Which bodies are stuck: bit 0 the motor, bit 1 the load."""
+        return sum(1 << body for body in (0, 1) if self.fc[body] > 0 and self.slide[body] == 0)
+
+    def _dry_inputs(self, torque):
+        """The held inputs: the motor torque less the motor's sliding friction, the load's
+        sliding friction (a stuck body's is zero: its row is held), the contact offset."""
+        return torque - self.fc[0] * self.slide[0], -self.fc[1] * self.slide[1], self.mode * self.a
+
+    def _net_torque(self, body, x, torque) -> float:
+        """The torque on `body` (0 motor, 1 load) at x other than its dry friction, N·m:
+        its inertia times the acceleration it would have if free to slide."""
+        a, b, e = self.models[self.mode != 0]
+        row = 2 + body
+        acceleration = a[row] @ x + b[row] * torque + e[row] * (self.mode * self.a)
+        return float(acceleration) * self.inertia[body]
+
+    def _hold(self, start, x):
+        """Keeps a stuck body exactly where it was at `start` (no rounding creep)."""
+        for body in (0, 1):
+            if self.fc[body] > 0 and self.slide[body] == 0:
+                x[body] = start[body]
+                x[2 + body] = 0.0
+
+    def _settle(self, x, torque):
+        """Puts each body in the state its speed and the torque on it say: a stuck body
+        breaks away once the torque exceeds its friction; one that has just come to rest
+        sticks unless the torque already exceeds it."""
+        for body in (0, 1):
+            fc = self.fc[body]
+            if fc <= 0:
+                continue
+            net = self._net_torque(body, x, torque)
+            if self.slide[body] == 0:
+                x[2 + body] = 0.0
+                if abs(net) > fc:
+                    self.slide[body] = 1 if net > 0 else -1
+            elif x[2 + body] == 0.0:
+                self.slide[body] = 0 if abs(net) <= fc else 1 if net > 0 else -1
+
+    def _exit(self, d):
+        """(edge, direction, next mode) if θd = d has left the mode's region (strictly)."""
+        a, mode = self.a, self.mode
+        if mode == 0 and d > a:
+            return a, 1.0, 1
+        if mode == 0 and d < -a:
+            return -a, -1.0, -1
+        if mode == 1 and d < a:
+            return a, -1.0, 0
+        if mode == -1 and d > -a:
+            return -a, 1.0, 0
+        return None
+
+    def _first_event(self, start, end, torque, span):
+        """The earliest event on the flow from `start` over `span` (to `end`): (τ, the
+        state just past it, event), the event ("edge", next mode), ("stop", body) or
+        ("breakaway", body, direction); None if there is none."""
+        model = self.held[self.mode != 0][self._stuck()]
+        inputs = self._dry_inputs(torque)
+        first = None
+
+        def flow_at(t):
+            return self._apply(self._dry_flow(model, t), start, inputs)
+
+        def consider(event, g):
+            nonlocal first
+            tau, at = illinois(g, flow_at, start, end, span)
+            if first is None or tau < first[0]:
+                first = (tau, at, event)
+
+        crossing = self._exit(end[0] - end[1])
+        if crossing:
+            edge, direction, nxt = crossing
+            consider(("edge", nxt), lambda x: direction * ((x[0] - x[1]) - edge))
+        for body in (0, 1):
+            fc = self.fc[body]
+            if fc <= 0:
+                continue
+            if self.slide[body] == 0:
+                net = self._net_torque(body, end, torque)
+                if abs(net) > fc:
+                    sign = 1 if net > 0 else -1
+                    g = lambda x: sign * self._net_torque(body, x, torque) - fc  # noqa: E731
+                    consider(("breakaway", body, sign), g)
+            elif self.slide[body] * end[2 + body] < 0:
+                sign = self.slide[body]
+                consider(("stop", body), lambda x: -sign * x[2 + body])
+        return first
+
+    def _dry_substep(self, torque: float) -> None:
+        """One substep with Coulomb friction: the flow of the current mode and friction
+        states up to the first event, the event, and on with the rest of the substep."""
+        x, remaining = self.x.copy(), self.h
+        self._settle(x, torque)
+        for events in range(MAX_EVENTS_PER_SUBSTEP + 1):
+            contact, stuck = self.mode != 0, self._stuck()
+            if remaining == self.h:
+                flow = self.dry_flows[contact][stuck]
+            else:
+                flow = self._dry_flow(self.held[contact][stuck], remaining)
+            end = self._apply(flow, x, self._dry_inputs(torque))
+            self._hold(x, end)
+            # Budget spent: keep the flow's end; the next substep's tests pick it up.
+            found = None
+            if events < MAX_EVENTS_PER_SUBSTEP:
+                found = self._first_event(x, end, torque, remaining)
+            if found is None:
+                x = end
+                break
+            tau, at, event = found
+            self._hold(x, at)
+            x, remaining = at.copy(), remaining - tau
+            if event[0] == "edge":
+                self.mode = event[1]
+            elif event[0] == "stop":
+                x[2 + event[1]] = 0.0  # exactly at rest; `_settle` says whether it sticks
+            else:
+                self.slide[event[1]] = event[2]
+            self._settle(x, torque)
+            if remaining <= 0:
+                break
+        self.x = x
 
     def _encoder(self, theta: float) -> float:
         if self.noise > 0:

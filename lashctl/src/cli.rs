@@ -208,6 +208,41 @@ pub enum Command {
         #[arg(long, value_name = "ENDPOINT")]
         zenoh: Option<String>,
     },
+    /// Identify the drive train from data: Jm, Jl, viscous and Coulomb friction on both sides, shaft stiffness and damping, the half gap, the encoder offset, the sensor delay and the encoders' resolution, each with a 95 % interval, written as the `[model]` section `--config` takes. Online (no FILE) it stands in for the loop against a running plant process (start it with the same --duration and clock) and runs its own excitation within --torque: the motor swept back and forth through the gap by PD with a random binary torque on top; it stops with torque zero and exit 1 if the load leaves the --travel window or a speed exceeds --max-speed. Offline it fits a trace CSV or MCAP recording of any run and says what the run does not determine.
+    Identify {
+        /// A trace CSV or MCAP recording to fit instead of running the excitation.
+        file: Option<PathBuf>,
+        /// Namespace the plant runs in (online).
+        #[arg(long, default_value = "default")]
+        namespace: String,
+        /// The clock the plant was started with (online).
+        #[arg(long, value_enum, default_value_t = lashless_process::args::ClockMode::Lockstep)]
+        clock: lashless_process::args::ClockMode,
+        /// The plant's rate, Hz.
+        #[arg(long, value_name = "HZ", default_value_t = 1000.0, allow_negative_numbers = true)]
+        rate: f64,
+        /// The largest torque the excitation commands, N·m.
+        #[arg(long, value_name = "NM", default_value_t = 20.0, allow_negative_numbers = true)]
+        torque: f64,
+        /// Loop time of the excitation, s (give the plant the same --duration).
+        #[arg(long, value_name = "S", default_value_t = 20.0, allow_negative_numbers = true)]
+        duration: f64,
+        /// Half-width of the window the load must stay in around where it started, rad (the excitation's stroke is 0.4 of it, at most 1.5 rad).
+        #[arg(long, value_name = "RAD", default_value_t = 3.0, allow_negative_numbers = true)]
+        travel: f64,
+        /// Speed neither body may exceed, rad/s.
+        #[arg(long, value_name = "RAD_S", default_value_t = 20.0, allow_negative_numbers = true)]
+        max_speed: f64,
+        /// How long to wait for the plant's first sample before failing, s.
+        #[arg(long, value_name = "S", default_value_t = 10.0, allow_negative_numbers = true)]
+        wait_first: f64,
+        /// The `[model]` file to write.
+        #[arg(long, value_name = "FILE.toml")]
+        out: PathBuf,
+        /// Print every estimate and interval as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Check a running plant process (plant-proc or a hardware driver) against the plant's contract, clause by clause, standing in for the rest of the loop: answers `sensor` with a scripted torque on `actuator` (+τ, −τ, τ/2, then 0), withholds answers where a clause needs it, prints PASS/FAIL and the measured value per clause. Start the plant first or after, with the same --duration and clock. Exit 0 when every clause passes, 1 when one fails.
     CheckDriver {
         /// Namespace the plant runs in.

@@ -12,7 +12,7 @@
 //! - [`live`] — monitors of a running loop and the bridge: `record`, `echo`, `monitor`,
 //!   `foxglove`, `bridge`.
 //! - [`ops`] — the process set and its operation: `up`, `swap`, `status`,
-//!   `check-driver`, `cleanup`.
+//!   `check-driver`, `identify`, `cleanup`.
 //! - [`common`] — what those share: the scenario arguments, MCAP, plots, output.
 
 pub mod cli;
@@ -29,7 +29,7 @@ use crate::cli::{Cli, Command};
 use crate::live::{bridge, echo, foxglove, monitor, record};
 use crate::offline::{design, figures, replay, sim, sweep, trace};
 use crate::ops::cleanup::{cleanup, tidy};
-use crate::ops::{check_driver, command, up};
+use crate::ops::{check_driver, command, identify, up};
 
 /// Runs one lashctl command.
 pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
@@ -117,6 +117,34 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             check_driver::Expect { namespace, clock, rate, duration, torque, wait_first },
             config.as_deref(),
             json,
+            stop,
+        ),
+        Command::Identify {
+            file,
+            namespace,
+            clock,
+            rate,
+            torque,
+            duration,
+            travel,
+            max_speed,
+            wait_first,
+            out,
+            json,
+        } => identify::command(
+            &identify::IdentifyArgs {
+                file,
+                namespace,
+                clock,
+                rate_hz: rate,
+                torque_nm: torque,
+                duration_s: duration,
+                travel_rad: travel,
+                max_speed_rad_s: max_speed,
+                wait_first_s: wait_first,
+                out,
+                json,
+            },
             stop,
         ),
         Command::Bridge { namespace, listen, connect } => {

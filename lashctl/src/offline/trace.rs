@@ -61,7 +61,7 @@ pub fn plot(
 }
 
 /// The trace rows of a CSV trace or an MCAP recording (by the file's extension).
-fn read_trace(path: &Path) -> Result<Vec<TraceRow>, RunError> {
+pub(crate) fn read_trace(path: &Path) -> Result<Vec<TraceRow>, RunError> {
     if mcap::is_mcap(path) {
         mcap::read_trace(path).map_err(RunError::input)
     } else {

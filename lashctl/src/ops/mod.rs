@@ -1,7 +1,9 @@
 //! The operations commands: start a process set (`up`), command a running one (`swap`,
-//! `status`), check a plant driver (`check-driver`), clean a namespace (`cleanup`).
+//! `status`), check a plant driver (`check-driver`), identify a drive (`identify`), clean a
+//! namespace (`cleanup`).
 
 pub mod check_driver;
 pub mod cleanup;
 pub mod command;
+pub mod identify;
 pub mod up;

@@ -11,8 +11,10 @@
 //! the contact side s ∈ {−1, 0, +1} of each tick is known:
 //!
 //! - motor: Jm·Am + cm·Vm + fcm·sgn(Vm) + k·[s≠0]·θd + c·[s≠0]·θ̇d − (k·a)·s − (k·o)·[s≠0] = ū
-//! - load:  Jl·Al + cl·Vl + fcl·sgn(Vl) − k·[s≠0]·θd − c·[s≠0]·θ̇d + (k·a)·s + (k·o)·[s≠0] = 0
+//! - both bodies: Jm·Am + cm·Vm + fcm·sgn(Vm) + Jl·Al + cl·Vl + fcl·sgn(Vl) = ū
 //!
+//! (the second is the sum of the motor's and the load's equations, where the shaft torque
+//! cancels: it holds in every mode and, unlike the load's alone, is not solved by zero)
 //! with θd = θm − θl read through the encoders' offset o (the reading of θd where the gap is
 //! centred). The unknowns (Jm, cm, fcm, Jl, cl, fcl, k, c, k·a, k·o) come out of one least-
 //! squares solve; a and o are the last two divided by k. The sides are taken from the
@@ -260,6 +262,7 @@ fn columns(al: &Aligned, side: &[Option<i8>], ts: f64, vmin: f64) -> Columns {
     let mut raw_l = vec![[0.0; PARAMS + 1]; n];
     let mut ok_m = vec![false; n];
     let mut ok_l = vec![false; n];
+    let mut in_contact = vec![false; n];
     for i in 1..n.saturating_sub(1) {
         let (Some(s0), Some(s1), Some(s2)) = (side[i - 1], side[i], side[i + 1]) else {
             continue;
@@ -279,9 +282,10 @@ fn columns(al: &Aligned, side: &[Option<i8>], ts: f64, vmin: f64) -> Columns {
         let rate = c * (d(i + 1) - d(i - 1)) / (2.0 * ts);
         let u = (al.u[i - 1] + al.u[i]) / 2.0;
         raw_m[i] = [am, vm, vm.signum(), 0.0, 0.0, 0.0, spring, rate, -s, -c, u];
-        raw_l[i] = [0.0, 0.0, 0.0, a_l, vl, vl.signum(), -spring, -rate, s, c, 0.0];
+        raw_l[i] = [am, vm, vm.signum(), a_l, vl, vl.signum(), 0.0, 0.0, 0.0, 0.0, u];
+        in_contact[i] = s1 != 0;
         ok_m[i] = vm.abs() > vmin;
-        ok_l[i] = vl.abs() > vmin;
+        ok_l[i] = ok_m[i] && vl.abs() > vmin;
     }
     let h = filter_taps();
     let w = FILTER_HALF;
@@ -306,7 +310,7 @@ fn columns(al: &Aligned, side: &[Option<i8>], ts: f64, vmin: f64) -> Columns {
             }
             let mut x = [0.0; PARAMS];
             x.copy_from_slice(&acc[..PARAMS]);
-            out.push(Row { x, y: acc[PARAMS], i, contact: raw[i][PARAMS - 1] != 0.0 });
+            out.push(Row { x, y: acc[PARAMS], i, contact: in_contact[i] });
         }
         out
     };
@@ -340,17 +344,17 @@ fn noise_gains(eq: usize, contact: bool, ts: f64) -> [[Vec<f64>; 2]; PARAMS] {
     let vel = conv([-1.0 / (2.0 * ts), 0.0, 1.0 / (2.0 * ts)]);
     let numerov = conv([1.0 / 12.0, 10.0 / 12.0, 1.0 / 12.0]);
     let mut g: [[Vec<f64>; 2]; PARAMS] = std::array::from_fn(|_| [zero(), zero()]);
-    let body = eq; // the motor's columns are the motor equation's, the load's the load's
-    let (a, v) = if body == 0 { (JM, CM) } else { (JL, CL) };
-    g[a][body] = acc;
-    g[v][body] = vel.clone();
-    if contact {
-        // θd = θm − θl: the motor's noise enters with +, the load's with −; the load
-        // equation carries −k·θd and −c·θ̇d.
-        let sign = if eq == 0 { 1.0 } else { -1.0 };
-        let scaled = |v: &Vec<f64>, s: f64| v.iter().map(|x| x * s).collect::<Vec<f64>>();
-        g[K] = [scaled(&numerov, sign), neg(scaled(&numerov, sign))];
-        g[C] = [scaled(&vel, sign), neg(scaled(&vel, sign))];
+    // Both equations carry the motor's acceleration and speed; the sum the load's too.
+    g[JM][0] = acc.clone();
+    g[CM][0] = vel.clone();
+    if eq == 1 {
+        g[JL][1] = acc;
+        g[CL][1] = vel;
+    } else if contact {
+        // The spring and its rate on θd = θm − θl: the motor's noise enters with +, the
+        // load's with −.
+        g[K] = [numerov.clone(), neg(numerov)];
+        g[C] = [vel.clone(), neg(vel)];
     }
     g
 }
@@ -523,14 +527,9 @@ struct Solved {
     weights: [f64; 2],
 }
 
-/// Each equation weighted by the inverse of its residual's RMS, the load's no more than
-/// ten times the motor's: the load equation alone is also solved by zero, so its residual
-/// can be tiny while the motor's fixes the scale.
+/// Each equation weighted by the inverse of its residual's RMS.
 fn equation_weights(mse: [f64; 2]) -> [f64; 2] {
-    let rms = mse.map(|m| if m.is_finite() { m.sqrt() } else { 0.0 });
-    let motor = if rms[0] > 0.0 { 1.0 / rms[0] } else { 1.0 };
-    let load = if rms[1] > 0.0 { (1.0 / rms[1]).min(10.0 * motor) } else { motor };
-    [motor, load]
+    mse.map(|m| if m.is_finite() && m > 0.0 { 1.0 / m.sqrt() } else { 1.0 })
 }
 
 /// Solves at delay `d` from a first guess of a and o, iterating the sides.
