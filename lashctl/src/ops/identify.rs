@@ -140,7 +140,8 @@ pub fn command(args: &IdentifyArgs, stop: &AtomicBool) -> Result<(), RunError> {
     })?;
     write(&args.out, &model_toml(&fitted, &source, rec.period_s))?;
     if args.json {
-        out!("{}", report_json(&fitted, &source));
+        let peak = rec.torque.iter().fold(0.0f64, |m, u| m.max(u.abs()));
+        out!("{}", report_json(&fitted, &source, peak));
     } else {
         out!("{}", report(&fitted, &source).trim_end());
     }
@@ -190,7 +191,7 @@ fn online(
         excite(args, spec, &rx, &tx, &waiter, stop)
     })();
     drop(ep);
-    let _ = ipc::cleanup_namespace(&args.namespace);
+    leave(&args.namespace);
     let rec = result?;
     let what = format!(
         "namespace {}, {} clock, {} s within ±{} N·m",
@@ -204,6 +205,19 @@ fn online(
     );
     let ticks = rec.torque.len();
     Ok((rec, Source { what, ticks }))
+}
+
+/// Removes the namespace's files once the plant has gone too (it ends its run after the
+/// last answer): iceoryx2's node counter can only go with the last node. Bounded: a plant
+/// that runs on keeps its files, and its own exit removes them.
+fn leave(namespace: &str) {
+    let until = Instant::now() + Duration::from_secs(2);
+    while let Ok(report) = ipc::cleanup_namespace(namespace) {
+        if report.alive == 0 || Instant::now() >= until {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 /// The loop of the online run: a new sample in, the excitation's torque out; the record.
@@ -494,8 +508,9 @@ fn report(f: &Fit, source: &Source) -> String {
     s
 }
 
-/// The JSON report: `{"estimates": {key: {"value", "low", "high", "determined"}}, …}`.
-fn report_json(f: &Fit, source: &Source) -> String {
+/// The JSON report: `{"estimates": {key: {"value", "low", "high", "determined"}}, …}`,
+/// with the largest torque the record holds (online: what the plant reported applying).
+fn report_json(f: &Fit, source: &Source, peak_applied_nm: f64) -> String {
     let mut est = serde_json::Map::new();
     for (key, e, unit) in rows(f) {
         est.insert(
@@ -516,6 +531,7 @@ fn report_json(f: &Fit, source: &Source) -> String {
         "ticks": source.ticks,
         "estimates": est,
         "encoder_noise_rad": f.noise_rad,
+        "peak_applied_nm": peak_applied_nm,
         "delay_decisive": f.delay_decisive,
         "delay_residuals": f.delay_residuals,
         "rows": {"motor": f.rows.0, "load": f.rows.1},
