@@ -208,6 +208,21 @@ pub enum Command {
         #[arg(long, value_name = "ENDPOINT")]
         zenoh: Option<String>,
     },
+    /// Tune a run configuration for an identified drive: the contact controller's Bode design on the model with its sensor delay (margins ≥ 45° / 8 dB), then the crossover, direction hysteresis, shaft-torque filter and creep speed chosen by simulating the nominal scenario on a robustness grid around the model (each parameter ±20 %, or its identified 95 % interval where wider) for the best worst case against the targets (landing mean ≤ 0.05, max ≤ 0.1 rad/s, rms ≤ 2e-3 rad). Prints the margins, the grid's median and worst metrics beside the hand settings'. Progress on stderr.
+    Tune {
+        /// The identified drive (`lashctl identify --out`), or any run configuration.
+        #[arg(long, value_name = "FILE.toml")]
+        model: PathBuf,
+        /// The run configuration to write (`--config` takes it).
+        #[arg(long, value_name = "FILE.toml")]
+        out: PathBuf,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Threads for the grid (default: the machine's).
+        #[arg(long, value_name = "N")]
+        jobs: Option<usize>,
+    },
     /// Identify the drive train from data: Jm, Jl, viscous and Coulomb friction on both sides, shaft stiffness and damping, the half gap, the encoder offset, the sensor delay and the encoders' resolution, each with a 95 % interval, written as the `[model]` section `--config` takes. Online (no FILE) it stands in for the loop against a running plant process (start it with the same --duration and clock) and runs its own excitation within --torque: the motor swept back and forth through the gap by PD with a random binary torque on top; it stops with torque zero and exit 1 if the load leaves the --travel window or a speed exceeds --max-speed. Offline it fits a trace CSV or MCAP recording of any run and says what the run does not determine.
     Identify {
         /// A trace CSV or MCAP recording to fit instead of running the excitation.

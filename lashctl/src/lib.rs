@@ -8,7 +8,7 @@
 //!
 //! - [`cli`] — the command line (clap).
 //! - [`offline`] — runs in one process: `sim`, `sweep`, `figures`, `design`,
-//!   `replay-plant`, `scenario`, `metrics`, `plot`.
+//!   `replay-plant`, `scenario`, `metrics`, `plot`, `tune`.
 //! - [`live`] — monitors of a running loop and the bridge: `record`, `echo`, `monitor`,
 //!   `foxglove`, `bridge`.
 //! - [`ops`] — the process set and its operation: `up`, `swap`, `status`,
@@ -27,7 +27,7 @@ use lashless_process::runtime::RunError;
 
 use crate::cli::{Cli, Command};
 use crate::live::{bridge, echo, foxglove, monitor, record};
-use crate::offline::{design, figures, replay, sim, sweep, trace};
+use crate::offline::{design, figures, replay, sim, sweep, trace, tune};
 use crate::ops::cleanup::{cleanup, tidy};
 use crate::ops::{check_driver, command, identify, up};
 
@@ -119,6 +119,9 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             json,
             stop,
         ),
+        Command::Tune { model, out, json, jobs } => {
+            tune::command(&tune::TuneArgs { model, out, json, jobs }, stop)
+        }
         Command::Identify {
             file,
             namespace,

@@ -7,3 +7,4 @@ pub mod replay;
 pub mod sim;
 pub mod sweep;
 pub mod trace;
+pub mod tune;

@@ -54,7 +54,8 @@ pub(crate) mod sections;
 mod tests;
 
 pub use response::{
-    BodePoint, Margins, bode, controller_response, loop_response, margins, plant_response,
+    BodePoint, Margins, bode, controller_response, loop_response, margins, margins_with_delay,
+    plant_response,
 };
 use response::{loop_cx, loop_phase_rad};
 use sections::FirstOrder;

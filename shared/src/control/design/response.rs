@@ -172,13 +172,25 @@ impl Margins {
 ///
 /// See [`Margins`] for the values used when a crossing does not exist.
 pub fn margins(plant: &PlantParams, design: &ContactDesign) -> Margins {
+    margins_with_delay(plant, design, 0)
+}
+
+/// [`margins`] of the loop with the drive's sensor delay: the readings `delay_ticks`
+/// periods late put e^(−jω·d·Ts) into the loop, a phase lag that grows with frequency and
+/// costs phase margin at the crossover and gain margin where the phase reaches −180°.
+pub fn margins_with_delay(
+    plant: &PlantParams,
+    design: &ContactDesign,
+    delay_ticks: u32,
+) -> Margins {
     let sections = Sections::new(design);
     let nyquist = PI / design.period_s;
     let mut out = Margins::NONE;
     if !(nyquist.is_finite() && nyquist > MARGIN_GRID_MIN_RAD_S) {
         return out;
     }
-    let l = |w: f64| loop_cx_with(plant, &sections, w);
+    let lag = f64::from(delay_ticks) * design.period_s;
+    let l = |w: f64| loop_cx_with(plant, &sections, w) * Cx::cis(-w * lag);
     let n = MARGIN_GRID_POINTS;
     let span = (nyquist / MARGIN_GRID_MIN_RAD_S).ln();
     let grid: Vec<(f64, Cx)> = (0..n)
