@@ -6,7 +6,8 @@
 //! rest of the block goes on; a loop launched so is waited for until every instance is
 //! warm, as a reader would wait before the next command, and once the block is done
 //! whatever still runs gets the reader's Ctrl-C (its process group's SIGINT), which it
-//! must answer by stopping cleanly (exit 0, or 130 for a launch cut short).
+//! must answer by stopping cleanly (exit 0, or 130 for a launch cut short). A file a page
+//! writes under `out/` (`--out out/model.toml`) goes under the test's scratch folder.
 //!
 //! What depends on the run is masked before the comparison, on both sides: every
 //! number, every `key=value` value, every path, and the values of a JSON line (its keys
@@ -45,12 +46,13 @@ pub struct Example {
 }
 
 /// The pages whose examples are checked.
-pub const PAGES: [&str; 7] = [
+pub const PAGES: [&str; 8] = [
     "README.md",
     "docs/operating.md",
     "docs/monitoring.md",
     "docs/results.md",
     "docs/driver-guide.md",
+    "docs/commissioning.md",
     "docs/benchmarks.md",
     "docs/architecture.md",
 ];
@@ -145,6 +147,9 @@ pub fn check(example: &Example, tag: &str, scratch: &Path) -> Result<(), String>
     let result = (|| {
         for step in &example.steps {
             let command = names.rewrite(&step.command, tag);
+            // Files a page writes to `out/` go to the test's own `out/`.
+            let command = command.replace(" out/", " \"$LASHLESS_OUT\"/");
+            std::fs::create_dir_all(scratch.join("out")).map_err(|e| e.to_string())?;
             let mut shell = shell(&command, scratch);
             if step.background {
                 let p = Proc::spawn(&step.command, shell.process_group(0));
@@ -273,7 +278,9 @@ pub fn mask(line: &str) -> String {
             }
             _ => word.to_string(),
         };
-        if word.contains('/') && (word.starts_with('/') || word.contains("/out")) {
+        if word.contains('/')
+            && (word.starts_with('/') || word.contains("/out") || word.starts_with("out/"))
+        {
             out.push_str("PATH");
             continue;
         }

@@ -96,11 +96,24 @@ impl Candidate {
     }
 }
 
-/// The candidates: the configuration's own first, then the grid.
+/// The candidates: the configuration's own first, then the grid. The direction
+/// hysteresis is tried in N·m and as shares of the load's friction torque at the nominal
+/// sine's peak speed (Coulomb plus viscous), which is what it has to ride over.
 fn candidates(base: &Config) -> Vec<Candidate> {
+    let model = base.model_params();
+    let peak_speed =
+        2.0 * std::f64::consts::PI * base.reference.frequency_hz * base.reference.amplitude_rad;
+    let friction = model.fcl + model.cl * peak_speed;
+    let mut hysteresis = vec![0.05, 0.3, 0.5];
+    for share in [0.3, 0.6] {
+        let h = (share * friction * 100.0).round() / 100.0;
+        if h > 0.0 && !hysteresis.contains(&h) {
+            hysteresis.push(h);
+        }
+    }
     let mut out = vec![Candidate::of(base)];
     for crossover_rad_s in [25.0, 30.0, 35.0] {
-        for direction_hysteresis_nm in [0.05, 0.3, 0.5] {
+        for &direction_hysteresis_nm in &hysteresis {
             for shaft_torque_walk in [0.0, 0.3] {
                 for landing_speed_rad_s in [0.02, 0.03] {
                     let c = Candidate {
@@ -254,8 +267,8 @@ pub fn command(args: &TuneArgs, stop: &AtomicBool) -> Result<(), RunError> {
         )));
     }
     let judged = simulate(&kept, &cells, args.jobs, stop)?;
-    let best = choose(&judged);
     let hand = judged.iter().find(|j| j.candidate == Candidate::of(&base));
+    let best = choose(&judged, hand);
     let tuned = best.candidate.apply(&base);
     write(&args.out, &run_toml(&tuned, &args.model, best))?;
     let names: Vec<&str> = cells.iter().map(|(n, _)| n.as_str()).collect();
@@ -323,20 +336,34 @@ fn simulate(
         .collect())
 }
 
-/// The winner: the candidate that meets the targets on the most cells of the grid; among
-/// those, the smallest worst cell; then the best on the identified drive. (The worst cell
-/// alone does not choose well: where one corner of the grid defeats every candidate — a
-/// motor 20 % heavier than identified made every setting chatter on the realistic drive —
-/// it picks among failures by chance.)
-fn choose(judged: &[Judged]) -> &Judged {
+/// The winner: never worse than the configuration's own settings (`hand`) on the
+/// identified drive in any metric; among those, the one that meets the targets on the most cells of
+/// the grid, then the smallest worst cell, then the best on the identified drive. (The
+/// worst cell alone does not choose well: where one corner of the grid defeats every
+/// candidate — a motor 20 % heavier than identified made every setting chatter on the
+/// realistic drive — it picks among failures by chance.)
+fn choose<'a>(judged: &'a [Judged], hand: Option<&Judged>) -> &'a Judged {
     let key = |j: &Judged| (std::cmp::Reverse(j.met()), j.worst(), j.nominal());
     judged
         .iter()
+        .filter(|j| hand.is_none_or(|h| no_worse(j, h)))
         .min_by(|a, b| {
             let (ka, kb) = (key(a), key(b));
             ka.0.cmp(&kb.0).then(ka.1.total_cmp(&kb.1)).then(ka.2.total_cmp(&kb.2))
         })
         .unwrap_or(&judged[0])
+}
+
+/// Whether `j` is no worse than `hand` on the identified drive in each metric: within 5 %
+/// of it, or below a tenth of the metric's target (where a difference means nothing).
+fn no_worse(j: &Judged, hand: &Judged) -> bool {
+    let (Some(a), Some(h)) = (&j.cells[0], &hand.cells[0]) else {
+        return j.cells[0].is_some() || hand.cells[0].is_none();
+    };
+    let within = |x: f64, y: f64, target: f64| x <= (1.05 * y).max(0.1 * target);
+    within(a.mean_impact_velocity, h.mean_impact_velocity, TARGET_MEAN_IMPACT)
+        && within(a.max_impact_velocity, h.max_impact_velocity, TARGET_MAX_IMPACT)
+        && within(a.rms_error, h.rms_error, TARGET_RMS)
 }
 
 /// The run configuration: the identified drive as `[plant]` and `[model]`, the tuned

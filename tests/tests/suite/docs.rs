@@ -6,7 +6,7 @@
 use lashless_tests::docs::{Example, PAGES, check, examples};
 
 /// Each checked example: its page and its first command.
-const CHECKED: [(&str, &str); 7] = [
+const CHECKED: [(&str, &str); 9] = [
     ("README.md", "scripts/launch.sh"),
     ("docs/operating.md", "scripts/launch.sh --standbys --duration 6 --namespace demo"),
     ("docs/monitoring.md", "scripts/launch.sh --duration 8 --namespace demo"),
@@ -17,6 +17,8 @@ const CHECKED: [(&str, &str); 7] = [
         "docs/driver-guide.md",
         "scripts/launch.sh --clock lockstep --plant \"python3 drivers/python/plant.py\"",
     ),
+    ("docs/commissioning.md", "plant-proc --namespace hw --scenario drive --duration 3"),
+    ("docs/commissioning.md", "lashctl scenario --scenario drive --out out/drive.toml"),
 ];
 
 fn example(i: usize) -> Example {
@@ -113,4 +115,18 @@ fn the_driver_guides_checks_of_plant_proc_at_1_khz_and_at_500_hz() {
 fn the_driver_guides_python_plant_in_the_loop() {
     lashless_tests::python::require_python_client();
     run_example(6, "doc-python-plant");
+}
+
+/// The commissioning path, check-driver → identify → tune → launch, against plant-proc
+/// simulating the realistic drive in lockstep: deterministic, so the page's transcript is
+/// this run's, numbers and all (masked only as every example is).
+#[test]
+fn the_commissioning_guides_check_identify_tune_and_launch() {
+    run_example(7, "doc-commission");
+}
+
+#[test]
+fn the_commissioning_guides_identify_of_the_python_driver() {
+    lashless_tests::python::require_python_client();
+    run_example(8, "doc-commission-py");
 }

@@ -108,7 +108,11 @@ fn judge(report: &Value, truth: &PlantParams, what: &str) -> (usize, usize) {
             assert!((v / value - 1.0).abs() <= tol, "{what}: {key} = {v}, truth {value}");
         }
         assert_eq!(e["determined"], true, "{what}: {key}");
-        inside += usize::from(lo <= value && value <= hi);
+        if lo <= value && value <= hi {
+            inside += 1;
+        } else {
+            eprintln!("{what}: {key} = {v} in [{lo}, {hi}], truth {value}: outside");
+        }
         total += 1;
     }
     assert_eq!(est["sensor_delay_ticks"]["value"], 2.0, "{what}");

@@ -29,7 +29,9 @@
 //! no body slower than its speed noise (where dry friction is anywhere in ±fc).
 //!
 //! The intervals are a delete-one-block jackknife over 20 stretches of the record, which
-//! sees the noise, its correlation after the filter and what the model leaves out alike.
+//! sees the noise, its correlation after the filter and what the model leaves out where it
+//! differs between stretches, widened in quadrature by a floor for the bias common to all
+//! of them (0.5 %, 0.1 % of a for the gap).
 
 use nalgebra::{DMatrix, DVector};
 
@@ -57,6 +59,13 @@ const FILTER_CUTOFF: f64 = 0.15;
 const BLOCKS: usize = 20;
 /// Student's t at 97.5 % with BLOCKS − 1 degrees of freedom.
 const T_975: f64 = 2.093;
+/// The bias the jackknife cannot see, relative, added in quadrature to its interval: the
+/// discretisation (O((ωTs)⁴)), the noise level's estimate in the compensation and, on the
+/// wall clock, a command that reaches the drive inside its period leave errors common to
+/// every block; 0.5 % covers what simulated drives showed (inertias 0.1–0.6 %).
+const MODEL_FLOOR: f64 = 0.005;
+/// The same for the half gap and the offset, relative to the half gap.
+const MODEL_FLOOR_GAP: f64 = 0.001;
 /// Iterations of the contact sides.
 const SIDE_ITERATIONS: usize = 12;
 
@@ -708,9 +717,15 @@ fn finish(
     for j in 0..PARAMS {
         let mean = reps.iter().map(|r| r[j]).sum::<f64>() / g;
         let var = reps.iter().map(|r| (r[j] - mean).powi(2)).sum::<f64>() * (g - 1.0) / g;
-        let half = T_975 * var.sqrt();
-        let excited = ata[(j, j)] > 0.0;
         let value = full[j];
+        // What the blocks cannot see, because every block has it: the fit's own bias.
+        let floor = match j {
+            KA => MODEL_FLOOR_GAP * value.abs(),
+            KO => MODEL_FLOOR_GAP * full[KA].abs(),
+            _ => MODEL_FLOOR * value.abs(),
+        };
+        let half = (T_975 * T_975 * var + floor * floor).sqrt();
+        let excited = ata[(j, j)] > 0.0;
         let determined = excited && value.is_finite() && half.is_finite();
         est[j] = Estimate { value, low: value - half, high: value + half, determined };
     }
