@@ -31,6 +31,27 @@ fn cell(m: &Metrics) -> String {
     format!("{:.3} / {:.3} / {:.1e}", m.mean_impact_velocity, m.max_impact_velocity, m.rms_error)
 }
 
+/// What the controllers believe before commissioning: the paper's drive of
+/// config/default.toml, every key spelt out (a key left out would mean "as in [plant]",
+/// the truth).
+fn paper_model() -> lashless::config::ModelSection {
+    let p = Config::default().plant;
+    lashless::config::ModelSection {
+        backlash_rad: p.backlash_rad,
+        inertia_motor_kgm2: Some(p.inertia_motor_kgm2),
+        friction_motor_nms_per_rad: Some(p.friction_motor_nms_per_rad),
+        inertia_load_kgm2: Some(p.inertia_load_kgm2),
+        friction_load_nms_per_rad: Some(p.friction_load_nms_per_rad),
+        stiffness_nm_per_rad: Some(p.stiffness_nm_per_rad),
+        damping_nms_per_rad: Some(p.damping_nms_per_rad),
+        coulomb_motor_nm: Some(0.0),
+        coulomb_load_nm: Some(0.0),
+        sensor_delay_ticks: Some(0),
+        encoder_counts_per_rev: Some(0),
+        encoder_noise_rad: Some(0.0),
+    }
+}
+
 fn main() {
     let dir = scratch("bench-commissioning");
     let mut table = String::new();
@@ -82,7 +103,7 @@ fn main() {
         let tuned_report: Value = serde_json::from_slice(&tune.stdout).unwrap();
         // On the true drive: the hand settings believing the paper's model, and the tuned.
         let mut hand = truth.clone();
-        hand.model = Config::default().model;
+        hand.model = paper_model();
         let mut tuned = Config::from_file(&run_toml).unwrap();
         tuned.plant = truth.plant;
         let est = |k: &str| report["estimates"][k]["value"].as_f64().unwrap();

@@ -6,9 +6,10 @@
 //! hysteresis, the filtered shaft torque of the landing, the creep speed — are chosen by
 //! simulation: every candidate runs the nominal scenario on a robustness grid around the
 //! model (each parameter −20 % and +20 %, or its identified 95 % interval where wider,
-//! one at a time), and the candidate that meets the targets (landing mean 0.05 rad/s, max
-//! 0.1 rad/s, tracking rms 2e-3 rad) on the most cells wins, then the one whose worst cell
-//! is least far off, then the one best on the identified plant itself.
+//! one at a time), and of the candidates no worse than the file's own settings on the
+//! identified drive, the one that meets the targets (landing mean 0.05 rad/s, max 0.1
+//! rad/s, tracking rms 2e-3 rad) on the most cells wins, then the one whose median cell is
+//! furthest inside them, then the one whose worst cell is least far off.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -203,6 +204,14 @@ impl Judged {
         self.cells.iter().map(|c| c.as_ref().map_or(f64::INFINITY, score)).fold(0.0, f64::max)
     }
 
+    /// The median cell's distance from the targets.
+    fn median(&self) -> f64 {
+        let mut v: Vec<f64> =
+            self.cells.iter().map(|c| c.as_ref().map_or(f64::INFINITY, score)).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    }
+
     /// Cells that meet all three targets.
     fn met(&self) -> usize {
         self.cells.iter().filter(|c| c.as_ref().is_some_and(|m| score(m) <= 1.0)).count()
@@ -337,13 +346,13 @@ fn simulate(
 }
 
 /// The winner: never worse than the configuration's own settings (`hand`) on the
-/// identified drive in any metric; among those, the one that meets the targets on the most cells of
-/// the grid, then the smallest worst cell, then the best on the identified drive. (The
-/// worst cell alone does not choose well: where one corner of the grid defeats every
-/// candidate — a motor 20 % heavier than identified made every setting chatter on the
-/// realistic drive — it picks among failures by chance.)
+/// identified drive in any metric; among those, the one that meets the targets on the most
+/// cells of the grid, then the one whose median cell is furthest inside them, then the
+/// smallest worst cell. (The worst cell alone does not choose well: where one corner of
+/// the grid defeats every candidate — a motor 20 % heavier than identified made every
+/// setting chatter on the realistic drive — it picks among failures by chance.)
 fn choose<'a>(judged: &'a [Judged], hand: Option<&Judged>) -> &'a Judged {
-    let key = |j: &Judged| (std::cmp::Reverse(j.met()), j.worst(), j.nominal());
+    let key = |j: &Judged| (std::cmp::Reverse(j.met()), j.median(), j.worst());
     judged
         .iter()
         .filter(|j| hand.is_none_or(|h| no_worse(j, h)))

@@ -85,8 +85,15 @@ impl Compensator {
 pub struct Feedforward {
     inertia: f64,
     friction: f64,
+    /// The model's dry friction on both bodies, N·m (0 for the paper's eq. (1)).
+    coulomb: f64,
     limit: f64,
 }
+
+/// The reference speed over which the dry-friction feedforward changes sign, rad/s: a
+/// ramp, not a step, so a reversal does not kick the motor (the nominal sine passes it in
+/// 20 ms).
+const COULOMB_RAMP_RAD_S: f64 = 0.01;
 
 impl Feedforward {
     /// From the nominal model. The feedforward is clipped at a fifth of the torque
@@ -94,12 +101,24 @@ impl Feedforward {
     /// needs (Jm+Jl)·ω²·A ≈ 1200 N·m) must not drive the loop into saturation and windup;
     /// feedback keeps the remaining authority.
     pub fn new(p: &crate::model::params::PlantParams, torque_limit_nm: f64) -> Self {
-        Self { inertia: p.jm + p.jl, friction: p.cm + p.cl, limit: 0.2 * torque_limit_nm }
+        Self {
+            inertia: p.jm + p.jl,
+            friction: p.cm + p.cl,
+            coulomb: p.fcm + p.fcl,
+            limit: 0.2 * torque_limit_nm,
+        }
     }
 
-    /// The feedforward torque for the reference of `cycle`, N·m, clipped to ±`limit`.
+    /// The feedforward torque for the reference of `cycle`, N·m, clipped to ±`limit`:
+    /// (Jm+Jl)·θ̈r + (cm+cl)·θ̇r, plus (fcm+fcl)·sgn θ̇r where the model has dry friction
+    /// (a model from `lashctl identify`): the integrator then need not wind through it.
     pub fn torque(&self, cycle: &CycleSample) -> f64 {
-        (self.inertia * cycle.dd_theta_r + self.friction * cycle.d_theta_r)
+        let dry = if self.coulomb > 0.0 {
+            self.coulomb * (cycle.d_theta_r / COULOMB_RAMP_RAD_S).clamp(-1.0, 1.0)
+        } else {
+            0.0
+        };
+        (self.inertia * cycle.dd_theta_r + self.friction * cycle.d_theta_r + dry)
             .clamp(-self.limit, self.limit)
     }
 }
@@ -504,6 +523,28 @@ mod tests {
         assert!(none[0].is_nan());
         assert_eq!(Handover::paper_from_wire(&none), None);
         assert_eq!(Handover::Stateless.to_wire(), [0.0; STATE_LEN]);
+    }
+
+    /// An identified model's dry friction rides with the reference speed's sign, ramped
+    /// over ±0.01 rad/s; the paper's model (none) gives the rigid-body terms alone, as
+    /// before.
+    #[test]
+    fn the_feedforward_carries_the_models_dry_friction_with_the_reference_speed() {
+        let paper = crate::model::params::PlantParams::default();
+        let dry = crate::model::params::PlantParams { fcm: 0.2, fcl: 1.0, ..paper };
+        let at =
+            |v: f64, a: f64| CycleSample { d_theta_r: v, dd_theta_r: a, ..CycleSample::default() };
+        let rigid = |v: f64, a: f64| (paper.jm + paper.jl) * a + (paper.cm + paper.cl) * v;
+        let (plain, with) = (Feedforward::new(&paper, 100.0), Feedforward::new(&dry, 100.0));
+        for (v, a) in [(0.5, 1.0), (-0.5, 0.3), (0.0, -1.0), (0.004, 0.0)] {
+            assert_eq!(plain.torque(&at(v, a)), rigid(v, a));
+        }
+        assert!((with.torque(&at(0.5, 1.0)) - (rigid(0.5, 1.0) + 1.2)).abs() < 1e-12);
+        assert!((with.torque(&at(-0.5, 0.0)) - (rigid(-0.5, 0.0) - 1.2)).abs() < 1e-12);
+        // Halfway up the ramp: half the friction.
+        assert!((with.torque(&at(0.005, 0.0)) - (rigid(0.005, 0.0) + 0.6)).abs() < 1e-12);
+        // Clipped at a fifth of the limit, as before.
+        assert_eq!(with.torque(&at(0.5, 1000.0)), 20.0);
     }
 
     fn cycle(mode: ModeCode, direction: i8, theta_d: f64) -> CycleSample {
