@@ -111,7 +111,7 @@ fn main() {
         let err = |k: &str, v: f64| format!("{:+.2} %", 100.0 * (est(k) / v - 1.0));
         let _ = writeln!(
             table,
-            "| {name} | {} | {} | {} | {} | {} | {} ({}) | {} | {} | {} of 19 |",
+            "| {name} | {} | {} | {} | {} | {} | {} ({}) | {} | {} | {} of {} |",
             err("inertia_motor_kgm2", t.jm),
             err("inertia_load_kgm2", t.jl),
             err("stiffness_nm_per_rad", t.k),
@@ -121,7 +121,8 @@ fn main() {
             truth.plant.sensor_delay_ticks,
             cell(&metrics(&hand)),
             cell(&metrics(&tuned)),
-            tuned_report["tuned"]["cells_meeting_targets"]
+            tuned_report["tuned"]["cells_meeting_targets"],
+            tuned_report["grid"].as_array().map_or(0, Vec::len)
         );
         eprintln!("{name}: done");
     }

@@ -34,6 +34,8 @@ pub const TARGET_RMS: f64 = 2e-3;
 /// commercial tuners aim for).
 const MIN_PHASE_MARGIN_DEG: f64 = 45.0;
 const MIN_GAIN_MARGIN_DB: f64 = 8.0;
+/// The identified drive's cells (noise seeds) at the head of the grid.
+const IDENTIFIED_SEEDS: u64 = 3;
 /// The smallest spread of the robustness grid, relative.
 const GRID_SPREAD: f64 = 0.2;
 
@@ -150,7 +152,23 @@ fn intervals(text: &str) -> Vec<(String, f64, f64)> {
 /// the identified one; only the simulated drive moves.
 fn grid(base: &Config, text: &str) -> Vec<(String, Config)> {
     let spans = intervals(text);
-    let mut out = vec![("identified".to_string(), base.clone())];
+    // The identified drive with three noise seeds: the loop on noisy encoders is
+    // sensitive to the noise it happens to get, and a setting that wins on one draw can
+    // land hard on the next (the drive's own noise is not the simulation's).
+    let mut out: Vec<(String, Config)> = (0..IDENTIFIED_SEEDS)
+        .map(|i| {
+            let mut c = base.clone();
+            c.plant.encoder_noise_seed = base.plant.encoder_noise_seed.wrapping_add(i);
+            (
+                if i == 0 {
+                    "identified".to_string()
+                } else {
+                    format!("identified, noise seed +{i}")
+                },
+                c,
+            )
+        })
+        .collect();
     type Field = fn(&mut Config) -> &mut f64;
     let fields: [(&str, Field); 9] = [
         ("inertia_motor_kgm2", |c| &mut c.plant.inertia_motor_kgm2),
@@ -217,8 +235,25 @@ impl Judged {
         self.cells.iter().filter(|c| c.as_ref().is_some_and(|m| score(m) <= 1.0)).count()
     }
 
+    /// The worst of the identified drive's cells.
     fn nominal(&self) -> f64 {
-        self.cells[0].as_ref().map_or(f64::INFINITY, score)
+        self.identified().map(|c| c.as_ref().map_or(f64::INFINITY, score)).fold(0.0, f64::max)
+    }
+
+    fn identified(&self) -> impl Iterator<Item = &Option<Metrics>> {
+        self.cells.iter().take(IDENTIFIED_SEEDS as usize)
+    }
+
+    /// The worst of each metric over the identified drive's cells (`None` if one failed).
+    fn identified_worst(&self) -> Option<[f64; 3]> {
+        self.identified().try_fold([0.0f64; 3], |w, c| {
+            let m = c.as_ref()?;
+            Some([
+                w[0].max(m.mean_impact_velocity),
+                w[1].max(m.max_impact_velocity),
+                w[2].max(m.rms_error),
+            ])
+        })
     }
 
     fn metric(&self, f: fn(&Metrics) -> f64) -> (f64, f64) {
@@ -363,16 +398,17 @@ fn choose<'a>(judged: &'a [Judged], hand: Option<&Judged>) -> &'a Judged {
         .unwrap_or(&judged[0])
 }
 
-/// Whether `j` is no worse than `hand` on the identified drive in each metric: within 5 %
-/// of it, or below a tenth of the metric's target (where a difference means nothing).
+/// Whether `j` is no worse than `hand` on the identified drive in each metric (the worst
+/// of its noise seeds): within 5 % of it, or below a tenth of the metric's target (where
+/// a difference means nothing).
 fn no_worse(j: &Judged, hand: &Judged) -> bool {
-    let (Some(a), Some(h)) = (&j.cells[0], &hand.cells[0]) else {
-        return j.cells[0].is_some() || hand.cells[0].is_none();
+    let (Some(a), Some(h)) = (j.identified_worst(), hand.identified_worst()) else {
+        return j.identified_worst().is_some() || hand.identified_worst().is_none();
     };
     let within = |x: f64, y: f64, target: f64| x <= (1.05 * y).max(0.1 * target);
-    within(a.mean_impact_velocity, h.mean_impact_velocity, TARGET_MEAN_IMPACT)
-        && within(a.max_impact_velocity, h.max_impact_velocity, TARGET_MAX_IMPACT)
-        && within(a.rms_error, h.rms_error, TARGET_RMS)
+    within(a[0], h[0], TARGET_MEAN_IMPACT)
+        && within(a[1], h[1], TARGET_MAX_IMPACT)
+        && within(a[2], h[2], TARGET_RMS)
 }
 
 /// The run configuration: the identified drive as `[plant]` and `[model]`, the tuned
