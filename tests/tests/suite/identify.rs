@@ -82,7 +82,7 @@ fn identify_online(
 
 /// Checks every estimate against the truth by the targets; the count of intervals
 /// that hold the truth and of intervals judged. On the wall clock the damping is held to
-/// its interval only: it came out +41 % and +49 % in two of three plant-proc runs (the
+/// its interval only: it came out +41 % and +49 % in two of four plant-proc runs (the
 /// interval, ±40–50 %, held the truth), a miss of the 25 % that the README states.
 fn judge(report: &Value, truth: &PlantParams, what: &str) -> (usize, usize) {
     let realtime = what.contains("realtime");
