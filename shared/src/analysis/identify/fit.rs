@@ -529,6 +529,12 @@ fn resolution(readings: &[&[f64]]) -> Option<u64> {
     on_lattice.then_some(counts as u64)
 }
 
+/// Three significant digits.
+fn sig3(v: f64) -> String {
+    let text = format!("{v:.2e}");
+    text.parse::<f64>().map_or(text, |x| format!("{x}"))
+}
+
 /// The state of one fit at a delay and its sides.
 struct Solved {
     cols: Columns,
@@ -744,10 +750,16 @@ fn finish(
     for (j, e) in est.iter_mut().enumerate() {
         // A parameter the data leaves open: never excited, or known to no better than ±50 %
         // (frictions and offsets may be near zero: judged against the interval's reach).
-        let scale_free = matches!(j, CM | FCM | CL | FCL | C | KO);
+        // Frictions and damping may truly be near zero: they are open when the interval is
+        // wider than the value itself and than a twentieth of a unit (N·m, N·m·s/rad).
+        let near_zero = matches!(j, CM | FCM | CL | FCL | C);
+        let half = (e.high - e.low) / 2.0;
         if !e.determined {
             undetermined.push((names[j], "the record never excites it".to_string()));
-        } else if !scale_free && e.relative_half_width() > 0.5 {
+        } else if near_zero && half > e.value.abs().max(0.05) {
+            e.determined = false;
+            undetermined.push((names[j], format!("known only to ±{}", sig3(half))));
+        } else if !near_zero && j != KO && e.relative_half_width() > 0.5 {
             e.determined = false;
             undetermined.push((
                 names[j],
