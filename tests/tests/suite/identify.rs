@@ -81,9 +81,11 @@ fn identify_online(
 }
 
 /// Checks every estimate against the truth by the targets; the count of intervals
-/// that hold the truth and of intervals judged. On the wall clock the damping is held to
-/// its interval only: it came out +41 % and +49 % in two of four plant-proc runs (the
-/// interval, ±40–50 %, held the truth), a miss of the 25 % that the README states.
+/// that hold the truth and of intervals judged. On the wall clock (a new draw of the
+/// noise's effect every run) the damping is held to its interval only: it spreads ±45 %
+/// over noise draws and came out +41 % and +49 % in two of four plant-proc runs (inside
+/// the interval), a miss of the 25 % that the README states. The lockstep runs
+/// are fixed draws.
 fn judge(report: &Value, truth: &PlantParams, what: &str) -> (usize, usize) {
     let realtime = what.contains("realtime");
     let est = &report["estimates"];
