@@ -80,14 +80,11 @@ fn identify_online(
     (serde_json::from_slice(&out.stdout).unwrap(), cfg.plant.params(), model)
 }
 
-/// Checks every estimate against the truth by the targets; the count of intervals
-/// that hold the truth and of intervals judged. On the wall clock (a new draw of the
-/// noise's effect every run) the damping is held to its interval only: it spreads ±45 %
-/// over noise draws and came out +41 % and +49 % in two of four plant-proc runs (inside
-/// the interval), a miss of the 25 % that the README states. The lockstep runs
-/// are fixed draws.
+/// Checks every estimate against the truth by the targets, on both clocks (the
+/// wall clock is a new draw of the noise's effect every run: the damping, the loosest,
+/// spread 18 % at worst over 36 in-process draws); the count of intervals that hold the
+/// truth and of intervals judged.
 fn judge(report: &Value, truth: &PlantParams, what: &str) -> (usize, usize) {
-    let realtime = what.contains("realtime");
     let est = &report["estimates"];
     let (mut inside, mut total) = (0, 0);
     for (key, value, tol) in [
@@ -109,11 +106,6 @@ fn judge(report: &Value, truth: &PlantParams, what: &str) -> (usize, usize) {
             // No dry friction on the motor, a centred gap: within a hair of zero.
             let hair = if key == "coulomb_motor_nm" { 0.05 } else { 1e-4 };
             assert!(v.abs() <= hair, "{what}: {key} = {v}, truth 0");
-        } else if realtime && key == "damping_nms_per_rad" {
-            assert!(
-                lo <= value && value <= hi,
-                "{what}: {key} = {v} in [{lo}, {hi}], truth {value}"
-            );
         } else {
             assert!((v / value - 1.0).abs() <= tol, "{what}: {key} = {v}, truth {value}");
         }

@@ -49,12 +49,17 @@ const C: usize = 7;
 const KA: usize = 8;
 const KO: usize = 9;
 
-/// Half-width of the low-pass filter, taps (17 in all: its window costs 19 ticks around
-/// every edge crossing).
-const FILTER_HALF: usize = 8;
-/// Its cut-off, cycles per tick: 150 Hz at 1 kHz passes the contact resonances of the
-/// drives we test (15–82 Hz) and drops the band where a second difference's noise lives.
-const FILTER_CUTOFF: f64 = 0.15;
+/// Half-width of the low-pass filter, taps (13 in all: its window costs 15 ticks around
+/// every edge crossing, which a bouncing contact has many of).
+const FILTER_HALF: usize = 6;
+/// Its cut-off, cycles per tick. The noise of a second difference grows as f⁴, so the
+/// band above the dynamics is where it lives: at 80 Hz (1 kHz) the filter keeps 87 % of a
+/// 41 Hz resonance and 56 % of the 82 Hz one of the stiffest drive we test (the same
+/// gain on every column, so the equations stay exact), and 11 % at 150 Hz. Against the
+/// 150 Hz / 17 taps first used it halved the damping's spread over noise draws (worst of
+/// 36 runs 38 % → 18 %) and tightened every other estimate; the shorter window costs
+/// fewer rows at the edges.
+const FILTER_CUTOFF: f64 = 0.08;
 /// Stretches of the record for the jackknife.
 const BLOCKS: usize = 20;
 /// Student's t at 97.5 % with BLOCKS − 1 degrees of freedom.
