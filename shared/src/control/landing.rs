@@ -4,10 +4,12 @@
 //! Inside the gap the load coasts (eq. 3) and the relative coordinate θd = θm − θl obeys
 //!
 //! ```text
-//! θ̈d = (Tm − cm·ωm)/Jm + cl·ωl/Jl
+//! θ̈d = (Tm − cm·ωm − fcm·sgn ωm)/Jm + (cl·ωl + fcl·sgn ωl)/Jl
 //! ```
 //!
-//! so the motor torque sets the relative acceleration directly and the traversal is a
+//! (the dry friction of a model that has it, the sign smoothed over ±0.01 rad/s so that
+//! a body at rest, whose friction is anywhere in ±fc, counts for nothing and a noisy
+//! speed does not flip it), so the motor torque sets the relative acceleration directly and the traversal is a
 //! double integrator with the torque budget as its bound. With g the remaining distance
 //! to the estimated flank and v the relative speed toward it, the profile is
 //!
@@ -51,6 +53,10 @@ pub struct LandingPlan {
     cm: f64,
     /// cl/Jl, 1/s.
     load_decay: f64,
+    /// The motor's dry friction fcm, N·m.
+    motor_dry: f64,
+    /// The load's dry friction over its inertia, fcl/Jl, rad/s².
+    load_dry: f64,
     /// A = budget/Jm, rad/s².
     accel: f64,
     /// B = braking_share·A, rad/s².
@@ -60,6 +66,14 @@ pub struct LandingPlan {
     /// The speeds are raw backward differences (no low-pass): their half-period lag is
     /// known and corrected.
     raw_speeds: bool,
+}
+
+/// Half width of the smoothed sign of dry friction, rad/s.
+const DRY_SPEED_RAD_S: f64 = 0.01;
+
+/// sgn ω, linear within ±[`DRY_SPEED_RAD_S`].
+fn dry_sign(omega: f64) -> f64 {
+    (omega / DRY_SPEED_RAD_S).clamp(-1.0, 1.0)
 }
 
 /// Where a traversal stands, from the measured state.
@@ -105,6 +119,8 @@ impl LandingPlan {
             jm: model.jm,
             cm: model.cm,
             load_decay: model.cl / model.jl,
+            motor_dry: model.fcm,
+            load_dry: model.fcl / model.jl,
             accel,
             braking: settings.braking_share * accel,
             limit: torque_limit_nm,
@@ -154,8 +170,26 @@ impl LandingPlan {
         if !self.raw_speeds || !applied_prev.is_finite() {
             return omega_d;
         }
-        let accel = (applied_prev - self.cm * omega_m) / self.jm + self.load_decay * omega_l;
+        let accel = self.gap_acceleration(applied_prev, omega_m, omega_m, omega_l);
         omega_d + 0.5 * accel * self.period_s
+    }
+
+    /// θ̈d in the gap under the motor torque `tm` at the speeds ωm, ωl (the module's
+    /// equation); the motor's dry friction is taken at the sign of `motor_heading`.
+    fn gap_acceleration(&self, tm: f64, omega_m: f64, motor_heading: f64, omega_l: f64) -> f64 {
+        (tm - self.cm * omega_m - self.motor_friction(motor_heading)) / self.jm
+            + self.load_decay * omega_l
+            + self.load_friction(omega_l)
+    }
+
+    /// fcm·sgn ωm, smoothed, N·m; exactly 0 without dry friction in the model.
+    fn motor_friction(&self, omega_m: f64) -> f64 {
+        if self.motor_dry == 0.0 { 0.0 } else { self.motor_dry * dry_sign(omega_m) }
+    }
+
+    /// fcl/Jl·sgn ωl, smoothed, rad/s².
+    fn load_friction(&self, omega_l: f64) -> f64 {
+        if self.load_dry == 0.0 { 0.0 } else { self.load_dry * dry_sign(omega_l) }
     }
 
     /// ωd at the sampling instant of `cycle`: its prediction's speeds as they are
@@ -244,9 +278,14 @@ impl LandingPlan {
     /// Real-time path.
     pub fn torque(&self, ap: &Approach, omega_m: f64, omega_l: f64) -> f64 {
         let d = f64::from(ap.direction);
-        // θ̈d = (Tm − cm·ωm)/Jm + (cl/Jl)·ωl  ⇒  Tm = Jm·(d·a − (cl/Jl)·ωl) + cm·ωm.
-        let tm =
-            self.jm * (d * self.acceleration(ap) - self.load_decay * omega_l) + self.cm * omega_m;
+        // The module's equation solved for Tm; the motor's friction at the sign of where
+        // the motor is heading over the coming period (in the slow creep the reading's
+        // noise is as large as the speed).
+        let a = self.acceleration(ap);
+        let heading = omega_l + d * (ap.speed + a * self.period_s);
+        let tm = self.jm * (d * a - self.load_decay * omega_l - self.load_friction(omega_l))
+            + self.cm * omega_m
+            + self.motor_friction(heading);
         tm.clamp(-self.limit, self.limit)
     }
 
@@ -269,13 +308,15 @@ impl LandingPlan {
         let mut n = 0;
         while n < out.len() {
             // One period of the held torque: the relative acceleration toward the flank.
-            let accel = d * ((tm - self.cm * omega_m) / self.jm + self.load_decay * omega_l);
+            let accel = d * self.gap_acceleration(tm, omega_m, omega_m, omega_l);
             ap.remaining -= ap.speed * t + 0.5 * accel * t * t;
             ap.speed += accel * t;
             if !(ap.remaining > 0.0 && ap.speed.is_finite()) {
                 break;
             }
-            omega_l -= self.load_decay * omega_l * t;
+            // The load coasts to rest under its friction, and stays there.
+            let coasted = omega_l - (self.load_decay * omega_l + self.load_friction(omega_l)) * t;
+            omega_l = if coasted * omega_l < 0.0 { 0.0 } else { coasted };
             omega_m = omega_l + d * ap.speed;
             tm = self.torque(&ap, omega_m, omega_l);
             out[n] = tm;
@@ -319,9 +360,21 @@ mod tests {
     /// [`LandingPlan::relative_speed`]), until the true flank at `flank` is met; the law
     /// believes it at `estimated` with σ `sigma`. Returns (time, landing speed).
     fn traverse(p: &LandingPlan, flank: f64, estimated: f64, sigma: f64) -> (f64, f64) {
+        traverse_dry(p, flank, estimated, sigma, 0.0)
+    }
+
+    /// [`traverse`] with `fcm` N·m of dry friction on the motor: stuck while the torque
+    /// stays within it, sliding against it.
+    fn traverse_dry(
+        p: &LandingPlan,
+        flank: f64,
+        estimated: f64,
+        sigma: f64,
+        fcm: f64,
+    ) -> (f64, f64) {
         let PlantParams { jm, cm, .. } = PlantParams::default();
         let dt = 1e-3;
-        let (mut x, mut v, mut x_prev, mut t, mut applied) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut x, mut v, mut x_prev, mut t, mut applied) = (0.0, 0.0_f64, 0.0, 0.0, 0.0);
         while t < 10.0 {
             let measured = (x - x_prev) / dt;
             let speed = p.relative_speed(measured, 0.0, applied);
@@ -332,9 +385,12 @@ mod tests {
             // find the contact instant.
             for _ in 0..100 {
                 let h = dt / 100.0;
-                let a = (applied - cm * v) / jm;
+                let dry = if v != 0.0 { fcm * v.signum() } else { applied.clamp(-fcm, fcm) };
+                let a = (applied - cm * v - dry) / jm;
                 x += v * h + 0.5 * a * h * h;
-                v += a * h;
+                let next = v + a * h;
+                // Sliding friction stops a body; it does not reverse it.
+                v = if fcm > 0.0 && v != 0.0 && next * v < 0.0 { 0.0 } else { next };
                 t += h;
                 if x >= flank {
                     return (t, v);
@@ -355,6 +411,43 @@ mod tests {
             let v_c = AdaptiveSection::default().landing_speed_rad_s;
             assert!((v - v_c).abs() <= 0.5 * v_c, "{distance} rad: lands at {v} rad/s");
         }
+    }
+
+    /// The creep is a speed servo: a motor whose dry friction the plan did not count would
+    /// creep at v_c − fcm/(Jm·Kv), which for 0.3 N·m on eq. (28)'s motor is below zero —
+    /// it would stall short of the flank.
+    #[test]
+    fn with_the_motors_dry_friction_in_the_model_the_creep_still_lands_at_its_speed() {
+        let model = PlantParams { fcm: 0.3, ..PlantParams::default() };
+        let p = LandingPlan::new(AdaptiveSection::default(), &model, 100.0, 1e-3);
+        let v_c = AdaptiveSection::default().landing_speed_rad_s;
+        for distance in [0.05, 0.2] {
+            let (t, v) = traverse_dry(&p, distance, distance, 0.0, 0.3);
+            assert!(t <= 3.0 * p.minimum_time(distance) + 0.05, "{distance} rad in {t} s");
+            assert!((v - v_c).abs() <= 0.5 * v_c, "{distance} rad: lands at {v} rad/s");
+        }
+    }
+
+    #[test]
+    fn the_models_dry_friction_enters_the_torque_at_the_sign_the_bodies_move() {
+        let dry = PlantParams { fcm: 0.3, fcl: 1.0, ..PlantParams::default() };
+        let settings = AdaptiveSection::default();
+        let with = LandingPlan::new(settings, &dry, 100.0, 1e-3);
+        let without = LandingPlan::new(settings, &PlantParams::default(), 100.0, 1e-3);
+        let creeping = approach(with.creep_margin(0.0) * 0.5, settings.landing_speed_rad_s);
+        // The load at rest (its friction anywhere in ±fcl: nothing counted), the motor
+        // creeping forward: +fcm.
+        let extra = with.torque(&creeping, 0.02, 0.0) - without.torque(&creeping, 0.02, 0.0);
+        assert!((extra - 0.3).abs() < 1e-9, "{extra}");
+        // The load sliding forward at 1 rad/s: its friction brakes it by fcl/Jl, which the
+        // motor need not supply toward the flank.
+        let extra = with.torque(&creeping, 1.02, 1.0) - without.torque(&creeping, 1.02, 1.0);
+        let jm_over_jl = dry.jm / dry.jl;
+        assert!((extra - (0.3 - jm_over_jl * 1.0)).abs() < 1e-9, "{extra}");
+        // Backward, mirrored.
+        let back = Approach { direction: -1, ..creeping };
+        let extra = with.torque(&back, -0.02, 0.0) - without.torque(&back, -0.02, 0.0);
+        assert!((extra + 0.3).abs() < 1e-9, "{extra}");
     }
 
     #[test]

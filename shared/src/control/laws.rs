@@ -93,7 +93,7 @@ pub struct Feedforward {
 /// The reference speed over which the dry-friction feedforward changes sign, rad/s: a
 /// ramp, not a step, so a reversal does not kick the motor (the nominal sine passes it in
 /// 20 ms).
-const COULOMB_RAMP_RAD_S: f64 = 0.01;
+pub(crate) const COULOMB_RAMP_RAD_S: f64 = 0.01;
 
 impl Feedforward {
     /// From the nominal model. The feedforward is clipped at a fifth of the torque

@@ -159,3 +159,33 @@ fn a_record_that_cannot_be_fitted_says_why() {
     r.torque.pop();
     assert!(matches!(fit(&r).unwrap_err(), fit::FitError::Ragged(_)));
 }
+
+/// What identify is for: a loop that knows its drive. On the random plants whose load's
+/// dry friction brakes it harder than the nominal sine asks (1.7 and 1.1 N·m against
+/// Jl·θ̈r ≈ 0.5 N·m at the peaks), settings of the kind `lashctl tune` picks (the filtered
+/// shaft torque, a direction hysteresis of 0.6 of the load's friction torque at the peak
+/// speed) believing the true drive meet the commissioning targets: the direction waits for
+/// the reference to turn, the traversal counts the friction. (Without the first, the first
+/// drive tracked at 2.6e-3 rad rms; without the second, the second landed at 0.14 rad/s.)
+#[test]
+fn a_loop_that_knows_a_dry_friction_drive_lands_softly_and_tracks_it() {
+    for seed in [1, 2] {
+        let mut cfg = plant(seed);
+        cfg.model = crate::config::ModelSection {
+            backlash_rad: cfg.plant.backlash_rad,
+            ..crate::config::ModelSection::default()
+        };
+        let p = cfg.plant.params();
+        let peak_speed =
+            2.0 * std::f64::consts::PI * cfg.reference.frequency_hz * cfg.reference.amplitude_rad;
+        cfg.supervisor.direction_hysteresis = 0.6 * (p.fcl + p.cl * peak_speed);
+        cfg.adaptive.shaft_torque_walk_nm_per_sqrt_s = 0.3;
+        cfg.adaptive.landing_speed_rad_s = 0.03;
+        let out = crate::analysis::sim::simulate(&cfg).unwrap();
+        let m = crate::analysis::sim::metrics(&cfg, &out.rows);
+        assert!(m.impacts >= 2, "seed {seed}: {m:?}");
+        assert!(m.mean_impact_velocity <= 0.05, "seed {seed}: {m:?}");
+        assert!(m.max_impact_velocity <= 0.1, "seed {seed}: {m:?}");
+        assert!(m.rms_error <= 2e-3, "seed {seed}: {m:?}");
+    }
+}

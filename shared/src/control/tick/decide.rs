@@ -39,6 +39,8 @@ pub struct ModeDecision {
     bandwidth_rad_s: f64,
     load_inertia: f64,
     load_friction: f64,
+    /// The model's dry friction on the load, N·m.
+    load_coulomb: f64,
     /// The load's need Jl·θ̈r + cl·θ̇r of the previous sample, N·m.
     previous_need: Option<f64>,
     /// Half the expected traversal time, s: how far ahead the adaptive strategy reads
@@ -71,6 +73,7 @@ impl ModeDecision {
             bandwidth_rad_s: s.direction_bandwidth_rad_s,
             load_inertia: model.jl,
             load_friction: model.cl,
+            load_coulomb: model.fcl,
             previous_need: None,
             traversal_lead_s: 0.0,
             resync_tick: None,
@@ -195,7 +198,17 @@ impl ModeDecision {
                 };
                 self.previous_need = Some(need);
                 let lead = if adaptive { self.traversal_lead_s } else { 0.0 };
-                need + lead * rate + jl * (wb * wb * error + 2.0 * wb * (d - omega_l))
+                // A load with dry friction needs fcl·sgn θ̇r besides (ramped as in the
+                // feedforward), taken at the reference's speed half a traversal ahead: its
+                // sign change, not the smooth part's, is where a load that friction alone
+                // brakes harder than the reference asks has to change flanks.
+                let dry = if self.load_coulomb > 0.0 {
+                    let ahead = (d + lead * dd) / crate::control::laws::COULOMB_RAMP_RAD_S;
+                    self.load_coulomb * ahead.clamp(-1.0, 1.0)
+                } else {
+                    0.0
+                };
+                need + lead * rate + dry + jl * (wb * wb * error + 2.0 * wb * (d - omega_l))
             }
         }
     }
@@ -302,6 +315,26 @@ mod tests {
         assert!(matches!(d.mode, Mode::Backlash(Episode { direction: 1, .. })));
         assert_eq!(m.phase(), Phase::Flight);
         assert_eq!(d.contact_met, None);
+    }
+
+    /// Approaching the peak of a sine, the smooth part of the load's need (Jl·θ̈r + cl·θ̇r)
+    /// turns negative before θ̇r does; a load whose dry friction brakes it harder than
+    /// that needs no push back until θ̇r changes sign: with the model's fcl the indicator
+    /// stays positive up to the reversal.
+    #[test]
+    fn the_loads_dry_friction_holds_the_direction_until_the_reference_turns() {
+        let landing = LandingPlan::from_config(&Config::default());
+        let need = |fcl: f64, d: f64| {
+            let mut cfg = Config::default();
+            cfg.model.coulomb_load_nm = Some(fcl);
+            let mut m = ModeDecision::new(&cfg);
+            let inp = Inputs { d_theta_r: d, dd_theta_r: -1.0, ..inputs(1, 1, 0.0) };
+            m.indicator(&inp, 0.0, d, 0.0, false, &landing)
+        };
+        // Jl·θ̈r + cl·θ̇r = −0.16 + 0.5·0.05: negative.
+        assert!(need(0.0, 0.05) < -0.1, "{}", need(0.0, 0.05));
+        assert!(need(1.0, 0.05) > 0.8, "{}", need(1.0, 0.05));
+        assert!(need(1.0, -0.05) < -1.0, "{}", need(1.0, -0.05));
     }
 
     #[test]
