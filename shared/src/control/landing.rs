@@ -42,6 +42,7 @@
 
 use crate::config::{AdaptiveSection, Config};
 use crate::control::gap::GapEstimate;
+use crate::control::observe::dry_sign;
 use crate::model::params::PlantParams;
 use crate::wire::{CycleSample, FLAG_PREDICTED};
 
@@ -66,14 +67,6 @@ pub struct LandingPlan {
     /// The speeds are raw backward differences (no low-pass): their half-period lag is
     /// known and corrected.
     raw_speeds: bool,
-}
-
-/// Half width of the smoothed sign of dry friction, rad/s.
-const DRY_SPEED_RAD_S: f64 = 0.01;
-
-/// sgn ω, linear within ±[`DRY_SPEED_RAD_S`].
-fn dry_sign(omega: f64) -> f64 {
-    (omega / DRY_SPEED_RAD_S).clamp(-1.0, 1.0)
 }
 
 /// Where a traversal stands, from the measured state.
@@ -278,11 +271,12 @@ impl LandingPlan {
     /// Real-time path.
     pub fn torque(&self, ap: &Approach, omega_m: f64, omega_l: f64) -> f64 {
         let d = f64::from(ap.direction);
-        // The module's equation solved for Tm; the motor's friction at the sign of where
-        // the motor is heading over the coming period (in the slow creep the reading's
-        // noise is as large as the speed).
+        // The module's equation solved for Tm; the motor's friction at the sign of the
+        // speed the profile steers it to (in the slow creep the reading's noise is as
+        // large as the speed, and a creep slowed by the friction must not count less of
+        // it).
         let a = self.acceleration(ap);
-        let heading = omega_l + d * (ap.speed + a * self.period_s);
+        let heading = omega_l + d * self.target_speed(ap);
         let tm = self.jm * (d * a - self.load_decay * omega_l - self.load_friction(omega_l))
             + self.cm * omega_m
             + self.motor_friction(heading);

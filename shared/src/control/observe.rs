@@ -44,6 +44,16 @@ use crate::control::gap::Phase;
 use crate::model::params::PlantParams;
 use crate::model::plant::PlantState;
 
+/// The speed below which a body counts as at rest for its dry friction, rad/s: the
+/// half width of the smoothed sign (a body at rest has its friction anywhere in ±fc, and
+/// a noisy speed must not flip it).
+pub(crate) const DRY_SPEED_RAD_S: f64 = 0.01;
+
+/// sgn ω, linear within ±[`DRY_SPEED_RAD_S`].
+pub(crate) fn dry_sign(omega: f64) -> f64 {
+    (omega / DRY_SPEED_RAD_S).clamp(-1.0, 1.0)
+}
+
 /// What the drive reports at tick k about tick k − d.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Reading {
@@ -58,23 +68,33 @@ pub struct Reading {
 }
 
 /// One body with viscous friction under a held torque over one period, exactly:
-/// J·ω̇ = u − c·ω.
+/// J·ω̇ = u − c·ω; with the dry friction fc of a model that has it, less fc·sgn ω at the
+/// period's start, the sign smoothed ([`dry_sign`]: a body at rest counts none of it, and
+/// the ±0.01 rad/s ramp is a damping that one period cannot overshoot).
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Body {
     j: f64,
     c: f64,
+    /// fc, N·m.
+    dry: f64,
     /// e^(−c·T/J).
     decay: f64,
     period_s: f64,
 }
 
 impl Body {
-    fn new(j: f64, c: f64, period_s: f64) -> Self {
-        Self { j, c, decay: (-c * period_s / j).exp(), period_s }
+    fn new(j: f64, c: f64, dry: f64, period_s: f64) -> Self {
+        Self { j, c, dry, decay: (-c * period_s / j).exp(), period_s }
+    }
+
+    /// The torque on the body besides friction's viscous part: `u` less its dry friction.
+    fn net(&self, omega: f64, u: f64) -> f64 {
+        if self.dry == 0.0 { u } else { u - self.dry * dry_sign(omega) }
     }
 
     /// (θ, ω) one period later from (θ, ω) under torque `u`.
     fn step(&self, theta: f64, omega: f64, u: f64) -> (f64, f64) {
+        let u = self.net(omega, u);
         let t = self.period_s;
         if self.c == 0.0 {
             let accel = u / self.j;
@@ -88,7 +108,7 @@ impl Body {
 
     /// ω̇ at speed ω under torque `u`.
     fn accel(&self, omega: f64, u: f64) -> f64 {
-        (u - self.c * omega) / self.j
+        (self.net(omega, u) - self.c * omega) / self.j
     }
 }
 
@@ -192,9 +212,14 @@ impl Predictor {
             [[rigid, rigid], [gain(model.jm), gain(model.jl)]]
         });
         Some(Self {
-            motor: Body::new(model.jm, model.cm, period_s),
-            load: Body::new(model.jl, model.cl, period_s),
-            rigid: Body::new(model.jm + model.jl, model.cm + model.cl, period_s),
+            motor: Body::new(model.jm, model.cm, model.fcm, period_s),
+            load: Body::new(model.jl, model.cl, model.fcl, period_s),
+            rigid: Body::new(
+                model.jm + model.jl,
+                model.cm + model.cl,
+                model.fcm + model.fcl,
+                period_s,
+            ),
             period_s,
             raw_speeds,
             torques: vec![0.0; depth],
@@ -332,7 +357,8 @@ impl Predictor {
 }
 
 /// The shaft torque seen from the motor, filtered: a steady-state Kalman filter on
-/// (θm, ωm, Ts) with the motor's eq. (1), Jm·ω̇m = Tm − cm·ωm − Ts, driven by the applied
+/// (θm, ωm, Ts) with the motor's eq. (1), Jm·ω̇m = Tm − cm·ωm − Ts (less fcm·sgn ω̂m where the
+/// model has dry friction on the motor), driven by the applied
 /// torque and corrected by each θm reading with its resolution; Ts walks at random by
 /// `rate_sigma_nm` per tick. On quantised or noisy encoders this replaces the second
 /// difference of the readings (`control::gap`), whose noise (≈ 9 N·m with a 17-bit
@@ -344,6 +370,8 @@ pub struct ShaftObserver {
     gain: Vector3<f64>,
     /// σ of T̂s in steady state, N·m.
     sigma_nm: f64,
+    /// The motor's dry friction fcm, N·m: known, it is not shaft torque.
+    dry: f64,
     x: Option<Vector3<f64>>,
 }
 
@@ -377,7 +405,7 @@ impl ShaftObserver {
                 break;
             }
         }
-        Self { f, b, gain, sigma_nm: p[(2, 2)].max(0.0).sqrt(), x: None }
+        Self { f, b, gain, sigma_nm: p[(2, 2)].max(0.0).sqrt(), dry: model.fcm, x: None }
     }
 
     /// T̂s after the reading `theta_m` of the period over which `applied` was held, N·m
@@ -385,7 +413,15 @@ impl ShaftObserver {
     pub fn update(&mut self, theta_m: f64, applied: f64) -> f64 {
         let x = match self.x {
             Some(before) => {
-                let predicted = self.f * before + self.b * applied;
+                // A model with dry friction on the motor: fcm·sgn ω̂m of the applied torque
+                // goes to friction (unexplained, it would read as shaft torque pressing
+                // against the motion — contact, to a creep as slow as the landing's).
+                let net = if self.dry == 0.0 {
+                    applied
+                } else {
+                    applied - self.dry * dry_sign(before[1])
+                };
+                let predicted = self.f * before + self.b * net;
                 predicted + self.gain * (theta_m - predicted[0])
             }
             None => Vector3::new(theta_m, 0.0, 0.0),
@@ -547,8 +583,12 @@ mod tests {
     /// of the raw late reading, against the truth at the present tick: a traversal of the
     /// gap at ±40 N·m, a landing, then pressing the flank.
     fn run(d: u32) -> [[f64; 2]; 3] {
-        let model = PlantParams::default();
-        let mut truth = Plant::new(model, IntegratorSettings::default(), T).unwrap();
+        run_on(d, PlantParams::default(), PlantParams::default())
+    }
+
+    /// [`run`] of the drive `drive` predicted with the model `model`.
+    fn run_on(d: u32, drive: PlantParams, model: PlantParams) -> [[f64; 2]; 3] {
+        let mut truth = Plant::new(drive, IntegratorSettings::default(), T).unwrap();
         let mut encoders = SensorModel::new(SensingSpec { delay_ticks: d, ..Default::default() });
         let mut predictor = Predictor::new(&model, T, d, true, None).unwrap();
         let mut worst = [[0.0f64; 2]; 3];
@@ -594,6 +634,19 @@ mod tests {
             truth.step(applied);
         }
         worst
+    }
+
+    /// The excitation of [`run`] on a drive with dry friction on both bodies: predicted
+    /// with the friction in the model, the relative speed apart (what the traversal
+    /// steers) is within 2e-3 rad/s across 3 ticks; without it the friction's d·T·fc/J
+    /// goes unpredicted (2.4e-2, more than the creep speed).
+    #[test]
+    fn the_models_dry_friction_is_predicted_as_the_drive_has_it() {
+        let dry = PlantParams { fcm: 0.3, fcl: 1.0, ..PlantParams::default() };
+        let known = run_on(3, dry, dry);
+        let unknown = run_on(3, dry, PlantParams::default());
+        assert!(known[0][1] < 2e-3, "apart: {known:?}");
+        assert!(unknown[0][1] > 10.0 * known[0][1], "apart: {known:?} vs {unknown:?}");
     }
 
     #[test]
@@ -716,13 +769,45 @@ mod tests {
         assert!(filtered < differenced / 5.0, "filtered {filtered} vs {differenced} rad/s");
     }
 
+    /// A motor with 0.3 N·m of dry friction creeping at 0.03 rad/s in the gap (no shaft
+    /// torque), read by a 17-bit encoder: the observer that knows the friction reads
+    /// about none; one that does not reads the friction as 0.3 N·m of shaft torque against
+    /// the motion — a landing's contact, to the adaptive traversal's test.
+    #[test]
+    fn the_shaft_observer_does_not_read_the_motors_dry_friction_as_shaft_torque() {
+        let dry = PlantParams { fcm: 0.3, ..PlantParams::default() };
+        let motor = Body::new(dry.jm, dry.cm, dry.fcm, T);
+        let sigma = Sensing::of(1 << 17, 2e-5, 1.0).unwrap().reading_sigma_rad;
+        let mean_estimate = |model: &PlantParams| {
+            let spec =
+                SensingSpec { counts_per_rev: 1 << 17, noise_rms_rad: 2e-5, ..Default::default() };
+            let mut encoder = SensorModel::new(spec);
+            let mut observer = ShaftObserver::new(model, T, sigma, 30.0 * T.sqrt());
+            let (mut theta, mut omega, mut sum) = (0.0, 0.03, 0.0);
+            let u = dry.cm * 0.03 + dry.fcm;
+            for k in 0..800 {
+                let [reading, _] = encoder.read(theta, 0.0);
+                let estimate = observer.update(reading, u);
+                if k >= 400 {
+                    sum += estimate;
+                }
+                (theta, omega) = motor.step(theta, omega, u);
+            }
+            sum / 400.0
+        };
+        let known = mean_estimate(&dry);
+        let unknown = mean_estimate(&PlantParams::default());
+        assert!(known.abs() < 0.05, "with fcm in the model: {known} N·m");
+        assert!((unknown - 0.3).abs() < 0.05, "without: {unknown} N·m");
+    }
+
     /// A motor alone under a swept torque, read by a 17-bit encoder with 2e-5 rad of
     /// noise, a shaft torque of 10 N·m from tick 500: the filter follows the step within
     /// 20 ticks and is quieter than the second difference by an order of magnitude.
     #[test]
     fn the_shaft_observer_follows_a_step_far_quieter_than_second_differences() {
         let model = PlantParams::default();
-        let motor = Body::new(model.jm, model.cm, T);
+        let motor = Body::new(model.jm, model.cm, 0.0, T);
         let spec =
             SensingSpec { counts_per_rev: 1 << 17, noise_rms_rad: 2e-5, ..Default::default() };
         let mut encoder = SensorModel::new(spec);
