@@ -66,7 +66,7 @@ pub fn run(
     let mut summary = ControllerSummary::default();
     tracing::info!(namespace = %opts.namespace, slot = opts.slot.name(), law = law.name(), instance = %opts.instance, "controller running");
     while !stopped(stop) {
-        while let Some(c) = cycle_rx.try_recv()? {
+        while let Some(c) = cycle_rx.next()? {
             watch.saw_data();
             // A restarted plant counts from tick 0 again: a new run, the law from rest.
             if c.tick == 0 && last.is_some_and(|l| l.tick > 0) {

@@ -224,7 +224,7 @@ struct Io<'a> {
     sensor_tx: &'a ipc::Sender<SensorSample>,
     actuator: &'a ipc::TopicPorts<ActuatorSample>,
     rx: &'a ipc::Receiver<ActuatorSample>,
-    waiter: &'a ipc::Waiter,
+    waiter: &'a ipc::Waiter<'a>,
     watch: PeerWatch,
     /// The supervisor the plant takes commands from: the publisher of the first command
     /// it applied (again after that supervisor was gone). Commands of any other
@@ -238,7 +238,7 @@ impl Io<'_> {
     /// The next command of the supervisor the plant handshook with (the first publisher
     /// whose command for `k` it applies); others' are counted and dropped.
     fn next_command(&mut self, k: u64) -> Result<Option<ActuatorSample>, RunError> {
-        while let Some((a, from)) = self.rx.try_recv_from()? {
+        while let Some((a, from)) = self.rx.next_from()? {
             match self.supervisor {
                 Some(s) if s != from => {
                     self.foreign += 1;

@@ -2,9 +2,16 @@
 //!
 //! On `sensor(k)` it publishes `reference(k)` (unless already sent) and, one tick ahead,
 //! `reference(k+1)`, so in steady state the supervisor already holds θr(k) when
-//! `sensor(k)` arrives and the reference costs no hop on the critical path.
+//! `sensor(k)` arrives and the reference costs no hop on the critical path. The sample
+//! ahead is sent without a notification: the supervisor reads it when `sensor(k+1)`
+//! wakes it, instead of being woken for it in the middle of tick k. On the wall clock,
+//! once a run's first 200 ticks have come, it reads the plant's ticks once a period (or a
+//! millisecond, at rates above 1 kHz), half a period after one, and sends θr that far
+//! ahead and one tick more: its wake-up is off the critical path, where
+//! it would compete with the supervisor for the CPU the same sample woke both on.
 
 use std::sync::atomic::AtomicBool;
+use std::time::Duration;
 
 use lashless::analysis::sim::ReferenceSource;
 use lashless::config::Config;
@@ -14,6 +21,14 @@ use lashless::wire::FLAG_END_OF_RUN;
 use lashless_process::args::ClockMode;
 use lashless_process::runtime::{Clock, PeerGone, RETRANSMIT, RunError, stopped};
 
+/// Ticks of a run after which a polled reference reads the plant's ticks by its own
+/// timer: the plant's first ticks wait for its peers, so their arrival is not the phase
+/// of the ticks after them.
+const SETTLE_TICKS: u64 = 200;
+
+/// The most often a polled reference wakes.
+const POLL_AT_MOST: Duration = Duration::from_millis(1);
+
 /// Options beyond the run configuration.
 #[derive(Debug, Clone)]
 pub struct ReferenceOptions {
@@ -21,6 +36,10 @@ pub struct ReferenceOptions {
     pub namespace: String,
     /// Realtime loops: wait for a lost plant to be restarted instead of exiting.
     pub wait_for_peers: bool,
+    /// Realtime loops: from the first sensor sample on, read the plant's ticks once a
+    /// period, half a period after them, instead of waking with every `sensor(k)` —
+    /// when the supervisor, woken by the same sample, is on the loop's critical path.
+    pub polled: bool,
     /// How to wait for `sensor` samples.
     pub wait: ipc::WaitStrategy,
 }
@@ -39,7 +58,18 @@ pub fn run(
     let sensor_rx = sensor.receiver(LOOP_BUFFER)?;
     let reference_tx = ep.topic::<topics::Reference>()?.sender()?;
     let waiter = ipc::Waiter::new(opts.wait)?;
-    let _g = [waiter.attach(sensor_rx.listener())?, waiter.attach_timer()?];
+    let _timer = waiter.attach_timer()?;
+    let mut woken_by_sensor = Some(waiter.attach(sensor_rx.listener())?);
+    let period = Duration::from_secs_f64(cfg.timing.period_s);
+    // Polled, it wakes every `every` ticks (once a millisecond at most, so that at
+    // 10 kHz it disturbs one tick in ten, not each) and sends θr one tick further ahead
+    // than that: a poll late by up to a period still finds the supervisor holding θr(k)
+    // when sensor(k) comes. The supervisor's queue holds LOOP_BUFFER samples.
+    let every = ((POLL_AT_MOST.as_secs_f64() / cfg.timing.period_s).ceil() as u64)
+        .clamp(1, LOOP_BUFFER as u64 - 2);
+    let lead = if opts.polled { every + 1 } else { 1 };
+    let poll_period = Duration::from_secs_f64(cfg.timing.period_s) * every as u32;
+    let mut next_poll: Option<Duration> = None;
     let mut ahead: Option<u64> = None; // highest tick published
     let mut seen: Option<u64> = None; // highest sensor tick seen
     let mut sent = 0u64;
@@ -47,7 +77,12 @@ pub fn run(
     let mut watch = PeerWatch::new();
     tracing::info!(namespace = %opts.namespace, signal = ?cfg.reference.signal, "reference running");
     while !stopped(stop) {
-        while let Some(s) = sensor_rx.try_recv()? {
+        loop {
+            // Woken by the listener, the waiter consumed its wake-up; polled, the
+            // notifications the plant still sends are drained here, once a period.
+            let next =
+                if woken_by_sensor.is_some() { sensor_rx.next()? } else { sensor_rx.try_recv()? };
+            let Some(s) = next else { break };
             watch.saw_data();
             if s.tick == u64::MAX {
                 tracing::warn!("ignoring a sensor sample with tick u64::MAX");
@@ -62,18 +97,38 @@ pub fn run(
                 seen = None;
                 ahead = None;
                 ended = false;
+                // The new run's timeline: woken by its samples until it settles.
+                if woken_by_sensor.is_none() {
+                    woken_by_sensor = Some(waiter.attach(sensor_rx.listener())?);
+                    next_poll = None;
+                }
             }
             // A repeated sensor(k) means a consumer may have joined late: send θr(k) again.
             let repeat = seen.is_some_and(|last| s.tick <= last);
-            let first =
-                if !repeat && ahead.is_some_and(|a| a >= s.tick) { s.tick + 1 } else { s.tick };
-            for k in first..=s.tick + 1 {
-                reference_tx.send(source.sample(k))?;
+            let first = match ahead {
+                Some(a) if !repeat && a >= s.tick => a + 1,
+                _ => s.tick,
+            };
+            for k in first..=s.tick + lead {
+                // θr(k+1) is read with sensor(k+1): it wakes nobody now, when the
+                // supervisor is busy with tick k (a wake-up there costs the critical
+                // path). One the supervisor may be waiting for is notified.
+                if k > s.tick {
+                    reference_tx.send_silent(source.sample(k))?;
+                } else {
+                    reference_tx.send(source.sample(k))?;
+                }
                 sent += 1;
             }
             seen = Some(seen.map_or(s.tick, |last| last.max(s.tick)));
-            ahead = Some(ahead.map_or(s.tick + 1, |a| a.max(s.tick + 1)));
+            ahead = Some(ahead.map_or(s.tick + lead, |a| a.max(s.tick + lead)));
             ended |= s.flags & FLAG_END_OF_RUN != 0;
+        }
+        // Polled once the plant's timeline has settled (its first ticks wait for the
+        // peers), phased half a period after the sample just read on its wake-up.
+        if opts.polled && woken_by_sensor.is_some() && seen.is_some_and(|t| t >= SETTLE_TICKS) {
+            woken_by_sensor = None;
+            next_poll = Some(clock.now() + period / 2);
         }
         match watch.follow(&ep, &sensor, clock.now(), ended, opts.wait_for_peers) {
             Upstream::Left => tracing::warn!("the plant is gone; waiting for it to rejoin"),
@@ -93,7 +148,21 @@ pub fn run(
             }
             Upstream::Alive | Upstream::Back | Upstream::Waiting => {}
         }
-        waiter.wait(RETRANSMIT, || sensor_rx.has_samples())?;
+        let timeout = match next_poll {
+            Some(at) => {
+                let now = clock.now();
+                let at = if at > now {
+                    at
+                } else {
+                    let behind = (now - at).as_nanos() / poll_period.as_nanos().max(1);
+                    at + poll_period * (behind as u32 + 1)
+                };
+                next_poll = Some(at);
+                at - now
+            }
+            None => RETRANSMIT,
+        };
+        waiter.wait(timeout, || woken_by_sensor.is_some() && sensor_rx.has_samples())?;
     }
     Ok(sent)
 }
@@ -174,6 +243,7 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<u64, RunError> {
         wait: args.common.wait_strategy()?,
         namespace: args.common.namespace,
         wait_for_peers: args.clock == ClockMode::Realtime,
+        polled: args.clock == ClockMode::Realtime,
     };
     run(&cfg, &opts, &lashless_process::runtime::SystemClock::default(), stop)
 }

@@ -35,6 +35,11 @@ const MAX_IGNORED_REPORTS: usize = 64;
 /// Shortest realtime wait: below it a wake-up costs more than it saves.
 const MIN_WAIT: Duration = Duration::from_micros(20);
 
+/// How soon a sensor sample whose reference has not come is looked at again: the
+/// reference sent ahead wakes nobody, so one that lost a race with its sensor sample is
+/// found by this poll.
+const REFERENCE_POLL: Duration = Duration::from_micros(50);
+
 /// What the engine asks the process to publish, in order.
 // The samples are held by value in the engine's reused queue: boxing the large ones would
 // allocate on every tick.
@@ -261,6 +266,9 @@ impl Engine {
             Some(p) if self.realtime => {
                 self.failover_after.saturating_sub(now.saturating_sub(p.arrived)).max(MIN_WAIT)
             }
+            // A sensor sample waits for its reference, which reference-proc sends ahead
+            // without a notification: look again soon.
+            None if self.next_sensor.is_some() => REFERENCE_POLL,
             _ => RETRANSMIT,
         }
     }
@@ -927,6 +935,23 @@ mod tests {
         assert_eq!(mode, ModeCode::Contact as u8);
         assert!(k < 1000, "only at tick {k}");
         assert_eq!(decode_name(&rig.engine.status(Duration::ZERO).active[1]), "backlash-a");
+    }
+
+    /// reference-proc sends θr(k+1) without a notification: a sensor sample that came
+    /// before its reference is looked at again within REFERENCE_POLL, in both clocks,
+    /// and the tick begins as soon as the reference is there.
+    #[test]
+    fn a_sensor_sample_waiting_for_its_reference_is_looked_at_again_soon() {
+        for realtime in [false, true] {
+            let mut rig = Rig::new(realtime);
+            let now = Duration::from_millis(1);
+            rig.engine.on_sensor(rig.driver.sense(0)).unwrap();
+            assert!(rig.poll(now).is_empty(), "no tick without θr(0)");
+            assert_eq!(rig.engine.timeout(now), REFERENCE_POLL, "realtime {realtime}");
+            rig.engine.on_reference(rig.reference.sample(0));
+            assert_eq!(only_cycle(&rig.poll(now)).tick, 0);
+            assert_ne!(rig.engine.timeout(now), REFERENCE_POLL, "realtime {realtime}");
+        }
     }
 
     #[test]

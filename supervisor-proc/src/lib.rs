@@ -123,11 +123,11 @@ pub fn run(
     tracing::info!(namespace = %opts.namespace, contact = %opts.contact_instance, backlash = %opts.backlash_instance, realtime = opts.realtime, "supervisor running");
     while !stopped(stop) {
         let now = clock.now();
-        while let Some(s) = sensor_rx.try_recv()? {
+        while let Some(s) = sensor_rx.next()? {
             watch.saw_data();
             engine.on_sensor(s).map_err(|e| RunError::Runtime(format!("supervisor-proc: {e}")))?;
         }
-        while let Some(r) = reference_rx.try_recv()? {
+        while let Some(r) = reference_rx.next()? {
             engine.on_reference(r);
         }
         drain_controls(&mut engine, &control_rx);
@@ -185,7 +185,7 @@ pub fn run(
 fn drain_controls(engine: &mut Engine, control_rx: &[ipc::Receiver<ControlSample>; 2]) {
     for (slot, rx) in Slot::ALL.into_iter().zip(control_rx) {
         loop {
-            match rx.try_recv_from() {
+            match rx.next_from() {
                 Ok(Some((c, from))) => engine.on_control(slot, &c, from.key()),
                 Ok(None) => break,
                 Err(e) => {

@@ -120,7 +120,7 @@ fn chain_plant(a: &RoleArgs) {
         sensor_tx.send(SensorSample { tick: 0, ..Default::default() }).unwrap();
         let until = clock.now() + Duration::from_millis(20);
         while clock.now() < until {
-            while let Some(s) = actuator_rx.try_recv().unwrap() {
+            while let Some(s) = actuator_rx.next().unwrap() {
                 if s.tick == 0 {
                     break 'handshake;
                 }
@@ -138,7 +138,7 @@ fn chain_plant(a: &RoleArgs) {
         let sent = clock.now();
         let deadline = t0 + period.mul_f64(k as f64);
         let got = 'wait: loop {
-            while let Some(s) = actuator_rx.try_recv().unwrap() {
+            while let Some(s) = actuator_rx.next().unwrap() {
                 if s.tick == k {
                     break 'wait true;
                 }
@@ -177,7 +177,7 @@ fn chain_supervisor(a: &RoleArgs) {
     let mut answered = [None; 2];
     let mut end = false;
     loop {
-        while let Some(s) = sensor_rx.try_recv().unwrap() {
+        while let Some(s) = sensor_rx.next().unwrap() {
             end |= s.flags & FLAG_END_OF_RUN != 0;
             pending = Some(s.tick);
             cycle_tx
@@ -185,7 +185,7 @@ fn chain_supervisor(a: &RoleArgs) {
                 .unwrap();
         }
         for (i, rx) in control_rx.iter().enumerate() {
-            while let Some(c) = rx.try_recv().unwrap() {
+            while let Some(c) = rx.next().unwrap() {
                 answered[i] = Some(c.tick);
             }
         }
@@ -214,7 +214,7 @@ fn chain_controller(a: &RoleArgs, slot: Slot) {
     let waiter = ipc::Waiter::new(a.wait).unwrap();
     let _g = [waiter.attach(cycle_rx.listener()).unwrap(), waiter.attach_timer().unwrap()];
     loop {
-        while let Some(c) = cycle_rx.try_recv().unwrap() {
+        while let Some(c) = cycle_rx.next().unwrap() {
             control_tx.send(ControlSample { tick: c.tick, ..Default::default() }).unwrap();
             if c.flags & FLAG_END_OF_RUN != 0 {
                 return;

@@ -128,8 +128,12 @@ pub fn lockstep(cfg: &Config, ns: &str) -> Result<Run, String> {
     }
     {
         let (cfg, stop) = (cfg.clone(), stop.clone());
-        let opts =
-            reference_proc::ReferenceOptions { namespace: ns.into(), wait_for_peers: false, wait };
+        let opts = reference_proc::ReferenceOptions {
+            namespace: ns.into(),
+            wait_for_peers: false,
+            polled: false,
+            wait,
+        };
         members.push(member("reference", move || {
             let r = reference_proc::run(&cfg, &opts, &SystemClock::default(), &stop);
             r.map(drop).map_err(|e| format!("{e}"))

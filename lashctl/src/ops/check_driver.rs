@@ -262,7 +262,7 @@ fn drive(
     loop {
         waiter.wait(Duration::from_millis(2), || rx.has_samples())?;
         let now = Instant::now();
-        while let Some(s) = rx.try_recv()? {
+        while let Some(s) = rx.next()? {
             if ended_at.is_some() {
                 rec.after_end += 1;
                 continue;

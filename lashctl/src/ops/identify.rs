@@ -251,7 +251,7 @@ fn excite(
         }
         waiter.wait(Duration::from_millis(2), || rx.has_samples())?;
         let now = Instant::now();
-        while let Some(s) = rx.try_recv()? {
+        while let Some(s) = rx.next()? {
             if s.tick < next {
                 continue; // a retransmission or an old sample
             }

@@ -394,6 +394,16 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Sender<T> {
         self.notifier.notify().map_err(|e| err(format!("notifying on {:?}", self.topic), e))?;
         Ok(())
     }
+
+    /// Sends a copy of `value` without waking anyone: for a sample its consumers read
+    /// when they wake for another (the reference one tick ahead of the sensor that will
+    /// use it). Real-time path: no allocation, no syscall.
+    pub fn send_silent(&self, value: T) -> Result<(), IpcError> {
+        self.publisher
+            .send_copy(value)
+            .map_err(|e| err(format!("sending on {:?}", self.topic), e))?;
+        Ok(())
+    }
 }
 
 /// Receives samples of one topic; its listener can be attached to a [`WaitSet`].
@@ -426,6 +436,23 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Receiver<T> {
     /// [`Receiver::try_recv`] with the publisher the sample came from.
     pub fn try_recv_from(&self) -> Result<Option<(T, Origin)>, IpcError> {
         let _ = self.listener.try_wait(|_| {});
+        self.next_from()
+    }
+
+    /// The next queued sample, leaving the listener alone: for a receiver whose listener
+    /// is attached to a [`Waiter`], which consumes the wake-ups of the listeners that
+    /// fired, once per wake-up (`try_recv` drains the listener on every call: a syscall
+    /// per call, most of them finding nothing). Real-time path.
+    pub fn next(&self) -> Result<Option<T>, IpcError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample.payload())),
+            Ok(None) => Ok(None),
+            Err(e) => Err(err(format!("receiving on {:?}", self.topic), e)),
+        }
+    }
+
+    /// [`Receiver::next`] with the publisher the sample came from.
+    pub fn next_from(&self) -> Result<Option<(T, Origin)>, IpcError> {
         match self.subscriber.receive() {
             Ok(Some(sample)) => Ok(Some((*sample.payload(), Origin(sample.origin())))),
             Ok(None) => Ok(None),
@@ -537,6 +564,13 @@ impl DeadlineTimer {
         let _ = unsafe { libc::read(self.raw(), (&raw mut expirations).cast::<libc::c_void>(), 8) };
     }
 
+    /// Consumes the expiry of a timer that fired (one-shot: it is disarmed already).
+    pub fn consume(&self) {
+        let mut expirations = 0u64;
+        // SAFETY: reads 8 bytes into a u64 we own from our non-blocking timerfd.
+        let _ = unsafe { libc::read(self.raw(), (&raw mut expirations).cast::<libc::c_void>(), 8) };
+    }
+
     fn raw(&self) -> i32 {
         // SAFETY: the descriptor stays owned by `self.fd`; we only pass it to syscalls.
         unsafe { self.fd.native_handle() }
@@ -571,20 +605,47 @@ impl SynchronousMultiplexing for DeadlineTimer {}
 /// let _guards = [waiter.attach(rx.listener())?, waiter.attach_timer()?];
 /// waiter.wait(timeout, || rx.has_samples())?;
 /// ```
+///
+/// A wake-up costs what it does in syscalls: the waiter consumes the notifications of the
+/// listeners that fired, once each (not of every receiver, nor at every receive), and
+/// keeps the timer armed across wake-ups that wait for the same deadline (a tick's
+/// failover deadline is the same for its three wake-ups).
 #[derive(Debug)]
-pub struct Waiter {
+pub struct Waiter<'a> {
     waitset: WaitSet<Svc>,
     timer: DeadlineTimer,
     strategy: WaitStrategy,
+    /// The attached listeners, by their attachment.
+    listeners: std::cell::RefCell<Vec<(AttachmentId, &'a Listener<Svc>)>>,
+    /// The timer's attachment, once attached.
+    timer_id: std::cell::RefCell<Option<AttachmentId>>,
+    /// Where the armed timer fires, if it is armed.
+    armed: std::cell::Cell<Option<std::time::Instant>>,
 }
+
+type AttachmentId = iceoryx2::waitset::WaitSetAttachmentId<Svc>;
+
+/// How far a deadline may lie from the armed one for the timer to be kept as it is: the
+/// wake-ups of one tick compute the same deadline from clocks read microseconds apart.
+const REARM_TOLERANCE: Duration = Duration::from_micros(5);
+
+/// The most attachments one wake-up reports (a loop process has at most five).
+const MAX_FIRED: usize = 16;
 
 /// What attaching to a [`Waiter`] returns; the attachment lasts as long as the guard.
 pub type WaitGuard<'w, 'a> = iceoryx2::waitset::WaitSetGuard<'w, 'a, Svc>;
 
-impl Waiter {
+impl<'a> Waiter<'a> {
     /// A waiter with nothing attached yet.
     pub fn new(strategy: WaitStrategy) -> Result<Self, IpcError> {
-        Ok(Self { waitset: waitset()?, timer: DeadlineTimer::new()?, strategy })
+        Ok(Self {
+            waitset: waitset()?,
+            timer: DeadlineTimer::new()?,
+            strategy,
+            listeners: std::cell::RefCell::new(Vec::new()),
+            timer_id: std::cell::RefCell::new(None),
+            armed: std::cell::Cell::new(None),
+        })
     }
 
     /// The strategy.
@@ -592,19 +653,40 @@ impl Waiter {
         self.strategy
     }
 
-    /// Wakes the waiter when `listener` is notified.
-    pub fn attach<'w, 'a>(
+    /// Wakes the waiter when `listener` is notified; the waiter consumes its wake-ups
+    /// (read its samples with [`Receiver::next`]).
+    pub fn attach<'w>(
         &'w self,
         listener: &'a Listener<Svc>,
     ) -> Result<WaitGuard<'w, 'a>, IpcError> {
-        self.waitset.attach_notification(listener).map_err(|e| err("attaching a listener", e))
+        let guard = self
+            .waitset
+            .attach_notification(listener)
+            .map_err(|e| err("attaching a listener", e))?;
+        let id = AttachmentId::from_guard(&guard);
+        let mut listeners = self.listeners.borrow_mut();
+        // Attached again (after its guard was dropped): one entry.
+        listeners.retain(|(a, _)| *a != id);
+        listeners.push((id, listener));
+        Ok(guard)
     }
 
     /// Attaches the deadline timer (once, before the first [`Waiter::wait`]).
     pub fn attach_timer(&self) -> Result<WaitGuard<'_, '_>, IpcError> {
-        self.waitset
+        let guard = self
+            .waitset
             .attach_notification(&self.timer)
-            .map_err(|e| err("attaching the deadline timer", e))
+            .map_err(|e| err("attaching the deadline timer", e))?;
+        *self.timer_id.borrow_mut() = Some(AttachmentId::from_guard(&guard));
+        Ok(guard)
+    }
+
+    /// Consumes the pending wake-ups of every attached listener (after a spin, which
+    /// reads no notification).
+    fn drain_all(&self) {
+        for (_, l) in self.listeners.borrow().iter() {
+            let _ = l.try_wait(|_| {});
+        }
     }
 
     /// Waits with the strategy until `ready()` (spinning) or a listener fires (blocking),
@@ -620,6 +702,7 @@ impl Waiter {
         if !spin.is_zero() {
             loop {
                 if ready() {
+                    self.drain_all();
                     return Ok(true);
                 }
                 if start.elapsed() >= spin {
@@ -633,19 +716,68 @@ impl Waiter {
         }
         let left = if spin.is_zero() { timeout } else { timeout.saturating_sub(start.elapsed()) };
         if left.is_zero() {
-            return Ok(ready());
+            let ready = ready();
+            if ready {
+                self.drain_all();
+            }
+            return Ok(ready);
         }
-        if left.subsec_nanos() % 1_000_000 == 0 {
+        let backstop = if left.subsec_nanos() % 1_000_000 == 0 {
             // Whole milliseconds (the retransmit and liveness waits): epoll's own timeout
-            // is exact, and the timer's three syscalls are saved.
-            return wait(&self.waitset, left);
+            // is exact, and the timer is not needed; one armed for an earlier deadline
+            // would only wake the process for nothing.
+            if self.armed.take().is_some() {
+                self.timer.disarm();
+            }
+            left
+        } else {
+            // The timer ends the wait on time; the WaitSet's own (millisecond) timeout is
+            // only a backstop. Armed already for this deadline, it is left as it is.
+            let deadline = std::time::Instant::now() + left;
+            let same = self.armed.get().is_some_and(|a| {
+                a.max(deadline).duration_since(a.min(deadline)) <= REARM_TOLERANCE
+            });
+            if !same {
+                self.timer.arm(left);
+                self.armed.set(Some(deadline));
+            }
+            left + Duration::from_millis(2)
+        };
+        self.wait_once(backstop)
+    }
+
+    /// One wait of the WaitSet: consumes the wake-ups of the attachments that fired (a
+    /// listener's notifications, the timer's expiry). Returns whether any fired.
+    fn wait_once(&self, timeout: Duration) -> Result<bool, IpcError> {
+        let mut fired: [Option<AttachmentId>; MAX_FIRED] = std::array::from_fn(|_| None);
+        let mut n = 0;
+        self.waitset
+            .wait_and_process_once_with_timeout(
+                |id| {
+                    if n < MAX_FIRED {
+                        fired[n] = Some(id);
+                        n += 1;
+                    }
+                    CallbackProgression::Continue
+                },
+                timeout,
+            )
+            .map_err(|e| err("waiting for samples", e))?;
+        if n == MAX_FIRED {
+            // More than we track (never in a loop process): drain them all.
+            self.drain_all();
         }
-        // The timer ends the wait on time; the WaitSet's own (millisecond) timeout is
-        // only a backstop.
-        self.timer.arm(left);
-        let fired = wait(&self.waitset, left + Duration::from_millis(2));
-        self.timer.disarm();
-        fired
+        let listeners = self.listeners.borrow();
+        let timer = self.timer_id.borrow();
+        for id in fired.iter().take(n).flatten() {
+            if timer.as_ref() == Some(id) {
+                self.timer.consume();
+                self.armed.set(None);
+            } else if let Some((_, l)) = listeners.iter().find(|(a, _)| a == id) {
+                let _ = l.try_wait(|_| {});
+            }
+        }
+        Ok(n > 0)
     }
 }
 

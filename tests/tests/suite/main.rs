@@ -21,3 +21,4 @@ mod python_client;
 mod remote;
 mod sensing;
 mod threads;
+mod waiter;
