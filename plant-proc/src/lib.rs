@@ -133,11 +133,13 @@ pub fn run_driver(
             break;
         }
         let sensor = pacer.begin(k, driver.sense(k));
+        // Stamped before the send: on a shared core the woken supervisor may run (and the
+        // whole tick go round) before the send returns.
+        let sent_at = clock.now();
         sensor_tx.send(sensor)?;
         let torque = if sensor.flags & FLAG_STALLED != 0 {
             pacer.stalled(k)
         } else {
-            let sent_at = clock.now();
             let answer = match pacer.wait(k) {
                 Wait::Answer => {
                     let Some(a) = io.await_answer(k, &sensor, clock, stop, &mut summary)? else {

@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use lashless::config::Config;
 use lashless::control::arbiter::{Ignored, SlotArbiter, Switch};
-use lashless::control::laws::ConfigureError;
+use lashless::control::laws::{ConfigureError, Controller};
 use lashless::control::tick::SupervisorCore;
 use lashless::wire::{
     ActuatorSample, COMMAND_STATUS, COMMAND_SWAP, CommandReply, CommandRequest, ControlSample,
@@ -39,6 +39,11 @@ const MIN_WAIT: Duration = Duration::from_micros(20);
 /// reference sent ahead wakes nobody, so one that lost a race with its sensor sample is
 /// found by this poll.
 const REFERENCE_POLL: Duration = Duration::from_micros(50);
+
+/// The publisher id the arbiters know the inline instances by: no iceoryx2 publisher has
+/// it (their ids are random 128-bit values), so a process under an inline instance's
+/// name is refused as an impostor while the inline one answers.
+pub const INLINE_ORIGIN: u128 = u128::MAX;
 
 /// What the engine asks the process to publish, in order.
 // The samples are held by value in the engine's reused queue: boxing the large ones would
@@ -90,6 +95,13 @@ struct Rate {
     hz: f64,
 }
 
+/// The controller instances run inside the supervisor.
+#[derive(Debug)]
+struct Inline {
+    laws: [Controller; 2],
+    initial: [Controller; 2],
+}
+
 /// The supervisor's state between wake-ups: the mode machine and laws' core, one arbiter
 /// per slot, and the tick schedule.
 #[derive(Debug)]
@@ -115,6 +127,12 @@ pub struct Engine {
     last_done: Option<ActuatorSample>,
     ended: bool,
     out: Vec<Output>,
+    /// `--inline-controllers`: the active instances' laws run here, on `cycle(k)` as it
+    /// is begun, with their state as built for a new run.
+    inline: Option<Inline>,
+    /// Inline: `cycle(k)` not yet published; it goes out after `actuator(k)`, off the
+    /// critical path, for standbys and monitors.
+    unsent_cycle: Option<CycleSample>,
     /// The ignored outputs already reported.
     ignored: Vec<(Slot, [u8; NAME_LEN], Ignored)>,
 }
@@ -133,6 +151,15 @@ impl Engine {
             SlotArbiter::new(cfg, Slot::Contact, &opts.contact_instance, opts.warm_ticks)?,
             SlotArbiter::new(cfg, Slot::Backlash, &opts.backlash_instance, opts.warm_ticks)?,
         ];
+        let inline = if opts.inline_controllers {
+            let laws = [
+                Controller::new(cfg, Slot::Contact, cfg.laws.contact, &opts.contact_instance)?,
+                Controller::new(cfg, Slot::Backlash, cfg.laws.backlash, &opts.backlash_instance)?,
+            ];
+            Some(Inline { initial: laws.clone(), laws })
+        } else {
+            None
+        };
         Ok(Engine {
             cfg: cfg.clone(),
             core: SupervisorCore::new(cfg),
@@ -152,6 +179,8 @@ impl Engine {
             last_done: None,
             ended: false,
             out: Vec::with_capacity(16),
+            inline,
+            unsent_cycle: None,
             ignored: Vec::new(),
         })
     }
@@ -254,6 +283,11 @@ impl Engine {
                 break;
             }
         }
+        // An inline tick still waiting (an instance in charge is a process): its cycle
+        // must go out now.
+        if let Some(c) = self.unsent_cycle.take() {
+            self.out.push(Output::Cycle(c));
+        }
         self.retransmit(now);
         self.out.drain(..)
     }
@@ -298,6 +332,10 @@ impl Engine {
         self.pending = None;
         self.last_done = None;
         self.ended = false;
+        self.unsent_cycle = None;
+        if let Some(inline) = self.inline.as_mut() {
+            inline.laws.clone_from(&inline.initial);
+        }
         let what = "plant restarted at tick 0; new run";
         tracing::warn!("{what}");
         self.event(0, EventKind::Rejoined, 0.0, what);
@@ -315,9 +353,20 @@ impl Engine {
         };
         self.next_sensor = None;
         let cycle = self.core.begin_tick(&s, &r);
-        self.out.push(Output::Cycle(cycle));
         for arb in &mut self.arbiters {
             arb.shadow(&cycle);
+        }
+        if let Some(inline) = self.inline.as_mut() {
+            // The same laws a controller-proc runs, on the same input, once per tick.
+            let outs = inline.laws.each_mut().map(|law| law.update(&cycle));
+            if let Some(c) = self.unsent_cycle.replace(cycle) {
+                self.out.push(Output::Cycle(c));
+            }
+            for (slot, out) in Slot::ALL.into_iter().zip(outs) {
+                self.on_control(slot, &out, INLINE_ORIGIN);
+            }
+        } else {
+            self.out.push(Output::Cycle(cycle));
         }
         self.pending =
             Some(Pending { sensor: s, cycle, arrived: now, sent_at: now, overtaken: false });
@@ -383,6 +432,9 @@ impl Engine {
             act.flags |= FLAG_FALLBACK;
         }
         self.out.push(Output::Actuator(act));
+        if let Some(c) = self.unsent_cycle.take_if(|c| c.tick == tick) {
+            self.out.push(Output::Cycle(c));
+        }
         self.out.extend(events.iter().map(|e| Output::Event(*e)));
         if p.sensor.flags & FLAG_END_OF_RUN != 0 {
             self.ended = true;
@@ -554,6 +606,10 @@ mod tests {
         }
 
         fn with(realtime: bool, cfg: Config) -> Rig {
+            Rig::shaped(realtime, cfg, false)
+        }
+
+        fn shaped(realtime: bool, cfg: Config, inline_controllers: bool) -> Rig {
             let opts = SupervisorOptions {
                 namespace: "test".into(),
                 contact_instance: DEFAULT_CONTACT_INSTANCE.into(),
@@ -561,6 +617,7 @@ mod tests {
                 realtime,
                 warm_ticks: 50,
                 max_swap_step_nm: 0.5,
+                inline_controllers,
                 wait: WaitStrategy::Event,
             };
             Rig {
@@ -962,5 +1019,35 @@ mod tests {
         let e = rig.engine.on_sensor(s).unwrap_err();
         assert_eq!(e, PeriodMismatch { tick: 10, t: 0.02, period_s: 1e-3 });
         assert!(e.to_string().contains("timing.period_s = 0.001"), "{e}");
+    }
+
+    #[test]
+    fn inline_controllers_complete_a_tick_in_one_poll_and_publish_the_actuator_before_the_cycle() {
+        // Beside it, the four-hop engine answered by hand by the same laws, on the same
+        // samples: the same torque bit for bit.
+        let mut rig = Rig::shaped(true, Config::default(), true);
+        let mut hops = Rig::new(true);
+        for k in 0..300u64 {
+            let now = MS * k as u32;
+            let (s, r) = (rig.driver.sense(k), rig.reference.sample(k));
+            for e in [&mut rig.engine, &mut hops.engine] {
+                e.on_sensor(s).unwrap();
+                e.on_reference(r);
+            }
+            let out = rig.poll(now);
+            let (act, cycle) = match out.as_slice() {
+                [Output::Actuator(a), Output::Cycle(c), ..] => (*a, *c),
+                other => panic!("tick {k}: expected actuator then cycle, got {other:?}"),
+            };
+            assert_eq!((act.tick, cycle.tick), (k, k));
+            assert_eq!(act.flags & FLAG_FALLBACK, 0, "tick {k}: the inline instances answered");
+            let hop_cycle = only_cycle(&hops.poll(now));
+            assert_eq!(hop_cycle, cycle, "tick {k}");
+            hops.answer(&hop_cycle, true);
+            let expected = actuator(&hops.poll(now)).unwrap();
+            assert_eq!(act, expected, "tick {k}");
+            rig.driver.actuate(act.torque);
+        }
+        assert_eq!(rig.engine.summary().ticks, 300);
     }
 }

@@ -66,6 +66,9 @@ pub struct SupervisorOptions {
     pub max_swap_step_nm: f64,
     /// How to wait for samples.
     pub wait: ipc::WaitStrategy,
+    /// Run the instances named active at start inside this process (two hops a tick
+    /// instead of four); controller-proc instances may still join as standbys.
+    pub inline_controllers: bool,
 }
 
 /// What a finished run reports.
@@ -243,6 +246,9 @@ pub struct Args {
     /// Largest torque step |Δu| a swap may cause, N·m.
     #[arg(long, default_value_t = 0.5, value_name = "NM", allow_negative_numbers = true)]
     pub max_swap_step: f64,
+    /// Run the config's `[laws]` inside this process as the instances --contact-instance and --backlash-instance: two hops a tick instead of four. controller-proc instances may still join as standbys and be swapped to (and back).
+    #[arg(long)]
+    pub inline_controllers: bool,
 }
 
 /// Resolves the command line and runs.
@@ -266,6 +272,7 @@ pub fn main_with(args: Args, stop: &AtomicBool) -> Result<SupervisorSummary, Run
         realtime: args.clock == ClockMode::Realtime,
         warm_ticks: args.warm_ticks.max(1),
         max_swap_step_nm: args.max_swap_step,
+        inline_controllers: args.inline_controllers,
     };
     run(&cfg, &opts, &lashless_process::runtime::SystemClock::default(), stop)
 }

@@ -15,7 +15,16 @@
 //! is its work per tick (plant integration, mode estimation, control laws, arbitration)
 //! and the reference process.
 //!
-//! Environment: `LASHLESS_BENCH_TICKS` (default 100000 per measurement),
+//! Each setup is measured in two shapes: four hops (the controllers as processes), and
+//! two hops (`supervisor-proc --inline-controllers`, against a chain whose supervisor
+//! answers `sensor(k)` with `actuator(k)` itself).
+//!
+//! Last, N loops at once (`LASHLESS_BENCH_AXES`, default `1,2,4,8`; empty skips it; the
+//! setup `LASHLESS_BENCH_AXES_SETUP`, default `event`): N process sets in namespaces of
+//! their own against N bare chains, as a machine that drives N axes runs them.
+//!
+//! Environment: `LASHLESS_BENCH_SHAPES` (`four`, `inline`, or both, the default),
+//! `LASHLESS_BENCH_TICKS` (default 100000 per measurement),
 //! `LASHLESS_BENCH_SETUPS` (comma-separated `WAIT[+fifo][@CPUS]`, default
 //! `event,spin-then-block,event@0,event+fifo,event+fifo@0`: a wait strategy,
 //! optionally every process under `chrt -f 50` and pinned with `taskset -c CPUS`; fifo
@@ -27,6 +36,7 @@
 
 #![allow(clippy::unwrap_used)]
 
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
@@ -88,6 +98,8 @@ impl Stats {
 
 struct RoleArgs {
     namespace: String,
+    /// Two hops: the supervisor answers itself.
+    inline: bool,
     wait: WaitStrategy,
     rate: f64,
     ticks: u64,
@@ -99,6 +111,7 @@ fn role_args() -> RoleArgs {
         Duration::from_secs_f64(var("LASHLESS_CHAIN_SPIN_US").parse::<f64>().unwrap() * 1e-6);
     RoleArgs {
         namespace: var("LASHLESS_CHAIN_NS"),
+        inline: std::env::var("LASHLESS_CHAIN_INLINE").is_ok(),
         wait: WaitStrategy::parse(&var("LASHLESS_CHAIN_WAIT"), spin).unwrap(),
         rate: var("LASHLESS_CHAIN_RATE").parse().unwrap(),
         ticks: var("LASHLESS_CHAIN_TICKS").parse().unwrap(),
@@ -134,8 +147,9 @@ fn chain_plant(a: &RoleArgs) {
     for k in 1..=a.ticks {
         clock.sleep_until(t0 + period.mul_f64((k - 1) as f64));
         let flags = if k == a.ticks { FLAG_END_OF_RUN } else { 0 };
-        sensor_tx.send(SensorSample { tick: k, flags, ..Default::default() }).unwrap();
+        // Stamped before the send, as plant-proc does.
         let sent = clock.now();
+        sensor_tx.send(SensorSample { tick: k, flags, ..Default::default() }).unwrap();
         let deadline = t0 + period.mul_f64(k as f64);
         let got = 'wait: loop {
             while let Some(s) = actuator_rx.next().unwrap() {
@@ -180,9 +194,13 @@ fn chain_supervisor(a: &RoleArgs) {
         while let Some(s) = sensor_rx.next().unwrap() {
             end |= s.flags & FLAG_END_OF_RUN != 0;
             pending = Some(s.tick);
-            cycle_tx
-                .send(CycleSample { tick: s.tick, flags: s.flags, ..Default::default() })
-                .unwrap();
+            if a.inline {
+                answered = [Some(s.tick); 2];
+            } else {
+                cycle_tx
+                    .send(CycleSample { tick: s.tick, flags: s.flags, ..Default::default() })
+                    .unwrap();
+            }
         }
         for (i, rx) in control_rx.iter().enumerate() {
             while let Some(c) = rx.next().unwrap() {
@@ -226,6 +244,22 @@ fn chain_controller(a: &RoleArgs, slot: Slot) {
 
 // ---------------------------------------------------------------------------------
 // The orchestrator.
+
+/// The loop's shape: the controllers as processes, or inside the supervisor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Shape {
+    FourHops,
+    Inline,
+}
+
+impl Shape {
+    fn systems(self) -> [&'static str; 2] {
+        match self {
+            Shape::FourHops => ["bare chain", "Lashless"],
+            Shape::Inline => ["bare chain, 2 hops", "Lashless, inline"],
+        }
+    }
+}
 
 #[derive(Debug, Clone)]
 struct Setup {
@@ -276,19 +310,32 @@ impl Setup {
     }
 }
 
-/// Runs `roles` as one process set, logging into `dir`, until the one named "plant"
-/// ends (within `budget`); the others then stop by themselves. The plant's log.
-fn run_set(s: &Setup, dir: &std::path::Path, roles: Vec<set::Role>, budget: Duration) -> String {
-    let mut procs = ProcessSet::new(s.placement());
-    for role in roles {
-        let log = dir.join(format!("{}.log", role.name));
-        procs.start(role, Some(&log)).unwrap_or_else(|e| panic!("cannot start a process: {e}"));
+/// Runs each of `sets` (a folder and its roles) as a process set of its own, all at
+/// once, logging into its folder, until the ones named "plant" end (within `budget`);
+/// the others then stop by themselves. Each set's plant log.
+fn run_sets(s: &Setup, sets: Vec<(PathBuf, Vec<set::Role>)>, budget: Duration) -> Vec<String> {
+    let mut running = Vec::new();
+    for (dir, roles) in sets {
+        let mut procs = ProcessSet::new(s.placement());
+        for role in roles {
+            let log = dir.join(format!("{}.log", role.name));
+            procs.start(role, Some(&log)).unwrap_or_else(|e| panic!("cannot start a process: {e}"));
+        }
+        running.push((dir, procs));
     }
-    let ended = procs.wait_for("plant", budget);
-    assert!(ended.is_some(), "the plant did not finish within {budget:?}");
-    procs.wait_all(Duration::from_secs(10));
-    procs.stop(set::STOP_GRACE);
-    std::fs::read_to_string(dir.join("plant.log")).unwrap_or_default()
+    let until = std::time::Instant::now() + budget;
+    let mut logs = Vec::new();
+    for (dir, procs) in &mut running {
+        let left = until.saturating_duration_since(std::time::Instant::now());
+        let ended = procs.wait_for("plant", left);
+        assert!(ended.is_some(), "a plant did not finish within {budget:?}");
+        logs.push(std::fs::read_to_string(dir.join("plant.log")).unwrap_or_default());
+    }
+    for (_, procs) in &mut running {
+        procs.wait_all(Duration::from_secs(10));
+        procs.stop(set::STOP_GRACE);
+    }
+    logs
 }
 
 /// Removes what a measurement's processes left in its namespace, also when it panics.
@@ -301,59 +348,87 @@ impl Drop for Cleanup {
     }
 }
 
-fn run_chain(s: &Setup, tag: &str) -> Stats {
-    let ns = namespace(tag);
-    let _cleanup = Cleanup(ns.clone());
-    let dir = scratch(tag);
-    let exe = std::env::current_exe().unwrap();
-    let role = |name: &str| {
-        set::Role::new(name, &exe, true)
-            .env("LASHLESS_CHAIN_ROLE", name)
-            .env("LASHLESS_CHAIN_NS", &ns)
-            .env("LASHLESS_CHAIN_WAIT", s.wait)
-            .env("LASHLESS_CHAIN_SPIN_US", "200")
-            .env("LASHLESS_CHAIN_RATE", s.rate.to_string())
-            .env("LASHLESS_CHAIN_TICKS", s.ticks.to_string())
-    };
-    let roles = ["contact", "backlash", "supervisor", "plant"].map(role).to_vec();
+/// `axes` loops at once, each in its own namespace and folder: what `roles(ns, dir)`
+/// starts for one, run by [`run_sets`]; each plant's stats.
+fn run_axes(
+    s: &Setup,
+    tag: &str,
+    axes: u32,
+    what: &str,
+    roles: impl Fn(&str, &Path) -> Vec<set::Role>,
+) -> Vec<Stats> {
+    let mut cleanups = Vec::new();
+    let mut sets = Vec::new();
+    for i in 0..axes {
+        let axis = if axes == 1 { tag.to_string() } else { format!("{tag}-{i}") };
+        let ns = namespace(&axis);
+        let dir = scratch(&axis);
+        sets.push((dir.clone(), roles(&ns, &dir)));
+        cleanups.push((Cleanup(ns), dir));
+    }
     let budget = Duration::from_secs_f64(s.ticks as f64 / s.rate + 60.0);
-    let text = run_set(s, &dir, roles, budget);
-    remove_iceoryx_files(&ns);
-    let _ = std::fs::remove_dir_all(&dir);
-    Stats::parse(&text).unwrap_or_else(|| panic!("chain plant printed no stats: {text}"))
+    let logs = run_sets(s, sets, budget);
+    for (cleanup, dir) in &cleanups {
+        remove_iceoryx_files(&cleanup.0);
+        let _ = std::fs::remove_dir_all(dir);
+    }
+    logs.iter()
+        .map(|text| Stats::parse(text).unwrap_or_else(|| panic!("{what} printed no stats: {text}")))
+        .collect()
 }
 
-fn run_lashless(s: &Setup, tag: &str) -> Stats {
-    let ns = namespace(tag);
-    let _cleanup = Cleanup(ns.clone());
-    let dir = scratch(tag);
-    let cfg = dir.join("run.toml");
+fn run_chain(s: &Setup, shape: Shape, tag: &str, axes: u32) -> Vec<Stats> {
+    let exe = std::env::current_exe().unwrap();
+    run_axes(s, tag, axes, "the chain's plant", |ns, _| {
+        let role = |name: &str| {
+            let r = set::Role::new(name, &exe, true);
+            let r = if shape == Shape::Inline { r.env("LASHLESS_CHAIN_INLINE", "1") } else { r };
+            r.env("LASHLESS_CHAIN_ROLE", name)
+                .env("LASHLESS_CHAIN_NS", ns)
+                .env("LASHLESS_CHAIN_WAIT", s.wait)
+                .env("LASHLESS_CHAIN_SPIN_US", "200")
+                .env("LASHLESS_CHAIN_RATE", s.rate.to_string())
+                .env("LASHLESS_CHAIN_TICKS", s.ticks.to_string())
+        };
+        let names: &[&str] = match shape {
+            Shape::FourHops => &["contact", "backlash", "supervisor", "plant"],
+            Shape::Inline => &["supervisor", "plant"],
+        };
+        names.iter().map(|n| role(n)).collect()
+    })
+}
+
+fn run_lashless(s: &Setup, shape: Shape, tag: &str, axes: u32) -> Vec<Stats> {
     let duration = s.ticks as f64 / s.rate;
-    let status = Command::new(bin("lashctl"))
-        .args(["scenario", "--duration", &duration.to_string(), "--rate", &s.rate.to_string()])
-        .arg("--out")
-        .arg(&cfg)
-        .status()
-        .unwrap();
-    assert!(status.success(), "lashctl scenario failed");
-    let role = |name: &str, exe: &str, args: &[&str]| {
-        set::Role::new(name, bin(exe), true)
-            .args(["--namespace", &ns, "--config"])
-            .args([&cfg])
-            .args(["--clock", "realtime", "--wait", s.wait])
-            .args(args.iter().copied())
-    };
-    let roles = vec![
-        role("contact", "controller-proc", &["--slot", "contact", "--instance", "contact-a"]),
-        role("backlash", "controller-proc", &["--slot", "backlash", "--instance", "backlash-a"]),
-        role("reference", "reference-proc", &[]),
-        role("supervisor", "supervisor-proc", &[]),
-        role("plant", "plant-proc", &[]),
-    ];
-    let text = run_set(s, &dir, roles, Duration::from_secs_f64(duration + 60.0));
-    remove_iceoryx_files(&ns);
-    let _ = std::fs::remove_dir_all(&dir);
-    Stats::parse(&text).unwrap_or_else(|| panic!("plant-proc printed no stats: {text}"))
+    run_axes(s, tag, axes, "plant-proc", |ns, dir| {
+        let cfg = dir.join("run.toml");
+        let status = Command::new(bin("lashctl"))
+            .args(["scenario", "--duration", &duration.to_string()])
+            .args(["--rate", &s.rate.to_string(), "--out"])
+            .arg(&cfg)
+            .status()
+            .unwrap();
+        assert!(status.success(), "lashctl scenario failed");
+        let role = |name: &str, exe: &str, args: &[&str]| {
+            set::Role::new(name, bin(exe), true)
+                .args(["--namespace", ns, "--config"])
+                .args([&cfg])
+                .args(["--clock", "realtime", "--wait", s.wait])
+                .args(args.iter().copied())
+        };
+        let mut roles = Vec::new();
+        if shape == Shape::FourHops {
+            roles.push(role("contact", "controller-proc", &["--slot", "contact"]));
+            roles.push(role("backlash", "controller-proc", &["--slot", "backlash"]));
+        }
+        roles.push(role("reference", "reference-proc", &[]));
+        roles.push(match shape {
+            Shape::FourHops => role("supervisor", "supervisor-proc", &[]),
+            Shape::Inline => role("supervisor", "supervisor-proc", &["--inline-controllers"]),
+        });
+        roles.push(role("plant", "plant-proc", &[]));
+        roles
+    })
 }
 
 fn row(label: &str, rate: f64, what: &str, s: &Stats) {
@@ -409,54 +484,147 @@ fn main() {
         );
         println!("|---|---|---|---|---|---|---|---|---|");
     };
+    let shapes: Vec<Shape> = env("LASHLESS_BENCH_SHAPES", "four,inline")
+        .split(',')
+        .map(|t| match t {
+            "four" => Shape::FourHops,
+            "inline" => Shape::Inline,
+            other => panic!("LASHLESS_BENCH_SHAPES: unknown shape {other:?} (four, inline)"),
+        })
+        .collect();
     println!("machine: {}", machine());
     println!("1 kHz, {ticks} ticks per measurement, spin budget 200 us:");
     header();
+    // (setup, shape, bare chain, Lashless), the shapes of a setup measured in turn.
     let mut results = Vec::new();
     for (i, s) in setups.iter().enumerate() {
-        let chain = run_chain(s, &format!("chain{i}"));
-        row(&s.label(), s.rate, "bare chain", &chain);
-        let ours = run_lashless(s, &format!("loop{i}"));
-        row(&s.label(), s.rate, "Lashless", &ours);
-        results.push((s.clone(), chain, ours));
+        for &shape in &shapes {
+            let [bare, ours] = measure(s, shape, &format!("{i}"));
+            results.push((s.clone(), shape, bare, ours));
+        }
     }
-    println!("overhead (Lashless / bare chain, same run):");
-    for (s, chain, ours) in &results {
+    println!("overhead (Lashless / bare chain of the same shape, same run):");
+    for (s, shape, chain, ours) in &results {
         println!(
-            "  {}: p50 x{:.2}, p99 x{:.2}, misses {} vs {}",
+            "  {} ({}): p50 x{:.2}, p99 x{:.2}, misses {} vs {}",
             s.label(),
+            shape.systems()[1],
             ours.p50 / chain.p50,
             ours.p99 / chain.p99,
             ours.misses,
             chain.misses
         );
     }
-    let Some((best, _, _)) = results
+    if shapes.len() == 2 {
+        println!("inline controllers / four hops, Lashless, same run:");
+        for pair in results.chunks(2) {
+            let (four, inline) = (&pair[0].3, &pair[1].3);
+            println!(
+                "  {}: p50 x{:.2}, p99 x{:.2}, misses {} vs {}",
+                pair[0].0.label(),
+                inline.p50 / four.p50,
+                inline.p99 / four.p99,
+                inline.misses,
+                four.misses
+            );
+        }
+    }
+    let Some((best, _, _, _)) = results
         .iter()
-        .min_by(|a, b| (a.2.misses, a.2.p99).partial_cmp(&(b.2.misses, b.2.p99)).unwrap())
+        .filter(|r| r.1 == shapes[0])
+        .min_by(|a, b| (a.3.misses, a.3.p99).partial_cmp(&(b.3.misses, b.3.p99)).unwrap())
     else {
         return;
     };
     println!("rate sweep with the setup that missed least at 1 kHz ({}):", best.label());
     header();
-    let mut highest: [Option<f64>; 2] = [None, None];
+    // (shape, system) -> the highest rate without a miss.
+    let mut highest: Vec<(Shape, &str, Option<f64>)> = Vec::new();
     for (i, &rate) in rates.iter().enumerate() {
         let s = Setup { rate, ..best.clone() };
-        let chain = run_chain(&s, &format!("rchain{i}"));
-        row(&s.label(), rate, "bare chain", &chain);
-        let ours = run_lashless(&s, &format!("rloop{i}"));
-        row(&s.label(), rate, "Lashless", &ours);
-        for (h, st) in highest.iter_mut().zip([chain, ours]) {
-            if st.misses == 0 {
-                *h = Some(h.map_or(rate, |x: f64| x.max(rate)));
+        for &shape in &shapes {
+            let stats = measure(&s, shape, &format!("r{i}"));
+            for (system, st) in shape.systems().into_iter().zip(stats) {
+                let at = match highest.iter().position(|h| h.0 == shape && h.1 == system) {
+                    Some(at) => at,
+                    None => {
+                        highest.push((shape, system, None));
+                        highest.len() - 1
+                    }
+                };
+                if st.misses == 0 {
+                    highest[at].2 = Some(highest[at].2.map_or(rate, |x: f64| x.max(rate)));
+                }
             }
         }
     }
     let show =
         |h: Option<f64>| h.map_or("none of those tried".to_string(), |r| format!("{r:.0} Hz"));
+    for (_, system, h) in highest {
+        println!("highest zero-miss rate, {system}: {}", show(h));
+    }
+    axes(&env("LASHLESS_BENCH_AXES", "1,2,4,8"), &env("LASHLESS_BENCH_AXES_SETUP", "event"), ticks);
+}
+
+/// N loops at 1 kHz at once (four hops, each its own namespace) against N bare chains,
+/// for each N of `list`: misses summed over the axes, the axes' median p50, their median
+/// and worst p99.
+fn axes(list: &str, setup: &str, ticks: u64) {
+    let counts: Vec<u32> = list
+        .split(',')
+        .filter(|t| !t.is_empty())
+        .map(|t| t.parse().unwrap_or_else(|_| panic!("LASHLESS_BENCH_AXES: {t:?} is no count")))
+        .collect();
+    if counts.is_empty() {
+        return;
+    }
+    let s = Setup::parse(setup, 1000.0, ticks);
+    println!("N loops at once ({}, 1 kHz, {ticks} ticks per axis, four hops):", s.label());
     println!(
-        "highest zero-miss rate: bare chain {}, Lashless {}",
-        show(highest[0]),
-        show(highest[1])
+        "| axes | system | ticks | deadline misses | p50 us (median axis) | p99 us (median axis) | p99 us (worst axis) |"
     );
+    println!("|---|---|---|---|---|---|---|");
+    let mut ratios = Vec::new();
+    for n in counts {
+        let bare = run_chain(&s, Shape::FourHops, &format!("achain{n}"), n);
+        let ours = run_lashless(&s, Shape::FourHops, &format!("aloop{n}"), n);
+        let mut misses = [0; 2];
+        for (i, (system, stats)) in
+            [("bare chains", &bare), ("Lashless", &ours)].into_iter().enumerate()
+        {
+            let ticks: u64 = stats.iter().map(|s| s.ticks).sum();
+            misses[i] = stats.iter().map(|s| s.misses).sum::<u64>();
+            let median = |f: fn(&Stats) -> f64| {
+                let mut v: Vec<f64> = stats.iter().map(f).collect();
+                v.sort_by(f64::total_cmp);
+                v[v.len() / 2]
+            };
+            let worst = stats.iter().map(|s| s.p99).fold(0.0, f64::max);
+            println!(
+                "| {n} | {system} | {ticks} | {} ({:.3} %) | {:.1} | {:.1} | {worst:.1} |",
+                misses[i],
+                100.0 * misses[i] as f64 / ticks.max(1) as f64,
+                median(|s| s.p50),
+                median(|s| s.p99)
+            );
+        }
+        ratios.push((n, misses));
+    }
+    for (n, [bare, ours]) in ratios {
+        println!(
+            "  {n} axes: misses Lashless {ours} vs bare chains {bare} (x{:.2})",
+            ours as f64 / bare.max(1) as f64
+        );
+    }
+}
+
+/// The bare chain and the Lashless loop of one shape, one after the other: their rows.
+fn measure(s: &Setup, shape: Shape, tag: &str) -> [Stats; 2] {
+    let short = if shape == Shape::Inline { "i" } else { "" };
+    let [bare_name, ours_name] = shape.systems();
+    let bare = run_chain(s, shape, &format!("chain{short}{tag}"), 1)[0];
+    row(&s.label(), s.rate, bare_name, &bare);
+    let ours = run_lashless(s, shape, &format!("loop{short}{tag}"), 1)[0];
+    row(&s.label(), s.rate, ours_name, &ours);
+    [bare, ours]
 }

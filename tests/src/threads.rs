@@ -100,6 +100,16 @@ fn member(name: &'static str, f: impl FnOnce() -> Result<(), String> + Send + 's
 /// Runs `cfg` (with a duration) in lockstep as five threads in namespace `ns` and returns
 /// what the observer saw once the plant has ended the run.
 pub fn lockstep(cfg: &Config, ns: &str) -> Result<Run, String> {
+    run(cfg, ns, false)
+}
+
+/// [`lockstep`] with the laws inside the supervisor (`--inline-controllers`): three
+/// threads, two hops a tick.
+pub fn lockstep_inline(cfg: &Config, ns: &str) -> Result<Run, String> {
+    run(cfg, ns, true)
+}
+
+fn run(cfg: &Config, ns: &str, inline: bool) -> Result<Run, String> {
     let stop = Arc::new(AtomicBool::new(false));
     let up = Arc::new(AtomicBool::new(false));
     let observer = {
@@ -111,7 +121,7 @@ pub fn lockstep(cfg: &Config, ns: &str) -> Result<Run, String> {
     }
     let wait = WaitStrategy::Event;
     let mut members: Vec<Member> = Vec::new();
-    for slot in Slot::ALL {
+    for slot in Slot::ALL.into_iter().filter(|_| !inline) {
         let (cfg, stop) = (cfg.clone(), stop.clone());
         let opts = controller_proc::ControllerOptions {
             namespace: ns.into(),
@@ -149,6 +159,7 @@ pub fn lockstep(cfg: &Config, ns: &str) -> Result<Run, String> {
             warm_ticks: 50,
             max_swap_step_nm: 0.5,
             wait,
+            inline_controllers: inline,
         };
         members.push(member("supervisor", move || {
             let r = supervisor_proc::run(&cfg, &opts, &SystemClock::default(), &stop);

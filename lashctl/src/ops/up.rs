@@ -34,9 +34,15 @@ pub struct UpArgs {
     /// Where the results go: trace.csv, metrics.json, events.csv, run.toml, logs/ (and run.mcap with --mcap) [default: $LASHLESS_OUT, else out/latest].
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Run N independent loops at once, one per axis: namespaces NS-1..NS-N, results in DIR/axis-<i>/ (each axis a whole process set of its own, as this command would start it).
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub axes: u32,
     /// Also run hot standbys contact-b and backlash-b, for `lashctl swap`.
     #[arg(long)]
     pub standbys: bool,
+    /// Run the laws inside supervisor-proc (as contact-a and backlash-a): two hops a tick instead of four. --standbys still adds contact-b and backlash-b as processes.
+    #[arg(long)]
+    pub inline_controllers: bool,
     /// Also record every topic to DIR/run.mcap (Foxglove, PlotJuggler).
     #[arg(long)]
     pub mcap: bool,
@@ -85,7 +91,7 @@ extern "C" fn on_signal(sig: libc::c_int) {
 }
 
 /// Notes SIGINT and SIGTERM in [`SIGNAL`], so the run can say which one stopped it.
-fn catch_signals() {
+pub(crate) fn catch_signals() {
     for sig in [libc::SIGINT, libc::SIGTERM] {
         // SAFETY: the handler only stores into an atomic, which is async-signal-safe.
         unsafe {
@@ -170,8 +176,20 @@ struct Plan {
     misses: Option<PathBuf>,
 }
 
+/// Every check of the command line that [`run`] makes before it touches anything.
+pub(crate) fn check(args: &UpArgs) -> Result<(), RunError> {
+    plan(args).map(drop)
+}
+
 fn plan(args: &UpArgs) -> Result<Plan, RunError> {
     validate_namespace(&args.namespace).map_err(RunError::BadInput)?;
+    if !(1..=super::axes::MAX_AXES).contains(&args.axes) {
+        return Err(RunError::BadInput(format!(
+            "--axes {} is invalid: use 1-{}",
+            args.axes,
+            super::axes::MAX_AXES
+        )));
+    }
     let common = CommonArgs {
         namespace: args.namespace.clone(),
         config: None,
@@ -244,6 +262,11 @@ pub fn run(args: &UpArgs, stop: &AtomicBool) -> Result<(), RunError> {
     let out = args.out.take().or_else(|| std::env::var_os("LASHLESS_OUT").map(PathBuf::from));
     args.out = Some(out.unwrap_or_else(|| PathBuf::from("out/latest")));
     let args = &args;
+    if args.axes > 1 {
+        // This command's own arguments, after the subcommand's name.
+        let argv: Vec<OsString> = std::env::args_os().skip_while(|a| a != "up").skip(1).collect();
+        return super::axes::run(args, &argv, args.dir());
+    }
     let plan = plan(args)?;
     let bin = std::env::current_exe()
         .ok()
@@ -284,6 +307,14 @@ enum Outcome {
     Interrupted(i32),
     /// A start that failed.
     Failed(RunError),
+}
+
+/// The SIGINT or SIGTERM received since [`catch_signals`], if any.
+pub(crate) fn signal_received() -> Option<i32> {
+    match SIGNAL.load(Ordering::Relaxed) {
+        0 => None,
+        s => Some(s),
+    }
 }
 
 fn interrupted(stop: &AtomicBool) -> Option<i32> {
@@ -371,8 +402,11 @@ impl<'a> Launch<'a> {
                 .args(self.wait.clone())
                 .args(["--slot", slot, "--instance", instance])
         };
-        let mut roles =
-            vec![controller("contact-a", "contact"), controller("backlash-a", "backlash")];
+        let mut roles = Vec::new();
+        if !self.args.inline_controllers {
+            roles.push(controller("contact-a", "contact"));
+            roles.push(controller("backlash-a", "backlash"));
+        }
         if self.args.standbys {
             roles.push(controller("contact-b", "contact"));
             roles.push(controller("backlash-b", "backlash"));
@@ -382,12 +416,14 @@ impl<'a> Launch<'a> {
                 .args(self.cfg.clone())
                 .args(self.clock.clone()),
         );
-        roles.push(
-            Role::new("supervisor", self.bin.join("supervisor-proc"), true)
-                .args(self.cfg.clone())
-                .args(self.clock.clone())
-                .args(self.wait.clone()),
-        );
+        let mut supervisor = Role::new("supervisor", self.bin.join("supervisor-proc"), true)
+            .args(self.cfg.clone())
+            .args(self.clock.clone())
+            .args(self.wait.clone());
+        if self.args.inline_controllers {
+            supervisor = supervisor.args(["--inline-controllers"]);
+        }
+        roles.push(supervisor);
         roles.push(match &self.plan.plant {
             // The command's own words, then what every plant is given (not --wait: a
             // driver of another kind need not know plant-proc's wait strategies).

@@ -184,6 +184,48 @@ fn swap_during_a_realtime_run_is_bumpless_and_the_new_instance_is_in_charge_from
     }
 }
 
+/// `--inline-controllers`: contact-a and backlash-a run inside supervisor-proc (no
+/// controller-proc of theirs exists), the standbys are processes, and the contact slot is
+/// swapped to its standby process and back to the inline instance, each in charge from
+/// the reported tick.
+#[test]
+fn with_inline_controllers_a_slot_swaps_to_a_standby_process_and_back() {
+    let live = Live::up(Loop::start_beside("inline", "0", &["--standbys", "--inline-controllers"]));
+    let ours = |instance: &str| {
+        processes_mentioning(&format!("--instance {instance}")).into_iter().any(|p| {
+            std::fs::read(format!("/proc/{p}/cmdline"))
+                .is_ok_and(|c| String::from_utf8_lossy(&c).contains(&live.0.ns))
+        })
+    };
+    assert!(!ours("contact-a") && !ours("backlash-a"), "the inline instances are no processes");
+    assert!(ours("contact-b") && ours("backlash-b"), "the standbys are processes");
+    live.settle();
+    let mut at = Vec::new();
+    for to in ["contact-b", "contact-a"] {
+        let (rc, reply) = live.swap("contact", to);
+        assert_eq!((rc, &reply["accepted"]), (0, &Value::Bool(true)), "swap to {to}: {reply}");
+        let tick = reply["tick"].as_u64().unwrap();
+        live.ticks_past(tick + 200);
+        at.push(tick);
+    }
+    let (trace, events) = live.stop();
+    let mut own = 0;
+    for row in trace.iter().filter(|r| r[15].parse::<u32>().unwrap() & (2 | 32) == 0) {
+        let k = tick(row);
+        let expected = if k < at[0] || k >= at[1] { "contact-a" } else { "contact-b" };
+        assert_eq!(row[16], expected, "tick {k}");
+        own += 1;
+    }
+    assert!(
+        own * 10 > trace.len() * 9,
+        "most ticks are the active's own: {own} of {}",
+        trace.len()
+    );
+    for k in &at {
+        assert!(events.iter().any(|e| e[1] == "swap" && tick(e) == *k), "a swap event at {k}");
+    }
+}
+
 #[test]
 fn swap_is_refused_for_an_unknown_instance_and_for_one_that_is_not_warm() {
     let live = Live::start("refuse");

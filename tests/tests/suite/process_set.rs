@@ -132,6 +132,69 @@ fn ctrl_c_on_launch_stops_everything_and_leaves_no_process_and_no_file() {
     assert!(text.ends_with('\n'), "the last row is complete");
 }
 
+/// `--axes 2`: two loops at once, each a process set of its own in `<NS>-<i>` with its
+/// results in `DIR/axis-<i>/`; in lockstep each is the simulation bit for bit. SIGTERM to
+/// the launcher stops every axis (143) and leaves nothing behind; `--axes 0` is bad input.
+#[test]
+fn axes_run_independent_loops_each_in_its_own_namespace_and_folder() {
+    let ns = namespace("axes");
+    let dir = scratch("axes");
+    let out = run("launch.sh", &mut launch(&ns, &dir, &["--axes", "0"]), LONG);
+    assert_eq!(code(&out.status), 2);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--axes 0"));
+    let args = ["--axes", "2", "--clock", "lockstep", "--duration", "1"];
+    let out = run("launch.sh", &mut launch(&ns, &dir, &args), LONG);
+    let (stdout, stderr) =
+        (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert_eq!(code(&out.status), 0, "{stdout}\n{stderr}");
+    let sim_path = dir.join("sim.csv");
+    let sim = Command::new(bin("lashctl"))
+        .args(["sim", "--duration", "1", "--out"])
+        .arg(&sim_path)
+        .status()
+        .unwrap();
+    assert!(sim.success());
+    let sim = std::fs::read_to_string(&sim_path).unwrap();
+    for i in 1..=2 {
+        let axis_ns = format!("{ns}-{i}");
+        assert!(stdout.contains(&format!("axis {i} (namespace {axis_ns}):")), "{stdout}");
+        let trace = std::fs::read_to_string(dir.join(format!("axis-{i}/trace.csv"))).unwrap();
+        assert!(trace == sim, "axis {i}: the trace is not the simulation's");
+        assert!(dir.join(format!("axis-{i}/metrics.json")).is_file());
+        assert!(iceoryx_files(&axis_ns).is_empty(), "left: {:?}", iceoryx_files(&axis_ns));
+    }
+    assert!(processes_mentioning(&ns).is_empty(), "left: {:?}", processes_mentioning(&ns));
+
+    let dir = scratch("axes-endless");
+    let mut cmd = launch(&ns, &dir, &["--axes", "2", "--clock", "lockstep", "--duration", "0"]);
+    cmd.process_group(0);
+    let p = Proc::spawn("launch.sh", &mut cmd);
+    let trace = |i: u32| dir.join(format!("axis-{i}/trace.csv"));
+    let rows = |i: u32| std::fs::read_to_string(trace(i)).map_or(0, |t| t.lines().count());
+    let running = eventually(Duration::from_secs(90), || rows(1) > 200 && rows(2) > 200);
+    if !running {
+        p.signal_group(libc::SIGKILL);
+        for i in 1..=2 {
+            remove_iceoryx_files(&format!("{ns}-{i}"));
+        }
+        panic!("the two axes did not both start");
+    }
+    p.signal(libc::SIGTERM);
+    let out = p.wait(Duration::from_secs(60));
+    assert_eq!(code(&out.status), 143, "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        eventually(Duration::from_secs(5), || processes_mentioning(&ns).is_empty()),
+        "processes left: {:?}",
+        processes_mentioning(&ns)
+    );
+    for i in 1..=2 {
+        let axis_ns = format!("{ns}-{i}");
+        assert!(iceoryx_files(&axis_ns).is_empty(), "left: {:?}", iceoryx_files(&axis_ns));
+        let text = std::fs::read_to_string(trace(i)).unwrap();
+        assert!(text.ends_with('\n'), "axis {i}: the partial trace ends on a whole row");
+    }
+}
+
 /// A launch stopped by SIGINT or SIGTERM exits 130 or 143, says that it kept the partial
 /// trace, and leaves nothing behind — also when its parent is a background job of a
 /// non-interactive shell, which starts it with SIGINT ignored (a bash launcher could not

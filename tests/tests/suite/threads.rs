@@ -19,6 +19,17 @@ fn config(options: &[(&str, &str)]) -> Config {
 
 #[test]
 fn on_threads_the_lockstep_loop_is_the_simulation_bit_for_bit() {
+    bit_for_bit("threads", threads::lockstep);
+}
+
+/// `--inline-controllers`: the same laws inside the supervisor, two hops a tick; the
+/// same rows and events as the simulator.
+#[test]
+fn with_inline_controllers_the_lockstep_loop_is_the_simulation_bit_for_bit() {
+    bit_for_bit("inline", threads::lockstep_inline);
+}
+
+fn bit_for_bit(shape: &str, run: fn(&Config, &str) -> Result<threads::Run, String>) {
     let cases: [(&str, &[(&str, &str)]); 5] = [
         ("nominal", &[]),
         ("paper", &[("compensation", "paper")]),
@@ -31,9 +42,9 @@ fn on_threads_the_lockstep_loop_is_the_simulation_bit_for_bit() {
     ];
     for (tag, options) in cases {
         let cfg = config(options);
-        let ns = namespace(&format!("threads-{tag}"));
-        let run = threads::lockstep(&cfg, &ns).unwrap_or_else(|e| panic!("{tag}: {e}"));
-        let sim = simulate(&cfg).unwrap();
+        let ns = namespace(&format!("{shape}-{tag}"));
+        let run = run(&cfg, &ns).unwrap_or_else(|e| panic!("{shape} {tag}: {e}"));
+        let sim = simulate(&cfg).expect("the simulation runs");
         assert_eq!(run.rows.len(), sim.rows.len(), "{tag}: ticks");
         if let Some((a, b)) = run.rows.iter().zip(&sim.rows).find(|(a, b)| a != b) {
             panic!("{tag}: tick {} differs:\n threads: {a:?}\n sim:     {b:?}", a.tick);
