@@ -4,6 +4,8 @@
 //! (the supervisor re-sent it) is answered with the stored output, never recomputed,
 //! so the law sees every tick exactly once and lockstep stays deterministic.
 
+use lashless::io::profile::{self, Profile};
+use lashless_process::alloc::SteadyState;
 use std::sync::atomic::AtomicBool;
 
 use lashless::config::{Config, LawKind};
@@ -64,9 +66,13 @@ pub fn run(
     let mut ended = false;
     let mut watch = PeerWatch::new();
     let mut summary = ControllerSummary::default();
+    let mut steady = SteadyState::new();
+    let mut profile =
+        Profile::from_env(&opts.instance, profile::CONTROLLER_COLUMNS, cfg.timing.ticks());
     tracing::info!(namespace = %opts.namespace, slot = opts.slot.name(), law = law.name(), instance = %opts.instance, "controller running");
     while !stopped(stop) {
         while let Some(c) = cycle_rx.next()? {
+            profile.stamp(c.tick, profile::col::CYCLE_READ);
             watch.saw_data();
             // A restarted plant counts from tick 0 again: a new run, the law from rest.
             if c.tick == 0 && last.is_some_and(|l| l.tick > 0) {
@@ -89,14 +95,18 @@ pub fn run(
                     controller.update(&c)
                 }
             };
+            profile.stamp(out.tick, profile::col::CONTROL_SENT);
             control_tx.send(out)?;
             last = Some(out);
             ended |= c.flags & FLAG_END_OF_RUN != 0;
+            steady.tick(c.tick);
         }
         match watch.follow(&ep, &cycle, clock.now(), ended, opts.wait_for_peers) {
             Upstream::Left => tracing::warn!("the supervisor is gone; waiting for one to rejoin"),
             Upstream::Back => tracing::info!("a supervisor is back; rejoined as {}", opts.instance),
             Upstream::Ended => {
+                steady.report();
+                profile.finish();
                 tracing::info!(?summary, "run ended; controller exits");
                 return Ok(summary);
             }
@@ -114,6 +124,8 @@ pub fn run(
         }
         waiter.wait(RETRANSMIT, || cycle_rx.has_samples())?;
     }
+    steady.report();
+    profile.finish();
     tracing::info!("stop requested");
     Ok(summary)
 }

@@ -339,4 +339,12 @@ pub enum Command {
         #[command(flatten)]
         scenario: ScenarioArgs,
     },
+    /// Print the timeline of a tick's critical path (each hop and each process's work, p50 and p99) from the stamps of a profiled run: `lashctl up --profile`'s DIR/profile, or any folder a run with LASHLESS_PROFILE=DIR wrote.
+    Profile {
+        /// The folder of stamp tables (plant.csv, supervisor.csv, contact-a.csv, backlash-a.csv).
+        dir: PathBuf,
+        /// Print JSON (`[{"name", "ticks", "p50_us", "p99_us"}, …]`) instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
 }

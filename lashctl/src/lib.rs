@@ -155,5 +155,17 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
         }
         Command::Plot { file, out, config, backlash } => trace::plot(&file, &out, config, backlash),
         Command::Metrics { trace: path, scenario } => trace::metrics(&path, &scenario),
+        Command::Profile { dir, json } => {
+            let segments =
+                lashless::analysis::profile::timeline(&dir).map_err(RunError::BadInput)?;
+            if json {
+                let text = serde_json::to_string_pretty(&segments)
+                    .map_err(|e| RunError::Runtime(format!("the timeline as JSON: {e}")))?;
+                crate::common::output::out!("{text}");
+            } else {
+                print!("{}", lashless::analysis::profile::markdown(&segments));
+            }
+            Ok(())
+        }
     }
 }

@@ -8,6 +8,8 @@
 //!   (zero after `hold_ticks` misses in a row), counts it and reports it on `events`;
 //!   late commands are dropped, never applied.
 
+use lashless::io::profile::{self, Profile};
+use lashless_process::alloc::SteadyState;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
@@ -125,6 +127,8 @@ pub fn run_driver(
     let mut latencies: Vec<u32> =
         Vec::with_capacity(ticks.map_or(1 << 20, |n| n.min(MAX_LATENCY_SAMPLES as u64) as usize));
     let mut first_done = clock.now();
+    let mut steady = SteadyState::new();
+    let mut profile = Profile::from_env("plant", profile::PLANT_COLUMNS, ticks);
     tracing::info!(namespace = %opts.namespace, clock = ?opts.clock, ticks = ?ticks, "plant running");
     let mut k = 0u64;
     while !pacer.finished(k) {
@@ -136,6 +140,7 @@ pub fn run_driver(
         // Stamped before the send: on a shared core the woken supervisor may run (and the
         // whole tick go round) before the send returns.
         let sent_at = clock.now();
+        profile.stamp(k, profile::col::SENSOR_SENT);
         sensor_tx.send(sensor)?;
         let torque = if sensor.flags & FLAG_STALLED != 0 {
             pacer.stalled(k)
@@ -150,6 +155,9 @@ pub fn run_driver(
                 Wait::Until(deadline) => io.await_until(k, clock, deadline)?,
             };
             let now = clock.now();
+            if answer.is_some() {
+                profile.stamp(k, profile::col::ACTUATOR_READ);
+            }
             if k > 0 && answer.is_some() && latencies.len() < latencies.capacity() {
                 latencies.push((now - sent_at).as_nanos().min(u32::MAX as u128) as u32);
             }
@@ -172,6 +180,7 @@ pub fn run_driver(
         }
         driver.actuate(torque);
         summary.ticks += 1;
+        steady.tick(k);
         if k == 0 {
             first_done = clock.now();
         }
@@ -180,6 +189,8 @@ pub fn run_driver(
         }
         k += 1;
     }
+    steady.report();
+    profile.finish();
     summary.deadline_misses = pacer.deadline_misses();
     summary.elapsed_s = (clock.now() - first_done).as_secs_f64();
     summary.latency_us = lashless::analysis::metrics::latency_percentiles_us(&mut latencies);

@@ -1,6 +1,11 @@
 use clap::Parser;
 use lashless_process::runtime;
 
+/// Counted, so a run can report the allocations of its steady state (zero).
+#[global_allocator]
+static ALLOCATOR: lashless_process::alloc::CountingAllocator =
+    lashless_process::alloc::CountingAllocator;
+
 fn main() -> std::process::ExitCode {
     let args = plant_proc::Args::parse();
     runtime::init_logging();

@@ -6,6 +6,7 @@
 //! Library loops take a [`runtime::Clock`] and a stop flag, so tests drive the very same
 //! loops; the decisions inside them take the time as a value (see [`runtime`]).
 
+pub mod alloc;
 pub mod args;
 pub mod runtime;
 pub mod set;

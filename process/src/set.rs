@@ -110,6 +110,8 @@ pub struct Role {
     /// Whether its failure ends the run (a controller instance's does not: the supervisor
     /// fails its slot over).
     pub fatal: bool,
+    /// CPUs of its own, in place of the set's [`Placement::cpus`].
+    pub cpus: Option<Vec<usize>>,
 }
 
 impl Role {
@@ -121,7 +123,14 @@ impl Role {
             args: Vec::new(),
             env: Vec::new(),
             fatal,
+            cpus: None,
         }
+    }
+
+    /// Pins it to `cpus`, whatever the set's placement.
+    pub fn pinned(mut self, cpus: Vec<usize>) -> Role {
+        self.cpus = Some(cpus);
+        self
     }
 
     /// Appends arguments.
@@ -240,7 +249,7 @@ impl ProcessSet {
             let file = OpenOptions::new().create(true).append(true).open(path)?;
             cmd.stdout(file.try_clone()?).stderr(file);
         }
-        let cpus = self.placement.cpus.clone();
+        let cpus = role.cpus.clone().or_else(|| self.placement.cpus.clone());
         let fifo = self.placement.fifo;
         // SAFETY: the closure runs in the child between fork and exec and calls only
         // async-signal-safe functions (signal, sched_setaffinity, sched_setscheduler) on

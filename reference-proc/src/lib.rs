@@ -10,6 +10,7 @@
 //! ahead and one tick more: its wake-up is off the critical path, where
 //! it would compete with the supervisor for the CPU the same sample woke both on.
 
+use lashless_process::alloc::SteadyState;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
@@ -75,6 +76,7 @@ pub fn run(
     let mut sent = 0u64;
     let mut ended = false;
     let mut watch = PeerWatch::new();
+    let mut steady = SteadyState::new();
     tracing::info!(namespace = %opts.namespace, signal = ?cfg.reference.signal, "reference running");
     while !stopped(stop) {
         loop {
@@ -123,6 +125,7 @@ pub fn run(
             seen = Some(seen.map_or(s.tick, |last| last.max(s.tick)));
             ahead = Some(ahead.map_or(s.tick + lead, |a| a.max(s.tick + lead)));
             ended |= s.flags & FLAG_END_OF_RUN != 0;
+            steady.tick(s.tick);
         }
         // Polled once the plant's timeline has settled (its first ticks wait for the
         // peers), phased half a period after the sample just read on its wake-up.
@@ -133,6 +136,7 @@ pub fn run(
         match watch.follow(&ep, &sensor, clock.now(), ended, opts.wait_for_peers) {
             Upstream::Left => tracing::warn!("the plant is gone; waiting for it to rejoin"),
             Upstream::Ended => {
+                steady.report();
                 tracing::info!(sent, "run ended; reference exits");
                 return Ok(sent);
             }
@@ -164,6 +168,7 @@ pub fn run(
         };
         waiter.wait(timeout, || woken_by_sensor.is_some() && sensor_rx.has_samples())?;
     }
+    steady.report();
     Ok(sent)
 }
 

@@ -181,7 +181,7 @@ impl Engine {
             out: Vec::with_capacity(16),
             inline,
             unsent_cycle: None,
-            ignored: Vec::new(),
+            ignored: Vec::with_capacity(MAX_IGNORED_REPORTS),
         })
     }
 
@@ -265,10 +265,14 @@ impl Engine {
         }
         self.ignored.push(key);
         let name = decode_name(&c.instance);
-        let detail = format!("control/{}: output of {name:?} ignored: {why}", slot.name());
-        tracing::warn!(tick = c.tick, %detail, "unknown controller output");
         let tick = self.last_tick.map_or(0, |t| t + 1);
-        self.event(tick, EventKind::RejectedValue, c.u, &detail);
+        let e = self.event(
+            tick,
+            EventKind::RejectedValue,
+            c.u,
+            format_args!("control/{}: output of {name:?} ignored: {why}", slot.name()),
+        );
+        tracing::warn!(tick = c.tick, detail = e.detail(), "unknown controller output");
     }
 
     /// Advances the schedule to `now` and returns what to publish, in order: a tick
@@ -312,14 +316,23 @@ impl Engine {
         resolved.or_else(|| self.arbiters[0].last_output()).map_or(0.0, |c| c.u)
     }
 
-    fn event(&mut self, tick: u64, kind: EventKind, value: f64, detail: &str) {
-        self.out.push(Output::Event(EventSample::new(tick, kind, value, detail)));
+    /// Queues an event, its detail formatted in place (no allocation); returns it.
+    fn event(
+        &mut self,
+        tick: u64,
+        kind: EventKind,
+        value: f64,
+        detail: std::fmt::Arguments<'_>,
+    ) -> EventSample {
+        let e = EventSample::formatted(tick, kind, value, detail);
+        self.out.push(Output::Event(e));
+        e
     }
 
     fn switched(&mut self, tick: u64, slot: Slot, kind: EventKind, s: &Switch) {
-        let detail = format!("{}: {} -> {} (du {:.4} N*m)", slot.name(), s.from, s.to, s.du);
-        tracing::warn!(tick, %detail, "{}", kind.name());
-        self.event(tick, kind, s.du, &detail);
+        let detail = format_args!("{}: {} -> {} (du {:.4} N*m)", slot.name(), s.from, s.to, s.du);
+        let e = self.event(tick, kind, s.du, detail);
+        tracing::warn!(tick, detail = e.detail(), "{}", kind.name());
     }
 
     fn new_run(&mut self) {
@@ -338,7 +351,7 @@ impl Engine {
         }
         let what = "plant restarted at tick 0; new run";
         tracing::warn!("{what}");
-        self.event(0, EventKind::Rejoined, 0.0, what);
+        self.event(0, EventKind::Rejoined, 0.0, format_args!("{what}"));
     }
 
     /// Begins the next tick when nothing is in flight and both its samples are here.
@@ -455,16 +468,14 @@ impl Engine {
             for (name, stopped) in self.arbiters[slot as usize].liveness(tick).into_iter().flatten()
             {
                 let name = decode_name(&name);
-                let (kind, detail) = if stopped {
-                    (
-                        EventKind::PeerLost,
-                        format!("control/{}: {name} stopped answering", slot.name()),
-                    )
+                let (kind, what) = if stopped {
+                    (EventKind::PeerLost, "stopped answering")
                 } else {
-                    (EventKind::Rejoined, format!("control/{}: {name} answers again", slot.name()))
+                    (EventKind::Rejoined, "answers again")
                 };
-                tracing::info!(tick, %detail, "{}", kind.name());
-                self.event(tick, kind, 0.0, &detail);
+                let detail = format_args!("control/{}: {name} {what}", slot.name());
+                let e = self.event(tick, kind, 0.0, detail);
+                tracing::info!(tick, detail = e.detail(), "{}", kind.name());
             }
         }
         self.summary.ticks += 1;

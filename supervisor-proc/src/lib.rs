@@ -19,6 +19,8 @@
 //! tick from the active's handover state, therefore always warm and in step — the
 //! prediction itself (`lashless::control::arbiter`).
 
+use lashless::io::profile::{self, Profile};
+use lashless_process::alloc::SteadyState;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
@@ -123,17 +125,21 @@ pub fn run(
         waiter.attach_timer()?,
     ];
     let mut watch = PeerWatch::new();
+    let mut steady = SteadyState::new();
+    let mut profile =
+        Profile::from_env("supervisor", profile::SUPERVISOR_COLUMNS, cfg.timing.ticks());
     tracing::info!(namespace = %opts.namespace, contact = %opts.contact_instance, backlash = %opts.backlash_instance, realtime = opts.realtime, "supervisor running");
     while !stopped(stop) {
         let now = clock.now();
         while let Some(s) = sensor_rx.next()? {
+            profile.stamp(s.tick, profile::col::SENSOR_READ);
             watch.saw_data();
             engine.on_sensor(s).map_err(|e| RunError::Runtime(format!("supervisor-proc: {e}")))?;
         }
         while let Some(r) = reference_rx.next()? {
             engine.on_reference(r);
         }
-        drain_controls(&mut engine, &control_rx);
+        drain_controls(&mut engine, &control_rx, &mut profile);
         // Operator commands are served at every wake-up. A swap takes effect with the
         // first tick not yet completed (the reply's `tick`): its output is taken from the
         // new active instance, which, being warm, computes every tick anyway.
@@ -151,11 +157,16 @@ pub fn run(
             }
         }
         for out in engine.poll(now) {
-            publish(out, &cycle_tx, &actuator_tx, &events_tx)?;
+            publish(out, &cycle_tx, &actuator_tx, &events_tx, &mut profile)?;
+        }
+        if let Some(k) = engine.last_tick() {
+            steady.tick(k);
         }
         match watch.follow(&ep, &sensor, now, engine.ended(), opts.realtime) {
             Upstream::Left => tracing::warn!("the plant is gone; waiting for it to rejoin"),
             Upstream::Ended => {
+                steady.report();
+                profile.finish();
                 let summary = engine.summary();
                 tracing::info!(?summary, "plant finished the run; supervisor exits");
                 return Ok(summary);
@@ -178,6 +189,8 @@ pub fn run(
                 || reference_rx.has_samples()
         })?;
     }
+    steady.report();
+    profile.finish();
     tracing::info!("stop requested");
     Ok(engine.summary())
 }
@@ -185,11 +198,22 @@ pub fn run(
 /// Hands every queued controller output to the engine. A controller's broken connection
 /// must not end the motor's supervisor: it is logged (the arbiter fails that instance
 /// over) and the loop carries on. Real-time path.
-fn drain_controls(engine: &mut Engine, control_rx: &[ipc::Receiver<ControlSample>; 2]) {
+fn drain_controls(
+    engine: &mut Engine,
+    control_rx: &[ipc::Receiver<ControlSample>; 2],
+    profile: &mut Profile,
+) {
     for (slot, rx) in Slot::ALL.into_iter().zip(control_rx) {
+        let column = match slot {
+            Slot::Contact => profile::col::CONTACT_READ,
+            Slot::Backlash => profile::col::BACKLASH_READ,
+        };
         loop {
             match rx.next_from() {
-                Ok(Some((c, from))) => engine.on_control(slot, &c, from.key()),
+                Ok(Some((c, from))) => {
+                    profile.stamp(c.tick, column);
+                    engine.on_control(slot, &c, from.key());
+                }
                 Ok(None) => break,
                 Err(e) => {
                     tracing::warn!(%e, "receiving controller outputs failed");
@@ -207,10 +231,17 @@ fn publish(
     cycle_tx: &ipc::Sender<CycleSample>,
     actuator_tx: &ipc::Sender<ActuatorSample>,
     events_tx: &ipc::Sender<EventSample>,
+    profile: &mut Profile,
 ) -> Result<(), RunError> {
     match out {
-        Output::Cycle(c) => cycle_tx.send(c)?,
-        Output::Actuator(a) => actuator_tx.send(a)?,
+        Output::Cycle(c) => {
+            profile.stamp(c.tick, profile::col::CYCLE_SENT);
+            cycle_tx.send(c)?;
+        }
+        Output::Actuator(a) => {
+            profile.stamp(a.tick, profile::col::ACTUATOR_SENT);
+            actuator_tx.send(a)?;
+        }
         Output::Event(e) => {
             let _ = events_tx.send(e);
         }

@@ -24,15 +24,19 @@
 //! their own against N bare chains, as a machine that drives N axes runs them.
 //!
 //! Environment: `LASHLESS_BENCH_SHAPES` (`four`, `inline`, or both, the default),
-//! `LASHLESS_BENCH_TICKS` (default 100000 per measurement),
-//! `LASHLESS_BENCH_SETUPS` (comma-separated `WAIT[+fifo][@CPUS]`, default
-//! `event,spin-then-block,event@0,event+fifo,event+fifo@0`: a wait strategy,
+//! `LASHLESS_BENCH_TICKS` (default 100000 per measurement), `LASHLESS_BENCH_SETUPS`
+//! (comma-separated `WAIT[+fifo][@CPUS]`, default [`DEFAULT_SETUPS`]: a wait strategy,
 //! optionally every process under `chrt -f 50` and pinned with `taskset -c CPUS`; fifo
-//! setups are skipped where SCHED_FIFO is not permitted), `LASHLESS_BENCH_RATES` (the
-//! zero-miss search, run with the 1 kHz setup that missed least; default
-//! `1000,2000,5000,10000`). `spin` is not in the default set: with five busy-polling
+//! setups are skipped where SCHED_FIFO is not permitted; `@pinned` puts the plant on
+//! CPU 0 and the supervisor on CPU 1, each alone with its core, so it is measured with
+//! the laws inline only), `LASHLESS_BENCH_RATES` (the zero-miss search, run with the
+//! 1 kHz setup that missed least; default `1000,2000,5000,10000`),
+//! `LASHLESS_BENCH_TIMELINE` (the setups whose every tick is stamped and shown step by
+//! step, `lashless::analysis::profile`; default `event,event@0,spin@pinned`; empty skips
+//! it). `spin` for every process is not in the default set: with five busy-polling
 //! processes on two cores every hop waits for a 4 ms time slice (the bare chain missed
-//! 98.7 % of its ticks, and the Lashless set did not get through 100 s of ticks in 160 s).
+//! 98.7 % of its ticks, and the Lashless set did not get through 100 s of ticks in
+//! 160 s).
 
 #![allow(clippy::unwrap_used)]
 
@@ -40,7 +44,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
+use lashless::analysis::profile::Segment;
 use lashless::io::ipc::{self, Endpoint, LOOP_BUFFER, WaitStrategy};
+use lashless::io::profile::{self, PROFILE_ENV, Profile};
 use lashless::io::topics;
 use lashless::wire::{
     ActuatorSample, ControlSample, CycleSample, FLAG_END_OF_RUN, SensorSample, Slot,
@@ -143,12 +149,14 @@ fn chain_plant(a: &RoleArgs) {
     }
     let mut lat = Vec::with_capacity(a.ticks as usize);
     let mut misses = 0;
+    let mut profile = Profile::from_env("plant", profile::PLANT_COLUMNS, Some(a.ticks + 1));
     let t0 = clock.now();
     for k in 1..=a.ticks {
         clock.sleep_until(t0 + period.mul_f64((k - 1) as f64));
         let flags = if k == a.ticks { FLAG_END_OF_RUN } else { 0 };
         // Stamped before the send, as plant-proc does.
         let sent = clock.now();
+        profile.stamp(k, profile::col::SENSOR_SENT);
         sensor_tx.send(SensorSample { tick: k, flags, ..Default::default() }).unwrap();
         let deadline = t0 + period.mul_f64(k as f64);
         let got = 'wait: loop {
@@ -164,11 +172,13 @@ fn chain_plant(a: &RoleArgs) {
             waiter.wait(deadline - now, || actuator_rx.has_samples()).unwrap();
         };
         if got {
+            profile.stamp(k, profile::col::ACTUATOR_READ);
             lat.push((clock.now() - sent).as_nanos().min(u32::MAX as u128) as u32);
         } else {
             misses += 1;
         }
     }
+    profile.finish();
     let [p50, p99, p999, max] = lashless::analysis::metrics::latency_percentiles_us(&mut lat);
     println!("{}", Stats { ticks: a.ticks, misses, p50, p99, p999, max }.line());
 }
@@ -190,13 +200,17 @@ fn chain_supervisor(a: &RoleArgs) {
     let mut pending: Option<u64> = None;
     let mut answered = [None; 2];
     let mut end = false;
+    let mut profile =
+        Profile::from_env("supervisor", profile::SUPERVISOR_COLUMNS, Some(a.ticks + 1));
     loop {
         while let Some(s) = sensor_rx.next().unwrap() {
+            profile.stamp(s.tick, profile::col::SENSOR_READ);
             end |= s.flags & FLAG_END_OF_RUN != 0;
             pending = Some(s.tick);
             if a.inline {
                 answered = [Some(s.tick); 2];
             } else {
+                profile.stamp(s.tick, profile::col::CYCLE_SENT);
                 cycle_tx
                     .send(CycleSample { tick: s.tick, flags: s.flags, ..Default::default() })
                     .unwrap();
@@ -204,15 +218,19 @@ fn chain_supervisor(a: &RoleArgs) {
         }
         for (i, rx) in control_rx.iter().enumerate() {
             while let Some(c) = rx.next().unwrap() {
+                let column = [profile::col::CONTACT_READ, profile::col::BACKLASH_READ][i];
+                profile.stamp(c.tick, column);
                 answered[i] = Some(c.tick);
             }
         }
         if let Some(k) = pending
             && answered == [Some(k); 2]
         {
+            profile.stamp(k, profile::col::ACTUATOR_SENT);
             actuator_tx.send(ActuatorSample { tick: k, ..Default::default() }).unwrap();
             pending = None;
             if end {
+                profile.finish();
                 return;
             }
         }
@@ -231,10 +249,15 @@ fn chain_controller(a: &RoleArgs, slot: Slot) {
     let control_tx = ep.control_topic(slot).unwrap().sender().unwrap();
     let waiter = ipc::Waiter::new(a.wait).unwrap();
     let _g = [waiter.attach(cycle_rx.listener()).unwrap(), waiter.attach_timer().unwrap()];
+    let role = format!("{}-a", slot.name());
+    let mut profile = Profile::from_env(&role, profile::CONTROLLER_COLUMNS, Some(a.ticks + 1));
     loop {
         while let Some(c) = cycle_rx.next().unwrap() {
+            profile.stamp(c.tick, profile::col::CYCLE_READ);
+            profile.stamp(c.tick, profile::col::CONTROL_SENT);
             control_tx.send(ControlSample { tick: c.tick, ..Default::default() }).unwrap();
             if c.flags & FLAG_END_OF_RUN != 0 {
+                profile.finish();
                 return;
             }
         }
@@ -244,6 +267,9 @@ fn chain_controller(a: &RoleArgs, slot: Slot) {
 
 // ---------------------------------------------------------------------------------
 // The orchestrator.
+
+/// The setups measured unless `LASHLESS_BENCH_SETUPS` says otherwise.
+const DEFAULT_SETUPS: &str = "event,spin-then-block,event@0,event+fifo,event+fifo@0,spin@pinned";
 
 /// The loop's shape: the controllers as processes, or inside the supervisor.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -268,6 +294,8 @@ struct Setup {
     cpus: Option<String>,
     rate: f64,
     ticks: u64,
+    /// Stamp every tick (`LASHLESS_PROFILE`) and give the timeline.
+    profile: bool,
 }
 
 impl Setup {
@@ -285,7 +313,7 @@ impl Setup {
             .iter()
             .find(|n| **n == wait)
             .unwrap_or_else(|| panic!("LASHLESS_BENCH_SETUPS: unknown wait strategy {wait:?}"));
-        Setup { wait, fifo, cpus, rate, ticks }
+        Setup { wait, fifo, cpus, rate, ticks, profile: false }
     }
 
     fn label(&self) -> String {
@@ -293,18 +321,46 @@ impl Setup {
         if self.fifo {
             l += &format!(", SCHED_FIFO {FIFO_PRIORITY}");
         }
-        if let Some(c) = &self.cpus {
+        if self.pinned() {
+            l += ", plant on CPU 0, supervisor on CPU 1";
+        } else if let Some(c) = &self.cpus {
             l += &format!(", all on CPU {c}");
         }
         l
     }
 
+    /// `@pinned`: the plant and the supervisor each on a core of its own (CPU 0 and 1),
+    /// the reference sleeping beside the plant — two critical processes, so the laws run
+    /// inline.
+    fn pinned(&self) -> bool {
+        self.cpus.as_deref() == Some("pinned")
+    }
+
+    /// The shapes of `shapes` this setup can run: a pinned one needs a core per critical
+    /// process, so two of them, the laws inline.
+    fn shapes<'s>(&self, shapes: &'s [Shape]) -> &'s [Shape] {
+        match shapes.iter().position(|&s| s == Shape::Inline) {
+            Some(i) if self.pinned() => &shapes[i..=i],
+            _ if self.pinned() => &[],
+            _ => shapes,
+        }
+    }
+
+    /// Pins `role` (plant, supervisor, or another) as a pinned setup places it.
+    fn pin(&self, name: &str, role: set::Role) -> set::Role {
+        match name {
+            _ if !self.pinned() => role,
+            "supervisor" => role.pinned(vec![1]),
+            _ => role.pinned(vec![0]),
+        }
+    }
+
     /// Where its processes run: its CPUs, `SCHED_FIFO` if asked.
     fn placement(&self) -> Placement {
-        let cpus = self
-            .cpus
-            .as_deref()
-            .map(|c| set::parse_cpus(c).unwrap_or_else(|e| panic!("LASHLESS_BENCH_SETUPS: {e}")));
+        let cpus =
+            self.cpus.as_deref().filter(|_| !self.pinned()).map(|c| {
+                set::parse_cpus(c).unwrap_or_else(|e| panic!("LASHLESS_BENCH_SETUPS: {e}"))
+            });
         let fifo = self.fifo.then(|| FIFO_PRIORITY.parse().unwrap_or(50));
         Placement { cpus, fifo }
     }
@@ -348,6 +404,10 @@ impl Drop for Cleanup {
     }
 }
 
+/// What one loop of a measurement gave: the plant's stats, and the timeline when the
+/// setup is profiled.
+type Measured = (Stats, Option<Vec<Segment>>);
+
 /// `axes` loops at once, each in its own namespace and folder: what `roles(ns, dir)`
 /// starts for one, run by [`run_sets`]; each plant's stats.
 fn run_axes(
@@ -356,32 +416,42 @@ fn run_axes(
     axes: u32,
     what: &str,
     roles: impl Fn(&str, &Path) -> Vec<set::Role>,
-) -> Vec<Stats> {
+) -> Vec<Measured> {
     let mut cleanups = Vec::new();
     let mut sets = Vec::new();
     for i in 0..axes {
         let axis = if axes == 1 { tag.to_string() } else { format!("{tag}-{i}") };
         let ns = namespace(&axis);
         let dir = scratch(&axis);
-        sets.push((dir.clone(), roles(&ns, &dir)));
+        let mut set = roles(&ns, &dir);
+        if s.profile {
+            set = set.into_iter().map(|r| r.env(PROFILE_ENV, dir.join("profile"))).collect();
+        }
+        sets.push((dir.clone(), set));
         cleanups.push((Cleanup(ns), dir));
     }
     let budget = Duration::from_secs_f64(s.ticks as f64 / s.rate + 60.0);
     let logs = run_sets(s, sets, budget);
+    let mut timelines = Vec::new();
     for (cleanup, dir) in &cleanups {
+        timelines.push(s.profile.then(|| {
+            lashless::analysis::profile::timeline(&dir.join("profile"))
+                .unwrap_or_else(|e| panic!("{what}: {e}"))
+        }));
         remove_iceoryx_files(&cleanup.0);
         let _ = std::fs::remove_dir_all(dir);
     }
     logs.iter()
         .map(|text| Stats::parse(text).unwrap_or_else(|| panic!("{what} printed no stats: {text}")))
+        .zip(timelines)
         .collect()
 }
 
-fn run_chain(s: &Setup, shape: Shape, tag: &str, axes: u32) -> Vec<Stats> {
+fn run_chain(s: &Setup, shape: Shape, tag: &str, axes: u32) -> Vec<Measured> {
     let exe = std::env::current_exe().unwrap();
     run_axes(s, tag, axes, "the chain's plant", |ns, _| {
         let role = |name: &str| {
-            let r = set::Role::new(name, &exe, true);
+            let r = s.pin(name, set::Role::new(name, &exe, true));
             let r = if shape == Shape::Inline { r.env("LASHLESS_CHAIN_INLINE", "1") } else { r };
             r.env("LASHLESS_CHAIN_ROLE", name)
                 .env("LASHLESS_CHAIN_NS", ns)
@@ -398,7 +468,7 @@ fn run_chain(s: &Setup, shape: Shape, tag: &str, axes: u32) -> Vec<Stats> {
     })
 }
 
-fn run_lashless(s: &Setup, shape: Shape, tag: &str, axes: u32) -> Vec<Stats> {
+fn run_lashless(s: &Setup, shape: Shape, tag: &str, axes: u32) -> Vec<Measured> {
     let duration = s.ticks as f64 / s.rate;
     run_axes(s, tag, axes, "plant-proc", |ns, dir| {
         let cfg = dir.join("run.toml");
@@ -410,11 +480,16 @@ fn run_lashless(s: &Setup, shape: Shape, tag: &str, axes: u32) -> Vec<Stats> {
             .unwrap();
         assert!(status.success(), "lashctl scenario failed");
         let role = |name: &str, exe: &str, args: &[&str]| {
-            set::Role::new(name, bin(exe), true)
-                .args(["--namespace", ns, "--config"])
-                .args([&cfg])
-                .args(["--clock", "realtime", "--wait", s.wait])
-                .args(args.iter().copied())
+            // The reference sleeps whatever the others do (as `lashctl up` runs it).
+            let wait = if name == "reference" { "event" } else { s.wait };
+            s.pin(
+                name,
+                set::Role::new(name, bin(exe), true)
+                    .args(["--namespace", ns, "--config"])
+                    .args([&cfg])
+                    .args(["--clock", "realtime", "--wait", wait])
+                    .args(args.iter().copied()),
+            )
         };
         let mut roles = Vec::new();
         if shape == Shape::FourHops {
@@ -462,17 +537,16 @@ fn main() {
     let env = |k: &str, d: &str| std::env::var(k).unwrap_or_else(|_| d.to_string());
     let ticks: u64 = env("LASHLESS_BENCH_TICKS", "100000").parse().unwrap();
     let fifo_ok = fifo_permitted();
-    let setups: Vec<Setup> =
-        env("LASHLESS_BENCH_SETUPS", "event,spin-then-block,event@0,event+fifo,event+fifo@0")
-            .split(',')
-            .map(|t| Setup::parse(t, 1000.0, ticks))
-            .filter(|s| {
-                if s.fifo && !fifo_ok {
-                    println!("skipping {}: SCHED_FIFO is not permitted here", s.label());
-                }
-                !s.fifo || fifo_ok
-            })
-            .collect();
+    let setups: Vec<Setup> = env("LASHLESS_BENCH_SETUPS", DEFAULT_SETUPS)
+        .split(',')
+        .map(|t| Setup::parse(t, 1000.0, ticks))
+        .filter(|s| {
+            if s.fifo && !fifo_ok {
+                println!("skipping {}: SCHED_FIFO is not permitted here", s.label());
+            }
+            !s.fifo || fifo_ok
+        })
+        .collect();
     let rates: Vec<f64> = env("LASHLESS_BENCH_RATES", "1000,2000,5000,10000")
         .split(',')
         .map(|r| r.parse().unwrap())
@@ -498,7 +572,7 @@ fn main() {
     // (setup, shape, bare chain, Lashless), the shapes of a setup measured in turn.
     let mut results = Vec::new();
     for (i, s) in setups.iter().enumerate() {
-        for &shape in &shapes {
+        for &shape in s.shapes(&shapes) {
             let [bare, ours] = measure(s, shape, &format!("{i}"));
             results.push((s.clone(), shape, bare, ours));
         }
@@ -517,7 +591,7 @@ fn main() {
     }
     if shapes.len() == 2 {
         println!("inline controllers / four hops, Lashless, same run:");
-        for pair in results.chunks(2) {
+        for pair in results.windows(2).filter(|w| w[0].0.label() == w[1].0.label()) {
             let (four, inline) = (&pair[0].3, &pair[1].3);
             println!(
                 "  {}: p50 x{:.2}, p99 x{:.2}, misses {} vs {}",
@@ -531,7 +605,7 @@ fn main() {
     }
     let Some((best, _, _, _)) = results
         .iter()
-        .filter(|r| r.1 == shapes[0])
+        .filter(|r| r.1 == shapes[0] && !r.0.pinned())
         .min_by(|a, b| (a.3.misses, a.3.p99).partial_cmp(&(b.3.misses, b.3.p99)).unwrap())
     else {
         return;
@@ -563,7 +637,37 @@ fn main() {
     for (_, system, h) in highest {
         println!("highest zero-miss rate, {system}: {}", show(h));
     }
+    timelines(&env("LASHLESS_BENCH_TIMELINE", "event,event@0,spin@pinned"), ticks, &shapes);
     axes(&env("LASHLESS_BENCH_AXES", "1,2,4,8"), &env("LASHLESS_BENCH_AXES_SETUP", "event"), ticks);
+}
+
+/// The critical path step by step (every tick stamped, `LASHLESS_PROFILE`), the bare
+/// chain beside the loop, for each setup of `list` and each shape.
+fn timelines(list: &str, ticks: u64, shapes: &[Shape]) {
+    for (i, text) in list.split(',').filter(|t| !t.is_empty()).enumerate() {
+        let s = Setup { profile: true, ..Setup::parse(text, 1000.0, ticks) };
+        for &shape in s.shapes(shapes) {
+            let tag = format!("t{i}{}", if shape == Shape::Inline { "i" } else { "" });
+            let bare = run_chain(&s, shape, &format!("chain{tag}"), 1).remove(0);
+            let ours = run_lashless(&s, shape, &format!("loop{tag}"), 1).remove(0);
+            let [bare_name, ours_name] = shape.systems();
+            println!(
+                "timeline of a tick, {} ({ours_name}), 1 kHz, {ticks} ticks stamped:",
+                s.label()
+            );
+            println!("| step | {bare_name} p50 us | p99 us | {ours_name} p50 us | p99 us |");
+            println!("|---|---|---|---|---|");
+            let (b, o) = (bare.1.unwrap_or_default(), ours.1.unwrap_or_default());
+            for seg in &o {
+                let twin = b.iter().find(|g| g.name == seg.name);
+                let (bp50, bp99) = twin.map_or((f64::NAN, f64::NAN), |g| (g.p50_us, g.p99_us));
+                println!(
+                    "| {} | {bp50:.1} | {bp99:.1} | {:.1} | {:.1} |",
+                    seg.name, seg.p50_us, seg.p99_us
+                );
+            }
+        }
+    }
 }
 
 /// N loops at 1 kHz at once (four hops, each its own namespace) against N bare chains,
@@ -586,8 +690,9 @@ fn axes(list: &str, setup: &str, ticks: u64) {
     println!("|---|---|---|---|---|---|---|");
     let mut ratios = Vec::new();
     for n in counts {
-        let bare = run_chain(&s, Shape::FourHops, &format!("achain{n}"), n);
-        let ours = run_lashless(&s, Shape::FourHops, &format!("aloop{n}"), n);
+        let first = |m: Vec<Measured>| m.into_iter().map(|m| m.0).collect::<Vec<_>>();
+        let bare = first(run_chain(&s, Shape::FourHops, &format!("achain{n}"), n));
+        let ours = first(run_lashless(&s, Shape::FourHops, &format!("aloop{n}"), n));
         let mut misses = [0; 2];
         for (i, (system, stats)) in
             [("bare chains", &bare), ("Lashless", &ours)].into_iter().enumerate()
@@ -622,9 +727,9 @@ fn axes(list: &str, setup: &str, ticks: u64) {
 fn measure(s: &Setup, shape: Shape, tag: &str) -> [Stats; 2] {
     let short = if shape == Shape::Inline { "i" } else { "" };
     let [bare_name, ours_name] = shape.systems();
-    let bare = run_chain(s, shape, &format!("chain{short}{tag}"), 1)[0];
+    let bare = run_chain(s, shape, &format!("chain{short}{tag}"), 1)[0].0;
     row(&s.label(), s.rate, bare_name, &bare);
-    let ours = run_lashless(s, shape, &format!("loop{short}{tag}"), 1)[0];
+    let ours = run_lashless(s, shape, &format!("loop{short}{tag}"), 1)[0].0;
     row(&s.label(), s.rate, ours_name, &ours);
     [bare, ours]
 }

@@ -43,6 +43,9 @@ pub struct UpArgs {
     /// Run the laws inside supervisor-proc (as contact-a and backlash-a): two hops a tick instead of four. --standbys still adds contact-b and backlash-b as processes.
     #[arg(long)]
     pub inline_controllers: bool,
+    /// Stamp every tick's steps in the plant, supervisor and controllers (CLOCK_MONOTONIC, written when the run ends) into DIR/profile/, and print the timeline of the critical path (`lashctl profile DIR/profile`).
+    #[arg(long)]
+    pub profile: bool,
     /// Also record every topic to DIR/run.mcap (Foxglove, PlotJuggler).
     #[arg(long)]
     pub mcap: bool,
@@ -80,8 +83,8 @@ impl UpArgs {
 }
 
 /// The results a run writes into `--out`, set aside while a new run starts.
-const RESULTS: [&str; 6] =
-    ["trace.csv", "metrics.json", "events.csv", "run.mcap", "run.toml", "logs"];
+const RESULTS: [&str; 7] =
+    ["trace.csv", "metrics.json", "events.csv", "run.mcap", "run.toml", "logs", "profile"];
 
 /// The last SIGINT or SIGTERM received (0: none).
 static SIGNAL: AtomicI32 = AtomicI32::new(0);
@@ -395,6 +398,18 @@ impl<'a> Launch<'a> {
     /// The loop's processes in start order: the controller instances, the reference, the
     /// supervisor, the plant.
     fn loop_roles(&self) -> Vec<Role> {
+        let roles = self.unprofiled_roles();
+        if !self.args.profile {
+            return roles;
+        }
+        let dir = self.args.dir().join("profile");
+        roles
+            .into_iter()
+            .map(|r| r.env(lashless::io::profile::PROFILE_ENV, dir.as_os_str()))
+            .collect()
+    }
+
+    fn unprofiled_roles(&self) -> Vec<Role> {
         let controller = |instance: &str, slot: &str| {
             Role::new(instance, self.bin.join("controller-proc"), false)
                 .args(self.cfg.clone())
@@ -613,5 +628,17 @@ fn report(
         out.join("metrics.json").display(),
         out.join("events.csv").display()
     );
+    if args.profile {
+        let dir = out.join("profile");
+        match lashless::analysis::profile::timeline(&dir) {
+            Ok(segments) => {
+                out!("timeline of a tick (lashctl profile {}):", dir.display());
+                for line in lashless::analysis::profile::markdown(&segments).lines() {
+                    out!("{line}");
+                }
+            }
+            Err(e) => eprintln!("lashctl up: no timeline: {e}"),
+        }
+    }
     Ok(())
 }

@@ -386,10 +386,10 @@ pub struct Sender<T: ZeroCopySend + std::fmt::Debug + 'static> {
 }
 
 impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Sender<T> {
-    /// Sends a copy of `value` and notifies. Real-time path: no allocation.
+    /// Sends a copy of `value` and notifies. Real-time path: no allocation of ours
+    /// (iceoryx2's loan makes one, counted in [`crate::io::heap`]).
     pub fn send(&self, value: T) -> Result<(), IpcError> {
-        self.publisher
-            .send_copy(value)
+        crate::io::heap::in_transport(|| self.publisher.send_copy(value))
             .map_err(|e| err(format!("sending on {:?}", self.topic), e))?;
         self.notifier.notify().map_err(|e| err(format!("notifying on {:?}", self.topic), e))?;
         Ok(())
@@ -397,10 +397,9 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Sender<T> {
 
     /// Sends a copy of `value` without waking anyone: for a sample its consumers read
     /// when they wake for another (the reference one tick ahead of the sensor that will
-    /// use it). Real-time path: no allocation, no syscall.
+    /// use it). Real-time path: no syscall, no allocation of ours.
     pub fn send_silent(&self, value: T) -> Result<(), IpcError> {
-        self.publisher
-            .send_copy(value)
+        crate::io::heap::in_transport(|| self.publisher.send_copy(value))
             .map_err(|e| err(format!("sending on {:?}", self.topic), e))?;
         Ok(())
     }
@@ -571,7 +570,7 @@ impl DeadlineTimer {
         let _ = unsafe { libc::read(self.raw(), (&raw mut expirations).cast::<libc::c_void>(), 8) };
     }
 
-    fn raw(&self) -> i32 {
+    pub(crate) fn raw(&self) -> i32 {
         // SAFETY: the descriptor stays owned by `self.fd`; we only pass it to syscalls.
         unsafe { self.fd.native_handle() }
     }
@@ -597,8 +596,8 @@ impl FileDescriptorBased for DeadlineTimer {
 
 impl SynchronousMultiplexing for DeadlineTimer {}
 
-/// How a loop process waits: a WaitSet for its listeners, a [`DeadlineTimer`] for exact
-/// deadlines, and the [`WaitStrategy`].
+/// How a loop process waits: an epoll instance over its listeners' descriptors, a
+/// [`DeadlineTimer`] for exact deadlines, and the [`WaitStrategy`].
 ///
 /// ```ignore
 /// let waiter = Waiter::new(strategy)?;
@@ -609,41 +608,61 @@ impl SynchronousMultiplexing for DeadlineTimer {}
 /// A wake-up costs what it does in syscalls: the waiter consumes the notifications of the
 /// listeners that fired, once each (not of every receiver, nor at every receive), and
 /// keeps the timer armed across wake-ups that wait for the same deadline (a tick's
-/// failover deadline is the same for its three wake-ups).
+/// failover deadline is the same for its three wake-ups). It waits in `epoll_wait` itself
+/// rather than in an iceoryx2 WaitSet, whose every wait allocates (three heap
+/// allocations a call in 0.10: the loop processes allocate nothing per tick).
 #[derive(Debug)]
 pub struct Waiter<'a> {
-    waitset: WaitSet<Svc>,
+    epoll: std::os::fd::OwnedFd,
     timer: DeadlineTimer,
     strategy: WaitStrategy,
-    /// The attached listeners, by their attachment.
-    listeners: std::cell::RefCell<Vec<(AttachmentId, &'a Listener<Svc>)>>,
-    /// The timer's attachment, once attached.
-    timer_id: std::cell::RefCell<Option<AttachmentId>>,
+    /// The attached listeners, by their file descriptor.
+    listeners: std::cell::RefCell<Vec<(i32, &'a Listener<Svc>)>>,
+    /// Whether the timer is attached.
+    timer_attached: std::cell::Cell<bool>,
     /// Where the armed timer fires, if it is armed.
     armed: std::cell::Cell<Option<std::time::Instant>>,
 }
-
-type AttachmentId = iceoryx2::waitset::WaitSetAttachmentId<Svc>;
 
 /// How far a deadline may lie from the armed one for the timer to be kept as it is: the
 /// wake-ups of one tick compute the same deadline from clocks read microseconds apart.
 const REARM_TOLERANCE: Duration = Duration::from_micros(5);
 
-/// The most attachments one wake-up reports (a loop process has at most five).
+/// The most descriptors one wake-up reports (a loop process has at most five).
 const MAX_FIRED: usize = 16;
 
-/// What attaching to a [`Waiter`] returns; the attachment lasts as long as the guard.
-pub type WaitGuard<'w, 'a> = iceoryx2::waitset::WaitSetGuard<'w, 'a, Svc>;
+/// An attachment to a [`Waiter`]: it lasts as long as the guard.
+#[derive(Debug)]
+pub struct WaitGuard<'w, 'a> {
+    waiter: &'w Waiter<'a>,
+    fd: i32,
+}
+
+impl Drop for WaitGuard<'_, '_> {
+    fn drop(&mut self) {
+        self.waiter.detach(self.fd);
+    }
+}
 
 impl<'a> Waiter<'a> {
     /// A waiter with nothing attached yet.
     pub fn new(strategy: WaitStrategy) -> Result<Self, IpcError> {
+        use std::os::fd::FromRawFd as _;
+        // SAFETY: plain syscall; the returned descriptor is owned by the `OwnedFd`.
+        let raw = unsafe { libc::epoll_create1(libc::EPOLL_CLOEXEC) };
+        if raw < 0 {
+            return Err(IpcError {
+                context: "creating the waiter (epoll_create1)".into(),
+                cause: std::io::Error::last_os_error().into(),
+            });
+        }
         Ok(Self {
-            waitset: waitset()?,
+            // SAFETY: `raw` is a fresh descriptor nothing else owns.
+            epoll: unsafe { std::os::fd::OwnedFd::from_raw_fd(raw) },
             timer: DeadlineTimer::new()?,
             strategy,
             listeners: std::cell::RefCell::new(Vec::new()),
-            timer_id: std::cell::RefCell::new(None),
+            timer_attached: std::cell::Cell::new(false),
             armed: std::cell::Cell::new(None),
         })
     }
@@ -653,32 +672,60 @@ impl<'a> Waiter<'a> {
         self.strategy
     }
 
+    fn epoll_fd(&self) -> i32 {
+        use std::os::fd::AsRawFd as _;
+        self.epoll.as_raw_fd()
+    }
+
+    /// Adds `fd` to the epoll set, readable, reported by its number.
+    fn watch(&self, fd: i32, what: &str) -> Result<(), IpcError> {
+        let mut ev = libc::epoll_event { events: libc::EPOLLIN as u32, u64: fd as u64 };
+        // SAFETY: valid epoll and target descriptors, an initialised event we own.
+        let rc = unsafe { libc::epoll_ctl(self.epoll_fd(), libc::EPOLL_CTL_ADD, fd, &mut ev) };
+        if rc != 0 {
+            let e = std::io::Error::last_os_error();
+            // Attached again while attached: it already is.
+            if e.raw_os_error() != Some(libc::EEXIST) {
+                return Err(IpcError { context: format!("attaching {what}"), cause: e.into() });
+            }
+        }
+        Ok(())
+    }
+
+    fn detach(&self, fd: i32) {
+        // SAFETY: valid epoll descriptor; removing a descriptor has no memory effects.
+        unsafe {
+            libc::epoll_ctl(self.epoll_fd(), libc::EPOLL_CTL_DEL, fd, std::ptr::null_mut());
+        }
+        if fd == self.timer.raw() {
+            self.timer_attached.set(false);
+        } else {
+            self.listeners.borrow_mut().retain(|(f, _)| *f != fd);
+        }
+    }
+
     /// Wakes the waiter when `listener` is notified; the waiter consumes its wake-ups
     /// (read its samples with [`Receiver::next`]).
     pub fn attach<'w>(
         &'w self,
         listener: &'a Listener<Svc>,
     ) -> Result<WaitGuard<'w, 'a>, IpcError> {
-        let guard = self
-            .waitset
-            .attach_notification(listener)
-            .map_err(|e| err("attaching a listener", e))?;
-        let id = AttachmentId::from_guard(&guard);
+        // SAFETY: the descriptor stays owned by the listener, which outlives the guard
+        // ('a); it is only passed to epoll_ctl.
+        let fd = unsafe { listener.file_descriptor().native_handle() };
+        self.watch(fd, "a listener")?;
         let mut listeners = self.listeners.borrow_mut();
-        // Attached again (after its guard was dropped): one entry.
-        listeners.retain(|(a, _)| *a != id);
-        listeners.push((id, listener));
-        Ok(guard)
+        listeners.retain(|(f, _)| *f != fd);
+        listeners.push((fd, listener));
+        Ok(WaitGuard { waiter: self, fd })
     }
 
     /// Attaches the deadline timer (once, before the first [`Waiter::wait`]).
-    pub fn attach_timer(&self) -> Result<WaitGuard<'_, '_>, IpcError> {
-        let guard = self
-            .waitset
-            .attach_notification(&self.timer)
-            .map_err(|e| err("attaching the deadline timer", e))?;
-        *self.timer_id.borrow_mut() = Some(AttachmentId::from_guard(&guard));
-        Ok(guard)
+    pub fn attach_timer(&self) -> Result<WaitGuard<'_, 'a>, IpcError> {
+        let fd = self.timer.raw();
+        self.watch(fd, "the deadline timer")?;
+        self.timer_attached.set(true);
+        Ok(WaitGuard { waiter: self, fd })
     }
 
     /// Consumes the pending wake-ups of every attached listener (after a spin, which
@@ -722,7 +769,7 @@ impl<'a> Waiter<'a> {
             }
             return Ok(ready);
         }
-        let backstop = if left.subsec_nanos() % 1_000_000 == 0 {
+        let backstop = if left.subsec_nanos() % 1_000_000 == 0 || !self.timer_attached.get() {
             // Whole milliseconds (the retransmit and liveness waits): epoll's own timeout
             // is exact, and the timer is not needed; one armed for an earlier deadline
             // would only wake the process for nothing.
@@ -731,8 +778,8 @@ impl<'a> Waiter<'a> {
             }
             left
         } else {
-            // The timer ends the wait on time; the WaitSet's own (millisecond) timeout is
-            // only a backstop. Armed already for this deadline, it is left as it is.
+            // The timer ends the wait on time; epoll's own (millisecond) timeout is only a
+            // backstop. Armed already for this deadline, it is left as it is.
             let deadline = std::time::Instant::now() + left;
             let same = self.armed.get().is_some_and(|a| {
                 a.max(deadline).duration_since(a.min(deadline)) <= REARM_TOLERANCE
@@ -746,34 +793,40 @@ impl<'a> Waiter<'a> {
         self.wait_once(backstop)
     }
 
-    /// One wait of the WaitSet: consumes the wake-ups of the attachments that fired (a
-    /// listener's notifications, the timer's expiry). Returns whether any fired.
+    /// One `epoll_wait`: consumes the wake-ups of the descriptors that fired (a listener's
+    /// notifications, the timer's expiry). Returns whether any fired; a signal ends the
+    /// wait early with none (the caller looks at its stop flag).
     fn wait_once(&self, timeout: Duration) -> Result<bool, IpcError> {
-        let mut fired: [Option<AttachmentId>; MAX_FIRED] = std::array::from_fn(|_| None);
-        let mut n = 0;
-        self.waitset
-            .wait_and_process_once_with_timeout(
-                |id| {
-                    if n < MAX_FIRED {
-                        fired[n] = Some(id);
-                        n += 1;
-                    }
-                    CallbackProgression::Continue
-                },
-                timeout,
-            )
-            .map_err(|e| err("waiting for samples", e))?;
+        let mut events = [libc::epoll_event { events: 0, u64: 0 }; MAX_FIRED];
+        // Rounded up to whole milliseconds, never 0 (which would not wait): the timer
+        // keeps the exact deadline.
+        let ms = timeout.as_nanos().div_ceil(1_000_000).clamp(1, i32::MAX as u128) as i32;
+        // SAFETY: valid epoll descriptor and a buffer of MAX_FIRED events we own.
+        let n =
+            unsafe { libc::epoll_wait(self.epoll_fd(), events.as_mut_ptr(), MAX_FIRED as i32, ms) };
+        if n < 0 {
+            let e = std::io::Error::last_os_error();
+            if e.kind() == std::io::ErrorKind::Interrupted {
+                return Ok(false);
+            }
+            return Err(IpcError {
+                context: "waiting for samples (epoll_wait)".into(),
+                cause: e.into(),
+            });
+        }
+        let n = n as usize;
         if n == MAX_FIRED {
-            // More than we track (never in a loop process): drain them all.
+            // More than one call reports (never in a loop process): drain them all.
             self.drain_all();
         }
         let listeners = self.listeners.borrow();
-        let timer = self.timer_id.borrow();
-        for id in fired.iter().take(n).flatten() {
-            if timer.as_ref() == Some(id) {
+        let timer = self.timer.raw();
+        for ev in &events[..n] {
+            let fd = ev.u64 as i32;
+            if fd == timer {
                 self.timer.consume();
                 self.armed.set(None);
-            } else if let Some((_, l)) = listeners.iter().find(|(a, _)| a == id) {
+            } else if let Some((_, l)) = listeners.iter().find(|(f, _)| *f == fd) {
                 let _ = l.try_wait(|_| {});
             }
         }

@@ -64,6 +64,29 @@ pub fn encode_name<const N: usize>(name: &str) -> [u8; N] {
     out
 }
 
+/// [`encode_name`] of formatted text, without allocating (what the real-time path's
+/// events use): truncated at a character boundary the same way.
+pub fn format_name<const N: usize>(args: std::fmt::Arguments<'_>) -> [u8; N] {
+    struct Field<'b> {
+        buf: &'b mut [u8],
+        len: usize,
+    }
+    impl std::fmt::Write for Field<'_> {
+        fn write_str(&mut self, s: &str) -> std::fmt::Result {
+            let mut end = s.len().min(self.buf.len() - self.len);
+            while !s.is_char_boundary(end) {
+                end -= 1;
+            }
+            self.buf[self.len..self.len + end].copy_from_slice(&s.as_bytes()[..end]);
+            self.len += end;
+            Ok(())
+        }
+    }
+    let mut out = [0u8; N];
+    let _ = std::fmt::write(&mut Field { buf: &mut out, len: 0 }, args);
+    out
+}
+
 /// Decodes a zero-padded name field; invalid UTF-8 from a peer becomes `"?"`.
 pub fn decode_name(field: &[u8]) -> &str {
     let end = field.iter().position(|&b| b == 0).unwrap_or(field.len());
@@ -506,6 +529,21 @@ impl EventSample {
     /// Builds an event; `detail` is truncated to [`DETAIL_LEN`] bytes.
     pub fn new(tick: u64, kind: EventKind, value: f64, detail: &str) -> Self {
         Self { tick, value, kind: kind as u32, reserved: 0, detail: encode_name(detail) }
+    }
+
+    /// [`EventSample::new`] with the detail formatted in place: no allocation.
+    pub fn formatted(
+        tick: u64,
+        kind: EventKind,
+        value: f64,
+        detail: std::fmt::Arguments<'_>,
+    ) -> Self {
+        Self { tick, value, kind: kind as u32, reserved: 0, detail: format_name(detail) }
+    }
+
+    /// The detail text.
+    pub fn detail(&self) -> &str {
+        decode_name(&self.detail)
     }
 }
 

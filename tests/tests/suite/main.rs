@@ -11,6 +11,7 @@ mod docs;
 mod driver;
 mod frequency;
 mod gap;
+mod heap;
 mod identify;
 mod live;
 mod manifests;

@@ -195,6 +195,43 @@ fn axes_run_independent_loops_each_in_its_own_namespace_and_folder() {
     }
 }
 
+/// `--profile`: every tick's steps stamped by the plant, the supervisor and the
+/// controllers, the timeline printed at the end and again by `lashctl profile`, each
+/// step measured on every tick after the handshake; a folder without stamps is bad input.
+#[test]
+fn a_profiled_launch_gives_the_timeline_of_every_tick() {
+    let ns = namespace("profile");
+    let dir = scratch("profile");
+    let args = ["--clock", "lockstep", "--duration", "1", "--profile"];
+    let out = run("launch.sh", &mut launch(&ns, &dir, &args), LONG);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(code(&out.status), 0, "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("timeline of a tick"), "{stdout}");
+    let json = run(
+        "lashctl profile",
+        Command::new(bin("lashctl")).arg("profile").arg(dir.join("profile")).arg("--json"),
+        LONG,
+    );
+    assert_eq!(code(&json.status), 0, "{}", String::from_utf8_lossy(&json.stderr));
+    let segments: Vec<serde_json::Value> = serde_json::from_slice(&json.stdout).unwrap();
+    assert_eq!(segments.len(), 12, "{segments:?}");
+    let p50 = |s: &serde_json::Value| s["p50_us"].as_f64().unwrap();
+    for s in &segments {
+        assert_eq!(s["ticks"], 999, "every tick after the handshake: {s}");
+        assert!(p50(s) >= 0.0, "{s}");
+    }
+    let total = segments.last().unwrap();
+    assert!(total["name"].as_str().unwrap().starts_with("total"));
+    assert!(segments.iter().all(|s| p50(s) <= p50(total)), "no step longer than the tick");
+    let bad = run(
+        "lashctl profile",
+        Command::new(bin("lashctl")).arg("profile").arg(dir.join("nothing-here")),
+        LONG,
+    );
+    assert_eq!(code(&bad.status), 2);
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("nothing-here"));
+}
+
 /// A launch stopped by SIGINT or SIGTERM exits 130 or 143, says that it kept the partial
 /// trace, and leaves nothing behind — also when its parent is a background job of a
 /// non-interactive shell, which starts it with SIGINT ignored (a bash launcher could not

@@ -237,20 +237,23 @@ impl ModeDecision {
                 if let Some((start, direction)) = self.traversal.take() {
                     let duration = tick.saturating_sub(start) as f64 * period_s;
                     let landing = self.creep_speed.take().unwrap_or(peak_speed);
-                    let detail = format!(
-                        "{direction:+} in {duration:.4} s; landing at <= {landing:.4} rad/s"
-                    );
-                    events.push(EventSample::new(tick, EventKind::Traversal, duration, &detail));
+                    events.push(EventSample::formatted(
+                        tick,
+                        EventKind::Traversal,
+                        duration,
+                        format_args!(
+                            "{direction:+} in {duration:.4} s; landing at <= {landing:.4} rad/s"
+                        ),
+                    ));
                 }
             }
             _ => {}
         }
-        let detail = format!("{} -> {}", self.reported_mode.name(), code.name());
-        events.push(EventSample::new(
+        events.push(EventSample::formatted(
             tick,
             EventKind::ModeChange,
             f64::from(mode.direction()),
-            &detail,
+            format_args!("{} -> {}", self.reported_mode.name(), code.name()),
         ));
         self.reported_mode = code;
     }

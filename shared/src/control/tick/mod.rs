@@ -226,26 +226,30 @@ impl SupervisorCore {
             events.push(EventSample::new(tick, EventKind::RejectedValue, f64::NAN, what));
         }
         if let Some((measured, assumed)) = self.observer.take_delay_news() {
-            let detail = format!(
-                "the drive reports {measured} ticks late, the model said {assumed}; predicting across {measured}"
-            );
-            events.push(EventSample::new(
+            events.push(EventSample::formatted(
                 tick,
                 EventKind::SensorDelay,
                 f64::from(measured),
-                &detail,
+                format_args!(
+                    "the drive reports {measured} ticks late, the model said {assumed}; predicting across {measured}"
+                ),
             ));
         }
         if let Some(news) = self.observer.take_gap_news() {
-            let (value, detail) = match news {
-                GapNews::Settled(a) => (a, format!("settled at {a:.5} rad")),
-                GapNews::Moved(a) => (a, format!("moved to {a:.5} rad")),
-                GapNews::Diverged(a) => (
-                    a,
-                    format!("diverged ({a:.4e} rad); back to the nominal {} rad", self.a_nominal),
-                ),
+            let event = |a: f64, detail: std::fmt::Arguments<'_>| {
+                EventSample::formatted(tick, EventKind::GapEstimate, a, detail)
             };
-            events.push(EventSample::new(tick, EventKind::GapEstimate, value, &detail));
+            events.push(match news {
+                GapNews::Settled(a) => event(a, format_args!("settled at {a:.5} rad")),
+                GapNews::Moved(a) => event(a, format_args!("moved to {a:.5} rad")),
+                GapNews::Diverged(a) => event(
+                    a,
+                    format_args!(
+                        "diverged ({a:.4e} rad); back to the nominal {} rad",
+                        self.a_nominal
+                    ),
+                ),
+            });
         }
     }
 }
