@@ -27,6 +27,14 @@ use lashless_process::runtime::{Clock, PeerGone, RETRANSMIT, RunError, stopped};
 /// of the ticks after them.
 const SETTLE_TICKS: u64 = 200;
 
+/// How many ticks ahead of the sensor sample it reads a reference woken by every one
+/// sends θr: θr(k+1..) goes out without a notification, so a reference that falls behind
+/// the supervisor (both woken by `sensor(k)`; on one core it often runs last) by less
+/// than this never makes the supervisor wait for its poll. With a lead of one, a
+/// lockstep loop on one core fell into that phase half of the time: 25 000 ticks/s
+/// instead of 44 000.
+const WOKEN_LEAD: u64 = 4;
+
 /// The most often a polled reference wakes.
 const POLL_AT_MOST: Duration = Duration::from_millis(1);
 
@@ -68,7 +76,7 @@ pub fn run(
     // when sensor(k) comes. The supervisor's queue holds LOOP_BUFFER samples.
     let every = ((POLL_AT_MOST.as_secs_f64() / cfg.timing.period_s).ceil() as u64)
         .clamp(1, LOOP_BUFFER as u64 - 2);
-    let lead = if opts.polled { every + 1 } else { 1 };
+    let lead = if opts.polled { every + 1 } else { WOKEN_LEAD };
     let poll_period = Duration::from_secs_f64(cfg.timing.period_s) * every as u32;
     let mut next_poll: Option<Duration> = None;
     let mut ahead: Option<u64> = None; // highest tick published
