@@ -1,7 +1,7 @@
-//! The heap allocations of a run's steady state (docs/architecture.md §7): every loop
-//! binary installs [`CountingAllocator`], and its run notes each tick in a
-//! [`SteadyState`], which reports at the end how many allocations its steady state made
-//! — Lashless's own and the transport's apart ([`lashless::io::heap`]). The suite holds
+//! The heap allocations of a run's steady state (docs/architecture.md §3, "No
+//! allocation per tick"): every loop binary installs [`CountingAllocator`], and its run
+//! notes each tick in a [`SteadyState`], which reports at the end how many allocations
+//! its steady state made — Lashless's own and the transport's apart ([`lashless::io::heap`]). The suite holds
 //! Lashless's own to zero in every loop process.
 
 pub use lashless::io::heap::CountingAllocator;

@@ -1,5 +1,5 @@
 //! `lashctl up --axes N`: N independent loops at once, one per axis, as a machine that
-//! drives several axes runs them (docs/architecture.md §6).
+//! drives several axes runs them (docs/architecture.md §3, "Many axes").
 //!
 //! Axis i (1..=N) is a whole `lashctl up` of its own — this program re-run with the same
 //! options, namespace `<NS>-<i>` and results in `DIR/axis-<i>/` — so each axis has its

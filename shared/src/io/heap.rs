@@ -1,4 +1,5 @@
-//! Heap allocations of a loop process, counted (docs/architecture.md §7).
+//! Heap allocations of a loop process, counted (docs/architecture.md §3, "No allocation
+//! per tick").
 //!
 //! Every loop binary installs [`CountingAllocator`] as its global allocator: the system
 //! allocator with a relaxed atomic increment per allocation, so a steady state that does

@@ -257,6 +257,10 @@ impl Endpoint {
                 .max_notifiers(MAX_PUBLISHERS)
                 .max_listeners(listeners)
                 .max_nodes(MAX_NODES)
+                // One event id is used (DATA_READY). A listener's every drain walks the
+                // whole id range (iceoryx2's default is 256 counters): with 255 ids it was
+                // a tenth of the supervisor's CPU time at 10 kHz.
+                .event_id_max_value(DATA_READY.as_value())
         };
         let wake = wake(1)
             .open()

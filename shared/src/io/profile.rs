@@ -1,5 +1,5 @@
-//! Per-tick stamps of the critical path (docs/architecture.md §3, "Accounting for every
-//! microsecond"): with `LASHLESS_PROFILE=DIR` in its environment, a loop process stamps
+//! Per-tick stamps of the critical path (docs/architecture.md §3, "Stamps"): with
+//! `LASHLESS_PROFILE=DIR` in its environment, a loop process stamps
 //! each tick's steps on CLOCK_MONOTONIC (one clock for every process of the machine) —
 //! the plant when it sends `sensor(k)` and reads `actuator(k)`, the supervisor when it
 //! reads `sensor(k)`, sends `cycle(k)`, reads each slot's `control(k)` and sends
