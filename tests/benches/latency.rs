@@ -23,7 +23,9 @@
 //! setup `LASHLESS_BENCH_AXES_SETUP`, default `event`): N process sets in namespaces of
 //! their own against N bare chains, as a machine that drives N axes runs them.
 //!
-//! Environment: `LASHLESS_BENCH_SHAPES` (`four`, `inline`, or both, the default),
+//! Environment: `LASHLESS_BENCH_ROUNDS` (default 1: each setup and shape measured that
+//! many times, bare chain and loop alternated, and the overhead given as the median of
+//! the rounds' ratios), `LASHLESS_BENCH_SHAPES` (`four`, `inline`, or both, the default),
 //! `LASHLESS_BENCH_TICKS` (default 100000 per measurement), `LASHLESS_BENCH_SETUPS`
 //! (comma-separated `WAIT[+fifo][@CPUS]`, default [`DEFAULT_SETUPS`]: a wait strategy,
 //! optionally every process under `chrt -f 50` and pinned with `taskset -c CPUS`; fifo
@@ -570,36 +572,65 @@ fn main() {
     println!("1 kHz, {ticks} ticks per measurement, spin budget 200 us:");
     header();
     // (setup, shape, bare chain, Lashless), the shapes of a setup measured in turn.
+    let rounds: usize = env("LASHLESS_BENCH_ROUNDS", "1").parse().unwrap();
     let mut results = Vec::new();
     for (i, s) in setups.iter().enumerate() {
         for &shape in s.shapes(&shapes) {
-            let [bare, ours] = measure(s, shape, &format!("{i}"));
-            results.push((s.clone(), shape, bare, ours));
+            // Rounds alternate the bare chain and the loop: the machine's drift between
+            // them is what the median of the rounds' ratios rides out.
+            for r in 0..rounds {
+                let [bare, ours] = measure(s, shape, &format!("{i}-{r}"));
+                results.push((s.clone(), shape, bare, ours));
+            }
         }
     }
-    println!("overhead (Lashless / bare chain of the same shape, same run):");
-    for (s, shape, chain, ours) in &results {
+    let mut keys: Vec<(String, Shape)> = Vec::new();
+    for r in &results {
+        if !keys.contains(&(r.0.label(), r.1)) {
+            keys.push((r.0.label(), r.1));
+        }
+    }
+    let of = |label: &str, shape: Shape| -> Vec<&(Setup, Shape, Stats, Stats)> {
+        results.iter().filter(|r| r.0.label() == label && r.1 == shape).collect()
+    };
+    let list = |v: &[f64]| v.iter().map(|x| format!("x{x:.2}")).collect::<Vec<_>>().join(" ");
+    println!(
+        "overhead (Lashless / bare chain of the same shape, same run{}):",
+        if rounds > 1 { "; the median of the rounds' ratios, then each round's" } else { "" }
+    );
+    for (label, shape) in &keys {
+        let rs = of(label, *shape);
+        let p50: Vec<f64> = rs.iter().map(|r| r.3.p50 / r.2.p50).collect();
+        let p99: Vec<f64> = rs.iter().map(|r| r.3.p99 / r.2.p99).collect();
+        let misses: Vec<String> =
+            rs.iter().map(|r| format!("{} vs {}", r.3.misses, r.2.misses)).collect();
+        let each = if rounds > 1 {
+            format!(" (p50 {}; p99 {})", list(&p50), list(&p99))
+        } else {
+            String::new()
+        };
         println!(
-            "  {} ({}): p50 x{:.2}, p99 x{:.2}, misses {} vs {}",
-            s.label(),
+            "  {label} ({}): p50 x{:.2}, p99 x{:.2}, misses {}{each}",
             shape.systems()[1],
-            ours.p50 / chain.p50,
-            ours.p99 / chain.p99,
-            ours.misses,
-            chain.misses
+            median_of(&p50),
+            median_of(&p99),
+            misses.join(", ")
         );
     }
     if shapes.len() == 2 {
-        println!("inline controllers / four hops, Lashless, same run:");
-        for pair in results.windows(2).filter(|w| w[0].0.label() == w[1].0.label()) {
-            let (four, inline) = (&pair[0].3, &pair[1].3);
+        println!("inline controllers / four hops, Lashless, same run (medians of the rounds):");
+        for (label, _) in keys.iter().filter(|k| k.1 == Shape::FourHops) {
+            let (four, inline) = (of(label, Shape::FourHops), of(label, Shape::Inline));
+            if inline.is_empty() {
+                continue;
+            }
+            let m = |v: &[&(Setup, Shape, Stats, Stats)], f: fn(&Stats) -> f64| {
+                median_of(&v.iter().map(|r| f(&r.3)).collect::<Vec<_>>())
+            };
             println!(
-                "  {}: p50 x{:.2}, p99 x{:.2}, misses {} vs {}",
-                pair[0].0.label(),
-                inline.p50 / four.p50,
-                inline.p99 / four.p99,
-                inline.misses,
-                four.misses
+                "  {label}: p50 x{:.2}, p99 x{:.2}",
+                m(&inline, |s| s.p50) / m(&four, |s| s.p50),
+                m(&inline, |s| s.p99) / m(&four, |s| s.p99)
             );
         }
     }
@@ -721,6 +752,13 @@ fn axes(list: &str, setup: &str, ticks: u64) {
             ours as f64 / bare.max(1) as f64
         );
     }
+}
+
+/// The median of `v` (the upper one of an even count).
+fn median_of(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
 /// The bare chain and the Lashless loop of one shape, one after the other: their rows.
