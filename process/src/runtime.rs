@@ -46,6 +46,8 @@ impl Clock for SystemClock {
 
     fn sleep_until(&self, t: Duration) {
         // Sleep coarsely, then spin the last 50 µs: thread::sleep overshoots by tens of µs.
+        // The spin yields: on a shared core the loop's other processes finish their tick
+        // in it instead of waiting for the spinner's time slice to end.
         const SPIN: Duration = Duration::from_micros(50);
         loop {
             let now = self.now();
@@ -56,7 +58,7 @@ impl Clock for SystemClock {
             if left > SPIN {
                 std::thread::sleep(left - SPIN);
             } else {
-                std::hint::spin_loop();
+                std::thread::yield_now();
             }
         }
     }

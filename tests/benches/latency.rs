@@ -68,6 +68,8 @@ struct Stats {
     p99: f64,
     p999: f64,
     max: f64,
+    /// Ticks per second: what a lockstep run measures.
+    rate: f64,
 }
 
 impl Stats {
@@ -81,7 +83,8 @@ impl Stats {
     /// Parses the latency part of a plant-proc summary or of [`Stats::line`].
     fn parse(text: &str) -> Option<Stats> {
         // The last such line: a log has the logged summary before the printed one.
-        let line = text.lines().rev().find(|l| l.contains("latency p50"))?;
+        let line =
+            text.lines().rev().find(|l| l.contains("latency p50") || l.contains(" ticks/s)"))?;
         let after = |key: &str| -> Option<f64> {
             let i = line.find(key)? + key.len();
             line[i..].split_whitespace().next()?.trim_end_matches(',').parse().ok()
@@ -90,6 +93,16 @@ impl Stats {
             let i = line.find(key)?;
             line[..i].split_whitespace().last()?.parse().ok()
         };
+        let rate = || {
+            before(" ticks/s)").or_else(|| line.split('(').nth(1)?.split(' ').next()?.parse().ok())
+        };
+        if !line.contains("latency p50") {
+            return Some(Stats {
+                ticks: before(" ticks")? as u64,
+                rate: rate()?,
+                ..Stats::default()
+            });
+        }
         Some(Stats {
             ticks: before(" ticks")? as u64,
             misses: before(" deadline misses")? as u64,
@@ -97,6 +110,7 @@ impl Stats {
             p99: after("p99 ")?,
             p999: after("p99.9 ")?,
             max: after("max ")?,
+            rate: rate().unwrap_or(f64::NAN),
         })
     }
 }
@@ -135,7 +149,7 @@ fn chain_plant(a: &RoleArgs) {
     let waiter = ipc::Waiter::new(a.wait).unwrap();
     let _g = [waiter.attach(actuator_rx.listener()).unwrap(), waiter.attach_timer().unwrap()];
     let clock = SystemClock::default();
-    let period = Duration::from_secs_f64(1.0 / a.rate);
+    let period = Duration::from_secs_f64(1.0 / a.rate.max(1e-9));
     // Handshake: resend tick 0 until it comes back (start-up order is free).
     'handshake: loop {
         sensor_tx.send(SensorSample { tick: 0, ..Default::default() }).unwrap();
@@ -153,14 +167,19 @@ fn chain_plant(a: &RoleArgs) {
     let mut misses = 0;
     let mut profile = Profile::from_env("plant", profile::PLANT_COLUMNS, Some(a.ticks + 1));
     let t0 = clock.now();
+    // Lockstep (rate 0): each tick as soon as the last one's actuator sample is here.
+    let lockstep = a.rate == 0.0;
     for k in 1..=a.ticks {
-        clock.sleep_until(t0 + period.mul_f64((k - 1) as f64));
+        if !lockstep {
+            clock.sleep_until(t0 + period.mul_f64((k - 1) as f64));
+        }
         let flags = if k == a.ticks { FLAG_END_OF_RUN } else { 0 };
         // Stamped before the send, as plant-proc does.
         let sent = clock.now();
         profile.stamp(k, profile::col::SENSOR_SENT);
         sensor_tx.send(SensorSample { tick: k, flags, ..Default::default() }).unwrap();
-        let deadline = t0 + period.mul_f64(k as f64);
+        let deadline =
+            if lockstep { sent + Duration::from_secs(10) } else { t0 + period.mul_f64(k as f64) };
         let got = 'wait: loop {
             while let Some(s) = actuator_rx.next().unwrap() {
                 if s.tick == k {
@@ -181,8 +200,14 @@ fn chain_plant(a: &RoleArgs) {
         }
     }
     profile.finish();
+    if lockstep {
+        let wall = (clock.now() - t0).as_secs_f64();
+        assert_eq!(misses, 0, "a lockstep chain lost {misses} ticks");
+        println!("chain: {} ticks in {wall:.3} s ({:.0} ticks/s)", a.ticks, a.ticks as f64 / wall);
+        return;
+    }
     let [p50, p99, p999, max] = lashless::analysis::metrics::latency_percentiles_us(&mut lat);
-    println!("{}", Stats { ticks: a.ticks, misses, p50, p99, p999, max }.line());
+    println!("{}", Stats { ticks: a.ticks, misses, p50, p99, p999, max, rate: f64::NAN }.line());
 }
 
 /// The chain's supervisor: sensor(k) → cycle(k); control(k) of both slots → actuator(k).
@@ -298,6 +323,8 @@ struct Setup {
     ticks: u64,
     /// Stamp every tick (`LASHLESS_PROFILE`) and give the timeline.
     profile: bool,
+    /// Lockstep: every tick as soon as the last one is done, the rate measured.
+    lockstep: bool,
 }
 
 impl Setup {
@@ -315,7 +342,7 @@ impl Setup {
             .iter()
             .find(|n| **n == wait)
             .unwrap_or_else(|| panic!("LASHLESS_BENCH_SETUPS: unknown wait strategy {wait:?}"));
-        Setup { wait, fifo, cpus, rate, ticks, profile: false }
+        Setup { wait, fifo, cpus, rate, ticks, profile: false, lockstep: false }
     }
 
     fn label(&self) -> String {
@@ -459,7 +486,10 @@ fn run_chain(s: &Setup, shape: Shape, tag: &str, axes: u32) -> Vec<Measured> {
                 .env("LASHLESS_CHAIN_NS", ns)
                 .env("LASHLESS_CHAIN_WAIT", s.wait)
                 .env("LASHLESS_CHAIN_SPIN_US", "200")
-                .env("LASHLESS_CHAIN_RATE", s.rate.to_string())
+                .env(
+                    "LASHLESS_CHAIN_RATE",
+                    if s.lockstep { "0".into() } else { s.rate.to_string() },
+                )
                 .env("LASHLESS_CHAIN_TICKS", s.ticks.to_string())
         };
         let names: &[&str] = match shape {
@@ -489,7 +519,8 @@ fn run_lashless(s: &Setup, shape: Shape, tag: &str, axes: u32) -> Vec<Measured> 
                 set::Role::new(name, bin(exe), true)
                     .args(["--namespace", ns, "--config"])
                     .args([&cfg])
-                    .args(["--clock", "realtime", "--wait", wait])
+                    .args(["--clock", if s.lockstep { "lockstep" } else { "realtime" }])
+                    .args(["--wait", wait])
                     .args(args.iter().copied()),
             )
         };
@@ -541,6 +572,7 @@ fn main() {
     let fifo_ok = fifo_permitted();
     let setups: Vec<Setup> = env("LASHLESS_BENCH_SETUPS", DEFAULT_SETUPS)
         .split(',')
+        .filter(|t| !t.is_empty())
         .map(|t| Setup::parse(t, 1000.0, ticks))
         .filter(|s| {
             if s.fifo && !fifo_ok {
@@ -551,6 +583,7 @@ fn main() {
         .collect();
     let rates: Vec<f64> = env("LASHLESS_BENCH_RATES", "1000,2000,5000,10000")
         .split(',')
+        .filter(|t| !t.is_empty())
         .map(|r| r.parse().unwrap())
         .collect();
     let _ = bin("plant-proc"); // builds the binaries before anything is timed
@@ -634,20 +667,27 @@ fn main() {
             );
         }
     }
-    let Some((best, _, _, _)) = results
+    let best = results
         .iter()
         .filter(|r| r.1 == shapes[0] && !r.0.pinned())
-        .min_by(|a, b| (a.3.misses, a.3.p99).partial_cmp(&(b.3.misses, b.3.p99)).unwrap())
-    else {
-        return;
-    };
+        .min_by(|a, b| (a.3.misses, a.3.p99).partial_cmp(&(b.3.misses, b.3.p99)).unwrap());
+    if let Some((best, _, _, _)) = best {
+        sweep(best, &rates, &shapes, &header);
+    }
+    lockstep(&env("LASHLESS_BENCH_LOCKSTEP", "20000"), rounds.max(3), &shapes);
+    timelines(&env("LASHLESS_BENCH_TIMELINE", "event,event@0,spin@pinned"), ticks, &shapes);
+    axes(&env("LASHLESS_BENCH_AXES", "1,2,4,8"), &env("LASHLESS_BENCH_AXES_SETUP", "event"), ticks);
+}
+
+/// The zero-miss search: each rate of `rates` with the setup `best`, both shapes.
+fn sweep(best: &Setup, rates: &[f64], shapes: &[Shape], header: &dyn Fn()) {
     println!("rate sweep with the setup that missed least at 1 kHz ({}):", best.label());
     header();
     // (shape, system) -> the highest rate without a miss.
     let mut highest: Vec<(Shape, &str, Option<f64>)> = Vec::new();
     for (i, &rate) in rates.iter().enumerate() {
         let s = Setup { rate, ..best.clone() };
-        for &shape in &shapes {
+        for &shape in shapes {
             let stats = measure(&s, shape, &format!("r{i}"));
             for (system, st) in shape.systems().into_iter().zip(stats) {
                 let at = match highest.iter().position(|h| h.0 == shape && h.1 == system) {
@@ -668,8 +708,41 @@ fn main() {
     for (_, system, h) in highest {
         println!("highest zero-miss rate, {system}: {}", show(h));
     }
-    timelines(&env("LASHLESS_BENCH_TIMELINE", "event,event@0,spin@pinned"), ticks, &shapes);
-    axes(&env("LASHLESS_BENCH_AXES", "1,2,4,8"), &env("LASHLESS_BENCH_AXES_SETUP", "event"), ticks);
+}
+
+/// Lockstep rates (`LASHLESS_BENCH_LOCKSTEP` ticks a run; empty skips it): the bare
+/// chain of each shape and the loop, alternated `rounds` times, on both cores and on
+/// one. The bare chain's rate is the ceiling of any loop of that many hops that waits
+/// on events.
+fn lockstep(ticks: &str, rounds: usize, shapes: &[Shape]) {
+    if ticks.is_empty() {
+        return;
+    }
+    let ticks: u64 = ticks.parse().unwrap_or_else(|_| panic!("LASHLESS_BENCH_LOCKSTEP: {ticks:?}"));
+    println!("lockstep, {ticks} ticks a run, medians of {rounds} alternated runs:");
+    println!("| setup | shape | bare chain ticks/s | Lashless ticks/s | Lashless / bare |");
+    println!("|---|---|---|---|---|");
+    for (i, text) in ["event", "event@0"].into_iter().enumerate() {
+        let s = Setup { lockstep: true, ..Setup::parse(text, 1000.0, ticks) };
+        for &shape in shapes {
+            let (mut bare, mut ours) = (Vec::new(), Vec::new());
+            for r in 0..rounds {
+                let tag = format!("l{i}{r}{}", if shape == Shape::Inline { "i" } else { "" });
+                bare.push(run_chain(&s, shape, &format!("chain{tag}"), 1)[0].0.rate);
+                ours.push(run_lashless(&s, shape, &format!("loop{tag}"), 1)[0].0.rate);
+            }
+            let (b, o) = (median_of(&bare), median_of(&ours));
+            let shape_name = match shape {
+                Shape::FourHops => "four hops",
+                Shape::Inline => "two hops (inline)",
+            };
+            println!(
+                "| {} | {shape_name} | {b:.0} | {o:.0} | x{:.2} |  runs: bare {bare:.0?}, Lashless {ours:.0?}",
+                s.label(),
+                o / b
+            );
+        }
+    }
 }
 
 /// The critical path step by step (every tick stamped, `LASHLESS_PROFILE`), the bare
