@@ -71,6 +71,10 @@ pub fn run(
         Profile::from_env(&opts.instance, profile::CONTROLLER_COLUMNS, cfg.timing.ticks());
     tracing::info!(namespace = %opts.namespace, slot = opts.slot.name(), law = law.name(), instance = %opts.instance, "controller running");
     while !stopped(stop) {
+        // Answers to a backlog of cycles (a controller that fell behind) go out silently
+        // but the last, whose notification wakes the supervisor once for all of them:
+        // a wake-up per stale answer keeps a shared core overloaded (docs/architecture.md §3).
+        let mut unnotified = false;
         while let Some(c) = cycle_rx.next()? {
             profile.stamp(c.tick, profile::col::CYCLE_READ);
             watch.saw_data();
@@ -96,10 +100,18 @@ pub fn run(
                 }
             };
             profile.stamp(out.tick, profile::col::CONTROL_SENT);
-            control_tx.send(out)?;
+            unnotified = cycle_rx.has_samples();
+            if unnotified {
+                control_tx.send_silent(out)?;
+            } else {
+                control_tx.send(out)?;
+            }
             last = Some(out);
             ended |= c.flags & FLAG_END_OF_RUN != 0;
             steady.tick(c.tick);
+        }
+        if unnotified {
+            control_tx.notify()?;
         }
         match watch.follow(&ep, &cycle, clock.now(), ended, opts.wait_for_peers) {
             Upstream::Left => tracing::warn!("the supervisor is gone; waiting for one to rejoin"),

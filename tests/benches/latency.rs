@@ -26,14 +26,16 @@
 //! Environment: `LASHLESS_BENCH_ROUNDS` (default 1: each setup and shape measured that
 //! many times, bare chain and loop alternated, and the overhead given as the median of
 //! the rounds' ratios), `LASHLESS_BENCH_SHAPES` (`four`, `inline`, or both, the default),
-//! `LASHLESS_BENCH_TICKS` (default 100000 per measurement), `LASHLESS_BENCH_SETUPS`
+//! `LASHLESS_BENCH_TICKS` (default 100000 per measurement), `LASHLESS_BENCH_RATE` (the
+//! setups' rate, default 1000 Hz), `LASHLESS_BENCH_SETUPS`
 //! (comma-separated `WAIT[+fifo][@CPUS]`, default [`DEFAULT_SETUPS`]: a wait strategy,
 //! optionally every process under `chrt -f 50` and pinned with `taskset -c CPUS`; fifo
 //! setups are skipped where SCHED_FIFO is not permitted; `@pinned` puts the plant on
 //! CPU 0 and the supervisor on CPU 1, each alone with its core, so it is measured with
 //! the laws inline only), `LASHLESS_BENCH_RATES` (the zero-miss search, run with the
 //! 1 kHz setup that missed least; default `1000,2000,5000,10000`),
-//! `LASHLESS_BENCH_TIMELINE` (the setups whose every tick is stamped and shown step by
+//! `LASHLESS_BENCH_LOCKSTEP` (ticks of each lockstep run, bare chains and the loop
+//! alternated, default 20000; empty skips it), `LASHLESS_BENCH_TIMELINE` (the setups whose every tick is stamped and shown step by
 //! step, `lashless::analysis::profile`; default `event,event@0,spin@pinned`; empty skips
 //! it). `spin` for every process is not in the default set: with five busy-polling
 //! processes on two cores every hop waits for a 4 ms time slice (the bare chain missed
@@ -569,11 +571,12 @@ fn main() {
     }
     let env = |k: &str, d: &str| std::env::var(k).unwrap_or_else(|_| d.to_string());
     let ticks: u64 = env("LASHLESS_BENCH_TICKS", "100000").parse().unwrap();
+    let base_rate: f64 = env("LASHLESS_BENCH_RATE", "1000").parse().unwrap();
     let fifo_ok = fifo_permitted();
     let setups: Vec<Setup> = env("LASHLESS_BENCH_SETUPS", DEFAULT_SETUPS)
         .split(',')
         .filter(|t| !t.is_empty())
-        .map(|t| Setup::parse(t, 1000.0, ticks))
+        .map(|t| Setup::parse(t, base_rate, ticks))
         .filter(|s| {
             if s.fifo && !fifo_ok {
                 println!("skipping {}: SCHED_FIFO is not permitted here", s.label());
@@ -602,7 +605,7 @@ fn main() {
         })
         .collect();
     println!("machine: {}", machine());
-    println!("1 kHz, {ticks} ticks per measurement, spin budget 200 us:");
+    println!("{base_rate} Hz, {ticks} ticks per measurement, spin budget 200 us:");
     header();
     // (setup, shape, bare chain, Lashless), the shapes of a setup measured in turn.
     let rounds: usize = env("LASHLESS_BENCH_ROUNDS", "1").parse().unwrap();

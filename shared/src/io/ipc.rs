@@ -407,6 +407,12 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Sender<T> {
             .map_err(|e| err(format!("sending on {:?}", self.topic), e))?;
         Ok(())
     }
+
+    /// Wakes the listeners for the samples sent silently before.
+    pub fn notify(&self) -> Result<(), IpcError> {
+        self.notifier.notify().map_err(|e| err(format!("notifying on {:?}", self.topic), e))?;
+        Ok(())
+    }
 }
 
 /// Receives samples of one topic; its listener can be attached to a [`WaitSet`].
