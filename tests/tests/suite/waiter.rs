@@ -76,9 +76,18 @@ fn a_controller_behind_answers_each_cycle_and_wakes_the_supervisor_once() {
     use std::sync::Arc;
     use std::sync::atomic::{AtomicBool, Ordering};
 
+    /// Stops the controller and removes the namespace's files, also when a check fails.
+    struct Teardown(Arc<AtomicBool>, String);
+    impl Drop for Teardown {
+        fn drop(&mut self) {
+            self.0.store(true, Ordering::SeqCst);
+            remove_iceoryx_files(&self.1);
+        }
+    }
     let ns = namespace("behind");
     let cfg = lashless::config::scenario("nominal").unwrap();
     let stop = Arc::new(AtomicBool::new(false));
+    let teardown = Teardown(stop.clone(), ns.clone());
     let controller = {
         let (cfg, stop) = (cfg.clone(), stop.clone());
         let opts = controller_proc::ControllerOptions {
@@ -148,5 +157,5 @@ fn a_controller_behind_answers_each_cycle_and_wakes_the_supervisor_once() {
         stop.store(true, Ordering::SeqCst);
     }
     controller.join().unwrap().unwrap();
-    remove_iceoryx_files(&ns);
+    drop(teardown);
 }
