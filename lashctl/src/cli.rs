@@ -348,3 +348,37 @@ pub enum Command {
         json: bool,
     },
 }
+
+impl Command {
+    /// Whether the command watches the stop flag (Ctrl-C, SIGTERM) and ends itself
+    /// cleanly: a loop tool that holds iceoryx2 resources, or a long search that stops
+    /// between runs. The others keep the signals' default action, so Ctrl-C ends them at
+    /// once (130, 143): they hold nothing to tidy, and a flag they never look at would
+    /// only make them deaf to it.
+    pub fn watches_stop(&self) -> bool {
+        match self {
+            Command::Record { .. }
+            | Command::Cleanup { .. }
+            | Command::Swap { .. }
+            | Command::Status { .. }
+            | Command::Echo { .. }
+            | Command::Monitor { .. }
+            | Command::Tune { .. }
+            | Command::Identify { .. }
+            | Command::CheckDriver { .. }
+            | Command::Bridge { .. }
+            | Command::Foxglove { .. }
+            | Command::Up(_) => true,
+            Command::Sim { .. }
+            | Command::Figures { .. }
+            | Command::Sweep { .. }
+            | Command::ReplayPlant { .. }
+            | Command::Design { .. }
+            | Command::Scenario { .. }
+            | Command::Plot { .. }
+            | Command::WireLayout
+            | Command::Metrics { .. }
+            | Command::Profile { .. } => false,
+        }
+    }
+}

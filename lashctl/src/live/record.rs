@@ -228,8 +228,14 @@ struct Outputs<'o> {
 }
 
 impl<'o> Outputs<'o> {
-    /// Creates the trace, the MCAP recording and the events file, then the ready file.
+    /// Creates the trace, the MCAP recording, the events and the metrics file, then the
+    /// ready file.
     fn create(opts: &'o RecordOptions, cfg: &Config) -> Result<Outputs<'o>, RunError> {
+        // The metrics are written when the recording ends; a path that cannot take them
+        // is refused now, like the other outputs, not after the run.
+        if let Some(p) = &opts.metrics {
+            File::create(p).map_err(|e| io(p, e))?;
+        }
         let trace = match opts.trace_csv() {
             Some(p) => {
                 let mut w = BufWriter::new(File::create(p).map_err(|e| io(p, e))?);

@@ -202,6 +202,10 @@ impl Grid {
             None => Compensation::ALL.to_vec(),
             Some(list) => parse_compensations(list)?,
         };
+        let cells = axes.iter().try_fold(compensations.len(), |n, a| n.checked_mul(a.values.len()));
+        if cells.is_none_or(|n| n > MAX_CELLS) {
+            return Err(SweepError::TooManyCells(cells));
+        }
         Ok(Grid { axes, compensations })
     }
 
@@ -332,7 +336,23 @@ pub enum SweepError {
     /// `--jobs 0`.
     #[error("--jobs 0 is invalid: must be at least 1 thread")]
     NoThreads,
+    /// `--jobs` above [`MAX_JOBS`].
+    #[error("--jobs {0} is invalid: use at most {MAX_JOBS} threads")]
+    TooManyThreads(usize),
+    /// A grid of more than [`MAX_CELLS`] cells (`None`: more than `usize` can count).
+    #[error(
+        "the grid has {} cells: a sweep runs at most {MAX_CELLS} (each cell holds a run configuration); split it into several sweeps",
+        .0.map_or_else(|| "too many".to_string(), |n| n.to_string())
+    )]
+    TooManyCells(Option<usize>),
 }
+
+/// The most threads a sweep starts (`--jobs`), as `lashctl tune` allows.
+pub const MAX_JOBS: usize = 256;
+
+/// The most cells a sweep runs: each holds its configuration (a few kB) until the
+/// results are written, so 10⁶ cells would take gigabytes before the first run.
+pub const MAX_CELLS: usize = 10_000;
 
 impl From<SweepError> for RunError {
     fn from(e: SweepError) -> Self {
@@ -410,6 +430,7 @@ impl Serialize for ParamsJson {
 pub fn run(grid: &Grid, configs: &[Config], jobs: Option<usize>) -> Result<Sweep, RunError> {
     let threads = match jobs {
         Some(0) => return Err(SweepError::NoThreads.into()),
+        Some(n) if n > MAX_JOBS => return Err(SweepError::TooManyThreads(n).into()),
         Some(n) => n,
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
@@ -684,12 +705,14 @@ pub fn command(
     json: bool,
     jobs: Option<usize>,
 ) -> Result<(), RunError> {
+    match jobs {
+        Some(0) => return Err(SweepError::NoThreads.into()),
+        Some(n) if n > MAX_JOBS => return Err(SweepError::TooManyThreads(n).into()),
+        _ => {}
+    }
     let grid = Grid::parse(params, compensations)?;
     let base = crate::common::scenario::config(scenario)?;
     let configs = grid.configs(&base)?;
-    if jobs == Some(0) {
-        return Err(SweepError::NoThreads.into());
-    }
     std::fs::create_dir_all(out)
         .map_err(|e| RunError::Runtime(format!("cannot create {}: {e}", out.display())))?;
     let sweep = run(&grid, &configs, jobs)?;

@@ -15,6 +15,17 @@ pub fn metrics(path: &Path, scenario: &ScenarioArgs) -> Result<(), RunError> {
     let cfg = scenario::config(scenario)?;
     let rows = read_trace(path)?;
     let m = sim::metrics(&cfg, &rows);
+    // Metrics of no tick would read as a perfect run.
+    if m.ticks_in_window == 0 {
+        let end = rows.last().map_or(0.0, |r| r.t);
+        return Err(RunError::BadInput(format!(
+            "{}: no tick in the metrics window: the trace ends at t = {end} s and the window \
+             starts at {} s (the second half of a {} s run); give the run's --duration or --config",
+            path.display(),
+            m.window_start_s,
+            cfg.timing.duration_s
+        )));
+    }
     out!("{}", serde_json::to_string_pretty(&m).map_err(RunError::runtime)?);
     Ok(())
 }

@@ -73,7 +73,7 @@ fn clause(name: &'static str, pass: bool, measured: impl Into<String>) -> Clause
 /// Checks the options; the number of ticks of the run.
 fn ticks_of(opts: &CheckOptions) -> Result<u64, RunError> {
     topics::validate_namespace(&opts.namespace).map_err(RunError::BadInput)?;
-    if !(opts.period_s.is_finite() && opts.period_s > 0.0 && opts.period_s <= 1.0) {
+    if !(opts.period_s.is_finite() && opts.period_s >= 1e-6 && opts.period_s <= 1.0) {
         return Err(RunError::BadInput(format!(
             "--rate {} is invalid: use 1 to 1e6 Hz",
             1.0 / opts.period_s

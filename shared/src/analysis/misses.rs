@@ -60,6 +60,19 @@ pub enum MissGenError {
     /// Burst below 1.
     #[error("--miss-burst {0} is invalid: use a mean burst length >= 1 tick")]
     Burst(f64),
+    /// A rate the bursts cannot reach: between two bursts at least one tick is met, so
+    /// bursts of mean length b miss at most b/(b+1) of the ticks.
+    #[error(
+        "--miss-rate {rate} is out of reach with --miss-burst {burst}: bursts of mean length {burst} miss at most {max} of the ticks; use a rate up to {max} or longer bursts"
+    )]
+    Unreachable {
+        /// The rate asked for.
+        rate: f64,
+        /// The mean burst length.
+        burst: f64,
+        /// burst / (burst + 1).
+        max: f64,
+    },
 }
 
 impl MissPattern {
@@ -104,9 +117,13 @@ impl MissPattern {
         if !(burst.is_finite() && burst >= 1.0) {
             return Err(MissGenError::Burst(burst));
         }
-        // Stationary miss fraction s/(s + 1/burst) = rate with s the start probability.
+        // Stationary miss fraction s/(s + 1/burst) = rate with s the start probability,
+        // which is a probability only up to rate = burst/(burst + 1).
         let go_on = 1.0 - 1.0 / burst;
         let start = rate / (burst * (1.0 - rate));
+        if start > 1.0 {
+            return Err(MissGenError::Unreachable { rate, burst, max: burst / (burst + 1.0) });
+        }
         let mut rng = SplitMix64::new(seed);
         let mut missing = false;
         let mut out = BTreeSet::new();

@@ -69,6 +69,30 @@ pub enum SimError {
     /// An endless run cannot be simulated in process.
     #[error("timing.duration_s = 0 (endless) cannot be simulated in process; give --duration")]
     Endless,
+    /// More ticks than the in-memory trace may hold.
+    #[error(
+        "timing.duration_s = {duration_s} s is {ticks} ticks: an in-process run keeps its trace in memory, at most {MAX_TRACE_BYTES_TEXT} ({max} ticks of {row_bytes} bytes); shorten the run or run the process set (`lashctl up`), which records as it goes"
+    )]
+    TooLong {
+        /// The configured duration, s.
+        duration_s: f64,
+        /// Its ticks.
+        ticks: u64,
+        /// The most ticks allowed.
+        max: u64,
+        /// Bytes of one trace row.
+        row_bytes: usize,
+    },
+}
+
+/// The most memory an in-process run's trace may take: a run of 10⁸ ticks (`--duration
+/// 100000` at 1 kHz) would need 24 GB and be killed by the kernel instead.
+pub const MAX_TRACE_BYTES: u64 = 2 << 30;
+const MAX_TRACE_BYTES_TEXT: &str = "2 GiB";
+
+/// The most ticks an in-process run may have ([`MAX_TRACE_BYTES`] of rows).
+pub fn max_ticks() -> u64 {
+    MAX_TRACE_BYTES / std::mem::size_of::<TraceRow>() as u64
 }
 
 /// What a simulation yields.
@@ -120,6 +144,14 @@ pub fn simulate_observed(
 ) -> Result<SimOutput, SimError> {
     crate::control::validate(cfg)?;
     let ticks = cfg.timing.ticks().ok_or(SimError::Endless)?;
+    if ticks > max_ticks() {
+        return Err(SimError::TooLong {
+            duration_s: cfg.timing.duration_s,
+            ticks,
+            max: max_ticks(),
+            row_bytes: std::mem::size_of::<TraceRow>(),
+        });
+    }
     let mut driver = SimDriver::new(cfg)?;
     let reference = ReferenceSource::new(cfg.reference.signal()?, cfg.timing.period_s);
     let mut supervisor = SupervisorCore::new(cfg);

@@ -413,3 +413,131 @@ fn a_namespace_longer_than_the_socket_paths_allow_exits_2_and_the_longest_runs()
         lashless_tests::iceoryx_files(&ns)
     );
 }
+
+/// What would take the machine's memory or threads is refused before anything runs, and
+/// the message names the value and the bound: a sweep's `--jobs`, a grid of 10⁶ points
+/// (×5 compensations), an in-process run of 10⁸ ticks, and a miss rate its bursts cannot
+/// reach (bursts of mean length 1 miss at most every other tick).
+#[test]
+fn a_sweep_or_sim_beyond_the_machine_and_an_unreachable_miss_rate_exit_2_naming_the_bound() {
+    let dir = scratch("beyond");
+    let out = dir.join("out");
+    let out = out.to_str().unwrap();
+    let (c, _, err) =
+        lashctl(&["sweep", "--param", "backlash=0.05,0.1", "--jobs", "100000", "--out", out]);
+    assert_eq!(c, 2, "{err}");
+    assert!(err.contains("--jobs 100000") && err.contains("256"), "{err}");
+    let values = |from: f64, step: f64| {
+        (0..1000).map(|i| format!("{}", from + i as f64 * step)).collect::<Vec<_>>().join(",")
+    };
+    let (backlash, freq) =
+        (format!("backlash={}", values(0.01, 1e-4)), format!("freq={}", values(0.1, 1e-3)));
+    let (c, _, err) = lashctl(&["sweep", "--param", &backlash, "--param", &freq, "--out", out]);
+    assert_eq!(c, 2, "{err}");
+    assert!(err.contains("5000000 cells") && err.contains("10000"), "{err}");
+    assert!(!dir.join("out").exists(), "a refused sweep made its folder");
+    let (c, _, err) = lashctl(&["sim", "--duration", "100000"]);
+    assert_eq!(c, 2, "{err}");
+    assert!(err.contains("100000000 ticks") && err.contains("2 GiB"), "{err}");
+    let (c, _, err) = lashctl(&["sim", "--duration", "1", "--miss-rate", "0.7"]);
+    assert_eq!(c, 2, "{err}");
+    assert!(err.contains("--miss-rate 0.7") && err.contains("at most 0.5"), "{err}");
+    let (c, _, err) =
+        lashctl(&["sim", "--duration", "1", "--miss-rate", "0.7", "--miss-burst", "3"]);
+    assert_eq!(c, 0, "bursts of 3 reach 0.75: {err}");
+}
+
+/// The state letter of a running process (`/proc/PID/stat`'s third field).
+fn state(pid: u32) -> Option<char> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    stat.rsplit_once(") ")?.1.chars().next()
+}
+
+/// CPU time a process has used, s.
+fn cpu_s(pid: u32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    let fields: Vec<&str> = stat.rsplit_once(") ").map_or("", |s| s.1).split(' ').collect();
+    let ticks = |i: usize| fields.get(i).and_then(|f| f.parse::<f64>().ok()).unwrap_or(0.0);
+    (ticks(11) + ticks(12)) / 100.0
+}
+
+/// Ctrl-C and SIGTERM end the offline commands at once: `sim` blocked on a `--misses`
+/// FIFO nobody writes, and a sweep in the middle of its runs. Before, a stop flag they
+/// never read swallowed both signals and only SIGKILL ended them.
+#[test]
+fn ctrl_c_and_sigterm_stop_the_offline_commands() {
+    use std::os::unix::process::ExitStatusExt as _;
+    lashless_tests::default_signal_dispositions();
+    let dir = scratch("offline-signals");
+    let fifo = dir.join("misses.csv");
+    let path = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: mkfifo on a NUL-terminated path of our own scratch folder.
+    assert_eq!(unsafe { libc::mkfifo(path.as_ptr(), 0o600) }, 0);
+    let sim = lashless_tests::Proc::spawn(
+        "sim",
+        Command::new(bin("lashctl")).args(["sim", "--duration", "1", "--misses"]).arg(&fifo),
+    );
+    // Asleep in open(2): its start-up, a handler's installation among it, is behind it.
+    assert!(lashless_tests::eventually(Duration::from_secs(20), || state(sim.pid()) == Some('S')));
+    sim.signal(libc::SIGINT);
+    let out = sim.wait(Duration::from_secs(10));
+    assert_eq!(out.status.signal(), Some(libc::SIGINT), "sim: {:?}", out.status);
+
+    let values = (1..=200).map(|i| format!("{}", 0.01 + i as f64 * 1e-4)).collect::<Vec<_>>();
+    let sweep = lashless_tests::Proc::spawn(
+        "sweep",
+        Command::new(bin("lashctl"))
+            .args(["sweep", "--compensation", "paper", "--duration", "200", "--param"])
+            .arg(format!("backlash={}", values.join(",")))
+            .arg("--out")
+            .arg(dir.join("sweep")),
+    );
+    // Well into its runs: a few tenths of a second of CPU.
+    assert!(lashless_tests::eventually(Duration::from_secs(60), || cpu_s(sweep.pid()) >= 0.3));
+    sweep.signal(libc::SIGTERM);
+    let out = sweep.wait(Duration::from_secs(10));
+    assert_eq!(out.status.signal(), Some(libc::SIGTERM), "sweep: {:?}", out.status);
+}
+
+/// Three messages that named the wrong thing or came too late: `metrics` of a trace that
+/// ends before its window gave a perfect 0.0 for every metric with exit 0; `check-driver
+/// --rate 1e12` blamed `--duration`; `record --metrics` on a path that cannot be written
+/// said so only when the recording ended.
+#[test]
+fn metrics_without_a_window_a_rate_beyond_1_mhz_and_an_unwritable_metrics_path_are_named_at_once() {
+    let dir = scratch("named-at-once");
+    let trace = dir.join("short.csv");
+    let (c, _, err) = lashctl(&["sim", "--duration", "2", "--out", trace.to_str().unwrap()]);
+    assert_eq!(c, 0, "{err}");
+    let (c, out, err) = lashctl(&["metrics", trace.to_str().unwrap()]);
+    assert_eq!(c, 2, "{out}{err}");
+    assert!(err.contains("no tick in the metrics window") && err.contains("6.25"), "{err}");
+    let (c, out, err) = lashctl(&["metrics", trace.to_str().unwrap(), "--duration", "2"]);
+    assert_eq!(c, 0, "{err}");
+    let m: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(m["ticks_in_window"].as_u64().unwrap() >= 999, "{m}");
+
+    let ns = lashless_tests::namespace("rate-1e12");
+    let (c, _, err) = lashctl(&["check-driver", "--rate", "1e12", "--namespace", &ns]);
+    assert_eq!(c, 2, "{err}");
+    assert!(err.contains("--rate 1000000000000") && !err.contains("--duration"), "{err}");
+
+    let ns = lashless_tests::namespace("record-metrics");
+    let out_dir = dir.join("rec");
+    let out = run(
+        "lashctl record",
+        Command::new(bin("lashctl"))
+            .args(["record", "--namespace", &ns, "--metrics", "/nonexistent/m.json", "--out"])
+            .arg(&out_dir),
+        Duration::from_secs(10),
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(code(&out.status), 1, "{err}");
+    assert!(err.contains("/nonexistent/m.json"), "{err}");
+    assert!(!out_dir.join("trace.csv").exists(), "a refused recording began its trace");
+    assert!(
+        lashless_tests::iceoryx_files(&ns).is_empty(),
+        "{:?}",
+        lashless_tests::iceoryx_files(&ns)
+    );
+}
