@@ -61,6 +61,9 @@ pub struct UpArgs {
     /// Run this command in place of plant-proc (a hardware driver, or drivers/python/plant.py), with `--namespace NS --config DIR/run.toml --clock CLOCK` appended.
     #[arg(long, value_name = "CMD")]
     pub plant: Option<String>,
+    /// Give up when no tick has been recorded this long after the start (a plant command that never publishes), s; 0 waits for ever.
+    #[arg(long, default_value_t = 60.0, value_name = "S", allow_negative_numbers = true)]
+    pub start_timeout: f64,
     /// Loop namespace: services are `lashless/<NS>/<topic>`, files use the prefix `lashless_<NS>_`.
     #[arg(long, default_value = "default", value_name = "NS")]
     pub namespace: String,
@@ -186,6 +189,12 @@ pub(crate) fn check(args: &UpArgs) -> Result<(), RunError> {
 
 fn plan(args: &UpArgs) -> Result<Plan, RunError> {
     validate_namespace(&args.namespace).map_err(RunError::BadInput)?;
+    let t = args.start_timeout;
+    if !(t.is_finite() && (0.0..=86_400.0).contains(&t)) {
+        return Err(RunError::BadInput(format!(
+            "--start-timeout {t} is invalid: use 0 (wait for ever) to 86400 s"
+        )));
+    }
     if !(1..=super::axes::MAX_AXES).contains(&args.axes) {
         return Err(RunError::BadInput(format!(
             "--axes {} is invalid: use 1-{}",
@@ -511,6 +520,7 @@ fn supervise(
         return Outcome::Failed(e);
     }
     // Watch every process until the recorder has the last tick or the loop fails.
+    let mut told = false;
     loop {
         if let Some(sig) = interrupted(stop) {
             eprintln!("lashctl up: interrupted; stopping the process set");
@@ -521,7 +531,24 @@ fn supervise(
                 eprintln!("lashctl up: {} exited with {}; the loop runs on", e.name, e.code);
             }
         }
-        results.check_started();
+        if !results.check_started() {
+            let waited = began.elapsed();
+            let plant = args.plant.as_deref().map_or("plant-proc".into(), |c| format!("{c:?}"));
+            if !told && waited >= START_NOTICE {
+                told = true;
+                eprintln!(
+                    "lashctl up: no tick after {} s; waiting for the plant {plant} (its log: {})",
+                    START_NOTICE.as_secs(),
+                    launch.logs.join("plant.log").display()
+                );
+            }
+            if args.start_timeout > 0.0 && waited.as_secs_f64() >= args.start_timeout {
+                return Outcome::Failed(RunError::Runtime(format!(
+                    "no tick in {} s (--start-timeout): the plant {plant} has published no sensor sample; a plant command must speak the loop's topics (docs/driver-guide.md)",
+                    args.start_timeout
+                )));
+            }
+        }
         if procs.ended("recorder").is_some() || procs.failures().iter().any(|e| e.fatal) {
             break;
         }
@@ -532,6 +559,9 @@ fn supervise(
     procs.wait_all(set::STOP_GRACE);
     Outcome::Ended { wall_s }
 }
+
+/// When a start without a tick is said to be waiting.
+const START_NOTICE: Duration = Duration::from_secs(10);
 
 /// A `--plant` command that exits at once with an error (a bad interpreter, a missing
 /// module) never started: the error, with the end of its log.

@@ -533,3 +533,34 @@ fn a_bad_flag_or_a_failed_start_never_deletes_the_results_already_in_out() {
     assert!(!dir.join(".previous-run").exists());
     assert!(iceoryx_files(&ns).is_empty(), "left: {:?}", iceoryx_files(&ns));
 }
+
+/// A `--plant` command that runs but never publishes (here a script that sleeps) ends the
+/// start after `--start-timeout` with a message naming the command: exit 1, its process
+/// stopped, no file of the namespace left. Before, `lashctl up` waited for ever in
+/// silence.
+#[test]
+fn a_plant_command_that_never_publishes_ends_the_start_after_its_timeout_naming_it() {
+    let (ns, dir) = (namespace("mute-plant"), scratch("mute-plant"));
+    let script = dir.join("mute-plant.sh");
+    std::fs::write(&script, "#!/bin/sh\nexec sleep 1000\n").unwrap();
+    std::fs::set_permissions(&script, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let out = run(
+        "lashctl up",
+        Command::new(bin("lashctl"))
+            .args(["up", "--duration", "2", "--start-timeout", "3", "--namespace", &ns])
+            .arg("--plant")
+            .arg(&script)
+            .arg("--out")
+            .arg(dir.join("out")),
+        Duration::from_secs(60),
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(code(&out.status), 1, "{err}");
+    assert!(err.contains("no tick in 3 s") && err.contains("mute-plant.sh"), "{err}");
+    assert!(processes_mentioning(&ns).is_empty(), "{:?}", processes_mentioning(&ns));
+    assert!(
+        eventually(Duration::from_secs(5), || processes_mentioning("mute-plant.sh").is_empty()),
+        "the plant command still runs"
+    );
+    assert!(iceoryx_files(&ns).is_empty(), "{:?}", iceoryx_files(&ns));
+}
