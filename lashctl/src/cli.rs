@@ -325,6 +325,9 @@ pub enum Command {
         /// Largest message rate per topic, Hz of loop time (events are never decimated); default every sample.
         #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
         max_rate: Option<f64>,
+        /// Also let in WebSocket handshakes from web pages of this origin (e.g. `https://plots.example.org`); repeatable. Clients that send no origin, Foxglove's web app and this machine's pages (localhost) are let in; any other page is refused with 403.
+        #[arg(long, value_name = "ORIGIN")]
+        allow_origin: Vec<String>,
         #[command(flatten)]
         scenario: ScenarioArgs,
     },

@@ -48,13 +48,14 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             design::run(config.as_deref(), json, plot.as_deref())
         }
         Command::Scenario { scenario, out } => sim::print_scenario(&scenario, out.as_deref()),
-        Command::Foxglove { namespace, host, port, max_rate, scenario } => {
+        Command::Foxglove { namespace, host, port, max_rate, allow_origin, scenario } => {
             let cfg = common::scenario::config(&scenario)?;
             let opts = foxglove::FoxgloveOptions {
                 namespace,
                 host,
                 port,
                 max_rate_hz: max_rate,
+                allow_origins: allow_origin,
                 period_s: cfg.timing.period_s,
             };
             tidy(&opts.namespace, foxglove::run(&opts, stop))

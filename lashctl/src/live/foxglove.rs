@@ -35,6 +35,9 @@ pub struct FoxgloveOptions {
     pub port: u16,
     /// Largest message rate per channel, Hz, in loop time (None: every sample).
     pub max_rate_hz: Option<f64>,
+    /// Web page origins let in beyond Foxglove's app and this machine's pages
+    /// ([`super::origin::allowed`]).
+    pub allow_origins: Vec<String>,
     /// Ts, s: a sample's time is its tick's.
     pub period_s: f64,
 }
@@ -92,23 +95,26 @@ pub fn run(opts: &FoxgloveOptions, stop: &AtomicBool) -> Result<(), RunError> {
             .map_err(RunError::runtime)?;
         served.push((id, Served { channel, last_ns: None }));
     }
+    // The user's address is the origin check's (`live::origin`); the SDK's server listens
+    // behind it on a loopback port of its own.
+    let door = std::net::TcpListener::bind((opts.host.as_str(), opts.port)).map_err(|io| {
+        RunError::BadInput(format!(
+            "--host {} --port {}: cannot listen there: {io}",
+            opts.host, opts.port
+        ))
+    })?;
+    let port = door.local_addr().map_err(RunError::runtime)?.port();
     let handle = WebSocketServer::new()
         .name(format!("lashless {}", opts.namespace))
-        .bind(opts.host.clone(), opts.port)
+        .bind("127.0.0.1", 0)
         .context(&ctx)
         .start_blocking()
-        .map_err(|e| match e {
-            foxglove::FoxgloveError::Bind(io) => RunError::BadInput(format!(
-                "--host {} --port {}: cannot listen there: {io}",
-                opts.host, opts.port
-            )),
-            e => RunError::runtime(e),
-        })?;
+        .map_err(RunError::runtime)?;
+    let inner = std::net::SocketAddr::from(([127, 0, 0, 1], handle.port()));
+    super::origin::serve(door, inner, opts.allow_origins.clone());
     eprintln!(
-        "lashctl foxglove: serving namespace {} on ws://{}:{} (open it in Foxglove: Open connection → Foxglove WebSocket)",
-        opts.namespace,
-        opts.host,
-        handle.port()
+        "lashctl foxglove: serving namespace {} on ws://{}:{port} (open it in Foxglove: Open connection → Foxglove WebSocket)",
+        opts.namespace, opts.host
     );
     let mut server = Server { served, min_interval_ns, period_s: opts.period_s };
     let result = serve(opts, &mut server, stop);

@@ -6,5 +6,6 @@ pub mod bridge;
 pub mod echo;
 pub mod foxglove;
 pub mod monitor;
+pub mod origin;
 pub mod record;
 pub mod source;

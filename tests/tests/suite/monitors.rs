@@ -710,3 +710,78 @@ fn the_foxglove_server_advertises_every_topic_with_a_schema_and_streams_decodabl
     assert!(String::from_utf8_lossy(&out.stderr).contains(&busy_port));
     lp.stop();
 }
+
+/// The status line of the answer to a WebSocket handshake for the Foxglove subprotocol
+/// from a page of `origin` (None: no `Origin` header, as native clients send).
+fn handshake(port: u16, origin: Option<&str>) -> String {
+    use std::io::{Read as _, Write as _};
+    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let origin = origin.map_or(String::new(), |o| format!("Origin: {o}\r\n"));
+    let request = format!(
+        "GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
+         Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\
+         Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n{origin}\r\n"
+    );
+    s.write_all(request.as_bytes()).unwrap();
+    let mut answer = Vec::new();
+    let mut chunk = [0u8; 1024];
+    while !answer.windows(4).any(|w| w == b"\r\n\r\n") {
+        match s.read(&mut chunk) {
+            Ok(0) | Err(_) => break,
+            Ok(n) => answer.extend_from_slice(&chunk[..n]),
+        }
+    }
+    String::from_utf8_lossy(&answer).lines().next().unwrap_or_default().to_string()
+}
+
+/// A web page of a foreign origin cannot open the Foxglove server's WebSocket (a page
+/// the user visits could otherwise read the live loop): 403. Native clients (no
+/// `Origin`), Foxglove's web app, this machine's pages and each `--allow-origin` get the
+/// upgrade (101), through the door to the SDK's server.
+#[test]
+fn the_foxglove_server_refuses_web_pages_of_foreign_origins() {
+    let ns = namespace("foxglove-origin");
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let server = Proc::spawn(
+        "lashctl foxglove",
+        Command::new(bin("lashctl")).args([
+            "foxglove",
+            "--namespace",
+            &ns,
+            "--port",
+            &port.to_string(),
+            "--allow-origin",
+            "https://plots.example.org",
+        ]),
+    );
+    assert!(
+        eventually(Duration::from_secs(20), || server.stderr_now().contains("serving namespace")),
+        "{}",
+        server.stderr_now()
+    );
+    assert!(handshake(port, Some("http://evil.example")).starts_with("HTTP/1.1 403"));
+    assert!(handshake(port, Some("null")).starts_with("HTTP/1.1 403"));
+    for origin in [
+        None,
+        Some("https://app.foxglove.dev"),
+        Some("http://localhost:5173"),
+        Some("https://plots.example.org"),
+    ] {
+        let status = handshake(port, origin);
+        assert!(status.starts_with("HTTP/1.1 101"), "{origin:?}: {status}");
+    }
+    server.signal(libc::SIGINT);
+    let out = server.wait(Duration::from_secs(10));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(code(&out.status), 0, "{err}");
+    assert!(
+        err.contains("refused a connection from the web page of origin \"http://evil.example\""),
+        "{err}"
+    );
+    assert!(
+        eventually(Duration::from_secs(5), || iceoryx_files(&ns).is_empty()),
+        "{:?}",
+        iceoryx_files(&ns)
+    );
+}
