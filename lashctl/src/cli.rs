@@ -290,12 +290,15 @@ pub enum Command {
         /// Loop namespace.
         #[arg(long, default_value = "default")]
         namespace: String,
-        /// Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable).
+        /// Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable); a plain one beyond loopback needs --insecure.
         #[arg(long, value_name = "ENDPOINT")]
         listen: Vec<String>,
         /// Zenoh endpoint (a router or the operator's machine) to connect to (repeatable).
         #[arg(long, value_name = "ENDPOINT")]
         connect: Vec<String>,
+        /// Listen in plain TCP/UDP/WebSocket on an address other than loopback: anyone who can reach the port reads the loop in clear.
+        #[arg(long)]
+        insecure: bool,
     },
     /// Draw the standard plot (θr/θl, θd with the ±a band, Tm/Ts, mode) of a trace CSV or an MCAP recording.
     Plot {

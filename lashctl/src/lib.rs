@@ -151,8 +151,8 @@ pub fn run(cli: Cli, stop: &AtomicBool) -> Result<(), RunError> {
             },
             stop,
         ),
-        Command::Bridge { namespace, listen, connect } => {
-            bridge::bridge(&bridge::BridgeOptions { namespace, listen, connect }, stop)
+        Command::Bridge { namespace, listen, connect, insecure } => {
+            bridge::bridge(&bridge::BridgeOptions { namespace, listen, connect, insecure }, stop)
         }
         Command::Plot { file, out, config, backlash } => trace::plot(&file, &out, config, backlash),
         Command::Metrics { trace: path, scenario } => trace::metrics(&path, &scenario),

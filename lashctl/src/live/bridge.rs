@@ -34,6 +34,25 @@ pub struct BridgeOptions {
     pub listen: Vec<String>,
     /// Endpoints (a router, the operator's peer) to connect to.
     pub connect: Vec<String>,
+    /// Plain listening endpoints beyond loopback are allowed ([`in_clear_beyond_loopback`]).
+    pub insecure: bool,
+}
+
+/// Whether a zenoh endpoint (`PROTO/ADDRESS[?metadata][#config]`) carries the loop in
+/// clear to other machines: plain TCP, UDP or WebSocket on an address that is not
+/// loopback (`0.0.0.0` included). TLS, QUIC and Unix sockets do not.
+pub fn in_clear_beyond_loopback(endpoint: &str) -> bool {
+    let plain = endpoint.split(['?', '#']).next().unwrap_or("");
+    let Some((proto, address)) = plain.split_once('/') else { return false };
+    if !matches!(proto, "tcp" | "udp" | "ws") {
+        return false;
+    }
+    let host = match address.rsplit_once(':') {
+        Some((host, _port)) => host.trim_start_matches('[').trim_end_matches(']'),
+        None => address,
+    };
+    !(host.eq_ignore_ascii_case("localhost")
+        || host.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.is_loopback()))
 }
 
 /// One topic's forwarding: its shared-memory queue and its zenoh publisher.
@@ -131,6 +150,15 @@ impl Forwards {
 /// `lashctl bridge`: forwards every topic of the namespace to zenoh until `stop`.
 pub fn bridge(opts: &BridgeOptions, stop: &AtomicBool) -> Result<(), RunError> {
     topics::validate_namespace(&opts.namespace).map_err(RunError::BadInput)?;
+    if let Some(open) = opts.listen.iter().find(|l| in_clear_beyond_loopback(l))
+        && !opts.insecure
+    {
+        return Err(RunError::BadInput(format!(
+            "--listen {open}: plain zenoh on an address beyond loopback lets anyone who can \
+             reach the port read the loop in clear; listen on loopback (tcp/127.0.0.1:7447) \
+             and reach it through an SSH tunnel or a zenoh router with TLS, or say --insecure"
+        )));
+    }
     let listen = if opts.listen.is_empty() && opts.connect.is_empty() {
         vec![DEFAULT_LISTEN.to_string()]
     } else {
@@ -212,6 +240,29 @@ fn publish_status(
         let next = Instant::now() + STATUS_PERIOD;
         while Instant::now() < next && !done() {
             std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::in_clear_beyond_loopback;
+
+    #[test]
+    fn plain_endpoints_beyond_loopback_are_told_from_the_others() {
+        for clear in ["tcp/0.0.0.0:7447", "tcp/192.168.1.5:7447", "udp/[::]:7447", "ws/host.lan:80"]
+        {
+            assert!(in_clear_beyond_loopback(clear), "{clear}");
+        }
+        for safe in [
+            "tcp/127.0.0.1:7447",
+            "tcp/localhost:7447",
+            "tcp/[::1]:7447#iface=lo",
+            "tls/0.0.0.0:7447",
+            "quic/0.0.0.0:7447",
+            "unixsock-stream//tmp/z.sock",
+        ] {
+            assert!(!in_clear_beyond_loopback(safe), "{safe}");
         }
     }
 }

@@ -43,6 +43,16 @@ pub enum MissFileError {
         /// The offending text.
         value: String,
     },
+    /// A quoted cell that does not end on its line (an odd number of `"`).
+    #[error("{file} line {line}: a quoted cell is not closed: {text:?}")]
+    Unterminated {
+        /// The file.
+        file: String,
+        /// 1-based line number.
+        line: usize,
+        /// The line, cut to 200 characters.
+        text: String,
+    },
     /// The file is empty.
     #[error("{file}: empty; expected a CSV header with a `tick` column")]
     Empty {
@@ -90,6 +100,14 @@ impl MissPattern {
         for (i, line) in lines.enumerate() {
             if line.trim().is_empty() {
                 continue;
+            }
+            // Records are one line each; `""` inside a quoted cell is a quote.
+            if line.bytes().filter(|&b| b == b'"').count() % 2 == 1 {
+                return Err(MissFileError::Unterminated {
+                    file: file.into(),
+                    line: i + 2,
+                    text: line.chars().take(200).collect(),
+                });
             }
             let fields: Vec<&str> = line.splitn(columns.len(), ',').collect();
             if kind_at.is_some_and(|k| fields.get(k).map(|f| f.trim()) != Some("deadline_miss")) {

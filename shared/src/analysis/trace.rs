@@ -351,18 +351,27 @@ impl Columns {
                 cell: cells.get(idx).copied().unwrap_or("").into(),
                 expected,
             };
+        // A number; NaN is "not available" (an optional column of a hardware trace), an
+        // infinity is nothing a trace can hold.
         let num = |idx: usize, column: &'static str| -> Result<f64, TraceError> {
-            cells
-                .get(idx)
-                .and_then(|c| c.parse::<f64>().ok())
-                .ok_or_else(|| cell_err(column, idx, "a number"))
+            match cells.get(idx).and_then(|c| c.parse::<f64>().ok()) {
+                Some(v) if v.is_infinite() => Err(cell_err(column, idx, "a finite number")),
+                Some(v) => Ok(v),
+                None => Err(cell_err(column, idx, "a number")),
+            }
+        };
+        // What every metric and plot is computed from: always measured, so finite.
+        let measured = |idx: usize, column: &'static str| -> Result<f64, TraceError> {
+            num(idx, column).and_then(|v| {
+                if v.is_nan() { Err(cell_err(column, idx, "a finite number")) } else { Ok(v) }
+            })
         };
         let opt =
             |idx: Option<usize>, column: &'static str| idx.map(|j| num(j, column)).transpose();
-        let theta_l = num(self.theta_l, "theta_l")?;
+        let theta_l = measured(self.theta_l, "theta_l")?;
         let theta_m = match (self.theta_m, self.theta_d) {
-            (Some(j), _) => num(j, "theta_m")?,
-            (None, Some(j)) => num(j, "theta_d")? + theta_l,
+            (Some(j), _) => measured(j, "theta_m")?,
+            (None, Some(j)) => measured(j, "theta_d")? + theta_l,
             (None, None) => f64::NAN,
         };
         let mode = num(self.mode, "mode")?;
@@ -389,15 +398,15 @@ impl Columns {
             |c: Option<usize>| encode_name(c.and_then(|j| cells.get(j)).copied().unwrap_or(""));
         Ok(TraceRow {
             tick,
-            t: num(self.t, "t")?,
-            theta_r: num(self.theta_r, "theta_r")?,
+            t: measured(self.t, "t")?,
+            theta_r: measured(self.theta_r, "theta_r")?,
             theta_m,
             theta_l,
             omega_m: opt(self.omega_m, "omega_m")?.unwrap_or(f64::NAN),
             omega_l: opt(self.omega_l, "omega_l")?.unwrap_or(f64::NAN),
             // A trace without Ts (a hardware recording) simply has no Ts line.
             shaft_torque: opt(self.shaft_torque, "shaft_torque")?.unwrap_or(f64::NAN),
-            torque: num(self.torque, "torque")?,
+            torque: measured(self.torque, "torque")?,
             mode: mode as u8,
             direction: if direction.is_nan() { 0 } else { direction.clamp(-1.0, 1.0) as i8 },
             omega_m_hat: opt(self.omega_m_hat, "omega_m_hat")?.unwrap_or(f64::NAN),

@@ -541,3 +541,65 @@ fn metrics_without_a_window_a_rate_beyond_1_mhz_and_an_unwritable_metrics_path_a
         lashless_tests::iceoryx_files(&ns)
     );
 }
+
+/// A `--misses` file with a quoted cell left open, and traces with a NaN or an infinity
+/// where a measurement must be, exit 2 naming the line and the cell: before, the first
+/// was read as if closed and the others gave `null` metrics (exit 0) and drawn plots.
+#[test]
+fn an_unclosed_quote_in_a_misses_file_and_non_finite_trace_cells_exit_2_naming_them() {
+    let dir = scratch("non-finite");
+    let misses = dir.join("events.csv");
+    std::fs::write(&misses, "tick,kind,detail\n5,deadline_miss,\"late, by far\n").unwrap();
+    let (c, _, err) = lashctl(&["sim", "--duration", "1", "--misses", misses.to_str().unwrap()]);
+    assert_eq!(c, 2, "{err}");
+    assert!(err.contains("line 2") && err.contains("not closed"), "{err}");
+    std::fs::write(&misses, "tick,kind,detail\n5,deadline_miss,\"late, \"\"by far\"\"\"\n")
+        .unwrap();
+    let (c, _, err) = lashctl(&["sim", "--duration", "1", "--misses", misses.to_str().unwrap()]);
+    assert_eq!(c, 0, "a closed quote with a quote inside: {err}");
+
+    let trace = dir.join("trace.csv");
+    let (c, _, err) = lashctl(&["sim", "--duration", "2", "--out", trace.to_str().unwrap()]);
+    assert_eq!(c, 0, "{err}");
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    // Line 11 (tick 9) with `value` in `column`.
+    let with = |column: &str, value: &str| {
+        let at = header.iter().position(|h| *h == column).unwrap();
+        let lines: Vec<String> = text
+            .lines()
+            .enumerate()
+            .map(|(i, l)| {
+                if i != 10 {
+                    return l.to_string();
+                }
+                let mut cells: Vec<&str> = l.split(',').collect();
+                cells[at] = value;
+                cells.join(",")
+            })
+            .collect();
+        let path = dir.join(format!("{column}-{value}.csv"));
+        std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+        path
+    };
+    for (column, value) in [("theta_l", "NaN"), ("torque", "inf"), ("omega_m", "-inf")] {
+        let path = with(column, value);
+        for command in ["metrics", "plot"] {
+            let mut args = vec![command, path.to_str().unwrap(), "--duration", "2"];
+            let png = dir.join("plot.png");
+            if command == "plot" {
+                args = vec![command, path.to_str().unwrap(), "--out", png.to_str().unwrap()];
+            }
+            let (c, _, err) = lashctl(&args);
+            assert_eq!(c, 2, "{command} {column}={value}: {err}");
+            assert!(
+                err.contains("line 11") && err.contains(column) && err.contains("finite"),
+                "{command} {column}={value}: {err}"
+            );
+        }
+    }
+    // NaN where a column is optional is "not available" (a hardware trace's speeds).
+    let (c, _, err) =
+        lashctl(&["metrics", with("omega_m", "NaN").to_str().unwrap(), "--duration", "2"]);
+    assert_eq!(c, 0, "{err}");
+}

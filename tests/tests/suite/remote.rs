@@ -302,3 +302,43 @@ fn bad_endpoints_and_a_port_in_use_exit_2_and_an_unreachable_bridge_exits_1_nami
     assert_eq!(code(&out.status), 0, "{}", said(&out));
     assert!(iceoryx_files(&ns).is_empty(), "left: {:?}", iceoryx_files(&ns));
 }
+
+/// Plain zenoh beyond loopback carries the loop in clear to anyone who can reach the
+/// port: the bridge refuses it (exit 2 naming the endpoint and `--insecure`) before it
+/// opens anything, and starts with `--insecure`. Before, `--listen tcp/0.0.0.0:…` was
+/// accepted silently.
+#[test]
+fn a_bridge_listening_in_clear_beyond_loopback_needs_insecure() {
+    let ns = namespace("zenoh-clear");
+    let endpoint = format!("tcp/0.0.0.0:{}", free_port());
+    let out = run(
+        "lashctl bridge",
+        Command::new(bin("lashctl")).args(["bridge", "--namespace", &ns, "--listen", &endpoint]),
+        LONG,
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(code(&out.status), 2, "{err}");
+    assert!(err.contains(&endpoint) && err.contains("--insecure"), "{err}");
+    assert!(iceoryx_files(&ns).is_empty(), "{:?}", iceoryx_files(&ns));
+    let bridge = Proc::spawn(
+        "lashctl bridge --insecure",
+        Command::new(bin("lashctl")).args([
+            "bridge",
+            "--namespace",
+            &ns,
+            "--listen",
+            &endpoint,
+            "--insecure",
+        ]),
+    );
+    let forwarding = eventually(LONG, || bridge.stderr_now().contains("Ctrl-C stops"));
+    assert!(forwarding, "the bridge did not start: {}", bridge.stderr_now());
+    bridge.signal(libc::SIGINT);
+    let out = bridge.wait(LONG);
+    assert_eq!(code(&out.status), 0, "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        eventually(Duration::from_secs(5), || iceoryx_files(&ns).is_empty()),
+        "{:?}",
+        iceoryx_files(&ns)
+    );
+}
