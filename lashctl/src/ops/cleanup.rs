@@ -16,6 +16,9 @@ pub fn tidy<T>(namespace: &str, result: Result<T, RunError>) -> Result<T, RunErr
 /// `lashctl cleanup`: removes what crashed processes of a namespace left behind.
 pub fn cleanup(namespace: &str) -> Result<(), RunError> {
     lashless::io::topics::validate_namespace(namespace).map_err(RunError::BadInput)?;
+    if let Some(owner) = lashless::io::ipc::remove_foreign_node_counter(namespace)? {
+        out!("namespace {namespace}: removed a node counter that uid {owner} had made");
+    }
     let r = lashless::io::ipc::cleanup_namespace(namespace)?;
     out!(
         "namespace {namespace}: removed {} dead node(s); {} alive; node counter {}",

@@ -99,6 +99,20 @@ pub enum IpcCause {
     /// runs in the namespace.
     #[error("another {0} already runs in this namespace (it publishes this topic); stop it first")]
     Occupied(&'static str),
+    /// The namespace's node counter belongs to another user, who could rewrite it under
+    /// the loop (every node's id comes from it).
+    #[error(
+        "{} belongs to uid {owner}, not to this user (uid {me}): another user made the namespace's node counter and could rewrite it under the loop; `lashctl cleanup --namespace <NS>` as uid {owner} or root removes it",
+        .path.display()
+    )]
+    ForeignCounter {
+        /// The counter file.
+        path: std::path::PathBuf,
+        /// Its owner.
+        owner: u32,
+        /// This process's effective uid.
+        me: u32,
+    },
 }
 
 impl IpcError {
@@ -150,6 +164,12 @@ impl Endpoint {
     pub fn open(namespace: &str, name: &str) -> Result<Self, IpcError> {
         topics::validate_namespace(namespace).map_err(|m| IpcError::bad_input("namespace", m))?;
         let max_subscribers = max_subscribers()?;
+        if let Some((path, owner, me)) = foreign_node_counter(namespace) {
+            return Err(IpcError {
+                context: format!("opening namespace {namespace:?}"),
+                cause: IpcCause::ForeignCounter { path, owner, me },
+            });
+        }
         let cfg = iceoryx_config(namespace)?;
         let node_name: NodeName =
             name.try_into().map_err(|e| err(format!("node name {name:?}"), e))?;
@@ -883,6 +903,37 @@ fn restrict_node_counter(namespace: &str) {
             let _ = std::fs::set_permissions(&f, std::fs::Permissions::from_mode(0o600));
         }
     }
+}
+
+/// The namespace's node counter when it is not this user's own plain file: its path,
+/// its owner and this process's uid. iceoryx2 opens whatever file has the counter's name
+/// (the same in every namespace), so a file another user made first would hand out the
+/// loop's node ids and could be rewritten under it.
+fn foreign_node_counter(namespace: &str) -> Option<(std::path::PathBuf, u32, u32)> {
+    use std::os::unix::fs::MetadataExt as _;
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let me = unsafe { libc::geteuid() };
+    leftover_files(namespace).into_iter().find_map(|f| {
+        if !f.to_string_lossy().ends_with("global_mgmt") {
+            return None;
+        }
+        let meta = std::fs::symlink_metadata(&f).ok()?;
+        (!meta.file_type().is_file() || meta.uid() != me).then(|| (f, meta.uid(), me))
+    })
+}
+
+/// Removes the namespace's node counter if another user made it (`lashctl cleanup`
+/// only: the tidying after other commands leaves it, and their refusal names it);
+/// returns its owner. Where this user may not remove it, the error says who may.
+pub fn remove_foreign_node_counter(namespace: &str) -> Result<Option<u32>, IpcError> {
+    let Some((path, owner, me)) = foreign_node_counter(namespace) else { return Ok(None) };
+    if std::fs::remove_file(&path).is_err() {
+        return Err(IpcError {
+            context: format!("cleaning up namespace {namespace:?}"),
+            cause: IpcCause::ForeignCounter { path, owner, me },
+        });
+    }
+    Ok(Some(owner))
 }
 
 /// Files iceoryx2 keeps for `namespace` in `/dev/shm` and under its root directory

@@ -603,3 +603,47 @@ fn an_unclosed_quote_in_a_misses_file_and_non_finite_trace_cells_exit_2_naming_t
         lashctl(&["metrics", with("omega_m", "NaN").to_str().unwrap(), "--duration", "2"]);
     assert_eq!(c, 0, "{err}");
 }
+
+/// A node counter another user made for the namespace (here one rewritten to 16 zero
+/// bytes and given to `nobody`, as that user could): every loop tool refuses the
+/// namespace, naming the file and its owner — before, they failed with iceoryx2's
+/// `UnableToGenerateUniqueNodeId`, or used the file another user could rewrite — and
+/// `lashctl cleanup` removes it. Needs root, to give a file away.
+#[test]
+fn a_node_counter_of_another_user_is_refused_by_name_and_cleanup_removes_it() {
+    use std::os::unix::fs::MetadataExt as _;
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("skipped: only root can give a file to another user");
+        return;
+    }
+    let ns = lashless_tests::namespace("foreign-counter");
+    // The counter's path, as iceoryx2 names it for this namespace.
+    drop(lashless::io::ipc::Endpoint::open(&ns, "probe").unwrap());
+    let counter = lashless_tests::iceoryx_files(&ns)
+        .into_iter()
+        .find(|f| f.to_string_lossy().ends_with("global_mgmt"))
+        .expect("the namespace's node counter");
+    std::fs::write(&counter, [0u8; 16]).unwrap();
+    std::os::unix::fs::chown(&counter, Some(65534), Some(65534)).unwrap();
+    for args in [&["status"][..], &["echo", "sensor", "--count", "1"][..]] {
+        let (c, _, err) = lashctl(&[args, &["--namespace", &ns][..]].concat());
+        assert_eq!(c, 1, "{args:?}: {err}");
+        assert!(
+            err.contains(&counter.display().to_string()) && err.contains("uid 65534"),
+            "{args:?}: {err}"
+        );
+        assert_eq!(std::fs::metadata(&counter).unwrap().uid(), 65534, "{args:?} replaced it");
+    }
+    let (c, _, err) = lashctl(&["cleanup", "--namespace", &ns]);
+    assert_eq!(c, 0, "{err}");
+    assert!(!counter.exists(), "cleanup left {}", counter.display());
+    let (c, _, err) = lashctl(&["status", "--namespace", &ns]);
+    assert_eq!(c, 1, "{err}");
+    assert!(err.contains("no supervisor is running"), "{err}");
+    assert!(
+        lashless_tests::iceoryx_files(&ns).is_empty(),
+        "{:?}",
+        lashless_tests::iceoryx_files(&ns)
+    );
+}
