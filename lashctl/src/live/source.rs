@@ -182,20 +182,24 @@ impl Source {
     pub fn feed<T: Topic>(&self, depth: usize) -> Result<Feed<T::Sample>, RunError> {
         match self {
             Source::Shm(ep) => Ok(Feed::Shm(ep.topic::<T>()?.poller(depth)?)),
-            Source::Zenoh { .. } => self.remote_feed(T::ID.name(), depth),
+            Source::Zenoh { .. } => {
+                self.remote_feed(T::ID.name(), depth, |s: &T::Sample| s.tick() <= MAX_TICK)
+            }
         }
     }
 
     /// The supervisor's status replies the bridge publishes (zenoh only: locally the
     /// command channel answers).
     pub fn bridge_status(&self, depth: usize) -> Result<Feed<CommandReply>, RunError> {
-        self.remote_feed(STATUS, depth)
+        self.remote_feed(STATUS, depth, |_| true)
     }
 
+    /// A zenoh subscription of `name` that passes on only the samples `plausible` takes.
     fn remote_feed<S: Wire + Copy + 'static>(
         &self,
         name: &str,
         depth: usize,
+        plausible: fn(&S) -> bool,
     ) -> Result<Feed<S>, RunError> {
         let Source::Zenoh { session, namespace } = self else {
             return Err(RunError::Runtime(format!("{name} is read over zenoh only")));
@@ -211,6 +215,8 @@ impl Source {
             expected: encoding::<S>(),
             key,
             foreign: Cell::new(0),
+            plausible,
+            impossible: Cell::new(0),
             _type: PhantomData,
         }))
     }
@@ -308,8 +314,18 @@ pub struct Remote<T> {
     key: String,
     /// Samples on the key that were not a `T` (another encoding or length), skipped.
     foreign: Cell<u64>,
+    /// What a sample must be to be passed on (a tick a loop can reach).
+    plausible: fn(&T) -> bool,
+    /// Samples of the type that it was not, skipped.
+    impossible: Cell<u64>,
     _type: PhantomData<T>,
 }
+
+/// The highest tick a loop can reach: 2^53 ticks take 285 000 years at 1 kHz. Anyone who
+/// can reach a zenoh router can put bytes on the loop's keys; a sample beyond this (the
+/// 1.8·10^19 of random bytes) is not the loop's, and taken as one it made a recording
+/// report 1.8·10^19 lost ticks.
+pub const MAX_TICK: u64 = 1 << 53;
 
 impl<T: Wire + Copy + 'static> Remote<T> {
     fn try_recv(&self) -> Result<Option<T>, RunError> {
@@ -323,7 +339,20 @@ impl<T: Wire + Copy + 'static> Remote<T> {
             if sample.encoding() == &self.expected
                 && let Some(v) = T::from_bytes(&bytes)
             {
-                return Ok(Some(v));
+                if (self.plausible)(&v) {
+                    return Ok(Some(v));
+                }
+                let n = self.impossible.get() + 1;
+                self.impossible.set(n);
+                if n == 1 {
+                    tracing::warn!(
+                        "ignoring {} samples on {} that no loop can send (a tick beyond 2^53): \
+                         another zenoh peer puts on the loop's keys",
+                        T::wire_name(),
+                        self.key
+                    );
+                }
+                continue;
             }
             // A peer's mistake is skipped and reported once, never a crash.
             let n = self.foreign.get() + 1;

@@ -342,3 +342,61 @@ fn a_bridge_listening_in_clear_beyond_loopback_needs_insecure() {
         iceoryx_files(&ns)
     );
 }
+
+/// A zenoh peer that puts bytes on the loop's keys (here a sensor sample with the tick
+/// random bytes give, 1.8·10^19, between real ones) reaches no remote reader as a sample
+/// of the loop: `echo --zenoh` shows the real ticks only and says once that it ignores
+/// the others. Before, the forged tick was echoed and recorded (a record reported
+/// 1.8·10^19 lost ticks).
+#[test]
+fn remote_readers_ignore_samples_with_ticks_no_loop_can_reach() {
+    use lashless::wire::{SensorSample, Wire as _};
+    let ns = namespace("zenoh-forged");
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let mut cfg = zenoh::Config::default();
+    cfg.insert_json5("mode", "\"peer\"").unwrap();
+    cfg.insert_json5("scouting/multicast/enabled", "false").unwrap();
+    cfg.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
+    let session = zenoh::open(cfg).wait().unwrap();
+    let key = format!("lashless/{ns}/sensor");
+    let encoding =
+        zenoh::bytes::Encoding::APPLICATION_OCTET_STREAM.with_schema(SensorSample::wire_name());
+    let echo = Proc::spawn(
+        "lashctl echo --zenoh",
+        Command::new(bin("lashctl")).args([
+            "echo",
+            "sensor",
+            "--namespace",
+            &ns,
+            "--zenoh",
+            &endpoint,
+            "--count",
+            "3",
+            "--json",
+        ]),
+    );
+    // Until the echo has its three: forged and real samples in turn.
+    let mut k = 0u64;
+    let start = Instant::now();
+    let mut echo = echo;
+    while echo.running() && start.elapsed() < Duration::from_secs(30) {
+        for tick in [0xF0F0_F0F0_F0F0_F0F0, k] {
+            let s = SensorSample { tick, ..SensorSample::default() };
+            session.put(&key, s.as_bytes().to_vec()).encoding(encoding.clone()).wait().unwrap();
+        }
+        k += 1;
+        // Paced as a 50 Hz publisher would send, not to wait for anything.
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let out = echo.wait(Duration::from_secs(10));
+    let (said, err) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert_eq!(code(&out.status), 0, "{err}");
+    let ticks: Vec<u64> = said
+        .lines()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap()["tick"].as_u64().unwrap())
+        .collect();
+    assert_eq!(ticks.len(), 3, "{said}");
+    assert!(ticks.iter().all(|&t| t < k), "a forged tick was echoed: {ticks:?}");
+    assert!(err.contains("no loop can send"), "{err}");
+    drop(session);
+}
