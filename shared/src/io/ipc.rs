@@ -99,6 +99,22 @@ pub enum IpcCause {
     /// runs in the namespace.
     #[error("another {0} already runs in this namespace (it publishes this topic); stop it first")]
     Occupied(&'static str),
+    /// A directory iceoryx2 keeps for every loop on the machine is not this user's to
+    /// write (iceoryx2 makes it owner-only for whoever ran a loop first).
+    #[error(
+        "permission denied: {} (owner uid {owner}, mode {mode:o}) is where iceoryx2 keeps the loops of every user on this machine, and this user (uid {me}) cannot write it; run as uid {owner}, or remove it as that user when no loop runs",
+        .path.display()
+    )]
+    NoAccess {
+        /// The directory.
+        path: std::path::PathBuf,
+        /// Its owner.
+        owner: u32,
+        /// Its permission bits.
+        mode: u32,
+        /// This process's effective uid.
+        me: u32,
+    },
     /// The namespace's node counter belongs to another user, who could rewrite it under
     /// the loop (every node's id comes from it).
     #[error(
@@ -164,6 +180,9 @@ impl Endpoint {
     pub fn open(namespace: &str, name: &str) -> Result<Self, IpcError> {
         topics::validate_namespace(namespace).map_err(|m| IpcError::bad_input("namespace", m))?;
         let max_subscribers = max_subscribers()?;
+        if let Some(cause) = no_access() {
+            return Err(IpcError { context: format!("opening namespace {namespace:?}"), cause });
+        }
         if let Some((path, owner, me)) = foreign_node_counter(namespace) {
             return Err(IpcError {
                 context: format!("opening namespace {namespace:?}"),
@@ -903,6 +922,28 @@ fn restrict_node_counter(namespace: &str) {
             let _ = std::fs::set_permissions(&f, std::fs::Permissions::from_mode(0o600));
         }
     }
+}
+
+/// The first of iceoryx2's directories that exists and this user cannot write and
+/// enter (iceoryx2 itself only says `InternalError`).
+fn no_access() -> Option<IpcCause> {
+    use std::os::unix::fs::MetadataExt as _;
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let me = unsafe { libc::geteuid() };
+    ["/tmp/iceoryx2", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services", "/dev/shm"]
+        .into_iter()
+        .find_map(|dir| {
+            let meta = std::fs::metadata(dir).ok()?;
+            let c = std::ffi::CString::new(dir).ok()?;
+            // SAFETY: access(2) reads the NUL-terminated path and has no other effect.
+            let denied = unsafe { libc::access(c.as_ptr(), libc::W_OK | libc::X_OK) } != 0;
+            denied.then(|| IpcCause::NoAccess {
+                path: dir.into(),
+                owner: meta.uid(),
+                mode: meta.mode() & 0o7777,
+                me,
+            })
+        })
 }
 
 /// The namespace's node counter when it is not this user's own plain file: its path,

@@ -647,3 +647,36 @@ fn a_node_counter_of_another_user_is_refused_by_name_and_cleanup_removes_it() {
         lashless_tests::iceoryx_files(&ns)
     );
 }
+
+/// A command run by another user than the one whose loops made iceoryx2's directories
+/// (here `nobody`, beside root's) says "permission denied" and names the directory,
+/// and makes no file: before, iceoryx2's `InternalError` said nothing of why, after the
+/// command had made the namespace's node counter as that user. Needs root, to run as
+/// `nobody`.
+#[test]
+fn another_user_is_told_permission_denied_naming_the_directory() {
+    use std::os::unix::process::CommandExt as _;
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("skipped: only root can run a command as another user");
+        return;
+    }
+    // iceoryx2's directories as root's loops leave them (owner-only).
+    let probe = lashless_tests::namespace("dirs-probe");
+    drop(lashless::io::ipc::Endpoint::open(&probe, "probe").unwrap());
+    let _ = lashless::io::ipc::cleanup_namespace(&probe);
+    let ns = lashless_tests::namespace("as-nobody");
+    let out = run(
+        "lashctl status as nobody",
+        Command::new(bin("lashctl")).args(["status", "--namespace", &ns]).uid(65534).gid(65534),
+        LONG,
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(code(&out.status), 1, "{err}");
+    assert!(err.contains("permission denied: /tmp/iceoryx2") && err.contains("uid 65534"), "{err}");
+    assert!(
+        lashless_tests::iceoryx_files(&ns).is_empty(),
+        "{:?}",
+        lashless_tests::iceoryx_files(&ns)
+    );
+}
